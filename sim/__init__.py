@@ -1,0 +1,1 @@
+"""Simulator: pymunk world, simulated Dynamixels, human-motion sources, camera renderer."""

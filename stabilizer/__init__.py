@@ -1,0 +1,1 @@
+"""Closed-loop stabilizer: tracker, kinematics, loop, actuators, sessions, metrics."""

@@ -1,0 +1,87 @@
+"""Planar kinematics of the wearable arm: the paper's 2-D IK (eq. 1), the rack-and-pinion
+extension, joint and speed limits (REFERENCE.md section 1).
+
+Angles in rad, lengths in m. The plane frame is the overhead camera's: x right, y forward;
+the start pose has the arm along +y (Theta1 = pi/2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+PINION_RADIUS_M = 0.07
+"""Rack and pinion: L3 changes by 7 cm per rad of the DoF-3 motor."""
+
+EXTENSION_RANGE_M = (0.33, 0.45)
+"""DH d3 range of the prismatic DoF-3 (paper Table 1): 12 cm of travel."""
+
+EE_OFFSET_M = 0.045 + 0.135
+"""Wrist d4 plus end-effector a6, straight wrist: planar reach = d3 + 0.18 m (max 0.63 m)."""
+
+PAN_RANGE_RAD = (-np.pi, np.pi)
+PAN_SPEED_LIMIT_RAD_S = 1.1
+EXT_SPEED_LIMIT_RAD_S = 3.0
+"""Motor speed limits of the paper (DoF-1, DoF-3 motor), keeping torque under 20 % of rating."""
+
+START_PAN_RAD = np.pi / 2
+START_D3_M = 0.5 * (EXTENSION_RANGE_M[0] + EXTENSION_RANGE_M[1])
+
+
+@dataclass(frozen=True)
+class JointGoal:
+    """Setpoints for the two planar joints: pan angle Theta1 (rad) and DoF-3 motor angle (rad)."""
+
+    pan_rad: float
+    ext_motor_rad: float
+
+
+def ik_planar(base_xy_m, ee_xy_m) -> tuple[float, float]:
+    """Paper eq. 1: (Theta1, L3) that put the end-effector at ee_xy_m from base_xy_m."""
+    dx = ee_xy_m[0] - base_xy_m[0]
+    dy = ee_xy_m[1] - base_xy_m[1]
+    return float(np.arctan2(dy, dx)), float(np.hypot(dx, dy))
+
+
+def fk_planar(base_xy_m, theta1_rad: float, l3_m: float) -> np.ndarray:
+    """Inverse of eq. 1: end-effector position for pan Theta1 and planar reach L3."""
+    return np.array([base_xy_m[0] + l3_m * np.cos(theta1_rad),
+                     base_xy_m[1] + l3_m * np.sin(theta1_rad)])
+
+
+def reach_to_motor(l3_m: float) -> float:
+    """Rack and pinion: planar reach L3 (m) -> DoF-3 motor angle (rad, 0 at d3 = 0.33 m)."""
+    return (l3_m - EE_OFFSET_M - EXTENSION_RANGE_M[0]) / PINION_RADIUS_M
+
+
+def motor_to_reach(ext_motor_rad: float) -> float:
+    """Rack and pinion: DoF-3 motor angle (rad) -> planar reach L3 (m)."""
+    return EXTENSION_RANGE_M[0] + EE_OFFSET_M + PINION_RADIUS_M * ext_motor_rad
+
+
+EXT_MOTOR_RANGE_RAD = (0.0, (EXTENSION_RANGE_M[1] - EXTENSION_RANGE_M[0]) / PINION_RADIUS_M)
+START_EXT_MOTOR_RAD = (START_D3_M - EXTENSION_RANGE_M[0]) / PINION_RADIUS_M
+
+
+def start_end_effector(base_xy_m) -> np.ndarray:
+    """End-effector position of the start pose (arm along +y, extension mid-range)."""
+    return fk_planar(base_xy_m, START_PAN_RAD, START_D3_M + EE_OFFSET_M)
+
+
+def wrap_angle(angle_rad: float, reference_rad: float) -> float:
+    """The angle equivalent to angle_rad (mod 2 pi) that is nearest to reference_rad."""
+    return reference_rad + (angle_rad - reference_rad + np.pi) % (2 * np.pi) - np.pi
+
+
+def clamp_goal(goal: JointGoal) -> tuple[JointGoal, bool]:
+    """Clamp a goal into the joint limits; also say whether it had to be clamped."""
+    pan = float(np.clip(goal.pan_rad, *PAN_RANGE_RAD))
+    ext = float(np.clip(goal.ext_motor_rad, *EXT_MOTOR_RANGE_RAD))
+    return JointGoal(pan, ext), (pan != goal.pan_rad or ext != goal.ext_motor_rad)
+
+
+def goal_for(base_xy_m, ee_target_xy_m, previous_pan_rad: float = START_PAN_RAD) -> JointGoal:
+    """Eq. 1 mapped to motor goals (not yet clamped): pan unwrapped near the previous pan."""
+    theta1, l3 = ik_planar(base_xy_m, ee_target_xy_m)
+    return JointGoal(wrap_angle(theta1, previous_pan_rad), reach_to_motor(l3))

@@ -1,0 +1,1 @@
+"""Continuous-time system identification (SRIVC, time-delay SRIVC) of step responses."""
