@@ -11,5 +11,5 @@ SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 def shared_data() -> Path:
     """Path of ../shared/data; the test is skipped when a clone has no ../shared beside it."""
     if not SHARED_DATA.is_dir():
-        pytest.skip(f"real recordings not found at {SHARED_DATA} (only present beside the CI clone)")
+        pytest.skip(f"real recordings not found at {SHARED_DATA} (present beside the CI clone)")
     return SHARED_DATA
