@@ -1,0 +1,555 @@
+"""A Dynamixel bus emulated at the byte level on a Linux pseudo-terminal.
+
+The real dynamixel-sdk opens the pty's slave side like a U2D2 serial port; this module
+answers on the master side with Protocol 2.0 status packets (`sim.protocol2`) computed from
+per-servo control tables (REFERENCE.md section 6). Replies leave after the wire time of the
+instruction at the bus baud rate, the servo's return delay time and the reply's own wire
+time, so the bus round trip the backend measures is the one real hardware would give.
+Faults are injected on request: dropped replies, corrupted CRCs, an overload in the
+hardware error status (which, as on the real servo, also turns torque off).
+
+Servos implement `BusDevice` (read/write by address, step in time). `TableServo` is a
+minimal one (P loop toward the goal at the profile velocity); the simulator's servos plug
+in through the same interface.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import termios
+import threading
+import time
+import tty
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from sim import protocol2 as p2
+
+# Control table (Protocol 2.0, MX-64 / MX-28 firmware 2.0): address -> size in bytes.
+MODEL_NUMBER = 0
+FIRMWARE_VERSION = 6
+ID = 7
+BAUD_RATE = 8
+RETURN_DELAY_TIME = 9
+OPERATING_MODE = 11
+MAX_POSITION_LIMIT = 48
+MIN_POSITION_LIMIT = 52
+SHUTDOWN = 63
+TORQUE_ENABLE = 64
+HARDWARE_ERROR_STATUS = 70
+POSITION_P_GAIN = 84
+PROFILE_VELOCITY = 112
+GOAL_POSITION = 116
+MOVING = 122
+PRESENT_CURRENT = 126
+PRESENT_VELOCITY = 128
+PRESENT_POSITION = 132
+PRESENT_INPUT_VOLTAGE = 144
+PRESENT_TEMPERATURE = 146
+TABLE_SIZE = 147
+EEPROM_END = 64
+"""Addresses below 64 are EEPROM: writable only while torque is off."""
+
+WRITABLE = set(range(7, 64)) | set(range(64, 69)) | set(range(76, 120))
+"""Writable addresses; model number, firmware, hardware error and present values are read-only."""
+
+MODELS = {"mx64": 311, "mx28": 30}
+BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
+              6: 4_000_000, 7: 4_500_000}
+"""Baud rate register value -> bits per second."""
+
+HW_INPUT_VOLTAGE, HW_OVERHEATING, HW_ENCODER, HW_ELECTRICAL_SHOCK, HW_OVERLOAD = 1, 4, 8, 16, 32
+TICKS_PER_REV = 4096
+PROFILE_VELOCITY_RPM = 0.229
+MAX_SPEED_RAD_S = {311: 63 * 2 * np.pi / 60, 30: 55 * 2 * np.pi / 60}
+"""No-load speeds (rad/s): what 'profile velocity 0 = unlimited' means for each model."""
+
+
+class BusDevice(Protocol):
+    """One servo on the bus: its control table by address, advanced in time by step()."""
+
+    def read(self, address: int, length: int) -> tuple[bytes, int]:
+        """(data, error code) for a read of `length` bytes at `address`."""
+        ...
+
+    def write(self, address: int, data: bytes) -> int:
+        """Apply a write; the error code (0 ok) goes back in the status packet."""
+        ...
+
+    def step(self, dt_s: float) -> None: ...
+
+    def hardware_error(self) -> int: ...
+
+    def raise_hardware_error(self, bits: int) -> None: ...
+
+
+def _put(table: bytearray, address: int, size: int, value: int) -> None:
+    table[address:address + size] = int(value).to_bytes(size, "little", signed=value < 0)
+
+
+def _get(table: bytearray, address: int, size: int, signed: bool = False) -> int:
+    return int.from_bytes(table[address:address + size], "little", signed=signed)
+
+
+class TableServo:
+    """A Protocol 2.0 control table with a P position loop limited by the profile velocity.
+
+    Velocity = clip(Kp * error, +/- profile velocity), Kp = P gain / 128 in 1/s; good
+    enough to close a loop over the bus; the pymunk-backed servos replace it for physics.
+    """
+
+    def __init__(self, dxl_id: int, model: str = "mx64", position_tick: int = 2048,
+                 return_delay_us: int = 500):
+        if model not in MODELS:
+            raise ValueError(f"unknown model {model!r} (known: {', '.join(MODELS)})")
+        self.table = bytearray(TABLE_SIZE)
+        t = self.table
+        _put(t, MODEL_NUMBER, 2, MODELS[model])
+        t[FIRMWARE_VERSION] = 41
+        t[ID] = dxl_id
+        t[BAUD_RATE] = 1
+        t[RETURN_DELAY_TIME] = return_delay_us // 2
+        t[OPERATING_MODE] = 3
+        _put(t, MAX_POSITION_LIMIT, 4, TICKS_PER_REV - 1)
+        _put(t, MIN_POSITION_LIMIT, 4, 0)
+        t[SHUTDOWN] = HW_OVERHEATING | HW_ELECTRICAL_SHOCK | HW_OVERLOAD
+        t[68] = 2  # status return level: reply to everything
+        _put(t, POSITION_P_GAIN, 2, 850)
+        _put(t, GOAL_POSITION, 4, position_tick)
+        _put(t, PRESENT_INPUT_VOLTAGE, 2, 120)
+        t[PRESENT_TEMPERATURE] = 35
+        self.set_present(float(position_tick), 0.0)
+        self.goal_writes: list[int] = []
+        """Every goal position a write tried to set, accepted or not (for safety tests)."""
+        self.rejected_goals = 0
+
+    @property
+    def model_number(self) -> int:
+        return _get(self.table, MODEL_NUMBER, 2)
+
+    @property
+    def torque_enabled(self) -> bool:
+        return self.table[TORQUE_ENABLE] == 1
+
+    def hardware_error(self) -> int:
+        return self.table[HARDWARE_ERROR_STATUS]
+
+    def raise_hardware_error(self, bits: int) -> None:
+        """Set hardware error bits; those in the shutdown mask turn torque off, as on the servo."""
+        self.table[HARDWARE_ERROR_STATUS] |= bits
+        if bits & self.table[SHUTDOWN]:
+            self.table[TORQUE_ENABLE] = 0
+
+    def read(self, address: int, length: int) -> tuple[bytes, int]:
+        if length < 1 or address + length > TABLE_SIZE:
+            return b"", p2.ERR_ACCESS
+        return bytes(self.table[address:address + length]), 0
+
+    def write(self, address: int, data: bytes) -> int:
+        span = range(address, address + len(data))
+        if not data or not set(span) <= WRITABLE:
+            return p2.ERR_ACCESS
+        if address < EEPROM_END and self.torque_enabled:
+            return p2.ERR_ACCESS
+        if address <= GOAL_POSITION < address + len(data):
+            goal = int.from_bytes(data[GOAL_POSITION - address:GOAL_POSITION - address + 4],
+                                  "little", signed=True)
+            self.goal_writes.append(goal)
+            lo, hi = (_get(self.table, MIN_POSITION_LIMIT, 4),
+                      _get(self.table, MAX_POSITION_LIMIT, 4))
+            if not lo <= goal <= hi:
+                self.rejected_goals += 1
+                return p2.ERR_DATA_LIMIT
+        if address <= TORQUE_ENABLE < address + len(data) and self.hardware_error() and \
+                data[TORQUE_ENABLE - address]:
+            return p2.ERR_RESULT_FAIL  # a servo in shutdown needs a reboot first
+        self.table[address:address + len(data)] = data
+        return 0
+
+    def step(self, dt_s: float) -> None:
+        """Advance the P loop by dt_s; present position/velocity follow."""
+        velocity_rad_s = 0.0
+        if self.torque_enabled:
+            goal = _get(self.table, GOAL_POSITION, 4, signed=True)
+            kp_per_s = _get(self.table, POSITION_P_GAIN, 2) / 128.0
+            limit = _get(self.table, PROFILE_VELOCITY, 4)
+            vmax = (limit * PROFILE_VELOCITY_RPM * 2 * np.pi / 60 if limit
+                    else MAX_SPEED_RAD_S.get(self.model_number, 6.6))
+            error_rad = (goal - self.position_tick) * 2 * np.pi / TICKS_PER_REV
+            velocity_rad_s = float(np.clip(kp_per_s * error_rad, -vmax, vmax))
+            step_rad = velocity_rad_s * dt_s
+            if abs(step_rad) > abs(error_rad):
+                step_rad = error_rad
+            self.position_tick += step_rad * TICKS_PER_REV / (2 * np.pi)
+        self.set_present(self.position_tick, velocity_rad_s)
+
+    def set_present(self, position_tick: float, velocity_rad_s: float) -> None:
+        """Write present position/velocity registers (also used by physics-backed wrappers)."""
+        self.position_tick = position_tick
+        _put(self.table, PRESENT_POSITION, 4, int(round(position_tick)))
+        _put(self.table, PRESENT_VELOCITY, 4,
+             int(round(velocity_rad_s * 60 / (2 * np.pi) / PROFILE_VELOCITY_RPM)))
+        self.table[MOVING] = int(abs(velocity_rad_s) > 1e-3)
+
+
+@dataclass
+class Faults:
+    """Pending injected faults. Counters are consumed by the next status packets sent."""
+
+    drop_replies: int = 0
+    corrupt_replies: int = 0
+    dropped: int = 0
+    corrupted: int = 0
+
+    def take(self) -> str | None:
+        """'drop', 'corrupt' or None for the next status packet."""
+        if self.drop_replies > 0:
+            self.drop_replies -= 1
+            self.dropped += 1
+            return "drop"
+        if self.corrupt_replies > 0:
+            self.corrupt_replies -= 1
+            self.corrupted += 1
+            return "corrupt"
+        return None
+
+
+@dataclass(frozen=True)
+class ScheduledFault:
+    """A fault armed at `at_s` seconds after the emulator starts: kind drop|crc|overload;
+    `count` replies for drop/crc, the servo id for overload."""
+
+    kind: str
+    at_s: float
+    count: int = 1
+    dxl_id: int = 1
+
+    @staticmethod
+    def parse(text: str) -> ScheduledFault:
+        """'drop:T[:N]', 'crc:T[:N]' or 'overload:T[:ID]' (T in s)."""
+        parts = text.split(":")
+        if parts[0] not in ("drop", "crc", "overload") or not 2 <= len(parts) <= 3:
+            raise ValueError(f"bad fault {text!r}: use drop:T[:N], crc:T[:N] or overload:T[:ID]")
+        try:
+            at_s, n = float(parts[1]), int(parts[2]) if len(parts) == 3 else 1
+        except ValueError as exc:
+            raise ValueError(f"bad fault {text!r}: T must be seconds, N/ID an integer") from exc
+        if parts[0] == "overload":
+            return ScheduledFault("overload", at_s, dxl_id=n)
+        return ScheduledFault(parts[0], at_s, count=n)
+
+
+def wire_time_s(n_bytes: int, baud: int) -> float:
+    """Time on the wire of n bytes at `baud` (8N1: 10 bits per byte)."""
+    return 10.0 * n_bytes / baud
+
+
+class Bus:
+    """The devices on one bus and their answers to instruction packets (no I/O here)."""
+
+    def __init__(self, devices: dict[int, BusDevice], baud: int = 57600):
+        self.devices = devices
+        self.baud = baud
+        self.faults = Faults()
+        self.instructions = 0
+        self.bad_instructions = 0
+
+    def replies(self, packet: p2.Packet) -> list[tuple[float, bytes]]:
+        """Status packets for one instruction, each with its return delay (s) before it."""
+        self.instructions += 1
+        try:
+            accesses = p2.parse_accesses(packet)
+        except ValueError:
+            self.bad_instructions += 1
+            dev = self.devices.get(packet.dxl_id)
+            return [] if dev is None else [self._status(packet.dxl_id, p2.ERR_INSTRUCTION)]
+        inst = packet.instruction
+        out: list[tuple[float, bytes]] = []
+        for acc in accesses:
+            dev = self.devices.get(acc.dxl_id)
+            if dev is None:
+                continue
+            if inst == p2.PING:
+                data, err = dev.read(MODEL_NUMBER, 2)
+                fw, _ = dev.read(FIRMWARE_VERSION, 1)
+                out.append(self._status(acc.dxl_id, err, data + fw))
+            elif inst in (p2.READ, p2.SYNC_READ, p2.BULK_READ):
+                data, err = dev.read(acc.address, acc.length)
+                out.append(self._status(acc.dxl_id, err, data))
+            else:
+                err = dev.write(acc.address, acc.data)
+                if inst == p2.WRITE and packet.dxl_id != p2.BROADCAST_ID:
+                    out.append(self._status(acc.dxl_id, err))
+        return out
+
+    def _status(self, dxl_id: int, error: int, params: bytes = b"") -> tuple[float, bytes]:
+        dev = self.devices[dxl_id]
+        if dev.hardware_error():
+            error |= p2.ERR_ALERT
+        delay_s = dev.read(RETURN_DELAY_TIME, 1)[0][0] * 2e-6
+        return delay_s, p2.encode_status(dxl_id, error, params)
+
+    def step(self, dt_s: float) -> None:
+        for dev in self.devices.values():
+            dev.step(dt_s)
+
+
+_TERMIOS_BAUD = {getattr(termios, f"B{b}"): b for b in
+                 (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600,
+                  1000000, 1152000, 2000000, 2500000, 3000000, 3500000, 4000000)
+                 if hasattr(termios, f"B{b}")}
+
+
+@dataclass
+class EmulatorStats:
+    """Counters a test or the CLI reports: packets in/out, faults applied, baud mismatches."""
+
+    packets_in: int = 0
+    replies_out: int = 0
+    crc_errors_in: int = 0
+    baud_mismatch: int = 0
+    started_s: float = field(default_factory=time.monotonic)
+
+
+class PtyEmulator:
+    """Serves a Bus on a pty; the slave path (and an optional symlink to it) is the 'port'.
+
+    Runs in a background thread (start/stop) or in the foreground (serve). Servos advance in
+    real time, stepped at `physics_dt_s` between packets.
+    """
+
+    def __init__(self, bus: Bus, link: Path | None = None, faults: list[ScheduledFault] = (),
+                 physics_dt_s: float = 0.001):
+        self.bus = bus
+        self.link = Path(link) if link else None
+        self.schedule = sorted(faults, key=lambda f: f.at_s)
+        self.physics_dt_s = physics_dt_s
+        self.stats = EmulatorStats()
+        self.lock = threading.Lock()
+        """Held while the bus is touched; tests take it to inspect control tables."""
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo of our replies before the client configures it
+        self.port = os.ttyname(self._slave)
+        if self.link is not None:
+            self.link.symlink_to(self.port)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._t_sim_s = 0.0
+        self._t0_s = time.monotonic()
+
+    # -- lifetime ------------------------------------------------------------------------
+    def start(self) -> PtyEmulator:
+        self._thread = threading.Thread(target=self.serve, name="dxl-emulator", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self.close()
+
+    def close(self) -> None:
+        if self.link is not None and self.link.is_symlink():
+            self.link.unlink()
+        for fd in (self._master, self._slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self._master = self._slave = -1
+
+    def __enter__(self) -> PtyEmulator:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def elapsed_s(self) -> float:
+        return time.monotonic() - self._t0_s
+
+    # -- the serving loop ----------------------------------------------------------------
+    def serve(self, duration_s: float | None = None) -> None:
+        """Answer instruction packets until stop() (or duration_s)."""
+        buf = b""
+        self._t0_s = time.monotonic()
+        self.stats.started_s = self._t0_s
+        while not self._stop.is_set():
+            if duration_s is not None and self.elapsed_s() >= duration_s:
+                break
+            self._advance()
+            ready, _, _ = select.select([self._master], [], [], self.physics_dt_s)
+            if not ready:
+                continue
+            try:
+                chunk = os.read(self._master, 4096)
+            except OSError:
+                break
+            t_rx = time.monotonic()
+            buf += chunk
+            while True:
+                try:
+                    packet, used = p2.decode_stream(buf)
+                except p2.CrcError as exc:
+                    self.stats.crc_errors_in += 1
+                    buf = buf[exc.args[1]:]
+                    continue
+                buf = buf[used:]
+                if packet is None:
+                    break
+                self._answer(packet, used, t_rx)
+
+    def _advance(self) -> None:
+        """Step the servos up to wall time; arm scheduled faults that are due."""
+        now_s = self.elapsed_s()
+        with self.lock:
+            while self.schedule and self.schedule[0].at_s <= now_s:
+                self.inject(self.schedule.pop(0))
+            while self._t_sim_s + self.physics_dt_s <= now_s:
+                self.bus.step(self.physics_dt_s)
+                self._t_sim_s += self.physics_dt_s
+
+    def inject(self, fault: ScheduledFault) -> None:
+        """Apply a fault now (tests call this directly, the CLI through the schedule)."""
+        if fault.kind == "drop":
+            self.bus.faults.drop_replies += fault.count
+        elif fault.kind == "crc":
+            self.bus.faults.corrupt_replies += fault.count
+        else:
+            self.bus.devices[fault.dxl_id].raise_hardware_error(HW_OVERLOAD)
+
+    def host_baud(self) -> int | None:
+        """The baud rate the client set on its side of the pty (None if not a standard one)."""
+        return _TERMIOS_BAUD.get(termios.tcgetattr(self._master)[4])
+
+    def _answer(self, packet: p2.Packet, n_bytes: int, t_rx: float) -> None:
+        self.stats.packets_in += 1
+        self._advance()
+        with self.lock:
+            replies = self.bus.replies(packet)
+            fates = [self.bus.faults.take() for _ in replies]
+        if not replies:
+            return
+        if self.host_baud() != self.bus.baud:
+            self.stats.baud_mismatch += 1  # real servos would see only framing errors
+            return
+        # The pty delivers instantly; wait out the instruction's wire time, then each reply's
+        # return delay and wire time, one device after the other.
+        due = t_rx + wire_time_s(n_bytes, self.bus.baud)
+        pending = deque(zip(replies, fates, strict=True))
+        while pending:
+            (delay_s, frame), fate = pending.popleft()
+            due += delay_s + wire_time_s(len(frame), self.bus.baud)
+            _sleep_until(due)
+            if fate == "drop":
+                continue
+            if fate == "corrupt":
+                frame = frame[:-1] + bytes([frame[-1] ^ 0x5A])
+            try:
+                os.write(self._master, frame)
+            except OSError:
+                return
+            self.stats.replies_out += 1
+
+
+def _sleep_until(t_s: float) -> None:
+    """Sleep to a monotonic deadline, spinning the last 0.3 ms for sub-ms accuracy."""
+    while True:
+        left = t_s - time.monotonic()
+        if left <= 0:
+            return
+        time.sleep(left - 3e-4 if left > 6e-4 else 0)
+
+
+def make_bus(ids: list[int], models: list[str], baud: int = 57600,
+             start_ticks: list[int] | None = None) -> Bus:
+    """A bus of TableServos with the given ids and models (mx64|mx28)."""
+    if len(ids) != len(models):
+        raise ValueError(f"{len(ids)} ids but {len(models)} models")
+    if len(set(ids)) != len(ids) or not all(0 <= i <= p2.MAX_ID for i in ids):
+        raise ValueError(f"ids must be distinct and in 0..{p2.MAX_ID}: {ids}")
+    if baud not in BAUD_RATES.values():
+        raise ValueError(f"baud {baud} is not a Dynamixel rate ({sorted(BAUD_RATES.values())})")
+    start_ticks = start_ticks or [2048] * len(ids)
+    devices: dict[int, BusDevice] = {}
+    for i, m, tick in zip(ids, models, start_ticks, strict=True):
+        servo = TableServo(i, m, tick)
+        servo.table[BAUD_RATE] = next(k for k, v in BAUD_RATES.items() if v == baud)
+        devices[i] = servo
+    return Bus(devices, baud)
+
+
+class LoopbackPort:
+    """The dynamixel-sdk PortHandler API wired straight to a Bus: no pty, no wire time.
+
+    For fast tests of the real SDK and backend code (10^5 ticks in seconds); a missing reply
+    times out at once instead of after ~34 ms. Faults apply as on the pty.
+    """
+
+    def __init__(self, bus: Bus, baud: int | None = None):
+        self.bus = bus
+        self.baudrate = baud or bus.baud
+        self.is_open = False
+        self.is_using = False
+        self.tx_time_per_byte = 0.0
+        self._rx = bytearray()
+        self._tx = b""
+
+    def openPort(self) -> bool:  # noqa: N802 - the SDK's names
+        self.is_open = True
+        return True
+
+    def closePort(self) -> None:  # noqa: N802
+        self.is_open = False
+
+    def clearPort(self) -> None:  # noqa: N802
+        self._rx.clear()
+
+    def setBaudRate(self, baud: int) -> bool:  # noqa: N802
+        self.baudrate = baud
+        return True
+
+    def getBaudRate(self) -> int:  # noqa: N802
+        return self.baudrate
+
+    def getBytesAvailable(self) -> int:  # noqa: N802
+        return len(self._rx)
+
+    def readPort(self, length: int) -> bytes:  # noqa: N802
+        out = bytes(self._rx[:length])
+        del self._rx[:length]
+        return out
+
+    def writePort(self, packet) -> int:  # noqa: N802
+        data = self._tx + bytes(packet)
+        packet_, used = p2.decode_stream(data)
+        self._tx = data[used:]
+        if packet_ is not None and self.baudrate == self.bus.baud:
+            for _, frame in self.bus.replies(packet_):
+                fate = self.bus.faults.take()
+                if fate == "drop":
+                    continue
+                if fate == "corrupt":
+                    frame = frame[:-1] + bytes([frame[-1] ^ 0x5A])
+                self._rx += frame
+        return len(packet)
+
+    def setPacketTimeout(self, packet_length) -> None:  # noqa: N802
+        pass
+
+    def setPacketTimeoutMillis(self, msec) -> None:  # noqa: N802
+        pass
+
+    def isPacketTimeout(self) -> bool:  # noqa: N802
+        return not self._rx
+
+    def getCurrentTime(self) -> float:  # noqa: N802
+        return time.monotonic() * 1e3
+
+    def getTimeSinceStart(self) -> float:  # noqa: N802
+        return 0.0

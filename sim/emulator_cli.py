@@ -1,0 +1,117 @@
+"""`sim emulate`: serve an emulated Dynamixel bus on a pty until Ctrl-C (or --duration).
+
+Point any Protocol 2.0 client at the link, e.g.
+`stabilize --backend dynamixel --port /tmp/dxl`.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+from pathlib import Path
+
+import click
+
+from sim.emulator import (
+    BAUD_RATES,
+    MODELS,
+    TORQUE_ENABLE,
+    PtyEmulator,
+    ScheduledFault,
+    make_bus,
+)
+from stabilizer.dynamixel_backend import EXT_MAP, PAN_MAP
+from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
+
+
+def _int_list(text: str, what: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise click.BadParameter(f"{what} must be comma-separated integers, got {text!r}") from None
+
+
+@click.command("emulate")
+@click.option("--link", required=True, type=click.Path(path_type=Path),
+              help="Symlink to create for the pty (the 'serial port' clients open).")
+@click.option("--ids", default="1,2", show_default=True, help="Servo ids, comma-separated.")
+@click.option("--models", default="mx64,mx28", show_default=True,
+              help=f"Model per id ({', '.join(MODELS)}).")
+@click.option("--baud", default=57600, show_default=True, type=int,
+              help="Bus baud rate; a client at another rate gets no replies, as on hardware.")
+@click.option("--start-ticks", default=None,
+              help="Initial positions (ticks) per id; default: the arm's start pose.")
+@click.option("--fault", "faults", multiple=True, metavar="KIND:T[:N]",
+              help="Inject a fault T s after start: drop:T[:N] drops N replies, crc:T[:N] "
+                   "corrupts N CRCs, overload:T[:ID] raises overload on a servo. Repeatable.")
+@click.option("--duration", type=float, default=None, help="Stop after this many seconds.")
+@click.option("--force", is_flag=True, help="Replace an existing symlink at --link.")
+@click.option("--json", "as_json", is_flag=True, help="Print the final summary as one JSON object.")
+def emulate(link, ids, models, baud, start_ticks, faults, duration, force, as_json):
+    """Serve an emulated Dynamixel Protocol 2.0 bus (MX-64/MX-28 control tables) on a pty."""
+    id_list = _int_list(ids, "--ids")
+    model_list = [m.strip().lower() for m in models.split(",") if m.strip()]
+    if start_ticks is None:
+        default = [PAN_MAP.to_tick(START_PAN_RAD), EXT_MAP.to_tick(START_EXT_MOTOR_RAD)]
+        ticks = (default + [2048] * len(id_list))[:len(id_list)]
+    else:
+        ticks = _int_list(start_ticks, "--start-ticks")
+    try:
+        if baud not in BAUD_RATES.values():
+            raise ValueError(f"--baud {baud} is not a Dynamixel rate "
+                             f"({', '.join(map(str, sorted(BAUD_RATES.values())))})")
+        if len(ticks) != len(id_list):
+            raise ValueError(f"{len(ticks)} start ticks for {len(id_list)} ids")
+        schedule = [ScheduledFault.parse(f) for f in faults]
+        for f in schedule:
+            if f.kind == "overload" and f.dxl_id not in id_list:
+                raise ValueError(f"fault overload names id {f.dxl_id}, not on the bus {id_list}")
+        bus = make_bus(id_list, model_list, baud, ticks)
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
+    if link.is_symlink() and force:
+        link.unlink()
+    elif link.exists() or link.is_symlink():
+        raise click.UsageError(f"{link} exists; use --force to replace a stale link")
+    emu = PtyEmulator(bus, link, schedule)
+    names = ", ".join(f"{i} ({m})" for i, m in zip(id_list, model_list, strict=True))
+    click.echo(f"emulating ids {names} at {baud} baud on {emu.port} -> {link}; Ctrl-C stops",
+               err=True)
+    signal.signal(signal.SIGTERM, _sigterm)  # a plain kill also removes the link
+    try:
+        emu.serve(duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emu.close()
+    summary = {
+        "port": emu.port, "link": str(link), "baud": baud,
+        "elapsed_s": round(emu.elapsed_s(), 3),
+        "packets_in": emu.stats.packets_in, "replies_out": emu.stats.replies_out,
+        "crc_errors_in": emu.stats.crc_errors_in, "baud_mismatch": emu.stats.baud_mismatch,
+        "dropped": bus.faults.dropped, "corrupted": bus.faults.corrupted,
+        "servos": {str(i): {"torque": int(d.table[TORQUE_ENABLE]),
+                            "hardware_error": d.hardware_error(),
+                            "position_tick": int(round(d.position_tick)),
+                            "goal_writes": len(d.goal_writes),
+                            "rejected_goals": d.rejected_goals}
+                   for i, d in bus.devices.items()},
+    }
+    if as_json:
+        click.echo(json.dumps(summary))
+        return
+    click.echo(f"{'packets in':<16}{summary['packets_in']}\n{'replies out':<16}"
+               f"{summary['replies_out']}\n{'dropped/corrupt':<16}{summary['dropped']}/"
+               f"{summary['corrupted']}")
+    click.echo(f"{'id':>4} {'torque':>7} {'hw error':>9} {'tick':>6} {'goals':>7} {'rejected':>9}")
+    for i, s in summary["servos"].items():
+        click.echo(f"{i:>4} {s['torque']:>7} {s['hardware_error']:>9} {s['position_tick']:>6} "
+                   f"{s['goal_writes']:>7} {s['rejected_goals']:>9}")
+
+
+def _sigterm(signum, frame):
+    raise KeyboardInterrupt
+
+
+if __name__ == "__main__":
+    emulate()

@@ -1,0 +1,404 @@
+"""Actuators on real Dynamixel servos (MX-64 pan, MX-28 extension) through dynamixel-sdk,
+Protocol 2.0, e.g. over a ROBOTIS U2D2 adapter.
+
+Per tick: one GroupSyncWrite of both goal positions, one GroupSyncRead of both present
+positions (status error bytes kept, so a hardware alert is seen the same tick), and every
+`error_poll_every` ticks a GroupSyncRead of the hardware error status. Safe by
+construction:
+- a goal is clamped to the joint limits, mapped to ticks, and asserted inside the
+  servo's position limits before it is encoded; the same limits are written to the servos'
+  own min/max position registers, so a servo would refuse a stray goal too;
+- a timeout or corrupt reply is retried `retries` times, then the servos are stopped and
+  `BusFault` carries a one-line reason; a hardware error (overload, ...) stops at once;
+- torque goes off in close(), called on normal exit, on any exception and on Ctrl-C or
+  SIGTERM (context manager + signal handler).
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import dynamixel_sdk as sdk
+import numpy as np
+
+from stabilizer.interfaces import JointState
+from stabilizer.kinematics import (
+    EXT_MOTOR_RANGE_RAD,
+    EXT_SPEED_LIMIT_RAD_S,
+    PAN_RANGE_RAD,
+    PAN_SPEED_LIMIT_RAD_S,
+    JointGoal,
+    clamp_goal,
+)
+
+# Control table addresses (REFERENCE.md section 6).
+ADDR_MODEL_NUMBER = 0
+ADDR_MAX_POSITION_LIMIT = 48
+ADDR_MIN_POSITION_LIMIT = 52
+ADDR_TORQUE_ENABLE = 64
+ADDR_HARDWARE_ERROR = 70
+ADDR_PROFILE_VELOCITY = 112
+ADDR_GOAL_POSITION = 116
+ADDR_PRESENT_POSITION = 132
+
+MODEL_NUMBERS = {"mx64": 311, "mx28": 30}
+PROTOCOL1_MODEL_NUMBERS = {310: "mx64", 29: "mx28"}
+TICKS_PER_REV = 4096
+PROFILE_VELOCITY_RPM_PER_UNIT = 0.229
+ALERT_BIT = 0x80
+
+HARDWARE_ERRORS = {1: "input voltage", 4: "overheating", 8: "motor encoder",
+                   16: "electrical shock", 32: "overload"}
+"""Hardware error status bits (address 70) -> names."""
+
+
+class BusFault(RuntimeError):
+    """The bus or a servo failed past its retries; the message is the one-line reason."""
+
+
+def decode_hardware_error(status: int) -> list[str]:
+    """Names of the bits set in a hardware error status byte (unknown bits as 'bit N')."""
+    names = [name for bit, name in HARDWARE_ERRORS.items() if status & bit]
+    names += [f"bit {b}" for b in range(8) if status & (1 << b) and (1 << b) not in HARDWARE_ERRORS]
+    return names
+
+
+def profile_velocity_units(speed_rad_s: float) -> int:
+    """Profile velocity register value for a speed limit: rad/s -> rpm / 0.229."""
+    return int(round(speed_rad_s * 60.0 / (2 * np.pi) / PROFILE_VELOCITY_RPM_PER_UNIT))
+
+
+@dataclass(frozen=True)
+class JointMap:
+    """Joint angle (rad) <-> servo ticks: tick = zero_tick + sign * rad * 4096 / 2 pi, with the
+    joint limits (rad) turned into tick limits inside the servo's 0..4095."""
+
+    zero_tick: int
+    range_rad: tuple[float, float]
+    sign: int = 1
+
+    def tick_limits(self) -> tuple[int, int]:
+        """Inclusive tick range that corresponds to the joint limits (and fits 0..4095)."""
+        a, b = (self.zero_tick + self.sign * r * TICKS_PER_REV / (2 * np.pi)
+                for r in self.range_rad)
+        lo, hi = int(np.ceil(min(a, b))), int(np.floor(max(a, b)))
+        return max(lo, 0), min(hi, TICKS_PER_REV - 1)
+
+    def to_tick(self, angle_rad: float) -> int:
+        """Nearest tick inside the tick limits."""
+        lo, hi = self.tick_limits()
+        tick = self.zero_tick + self.sign * angle_rad * TICKS_PER_REV / (2 * np.pi)
+        return int(np.clip(round(tick), lo, hi))
+
+    def to_rad(self, tick: int) -> float:
+        return self.sign * (tick - self.zero_tick) * 2 * np.pi / TICKS_PER_REV
+
+
+PAN_MAP = JointMap(zero_tick=2048, range_rad=PAN_RANGE_RAD)
+"""Pan: tick 2048 = Theta1 0 (arm along +x); the start pose Theta1 = pi/2 is tick 3072."""
+EXT_MAP = JointMap(zero_tick=1024, range_rad=EXT_MOTOR_RANGE_RAD)
+"""Extension motor: tick 1024 = d3 at 0.33 m; the 12 cm of travel spans about 1118 ticks."""
+
+
+def encode_goal(goal: JointGoal, maps: tuple[JointMap, JointMap] = (PAN_MAP, EXT_MAP)
+                ) -> tuple[int, int]:
+    """Goal (rad) -> (pan tick, extension tick): clamped to joint limits, asserted in range.
+
+    The assertion is the last line of defence: nothing reaches the encoder unless it lies in
+    the tick limits that were also written to the servos' position-limit registers.
+    """
+    if not (np.isfinite(goal.pan_rad) and np.isfinite(goal.ext_motor_rad)):
+        raise ValueError(f"non-finite goal {goal}")
+    clamped, _ = clamp_goal(goal)
+    ticks = (maps[0].to_tick(clamped.pan_rad), maps[1].to_tick(clamped.ext_motor_rad))
+    for tick, m in zip(ticks, maps, strict=True):
+        lo, hi = m.tick_limits()
+        assert lo <= tick <= hi, f"goal tick {tick} outside {lo}..{hi}"
+    return ticks
+
+
+@dataclass(frozen=True)
+class ServoSpec:
+    """One configured servo: bus id, model, joint map and speed limit."""
+
+    name: str
+    dxl_id: int
+    model: str
+    joint: JointMap
+    speed_limit_rad_s: float
+
+
+def default_servos(ids: tuple[int, int] = (1, 2),
+                   models: tuple[str, str] = ("mx64", "mx28")) -> tuple[ServoSpec, ServoSpec]:
+    """The paper's arm: pan on an MX-64 (1.1 rad/s), extension on an MX-28 (3.0 rad/s)."""
+    for m in models:
+        if m not in MODEL_NUMBERS:
+            raise ValueError(f"unknown model {m!r} (known: {', '.join(MODEL_NUMBERS)})")
+    if len(set(ids)) != 2:
+        raise ValueError(f"pan and extension need two different ids, got {ids}")
+    return (ServoSpec("pan", ids[0], models[0], PAN_MAP, PAN_SPEED_LIMIT_RAD_S),
+            ServoSpec("extension", ids[1], models[1], EXT_MAP, EXT_SPEED_LIMIT_RAD_S))
+
+
+_COMM_TEXT = {sdk.COMM_RX_TIMEOUT: "no reply (timeout)", sdk.COMM_RX_CORRUPT: "corrupt reply (CRC)",
+              sdk.COMM_TX_FAIL: "transmit failed", sdk.COMM_PORT_BUSY: "port busy"}
+
+
+def _comm_text(result: int) -> str:
+    return _COMM_TEXT.get(result, f"communication error {result}")
+
+
+class DynamixelActuators:
+    """Actuators (stabilizer.interfaces) on two Dynamixels; use as a context manager.
+
+    `port_handler` may be any object with the SDK PortHandler API (tests pass one wired
+    straight to the emulator); by default the SDK opens `port` (e.g. /dev/ttyUSB0).
+    """
+
+    def __init__(self, port: str, baud: int = 57600, servos: tuple[ServoSpec, ...] | None = None,
+                 retries: int = 3, error_poll_every: int = 25,
+                 clock: Callable[[], float] = time.monotonic, port_handler=None):
+        self.servos = servos or default_servos()
+        self.retries = retries
+        self.error_poll_every = error_poll_every
+        self.clock = clock
+        self.port = port_handler or sdk.PortHandler(port)
+        self.ph = sdk.PacketHandler(2.0)
+        self.round_trips_s: list[float] = []
+        self.retried = 0
+        self.ticks = 0
+        self.fault: str | None = None
+        self._closed = False
+        self._torque_on = False
+        self._old_sigterm = None
+        self._last_goal_ticks: tuple[int, ...] | None = None
+        self._open(port, baud)
+        self._sync_write = sdk.GroupSyncWrite(self.port, self.ph, ADDR_GOAL_POSITION, 4)
+        self._sync_read = sdk.GroupSyncRead(self.port, self.ph, ADDR_PRESENT_POSITION, 4)
+        self._error_read = sdk.GroupSyncRead(self.port, self.ph, ADDR_HARDWARE_ERROR, 1)
+        for s in self.servos:
+            self._sync_read.addParam(s.dxl_id)
+            self._error_read.addParam(s.dxl_id)
+        try:
+            self._configure()
+        except BaseException:
+            self.close()
+            raise
+
+    # -- setup ---------------------------------------------------------------------------
+    def _open(self, port: str, baud: int) -> None:
+        try:
+            opened = self.port.openPort()
+        except Exception as exc:  # pyserial raises SerialException/OSError with a long text
+            raise BusFault(f"cannot open {port}: {str(exc).splitlines()[0]}") from None
+        if not opened:
+            raise BusFault(f"cannot open {port}")
+        if not self.port.setBaudRate(baud):
+            self.port.closePort()
+            raise BusFault(f"baud rate {baud} not supported by dynamixel-sdk on {port}")
+
+    def _configure(self) -> None:
+        """Ping and model-check each servo, write position limits and profile velocity,
+        enable torque holding the present position."""
+        for s in self.servos:
+            model, result, _ = self._retry(lambda s=s: self.ph.ping(self.port, s.dxl_id),
+                                           s, "ping")
+            if model != MODEL_NUMBERS[s.model]:
+                hint = (f" (that is {PROTOCOL1_MODEL_NUMBERS[model]} with Protocol 1.0 firmware)"
+                        if model in PROTOCOL1_MODEL_NUMBERS else "")
+                raise BusFault(f"servo {s.dxl_id} ({s.name}) is model {model}{hint}, expected "
+                               f"{s.model} ({MODEL_NUMBERS[s.model]})")
+            self._write(s, ADDR_TORQUE_ENABLE, 1, 0)
+            status = self._read(s, ADDR_HARDWARE_ERROR, 1)
+            if status:
+                names = ", ".join(decode_hardware_error(status))
+                raise BusFault(f"servo {s.dxl_id} ({s.name}) reports hardware error {names}; "
+                               "power-cycle or reboot it")
+            lo, hi = s.joint.tick_limits()
+            # EEPROM: only rewritten when different, to spare the flash.
+            if self._read(s, ADDR_MIN_POSITION_LIMIT, 4) != lo:
+                self._write(s, ADDR_MIN_POSITION_LIMIT, 4, lo)
+            if self._read(s, ADDR_MAX_POSITION_LIMIT, 4) != hi:
+                self._write(s, ADDR_MAX_POSITION_LIMIT, 4, hi)
+            self._write(s, ADDR_PROFILE_VELOCITY, 4, profile_velocity_units(s.speed_limit_rad_s))
+            present = self._read(s, ADDR_PRESENT_POSITION, 4)
+            present = present - (1 << 32) if present & 0x80000000 else present
+            if not lo <= present <= hi:
+                raise BusFault(f"servo {s.dxl_id} ({s.name}) is at tick {present}, outside its "
+                               f"joint limits {lo}..{hi}; move it by hand with torque off")
+            self._write(s, ADDR_GOAL_POSITION, 4, present)
+        for s in self.servos:
+            self._write(s, ADDR_TORQUE_ENABLE, 1, 1)
+        self._torque_on = True
+
+    def _retry(self, op, s: ServoSpec, what: str):
+        """Run an SDK transaction returning (..., result, error) up to 1 + retries times."""
+        for attempt in range(self.retries + 1):
+            out = op()
+            result, error = out[-2], out[-1]
+            if result == sdk.COMM_SUCCESS:
+                if error & 0x7F:
+                    raise BusFault(f"servo {s.dxl_id} ({s.name}) refused {what}: "
+                                   f"{self.ph.getRxPacketError(error).split('] ')[-1]}")
+                return out
+            if attempt < self.retries:
+                self.retried += 1
+        raise BusFault(f"servo {s.dxl_id} ({s.name}): {_comm_text(result)} to {what} "
+                       f"after {self.retries + 1} tries")
+
+    def _write(self, s: ServoSpec, address: int, size: int, value: int) -> None:
+        fn = {1: self.ph.write1ByteTxRx, 2: self.ph.write2ByteTxRx, 4: self.ph.write4ByteTxRx}
+        self._retry(lambda: fn[size](self.port, s.dxl_id, address, value), s,
+                    f"write at {address}")
+
+    def _read(self, s: ServoSpec, address: int, size: int) -> int:
+        fn = {1: self.ph.read1ByteTxRx, 2: self.ph.read2ByteTxRx, 4: self.ph.read4ByteTxRx}
+        value, _, _ = self._retry(lambda: fn[size](self.port, s.dxl_id, address), s,
+                                  f"read at {address}")
+        return value
+
+    # -- the Actuators interface ---------------------------------------------------------
+    def send(self, goal: JointGoal) -> None:
+        """One GroupSyncWrite of both goal positions (clamped, range-asserted)."""
+        self._check_running()
+        ticks = encode_goal(goal, tuple(s.joint for s in self.servos))
+        self._tick_start_s = time.perf_counter()
+        self._sync_write.clearParam()
+        for s, tick in zip(self.servos, ticks, strict=True):
+            self._sync_write.addParam(s.dxl_id, list(int(tick).to_bytes(4, "little")))
+        for attempt in range(self.retries + 1):
+            result = self._sync_write.txPacket()
+            if result == sdk.COMM_SUCCESS:
+                self._last_goal_ticks = ticks
+                return
+            if attempt < self.retries:
+                self.retried += 1
+        self._stop(f"sync write of goals: {_comm_text(result)} after {self.retries + 1} tries")
+
+    def read(self) -> JointState:
+        """One GroupSyncRead of present positions; alerts and polled errors stop the servos."""
+        self._check_running()
+        start = getattr(self, "_tick_start_s", None) or time.perf_counter()
+        positions, alerts = self._sync_read_positions()
+        self.round_trips_s.append(time.perf_counter() - start)
+        self._tick_start_s = None
+        self.ticks += 1
+        if alerts or (self.error_poll_every and self.ticks % self.error_poll_every == 0):
+            self._poll_hardware_errors()
+        pan, ext = (s.joint.to_rad(p) for s, p in zip(self.servos, positions, strict=True))
+        return JointState(self.clock(), pan, ext, None)
+
+    def _sync_read_positions(self) -> tuple[list[int], bool]:
+        last = ""
+        for attempt in range(self.retries + 1):
+            result = self._sync_read.txPacket()
+            values, alerts, failed = [], False, None
+            if result == sdk.COMM_SUCCESS:
+                for s in self.servos:
+                    # readRx keeps the status error byte, which GroupSyncRead.rxPacket drops.
+                    data, result, error = self.ph.readRx(self.port, s.dxl_id, 4)
+                    if result != sdk.COMM_SUCCESS:
+                        failed = s
+                        break
+                    alerts |= bool(error & ALERT_BIT)
+                    values.append(int.from_bytes(bytes(data), "little", signed=True))
+            if failed is None and result == sdk.COMM_SUCCESS:
+                return values, alerts
+            who = f"servo {failed.dxl_id} ({failed.name})" if failed else "sync read"
+            last = f"{who}: {_comm_text(result)} to sync read of positions"
+            self.port.is_using = False
+            if attempt < self.retries:
+                self.retried += 1
+        self._stop(f"{last} after {self.retries + 1} tries")
+
+    def _poll_hardware_errors(self) -> None:
+        for attempt in range(self.retries + 1):
+            result = self._error_read.txRxPacket()
+            if result == sdk.COMM_SUCCESS:
+                break
+            self.port.is_using = False
+            if attempt < self.retries:
+                self.retried += 1
+        else:
+            self._stop(f"hardware error poll: {_comm_text(result)} after {self.retries + 1} tries")
+        for s in self.servos:
+            status = self._error_read.getData(s.dxl_id, ADDR_HARDWARE_ERROR, 1)
+            if status:
+                self._stop(f"servo {s.dxl_id} ({s.name}) hardware error: "
+                           f"{', '.join(decode_hardware_error(status))}")
+
+    def _check_running(self) -> None:
+        if self.fault is not None:
+            raise BusFault(self.fault)
+        if self._closed:
+            raise BusFault("actuators are closed")
+
+    def _stop(self, reason: str):
+        """Turn torque off and raise BusFault(reason)."""
+        self.fault = reason
+        self.close()
+        raise BusFault(reason)
+
+    def round_trip_stats_ms(self) -> dict[str, float]:
+        """Median, 95th percentile and max bus round trip per tick (write + read), ms."""
+        if not self.round_trips_s:
+            return {"ticks": 0}
+        rt = np.asarray(self.round_trips_s) * 1e3
+        return {"ticks": len(rt), "median_ms": float(np.median(rt)),
+                "p95_ms": float(np.percentile(rt, 95)), "max_ms": float(rt.max()),
+                "retries": self.retried}
+
+    # -- shutdown ------------------------------------------------------------------------
+    def close(self) -> None:
+        """Torque off on every servo (broadcast, then acknowledged per id), close the port.
+
+        Idempotent; Ctrl-C is held off while it runs so torque-off cannot be interrupted.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        main = threading.current_thread() is threading.main_thread()
+        old_int = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            self.port.is_using = False  # an interrupted transaction may have left it set
+            off = sdk.GroupSyncWrite(self.port, self.ph, ADDR_TORQUE_ENABLE, 1)
+            for s in self.servos:
+                off.addParam(s.dxl_id, [0])
+            off.txPacket()
+            self.unacknowledged_torque_off = []
+            for s in self.servos:
+                for _ in range(self.retries + 1):
+                    self.port.is_using = False
+                    result, _ = self.ph.write1ByteTxRx(self.port, s.dxl_id, ADDR_TORQUE_ENABLE, 0)
+                    if result == sdk.COMM_SUCCESS:
+                        break
+                else:
+                    self.unacknowledged_torque_off.append(s.dxl_id)
+            self._torque_on = False
+            self.port.closePort()
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, old_int)
+            self._restore_sigterm()
+
+    def __enter__(self) -> DynamixelActuators:
+        if threading.current_thread() is threading.main_thread():
+            self._old_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _restore_sigterm(self) -> None:
+        if self._old_sigterm is not None:
+            signal.signal(signal.SIGTERM, self._old_sigterm)
+            self._old_sigterm = None
+
+
+def _raise_keyboard_interrupt(signum, frame):
+    """SIGTERM behaves like Ctrl-C inside the context manager, so close() runs."""
+    raise KeyboardInterrupt(f"signal {signum}")
