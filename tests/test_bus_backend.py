@@ -1,0 +1,195 @@
+"""DynamixelActuators end to end over a pty with the real dynamixel-sdk: setup registers,
+closed loop over the bus, and every injected fault ending as documented (retry, then torque
+off on both emulated servos and a BusFault with a one-line reason)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from sim import emulator as em
+from sim.emulator import PtyEmulator, ScheduledFault, make_bus
+from stabilizer.dynamixel_backend import (
+    EXT_MAP,
+    PAN_MAP,
+    BusFault,
+    DynamixelActuators,
+    decode_hardware_error,
+    default_servos,
+    profile_velocity_units,
+)
+from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, JointGoal
+
+BAUD = 1_000_000
+START = [PAN_MAP.to_tick(START_PAN_RAD), EXT_MAP.to_tick(START_EXT_MOTOR_RAD)]
+
+
+@pytest.fixture
+def emu():
+    bus = make_bus([1, 2], ["mx64", "mx28"], baud=BAUD, start_ticks=START)
+    with PtyEmulator(bus) as e:
+        yield e
+
+
+def _torque(e) -> list[int]:
+    with e.lock:
+        return [d.table[em.TORQUE_ENABLE] for d in e.bus.devices.values()]
+
+
+def _reg(e, dxl_id, address, size=4) -> int:
+    with e.lock:
+        return int.from_bytes(e.bus.devices[dxl_id].table[address:address + size], "little")
+
+
+def test_register_values_and_decoding():
+    assert profile_velocity_units(1.1) == 46 and profile_velocity_units(3.0) == 125  # REF §6
+    assert decode_hardware_error(0x20) == ["overload"]
+    assert decode_hardware_error(0x25) == ["input voltage", "overheating", "overload"]
+    assert PAN_MAP.to_tick(START_PAN_RAD) == 3072
+    assert PAN_MAP.tick_limits() == (0, 4095) and EXT_MAP.tick_limits() == (1024, 2141)
+
+
+def test_setup_and_closed_loop_over_the_bus(emu):
+    with DynamixelActuators(emu.port, baud=BAUD) as act:
+        assert _torque(emu) == [1, 1]
+        assert _reg(emu, 1, em.PROFILE_VELOCITY) == 46 and _reg(emu, 2, em.PROFILE_VELOCITY) == 125
+        assert (_reg(emu, 2, em.MIN_POSITION_LIMIT), _reg(emu, 2, em.MAX_POSITION_LIMIT)) == (
+            1024, 2141)
+        goal = JointGoal(START_PAN_RAD + 0.2, START_EXT_MOTOR_RAD - 0.5)
+        t_end = time.monotonic() + 1.2
+        while time.monotonic() < t_end:
+            act.send(goal)
+            state = act.read()
+            time.sleep(0.02)
+        # 0.2 rad at 1.1 rad/s and 0.5 rad at 3 rad/s are both done well within 1.2 s.
+        assert state.pan_rad == pytest.approx(goal.pan_rad, abs=2 * np.pi / 4096 * 2)
+        assert state.ext_motor_rad == pytest.approx(goal.ext_motor_rad, abs=2 * np.pi / 4096 * 2)
+        stats = act.round_trip_stats_ms()
+        assert stats["ticks"] > 20 and 0 < stats["median_ms"] < 30 and stats["retries"] == 0
+    assert _torque(emu) == [0, 0]
+
+
+def test_goal_outside_limits_is_clamped_before_the_wire(emu):
+    with DynamixelActuators(emu.port, baud=BAUD) as act:
+        act.send(JointGoal(50.0, -7.0))
+        act.read()
+    with emu.lock:
+        assert emu.bus.devices[1].goal_writes[-1] == 4095
+        assert emu.bus.devices[2].goal_writes[-1] == 1024
+        assert all(d.rejected_goals == 0 for d in emu.bus.devices.values())
+
+
+@pytest.mark.parametrize("kind, count, retries", [
+    ("drop", 1, 1), ("crc", 1, 1),
+    ("drop", 3, 2),  # a sync read loses both replies, then the retry loses the first
+])
+def test_few_bad_replies_are_retried(emu, kind, count, retries):
+    with DynamixelActuators(emu.port, baud=BAUD, retries=3) as act:
+        emu.inject(ScheduledFault(kind, 0, count=count))
+        for _ in range(5):
+            act.send(JointGoal(START_PAN_RAD, START_EXT_MOTOR_RAD))
+            act.read()
+        assert act.retried == retries and act.fault is None and _torque(emu) == [1, 1]
+    assert _torque(emu) == [0, 0]
+
+
+@pytest.mark.parametrize("kind, reason", [
+    ("drop", "servo 1 (pan): no reply (timeout) to sync read of positions after 4 tries"),
+    ("crc", "servo 1 (pan): corrupt reply (CRC) to sync read of positions after 4 tries"),
+])
+def test_persistent_bad_replies_stop_with_torque_off(emu, kind, reason):
+    act = DynamixelActuators(emu.port, baud=BAUD, retries=3)
+    with pytest.raises(BusFault) as err, act:
+        act.send(JointGoal(START_PAN_RAD, START_EXT_MOTOR_RAD))
+        act.read()
+        emu.inject(ScheduledFault(kind, 0, count=10_000))
+        for _ in range(3):
+            act.send(JointGoal(START_PAN_RAD, START_EXT_MOTOR_RAD))
+            act.read()
+    assert str(err.value) == reason and "\n" not in str(err.value)
+    # Replies were lost, instructions were not: the broadcast torque-off reached both servos.
+    assert _torque(emu) == [0, 0]
+    assert act.unacknowledged_torque_off == [1, 2]
+
+
+def test_overload_stops_at_once_with_torque_off(emu):
+    act = DynamixelActuators(emu.port, baud=BAUD)
+    with pytest.raises(BusFault) as err, act:
+        act.send(JointGoal(START_PAN_RAD, START_EXT_MOTOR_RAD))
+        act.read()
+        emu.inject(ScheduledFault("overload", 0, dxl_id=2))
+        act.send(JointGoal(START_PAN_RAD, START_EXT_MOTOR_RAD))
+        act.read()
+        pytest.fail("the alert bit in the sync read reply must stop the same tick")
+    assert str(err.value) == "servo 2 (extension) hardware error: overload"
+    assert act.retried == 0 and _torque(emu) == [0, 0]
+
+
+def test_exception_in_user_code_turns_torque_off(emu):
+    with pytest.raises(ZeroDivisionError), DynamixelActuators(emu.port, baud=BAUD) as act:
+        act.send(JointGoal(START_PAN_RAD, START_EXT_MOTOR_RAD))
+        assert _torque(emu) == [1, 1]
+        _ = 1 / 0
+    assert _torque(emu) == [0, 0]
+
+
+def test_wrong_model_or_missing_servo_refused_before_torque(emu):
+    with pytest.raises(BusFault, match=r"servo 1 \(pan\) is model 311, expected mx28 \(30\)"):
+        DynamixelActuators(emu.port, baud=BAUD, servos=default_servos((1, 2), ("mx28", "mx28")))
+    with pytest.raises(BusFault, match=r"servo 3 \(extension\): no reply \(timeout\) to ping"):
+        DynamixelActuators(emu.port, baud=BAUD, servos=default_servos((1, 3)))
+    assert _torque(emu) == [0, 0]
+    with pytest.raises(BusFault, match="cannot open /nonexistent/tty"):
+        DynamixelActuators("/nonexistent/tty")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_and_sigterm_turn_torque_off(emu, sig):
+    script = textwrap.dedent(f"""
+        import time
+        from stabilizer.dynamixel_backend import DynamixelActuators
+        from stabilizer.kinematics import JointGoal
+        with DynamixelActuators({emu.port!r}, baud={BAUD}) as act:
+            print("running", flush=True)
+            while True:
+                act.send(JointGoal(1.6, 0.9))
+                act.read()
+                time.sleep(0.01)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=os.getcwd())
+    assert proc.stdout.readline().strip() == "running"
+    time.sleep(0.2)
+    assert _torque(emu) == [1, 1]
+    proc.send_signal(sig)
+    proc.communicate(timeout=10)
+    assert proc.returncode != 0 and _torque(emu) == [0, 0]
+
+
+def test_cli_scheduled_overload_ends_with_torque_off(tmp_path):
+    """The emulator process injects the fault from its command line; the report shows it."""
+    link = tmp_path / "dxl"
+    proc = subprocess.Popen([sys.executable, "-m", "sim.emulator_cli", "--link", str(link),
+                             "--baud", str(BAUD), "--duration", "2.5", "--json",
+                             "--fault", "overload:0.8:1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    for _ in range(100):
+        if link.is_symlink():
+            break
+        time.sleep(0.02)
+    with pytest.raises(BusFault, match=r"servo 1 \(pan\) hardware error: overload"), \
+            DynamixelActuators(str(link), baud=BAUD) as act:
+        for _ in range(200):
+            act.send(JointGoal(START_PAN_RAD, START_EXT_MOTOR_RAD))
+            act.read()
+            time.sleep(0.02)
+    out, _ = proc.communicate(timeout=10)
+    servos = json.loads(out)["servos"]
+    assert [servos[i]["torque"] for i in ("1", "2")] == [0, 0]
+    assert servos["1"]["hardware_error"] == em.HW_OVERLOAD
