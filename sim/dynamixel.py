@@ -1,0 +1,325 @@
+"""Simulated Dynamixel MX-64 / MX-28 (Protocol 2.0 control table, P-only position loop).
+
+Why this model: the paper's closed loop (manufacturer PID with only P non-zero) is third
+order with no zeros (REFERENCE.md section 2). A DC-motor drive reproduces exactly that
+structure:
+
+    J w' = T - b w - T_load                         (gear-side shaft, effective inertia J)
+    tau T' = sat(Kp (r - theta_enc)) - Kemf w - T   (drive: voltage saturated at stall torque,
+                                                     back-EMF, command/sensing lag tau)
+
+closed loop  theta/r = (Kp / (tau J)) / (s^3 + (1/tau + b/J) s^2 + (b + Kemf)/(tau J) s
++ Kp/(tau J)). Given the fitted A2, A1, A0 and the viscous friction b, requiring the drive's
+torque-speed line to match the datasheet (stall torque, no-load speed
+T_stall / (Kemf + b)) fixes J, tau, Kemf and Kp (`calibrate`). The lag tau is the fitted
+third pole; REFERENCE.md notes that no realistic inductance gives it, so it stands for the
+firmware's command and sensing lag.
+
+Where the speed limit acts: like the real firmware, a non-zero profile velocity (item 112)
+shapes the goal into a constant-velocity reference; it does not clamp the shaft. Table 2 was
+measured with profile velocity 0 (unlimited), which `sim step` uses by default; the
+stabilizer writes 46 / 125 (1.1 / 3.0 rad/s) for closed-loop runs.
+
+Integration: the linear part is discretised exactly (zero-order hold of the saturated drive
+command and of the load torque over each physics step), so a 1 ms step adds only the
+firmware-like sample-and-hold; encoder quantisation is 4096 ticks per revolution.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.linalg import expm
+
+TICKS_PER_REV = 4096
+RAD_PER_TICK = 2 * math.pi / TICKS_PER_REV
+RAD_S_PER_PROFILE_UNIT = 0.229 * 2 * math.pi / 60
+"""Profile / present velocity unit: 0.229 rpm."""
+
+# name: (address, size, writable, eeprom)
+CONTROL_TABLE: dict[str, tuple[int, int, bool, bool]] = {
+    "model_number": (0, 2, False, True),
+    "id": (7, 1, True, True),
+    "baud_rate": (8, 1, True, True),
+    "return_delay_time": (9, 1, True, True),
+    "temperature_limit": (31, 1, True, True),
+    "max_position_limit": (48, 4, True, True),
+    "min_position_limit": (52, 4, True, True),
+    "torque_enable": (64, 1, True, False),
+    "hardware_error_status": (70, 1, False, False),
+    "position_d_gain": (80, 2, True, False),
+    "position_i_gain": (82, 2, True, False),
+    "position_p_gain": (84, 2, True, False),
+    "profile_velocity": (112, 4, True, False),
+    "goal_position": (116, 4, True, False),
+    "moving": (122, 1, False, False),
+    "present_current": (126, 2, False, False),
+    "present_velocity": (128, 4, False, False),
+    "present_position": (132, 4, False, False),
+    "present_temperature": (146, 1, False, False),
+}
+ADDRESS = {addr: (name, size, w, e) for name, (addr, size, w, e) in CONTROL_TABLE.items()}
+
+ERR_OVERHEATING = 1 << 2
+ERR_OVERLOAD = 1 << 5
+OVERLOAD_TIME_S = 1.0
+"""Saturated drive for this long trips the overload error (torque off), like the firmware."""
+
+
+class ControlTableError(ValueError):
+    """A read or write the servo would reject (unknown address, wrong size, read-only, EEPROM
+    locked by torque enable, out-of-range value)."""
+
+
+@dataclass(frozen=True)
+class ServoModel:
+    """Physical parameters of one servo (SI units, gear side)."""
+
+    name: str
+    model_number: int
+    stall_torque_Nm: float
+    stall_current_A: float
+    no_load_speed_rad_s: float
+    viscous_Nms: float
+    # calibrated (see calibrate)
+    inertia_kgm2: float = 0.0
+    lag_s: float = 0.0
+    emf_Nms: float = 0.0
+    kp_Nm_per_rad: float = 0.0
+    p_gain_register: int = 850
+    # thermal
+    thermal_resistance_K_W: float = 20.0
+    thermal_time_s: float = 300.0
+    ambient_C: float = 25.0
+    current_unit_A: float | None = 3.36e-3
+    """Present current unit (MX-64); None: the item is present load in 0.1 % of stall torque."""
+
+    @property
+    def torque_constant_Nm_A(self) -> float:
+        return self.stall_torque_Nm / self.stall_current_A
+
+    @property
+    def winding_resistance_ohm(self) -> float:
+        return 12.0 / self.stall_current_A
+
+    def closed_loop_den(self) -> np.ndarray:
+        """Denominator [1, A2, A1, A0] of the linear closed loop theta/r (no zeros)."""
+        j, tau, b = self.inertia_kgm2, self.lag_s, self.viscous_Nms
+        return np.array([1.0, 1 / tau + b / j, (b + self.emf_Nms) / (tau * j),
+                         self.kp_Nm_per_rad / (tau * j)])
+
+
+def calibrate(model: ServoModel, a2: float, a1: float, a0: float) -> ServoModel:
+    """Solve J, tau, Kemf, Kp so the closed loop is B0/(s^3+A2 s^2+A1 s+A0), B0 = A0, and the
+    drive's no-load speed T_stall/(Kemf+b) equals the datasheet's."""
+    damping = model.stall_torque_Nm / model.no_load_speed_rad_s      # Kemf + b
+    tau_j = damping / a1
+    # J = tau_j (A2 - b/J)  ->  J^2 - tau_j A2 J + tau_j b = 0, larger root
+    disc = (tau_j * a2) ** 2 - 4 * tau_j * model.viscous_Nms
+    if disc <= 0 or damping <= model.viscous_Nms:
+        raise ValueError(f"{model.name}: no physical drive reproduces A2={a2}, A1={a1}")
+    j = 0.5 * (tau_j * a2 + math.sqrt(disc))
+    tau = tau_j / j
+    return replace(model, inertia_kgm2=j, lag_s=tau, emf_Nms=damping - model.viscous_Nms,
+                   kp_Nm_per_rad=a0 * tau_j)
+
+
+TABLE2_DEN = {"MX-64": (31.9163, 513.2657, 4407.3459), "MX-28": (27.1120, 296.6156, 1273.4729)}
+"""REFERENCE.md section 2: A2, A1, A0 of the fitted closed loops (DoF-1 MX-64, DoF-3 MX-28)."""
+
+MX64 = calibrate(ServoModel("MX-64", 311, stall_torque_Nm=6.0, stall_current_A=4.1,
+                            no_load_speed_rad_s=63 * 2 * math.pi / 60, viscous_Nms=0.012),
+                 *TABLE2_DEN["MX-64"])
+MX28 = calibrate(ServoModel("MX-28", 30, stall_torque_Nm=2.5, stall_current_A=1.4,
+                            no_load_speed_rad_s=55 * 2 * math.pi / 60, viscous_Nms=0.004,
+                            current_unit_A=None),
+                 *TABLE2_DEN["MX-28"])
+
+
+def _discretise(model: ServoModel, dt_s: float) -> tuple[tuple, tuple]:
+    """Exact ZOH discretisation of x=[theta, w, T] with inputs [drive command, load torque]."""
+    j, tau = model.inertia_kgm2, model.lag_s
+    a = np.array([[0, 1, 0], [0, -model.viscous_Nms / j, 1 / j], [0, -model.emf_Nms / tau,
+                                                                   -1 / tau]])
+    b = np.array([[0, 0], [0, -1 / j], [1 / tau, 0]])
+    m = np.zeros((5, 5))
+    m[:3, :3], m[:3, 3:] = a, b
+    e = expm(m * dt_s)
+    return tuple(map(tuple, e[:3, :3])), tuple(map(tuple, e[:3, 3:]))
+
+
+class SimDynamixel:
+    """One servo: Protocol 2.0 control table (read/write by address and size) over a
+    drive-and-shaft model advanced by `step(dt_s, load_torque_Nm)`.
+
+    Shaft angle theta (rad) maps to ticks as theta / RAD_PER_TICK (extended-position
+    semantics, signed 32 bit). hard_stops_rad are the mechanical end stops of the joint.
+    """
+
+    def __init__(self, model: ServoModel, dxl_id: int = 1, theta0_rad: float = 0.0,
+                 hard_stops_rad: tuple[float, float] | None = None):
+        self.model = model
+        self.hard_stops_rad = hard_stops_rad
+        self._disc: dict[float, tuple] = {}
+        self.theta = float(theta0_rad)
+        self.omega = 0.0
+        self.torque = 0.0
+        self.reference = self.theta
+        self.temperature_C = model.ambient_C
+        self._integral = 0.0
+        self._last_error = 0.0
+        self._saturated_s = 0.0
+        start_tick = self.ticks()
+        self._regs = {name: 0 for name in CONTROL_TABLE}
+        self._regs.update(model_number=model.model_number, id=dxl_id, baud_rate=1,
+                          return_delay_time=250, temperature_limit=80,
+                          max_position_limit=2**31 - 1, min_position_limit=-(2**31),
+                          position_p_gain=model.p_gain_register, goal_position=start_tick)
+
+    # ---- control table
+    def read(self, address: int, size: int) -> int:
+        """Read an item by its address and byte size (as a sync/bulk read would)."""
+        name = self._item(address, size)
+        return self._live(name)
+
+    def write(self, address: int, size: int, value: int) -> None:
+        """Write an item by address and size; ControlTableError like a status-packet error."""
+        name = self._item(address, size)
+        _, _, writable, eeprom = CONTROL_TABLE[name]
+        if not writable:
+            raise ControlTableError(f"{self.model.name}: item {name} ({address}) is read-only")
+        if eeprom and self._regs["torque_enable"]:
+            raise ControlTableError(f"{self.model.name}: EEPROM item {name} is locked while "
+                                    f"torque is enabled")
+        value = int(value)
+        lo, hi = (0, 2 ** (8 * size) - 1) if size < 4 else (-(2**31), 2**31 - 1)
+        if not lo <= value <= hi:
+            raise ControlTableError(f"{self.model.name}: value {value} out of range for {name}")
+        if name == "torque_enable":
+            if value and self._regs["hardware_error_status"]:
+                raise ControlTableError(f"{self.model.name}: hardware error "
+                                        f"{self._regs['hardware_error_status']:#04x}; reboot first")
+            if value and not self._regs["torque_enable"]:
+                self.reference = self.theta          # firmware holds the present position
+                self._regs["goal_position"] = self.ticks()
+                self._integral = 0.0
+        if name == "goal_position":
+            value = min(max(value, self._regs["min_position_limit"]),
+                        self._regs["max_position_limit"])
+        self._regs[name] = value
+
+    def __getitem__(self, name: str) -> int:
+        addr, size, _, _ = CONTROL_TABLE[name]
+        return self.read(addr, size)
+
+    def __setitem__(self, name: str, value: int) -> None:
+        addr, size, _, _ = CONTROL_TABLE[name]
+        self.write(addr, size, value)
+
+    def reboot(self) -> None:
+        """Clear the hardware error and turn torque off (Protocol 2.0 reboot instruction)."""
+        self._regs["hardware_error_status"] = 0
+        self._regs["torque_enable"] = 0
+        self._saturated_s = 0.0
+
+    def _item(self, address: int, size: int) -> str:
+        entry = ADDRESS.get(address)
+        if entry is None:
+            raise ControlTableError(f"{self.model.name}: no control-table item at {address}")
+        if entry[1] != size:
+            raise ControlTableError(f"{self.model.name}: item {entry[0]} at {address} has "
+                                    f"{entry[1]} bytes, not {size}")
+        return entry[0]
+
+    def _live(self, name: str) -> int:
+        if name == "present_position":
+            return self.ticks()
+        if name == "present_velocity":
+            return int(round(self.omega / RAD_S_PER_PROFILE_UNIT))
+        if name == "present_current":
+            if self.model.current_unit_A is None:       # MX-28: load in 0.1 % of stall torque
+                value = round(1000 * self.torque / self.model.stall_torque_Nm)
+            else:
+                value = round(self.torque / self.model.torque_constant_Nm_A
+                              / self.model.current_unit_A)
+            return int(value) & 0xFFFF                  # signed 16 bit on the wire
+        if name == "present_temperature":
+            return int(round(self.temperature_C))
+        if name == "moving":
+            return int(abs(self.omega) > 0.01 or abs(self.reference - self.goal_rad) > 0)
+        return self._regs[name]
+
+    # ---- physics
+    def ticks(self) -> int:
+        """Encoder reading: shaft angle quantised to 4096 ticks per revolution."""
+        return int(round(self.theta / RAD_PER_TICK))
+
+    @property
+    def goal_rad(self) -> float:
+        return self._regs["goal_position"] * RAD_PER_TICK
+
+    def step(self, dt_s: float, load_torque_Nm: float = 0.0) -> None:
+        """Advance the firmware loop and the shaft by dt_s under an external load torque."""
+        m = self.model
+        regs = self._regs
+        goal = regs["goal_position"] * RAD_PER_TICK
+        vmax = regs["profile_velocity"] * RAD_S_PER_PROFILE_UNIT
+        if vmax > 0:
+            d = goal - self.reference
+            lim = vmax * dt_s
+            self.reference += lim if d > lim else (-lim if d < -lim else d)
+        else:
+            self.reference = goal
+        if regs["torque_enable"]:
+            err = self.reference - round(self.theta / RAD_PER_TICK) * RAD_PER_TICK
+            gain = m.kp_Nm_per_rad / m.p_gain_register
+            cmd = gain * regs["position_p_gain"] * err
+            if regs["position_i_gain"] or regs["position_d_gain"]:
+                # firmware scaling: KPI = I / 65536 per ms, KPD = D / 16 (relative to P / 128)
+                self._integral += err * dt_s * 1000
+                cmd += gain * 128 * (regs["position_i_gain"] / 65536 * self._integral
+                                     + regs["position_d_gain"] / 16
+                                     * (err - self._last_error))
+                self._last_error = err
+            stall = m.stall_torque_Nm
+            if cmd > stall or cmd < -stall:
+                cmd = stall if cmd > 0 else -stall
+                self._saturated_s += dt_s
+                if self._saturated_s > OVERLOAD_TIME_S:
+                    self._fault(ERR_OVERLOAD)
+            else:
+                self._saturated_s = 0.0
+        else:
+            cmd = 0.0                                    # drive off: back-EMF braking only
+        disc = self._disc.get(dt_s)
+        if disc is None:
+            disc = self._disc[dt_s] = _discretise(m, dt_s)
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = disc[0]
+        (b00, b01), (b10, b11), (b20, b21) = disc[1]
+        th, w, tq = self.theta, self.omega, self.torque
+        self.theta = a00 * th + a01 * w + a02 * tq + b00 * cmd + b01 * load_torque_Nm
+        self.omega = a10 * th + a11 * w + a12 * tq + b10 * cmd + b11 * load_torque_Nm
+        self.torque = a20 * th + a21 * w + a22 * tq + b20 * cmd + b21 * load_torque_Nm
+        stops = self.hard_stops_rad
+        if stops is not None:
+            if self.theta < stops[0]:
+                self.theta, self.omega = stops[0], max(self.omega, 0.0)
+            elif self.theta > stops[1]:
+                self.theta, self.omega = stops[1], min(self.omega, 0.0)
+        self._heat(dt_s)
+
+    def _heat(self, dt_s: float) -> None:
+        """Winding loss i^2 R into a first-order thermal mass; trips overheating."""
+        m = self.model
+        current = self.torque / m.torque_constant_Nm_A
+        rise = current * current * m.winding_resistance_ohm * m.thermal_resistance_K_W
+        self.temperature_C += (m.ambient_C + rise - self.temperature_C) * dt_s / m.thermal_time_s
+        if self.temperature_C > self._regs["temperature_limit"]:
+            self._fault(ERR_OVERHEATING)
+
+    def _fault(self, bit: int) -> None:
+        """Set a hardware error bit and shut the torque off, as the firmware's shutdown does."""
+        self._regs["hardware_error_status"] |= bit
+        self._regs["torque_enable"] = 0
