@@ -8,15 +8,16 @@ time, so the bus round trip the backend measures is the one real hardware would 
 Faults are injected on request: dropped replies, corrupted CRCs, an overload in the
 hardware error status (which, as on the real servo, also turns torque off).
 
-Servos implement `BusDevice` (read/write by address, step in time). `TableServo` is a
-minimal one (P loop toward the goal at the profile velocity); the simulator's servos plug
-in through the same interface.
+Servos implement `BusDevice` (read/write bytes by address, step in time); `ServoOnBus`
+puts the simulator's calibrated servo model (`sim.dynamixel.SimDynamixel`) on the bus, so
+the emulated servos respond like the in-process simulator's.
 """
 
 from __future__ import annotations
 
 import os
 import select
+import sys
 import termios
 import threading
 import time
@@ -26,52 +27,48 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
-import numpy as np
-
 from sim import protocol2 as p2
+from sim.dynamixel import (
+    ADDRESS,
+    CONTROL_TABLE,
+    MX28,
+    MX64,
+    RAD_PER_TICK,
+    ControlTableError,
+    SimDynamixel,
+)
 
-# Control table (Protocol 2.0, MX-64 / MX-28 firmware 2.0): address -> size in bytes.
+# Control table addresses used here and by tests (REFERENCE.md section 6).
 MODEL_NUMBER = 0
 FIRMWARE_VERSION = 6
-ID = 7
 BAUD_RATE = 8
 RETURN_DELAY_TIME = 9
-OPERATING_MODE = 11
 MAX_POSITION_LIMIT = 48
 MIN_POSITION_LIMIT = 52
 SHUTDOWN = 63
 TORQUE_ENABLE = 64
 HARDWARE_ERROR_STATUS = 70
-POSITION_P_GAIN = 84
 PROFILE_VELOCITY = 112
 GOAL_POSITION = 116
-MOVING = 122
-PRESENT_CURRENT = 126
-PRESENT_VELOCITY = 128
 PRESENT_POSITION = 132
-PRESENT_INPUT_VOLTAGE = 144
-PRESENT_TEMPERATURE = 146
 TABLE_SIZE = 147
-EEPROM_END = 64
-"""Addresses below 64 are EEPROM: writable only while torque is off."""
 
-WRITABLE = set(range(7, 64)) | set(range(64, 69)) | set(range(76, 120))
-"""Writable addresses; model number, firmware, hardware error and present values are read-only."""
-
-MODELS = {"mx64": 311, "mx28": 30}
+MODELS = {"mx64": MX64, "mx28": MX28}
 BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
               6: 4_000_000, 7: 4_500_000}
 """Baud rate register value -> bits per second."""
 
 HW_INPUT_VOLTAGE, HW_OVERHEATING, HW_ENCODER, HW_ELECTRICAL_SHOCK, HW_OVERLOAD = 1, 4, 8, 16, 32
-TICKS_PER_REV = 4096
-PROFILE_VELOCITY_RPM = 0.229
-MAX_SPEED_RAD_S = {311: 63 * 2 * np.pi / 60, 30: 55 * 2 * np.pi / 60}
-"""No-load speeds (rad/s): what 'profile velocity 0 = unlimited' means for each model."""
+
+_EXTRA_ITEMS = {6: (1, 41, False), 11: (1, 3, True), 63: (1, 52, True), 65: (1, 0, True),
+                68: (1, 2, True), 144: (2, 120, False)}
+"""Items the physics model does not keep: address -> (size, value, writable): firmware
+version, operating mode (position), shutdown mask (overheating, shock, overload), LED,
+status return level (reply to all), present input voltage (12.0 V)."""
 
 
 class BusDevice(Protocol):
-    """One servo on the bus: its control table by address, advanced in time by step()."""
+    """One servo on the bus: its control table as bytes by address, advanced by step()."""
 
     def read(self, address: int, length: int) -> tuple[bytes, int]:
         """(data, error code) for a read of `length` bytes at `address`."""
@@ -88,113 +85,103 @@ class BusDevice(Protocol):
     def raise_hardware_error(self, bits: int) -> None: ...
 
 
-def _put(table: bytearray, address: int, size: int, value: int) -> None:
-    table[address:address + size] = int(value).to_bytes(size, "little", signed=value < 0)
+class ServoOnBus:
+    """A SimDynamixel (sim.dynamixel) seen as bytes: reads and writes by address and length
+    that may span several items, errors as status-packet error codes, and a log of every goal
+    position a write tried to set (accepted or not), for the safety tests.
 
-
-def _get(table: bytearray, address: int, size: int, signed: bool = False) -> int:
-    return int.from_bytes(table[address:address + size], "little", signed=signed)
-
-
-class TableServo:
-    """A Protocol 2.0 control table with a P position loop limited by the profile velocity.
-
-    Velocity = clip(Kp * error, +/- profile velocity), Kp = P gain / 128 in 1/s; good
-    enough to close a loop over the bus; the pymunk-backed servos replace it for physics.
+    As on the real firmware, a goal outside the position limits is refused with a data
+    limit error (SimDynamixel alone would clamp it).
     """
 
-    def __init__(self, dxl_id: int, model: str = "mx64", position_tick: int = 2048,
-                 return_delay_us: int = 500):
-        if model not in MODELS:
-            raise ValueError(f"unknown model {model!r} (known: {', '.join(MODELS)})")
-        self.table = bytearray(TABLE_SIZE)
-        t = self.table
-        _put(t, MODEL_NUMBER, 2, MODELS[model])
-        t[FIRMWARE_VERSION] = 41
-        t[ID] = dxl_id
-        t[BAUD_RATE] = 1
-        t[RETURN_DELAY_TIME] = return_delay_us // 2
-        t[OPERATING_MODE] = 3
-        _put(t, MAX_POSITION_LIMIT, 4, TICKS_PER_REV - 1)
-        _put(t, MIN_POSITION_LIMIT, 4, 0)
-        t[SHUTDOWN] = HW_OVERHEATING | HW_ELECTRICAL_SHOCK | HW_OVERLOAD
-        t[68] = 2  # status return level: reply to everything
-        _put(t, POSITION_P_GAIN, 2, 850)
-        _put(t, GOAL_POSITION, 4, position_tick)
-        _put(t, PRESENT_INPUT_VOLTAGE, 2, 120)
-        t[PRESENT_TEMPERATURE] = 35
-        self.set_present(float(position_tick), 0.0)
+    def __init__(self, servo: SimDynamixel):
+        self.servo = servo
+        self.extra = {a: v for a, (_, v, _) in _EXTRA_ITEMS.items()}
         self.goal_writes: list[int] = []
-        """Every goal position a write tried to set, accepted or not (for safety tests)."""
         self.rejected_goals = 0
+        self.load_torque_Nm = 0.0
+        """External load on the shaft, set by whatever world the servo is mounted in."""
 
     @property
-    def model_number(self) -> int:
-        return _get(self.table, MODEL_NUMBER, 2)
+    def position_tick(self) -> int:
+        return self.servo.ticks()
 
-    @property
-    def torque_enabled(self) -> bool:
-        return self.table[TORQUE_ENABLE] == 1
+    def register(self, address: int, size: int) -> int:
+        """One item as an integer (test and report helper)."""
+        return int.from_bytes(self.read(address, size)[0], "little",
+                              signed=size == 4)
 
-    def hardware_error(self) -> int:
-        return self.table[HARDWARE_ERROR_STATUS]
-
-    def raise_hardware_error(self, bits: int) -> None:
-        """Set hardware error bits; those in the shutdown mask turn torque off, as on the servo."""
-        self.table[HARDWARE_ERROR_STATUS] |= bits
-        if bits & self.table[SHUTDOWN]:
-            self.table[TORQUE_ENABLE] = 0
+    def _items(self, address: int, length: int):
+        """(address, size, kind) of the items in [address, address + length); kind 'sim',
+        'extra' or None for a gap; raises ValueError if an item is cut."""
+        out, a = [], address
+        while a < address + length:
+            if a in ADDRESS:
+                size, kind = ADDRESS[a][1], "sim"
+            elif a in _EXTRA_ITEMS:
+                size, kind = _EXTRA_ITEMS[a][0], "extra"
+            else:
+                size, kind = 1, None
+            if a + size > address + length:
+                raise ValueError("partial item")
+            out.append((a, size, kind))
+            a += size
+        return out
 
     def read(self, address: int, length: int) -> tuple[bytes, int]:
         if length < 1 or address + length > TABLE_SIZE:
             return b"", p2.ERR_ACCESS
-        return bytes(self.table[address:address + length]), 0
+        try:
+            items = self._items(address, length)
+        except ValueError:
+            return b"", p2.ERR_DATA_LENGTH
+        out = bytearray()
+        for a, size, kind in items:
+            value = (self.servo.read(a, size) if kind == "sim" else
+                     self.extra[a] if kind == "extra" else 0)
+            out += int(value).to_bytes(size, "little", signed=value < 0)
+        return bytes(out), 0
 
     def write(self, address: int, data: bytes) -> int:
-        span = range(address, address + len(data))
-        if not data or not set(span) <= WRITABLE:
-            return p2.ERR_ACCESS
-        if address < EEPROM_END and self.torque_enabled:
-            return p2.ERR_ACCESS
-        if address <= GOAL_POSITION < address + len(data):
-            goal = int.from_bytes(data[GOAL_POSITION - address:GOAL_POSITION - address + 4],
-                                  "little", signed=True)
+        try:
+            items = self._items(address, len(data))
+        except ValueError:
+            return p2.ERR_DATA_LENGTH
+        torque_on = self.servo["torque_enable"]
+        for a, _size, kind in items:  # check everything first: a write is all or nothing
+            writable = (CONTROL_TABLE[ADDRESS[a][0]][2] if kind == "sim" else
+                        _EXTRA_ITEMS[a][2] if kind == "extra" else False)
+            if not writable or (a < TORQUE_ENABLE and torque_on):
+                return p2.ERR_ACCESS
+        values = {a: int.from_bytes(data[a - address:a - address + size], "little",
+                                    signed=size == 4) for a, size, _ in items}
+        if GOAL_POSITION in values:
+            goal = values[GOAL_POSITION]
             self.goal_writes.append(goal)
-            lo, hi = (_get(self.table, MIN_POSITION_LIMIT, 4),
-                      _get(self.table, MAX_POSITION_LIMIT, 4))
-            if not lo <= goal <= hi:
+            if not self.servo["min_position_limit"] <= goal <= self.servo["max_position_limit"]:
                 self.rejected_goals += 1
                 return p2.ERR_DATA_LIMIT
-        if address <= TORQUE_ENABLE < address + len(data) and self.hardware_error() and \
-                data[TORQUE_ENABLE - address]:
+        if values.get(TORQUE_ENABLE) and self.hardware_error():
             return p2.ERR_RESULT_FAIL  # a servo in shutdown needs a reboot first
-        self.table[address:address + len(data)] = data
+        for a, size, kind in items:
+            if kind == "extra":
+                self.extra[a] = values[a]
+                continue
+            try:
+                self.servo.write(a, size, values[a])
+            except ControlTableError:
+                return p2.ERR_DATA_RANGE
         return 0
 
     def step(self, dt_s: float) -> None:
-        """Advance the P loop by dt_s; present position/velocity follow."""
-        velocity_rad_s = 0.0
-        if self.torque_enabled:
-            goal = _get(self.table, GOAL_POSITION, 4, signed=True)
-            kp_per_s = _get(self.table, POSITION_P_GAIN, 2) / 128.0
-            limit = _get(self.table, PROFILE_VELOCITY, 4)
-            vmax = (limit * PROFILE_VELOCITY_RPM * 2 * np.pi / 60 if limit
-                    else MAX_SPEED_RAD_S.get(self.model_number, 6.6))
-            error_rad = (goal - self.position_tick) * 2 * np.pi / TICKS_PER_REV
-            velocity_rad_s = float(np.clip(kp_per_s * error_rad, -vmax, vmax))
-            step_rad = velocity_rad_s * dt_s
-            if abs(step_rad) > abs(error_rad):
-                step_rad = error_rad
-            self.position_tick += step_rad * TICKS_PER_REV / (2 * np.pi)
-        self.set_present(self.position_tick, velocity_rad_s)
+        self.servo.step(dt_s, self.load_torque_Nm)
 
-    def set_present(self, position_tick: float, velocity_rad_s: float) -> None:
-        """Write present position/velocity registers (also used by physics-backed wrappers)."""
-        self.position_tick = position_tick
-        _put(self.table, PRESENT_POSITION, 4, int(round(position_tick)))
-        _put(self.table, PRESENT_VELOCITY, 4,
-             int(round(velocity_rad_s * 60 / (2 * np.pi) / PROFILE_VELOCITY_RPM)))
-        self.table[MOVING] = int(abs(velocity_rad_s) > 1e-3)
+    def hardware_error(self) -> int:
+        return self.servo["hardware_error_status"]
+
+    def raise_hardware_error(self, bits: int) -> None:
+        """Set hardware error bits; as the firmware's shutdown does, torque goes off."""
+        self.servo._fault(bits)  # the firmware path SimDynamixel itself uses on overload
 
 
 @dataclass
@@ -344,6 +331,10 @@ class PtyEmulator:
 
     # -- lifetime ------------------------------------------------------------------------
     def start(self) -> PtyEmulator:
+        """Serve from a thread of this process (tests). The SDK busy-polls the port holding
+        the GIL; a 0.1 ms switch interval (restored by stop) keeps replies on time."""
+        self._old_switch_s = sys.getswitchinterval()
+        sys.setswitchinterval(1e-4)
         self._thread = threading.Thread(target=self.serve, name="dxl-emulator", daemon=True)
         self._thread.start()
         return self
@@ -352,6 +343,8 @@ class PtyEmulator:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+            sys.setswitchinterval(self._old_switch_s)
+            self._thread = None
         self.close()
 
     def close(self) -> None:
@@ -467,8 +460,8 @@ def _sleep_until(t_s: float) -> None:
 
 
 def make_bus(ids: list[int], models: list[str], baud: int = 57600,
-             start_ticks: list[int] | None = None) -> Bus:
-    """A bus of TableServos with the given ids and models (mx64|mx28)."""
+             start_ticks: list[int] | None = None, physics_dt_s: float = 0.001) -> Bus:
+    """A bus of simulated servos with the given ids, models (mx64|mx28) and start ticks."""
     if len(ids) != len(models):
         raise ValueError(f"{len(ids)} ids but {len(models)} models")
     if len(set(ids)) != len(ids) or not all(0 <= i <= p2.MAX_ID for i in ids):
@@ -478,9 +471,14 @@ def make_bus(ids: list[int], models: list[str], baud: int = 57600,
     start_ticks = start_ticks or [2048] * len(ids)
     devices: dict[int, BusDevice] = {}
     for i, m, tick in zip(ids, models, start_ticks, strict=True):
-        servo = TableServo(i, m, tick)
-        servo.table[BAUD_RATE] = next(k for k, v in BAUD_RATES.items() if v == baud)
-        devices[i] = servo
+        if m not in MODELS:
+            raise ValueError(f"unknown model {m!r} (known: {', '.join(MODELS)})")
+        servo = SimDynamixel(MODELS[m], i, theta0_rad=tick * RAD_PER_TICK)
+        servo["baud_rate"] = next(k for k, v in BAUD_RATES.items() if v == baud)
+        # Position mode, as shipped: goals outside one turn are refused.
+        servo["min_position_limit"], servo["max_position_limit"] = 0, 4095
+        servo.step(physics_dt_s)  # torque off: state unchanged, discretisation cached now
+        devices[i] = ServoOnBus(servo)
     return Bus(devices, baud)
 
 

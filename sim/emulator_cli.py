@@ -90,9 +90,9 @@ def emulate(link, ids, models, baud, start_ticks, faults, duration, force, as_js
         "packets_in": emu.stats.packets_in, "replies_out": emu.stats.replies_out,
         "crc_errors_in": emu.stats.crc_errors_in, "baud_mismatch": emu.stats.baud_mismatch,
         "dropped": bus.faults.dropped, "corrupted": bus.faults.corrupted,
-        "servos": {str(i): {"torque": int(d.table[TORQUE_ENABLE]),
+        "servos": {str(i): {"torque": d.register(TORQUE_ENABLE, 1),
                             "hardware_error": d.hardware_error(),
-                            "position_tick": int(round(d.position_tick)),
+                            "position_tick": d.position_tick,
                             "goal_writes": len(d.goal_writes),
                             "rejected_goals": d.rejected_goals}
                    for i, d in bus.devices.items()},

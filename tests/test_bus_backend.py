@@ -39,12 +39,12 @@ def emu():
 
 def _torque(e) -> list[int]:
     with e.lock:
-        return [d.table[em.TORQUE_ENABLE] for d in e.bus.devices.values()]
+        return [d.register(em.TORQUE_ENABLE, 1) for d in e.bus.devices.values()]
 
 
 def _reg(e, dxl_id, address, size=4) -> int:
     with e.lock:
-        return int.from_bytes(e.bus.devices[dxl_id].table[address:address + size], "little")
+        return e.bus.devices[dxl_id].register(address, size)
 
 
 def test_register_values_and_decoding():

@@ -33,11 +33,12 @@ def test_ping_read_write_round_trips(bus_and_port):
     assert ph.read4ByteTxRx(port, 1, em.PRESENT_POSITION) == (3072, sdk.COMM_SUCCESS, 0)
     assert ph.write4ByteTxRx(port, 2, em.PROFILE_VELOCITY, 125) == (sdk.COMM_SUCCESS, 0)
     with emu.lock:
-        assert int.from_bytes(bus.devices[2].table[112:116], "little") == 125
+        assert bus.devices[2].register(em.PROFILE_VELOCITY, 4) == 125
     # Control-table rules of the real servo: EEPROM locked under torque, read-only registers.
     assert ph.write1ByteTxRx(port, 1, em.TORQUE_ENABLE, 1) == (sdk.COMM_SUCCESS, 0)
     assert ph.write4ByteTxRx(port, 1, em.MAX_POSITION_LIMIT, 3000)[1] == em.p2.ERR_ACCESS
-    assert ph.write2ByteTxRx(port, 1, em.PRESENT_POSITION, 5)[1] == em.p2.ERR_ACCESS
+    assert ph.write4ByteTxRx(port, 1, em.PRESENT_POSITION, 5)[1] == em.p2.ERR_ACCESS
+    assert ph.write2ByteTxRx(port, 1, em.GOAL_POSITION, 5)[1] == em.p2.ERR_DATA_LENGTH
     assert ph.write4ByteTxRx(port, 1, em.GOAL_POSITION, 5000)[1] == em.p2.ERR_DATA_LIMIT
     with emu.lock:
         assert bus.devices[1].rejected_goals == 1
