@@ -18,11 +18,13 @@ from stabilizer.kinematics import JointGoal
 
 @dataclass(frozen=True)
 class Observation:
-    """What the camera saw at capture time t_s: plane positions (m), None for a tag not seen."""
+    """What the camera saw at capture time t_s: plane positions (m), None for a tag not seen;
+    seen_ids lists every tag id decoded in the frame (including ids that are neither)."""
 
     t_s: float
     base_xy_m: np.ndarray | None
     ee_xy_m: np.ndarray | None
+    seen_ids: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
