@@ -85,3 +85,36 @@ def goal_for(base_xy_m, ee_target_xy_m, previous_pan_rad: float = START_PAN_RAD)
     """Eq. 1 mapped to motor goals (not yet clamped): pan unwrapped near the previous pan."""
     theta1, l3 = ik_planar(base_xy_m, ee_target_xy_m)
     return JointGoal(wrap_angle(theta1, previous_pan_rad), reach_to_motor(l3))
+
+
+DH_TABLE = (
+    # (d (m), a (m), alpha (rad)) of paper Table 1; theta is the joint variable except DoF-3.
+    (-0.08, 0.0, np.pi / 2),     # DoF-1 pan
+    (0.0, 0.0, np.pi / 2),       # DoF-2 pitch
+    (None, 0.0, 0.0),            # DoF-3 prismatic, theta = 180 deg, d = d3
+    (0.045, 0.0, np.pi / 2),     # DoF-4 wrist rotation
+    (0.0, 0.0, np.pi / 2),       # DoF-5 wrist pitch
+    (0.0, 0.135, 0.0),           # end-effector
+)
+PLANAR_PITCH_RAD = np.pi / 2
+PLANAR_WRIST_PITCH_RAD = np.pi / 2
+"""DoF-2 and DoF-5 angles of the planar task (arm level, wrist straight)."""
+
+
+def dh_transform(theta_rad: float, d_m: float, a_m: float, alpha_rad: float) -> np.ndarray:
+    """Standard Denavit-Hartenberg link transform Rz(theta) Tz(d) Tx(a) Rx(alpha), 4x4."""
+    ct, st, ca, sa = np.cos(theta_rad), np.sin(theta_rad), np.cos(alpha_rad), np.sin(alpha_rad)
+    return np.array([[ct, -st * ca, st * sa, a_m * ct],
+                     [st, ct * ca, -ct * sa, a_m * st],
+                     [0.0, sa, ca, d_m],
+                     [0.0, 0.0, 0.0, 1.0]])
+
+
+def fk_dh(theta1_rad: float, theta2_rad: float, d3_m: float, theta4_rad: float,
+          theta5_rad: float) -> np.ndarray:
+    """Forward kinematics of the 5-DoF arm (paper Table 1): end-effector pose in the base frame."""
+    thetas = (theta1_rad, theta2_rad, np.pi, theta4_rad, theta5_rad, 0.0)
+    pose = np.eye(4)
+    for theta, (d, a, alpha) in zip(thetas, DH_TABLE, strict=True):
+        pose = pose @ dh_transform(theta, d3_m if d is None else d, a, alpha)
+    return pose
