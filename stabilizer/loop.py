@@ -1,0 +1,152 @@
+"""The closed loop of DESIGN.md, as one function over the interfaces:
+frame -> tracker -> predictor (k frames ahead, per joint) -> eq. 1 IK -> clamp (counted)
+-> actuators -> log of every tick.
+
+Faults: a frame without the base tag makes the predictor coast (it is told the frame was
+dropped); after `hold_timeout_s` without the base the loop holds the last goal and says so;
+every goal is clamped into the joint limits and a goal that is not finite is never sent.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Protocol, TextIO
+
+import numpy as np
+
+from stabilizer.interfaces import Actuators, Frame, Tracker
+from stabilizer.kinematics import START_PAN_RAD, JointGoal, clamp_goal, goal_for, start_end_effector
+
+LOG_COLUMNS = (
+    "t", "base_x", "base_y", "ee_x", "ee_y",
+    "pred_pan_x", "pred_pan_y", "pred_ext_x", "pred_ext_y",
+    "goal_pan", "goal_ext", "clamped", "holding", "pan", "ext_motor", "err_dx", "err_dy",
+)
+"""One row per tick: s, plane m (measured base/ee, predictions used by each joint), rad
+(goals sent, joint states read), flags (0/1), end-effector error from the target (m)."""
+
+
+class BasePredictor(Protocol):
+    """The part of the `predict` Predictor protocol the loop uses (absolute positions, m)."""
+
+    def reset(self) -> None: ...
+
+    def update(self, t_s: float, xy_m) -> None: ...
+
+    def predict(self, k: int) -> np.ndarray: ...
+
+
+class GoalShaper(Protocol):
+    """Lag-aware goals (--preview): joint goals from the predicted base trajectory."""
+
+    def shape(self, predicted_base_xy_m: Callable[[int], np.ndarray], target_xy_m: np.ndarray,
+              previous_pan_rad: float) -> JointGoal: ...
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Horizons in frames per joint, hold timeout (s), optional fixed end-effector target."""
+
+    horizon_pan: int = 2
+    horizon_ext: int = 2
+    hold_timeout_s: float = 0.5
+    ee_target_xy_m: tuple[float, float] | None = None
+    shaper: GoalShaper | None = None
+
+
+@dataclass
+class LoopLog:
+    """Every tick of a run (rows of LOG_COLUMNS) and the events said to the user."""
+
+    rows: list[tuple] = field(default_factory=list)
+    events: list[str] = field(default_factory=list)
+    target_xy_m: np.ndarray | None = None
+
+    def array(self) -> np.ndarray:
+        """The log as an (n, len(LOG_COLUMNS)) float array."""
+        return np.array(self.rows, float).reshape(-1, len(LOG_COLUMNS))
+
+    def column(self, name: str) -> np.ndarray:
+        """One column of the log by name."""
+        return self.array()[:, LOG_COLUMNS.index(name)]
+
+
+def _finite(xy) -> bool:
+    return xy is not None and bool(np.all(np.isfinite(np.asarray(xy, float))))
+
+
+def _or_nan(xy) -> tuple[float, float]:
+    return (float(xy[0]), float(xy[1])) if _finite(xy) else (np.nan, np.nan)
+
+
+def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: BasePredictor,
+             actuators: Actuators, config: LoopConfig = LoopConfig(),
+             say: TextIO | None = sys.stderr) -> LoopLog:
+    """Run the stabilizer over `frames` until they end; return the per-tick log."""
+    log = LoopLog()
+    target = None if config.ee_target_xy_m is None else np.asarray(config.ee_target_xy_m, float)
+    last_goal: JointGoal | None = None
+    last_base_t = None
+    last_base = None
+    holding = False
+    fault = None
+
+    def event(text: str) -> None:
+        log.events.append(text)
+        if say is not None:
+            print(f"stabilize: {text}", file=say)
+
+    predictor.reset()
+    for frame in frames:
+        obs = tracker.observe(frame)
+        t = obs.t_s
+        base_seen = _finite(obs.base_xy_m)
+        predictor.update(t, np.asarray(obs.base_xy_m, float) if base_seen else None)
+        if base_seen:
+            last_base_t, last_base = t, np.asarray(obs.base_xy_m, float)
+            if target is None:
+                target = start_end_effector(last_base)
+
+        lost = last_base_t is None or t - last_base_t > config.hold_timeout_s
+        if lost and not holding and last_base_t is not None:
+            event(f"no base tag for {t - last_base_t:.2f} s at t={t:.2f} s: holding position")
+        elif not lost and holding:
+            event(f"base tag back at t={t:.2f} s: stabilizing again")
+        holding = lost
+
+        pred_pan = pred_ext = (np.nan, np.nan)
+        clamped = False
+        if not holding:
+            def predicted(k: int) -> np.ndarray:
+                # A predictor that cannot answer yet (warm-up, NaN) falls back to the last
+                # measured base: feedback only, never a NaN goal.
+                p = np.asarray(predictor.predict(k), float) if k > 0 else last_base
+                return p if _finite(p) else last_base
+
+            previous_pan = START_PAN_RAD if last_goal is None else last_goal.pan_rad
+            p_pan, p_ext = predicted(config.horizon_pan), predicted(config.horizon_ext)
+            pred_pan, pred_ext = _or_nan(p_pan), _or_nan(p_ext)
+            if config.shaper is not None:
+                raw = config.shaper.shape(predicted, target, previous_pan)
+            else:
+                raw = JointGoal(goal_for(p_pan, target, previous_pan).pan_rad,
+                                goal_for(p_ext, target, previous_pan).ext_motor_rad)
+            goal, clamped = clamp_goal(raw)
+            if np.isfinite(goal.pan_rad) and np.isfinite(goal.ext_motor_rad):
+                actuators.send(goal)
+                last_goal = goal
+        state = actuators.read()
+        if state.fault != fault and state.fault:
+            event(f"actuator fault at t={t:.2f} s: {state.fault}")
+        fault = state.fault
+
+        err = (np.asarray(obs.ee_xy_m, float) - target
+               if _finite(obs.ee_xy_m) and target is not None else np.full(2, np.nan))
+        sent = last_goal if last_goal is not None else JointGoal(np.nan, np.nan)
+        log.rows.append((t, *_or_nan(obs.base_xy_m), *_or_nan(obs.ee_xy_m), *pred_pan, *pred_ext,
+                         sent.pan_rad, sent.ext_motor_rad, float(clamped), float(holding),
+                         state.pan_rad, state.ext_motor_rad, err[0], err[1]))
+    log.target_xy_m = target
+    return log
