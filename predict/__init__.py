@@ -1,1 +1,8 @@
-"""Prediction of the wearer's motion: AR(p) by Yule-Walker + BIC and stronger predictors."""
+"""Prediction of the wearer's motion: AR(p) by Yule-Walker + BIC and stronger predictors.
+
+    from predict import make_predictor, load_predictor, PREDICTORS, Predictor
+"""
+
+from predict.base import PREDICTORS, Predictor, load_predictor, make_predictor
+
+__all__ = ["PREDICTORS", "Predictor", "load_predictor", "make_predictor"]

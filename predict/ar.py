@@ -1,0 +1,241 @@
+"""AR(p) estimation for one coordinate: Yule-Walker (Levinson-Durbin, all orders in one pass),
+Burg and OLS, BIC order selection (paper eq. 9), stationarity by roots, and the fallback rule
+that never uses an unstable or negative-variance Yule-Walker fit silently.
+
+Pure functions over numpy arrays. Series are deviations (from an anchor); NaN = missing sample.
+Convention: x_t = sum_i A_i x_{t-i} + e_t, coefficients ordered A_1..A_p.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+METHODS = ("yw", "burg", "ols")
+
+
+class ARFitError(ValueError):
+    """No stationary, positive-variance AR model could be fitted."""
+
+
+@dataclass
+class ARFit:
+    """One coordinate's fitted AR model and the evidence behind it (Table 3 layout + BIC)."""
+
+    method: str  # estimator actually used: yw | burg | ols
+    order: int
+    coefs: np.ndarray  # A_1..A_p
+    sigma2: float  # innovation variance (m^2)
+    bic: np.ndarray  # BIC of orders 1..p_max of the method used (NaN where undefined)
+    max_root: float  # largest modulus of the characteristic roots (<1 = stationary)
+    n: int  # samples used
+    requested: str = "yw"
+    fallback_reason: str | None = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def stationary(self) -> bool:
+        return bool(self.max_root < 1.0)
+
+
+def autocovariance(x: np.ndarray, max_lag: int, adjusted: bool = False) -> np.ndarray:
+    """r_k = sum x_t x_{t+k} / n (biased, no mean removed) over pairs present; adjusted: / n_k."""
+    x = np.asarray(x, float)
+    ok = ~np.isnan(x)
+    x0 = np.where(ok, x, 0.0)
+    n = int(ok.sum())
+    r = np.empty(max_lag + 1)
+    for k in range(max_lag + 1):
+        prod = x0[: len(x0) - k] * x0[k:]
+        n_k = int((ok[: len(ok) - k] & ok[k:]).sum())
+        r[k] = prod.sum() / (max(n_k, 1) if adjusted else n)
+    return r
+
+
+def levinson_durbin(r: np.ndarray, p_max: int) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """Yule-Walker AR coefficients of every order 1..p_max from autocovariances r (one pass).
+
+    Returns (coefs by order, sigma2[0..p_max], reflection coefficients = PACF[1..p_max]).
+    sigma2_p = sigma2_{p-1} (1 - kappa_p^2); a negative value flags a non-PD r.
+    """
+    sigma2 = np.empty(p_max + 1)
+    sigma2[0] = r[0]
+    kappa = np.full(p_max, np.nan)
+    coefs: list[np.ndarray] = []
+    a = np.zeros(0)
+    for p in range(1, p_max + 1):
+        if sigma2[p - 1] == 0:
+            coefs.append(np.concatenate([a, [0.0]]))
+            sigma2[p] = 0.0
+            continue
+        k = (r[p] - a @ r[p - 1 : 0 : -1]) / sigma2[p - 1] if p > 1 else r[1] / r[0]
+        a = np.concatenate([a - k * a[::-1], [k]])
+        kappa[p - 1] = k
+        sigma2[p] = sigma2[p - 1] * (1.0 - k * k)
+        coefs.append(a.copy())
+    return coefs, sigma2, kappa
+
+
+def segments(x: np.ndarray) -> list[np.ndarray]:
+    """Contiguous runs of non-NaN samples."""
+    ok = ~np.isnan(x)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
+    return [x[s:e] for s, e in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def burg(x: np.ndarray, p_max: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """Burg's method (multi-segment: NaN splits the series), all orders 1..p_max in one pass.
+
+    Returns (coefs by order, sigma2[0..p_max]) with sigma2_p = sigma2_{p-1} (1 - kappa_p^2).
+    """
+    segs = [s for s in segments(np.asarray(x, float)) if len(s) > 1]
+    f = [s.copy() for s in segs]
+    b = [s.copy() for s in segs]
+    n = sum(len(s) for s in segs)
+    sigma2 = np.empty(p_max + 1)
+    sigma2[0] = sum(float(s @ s) for s in segs) / n
+    a = np.zeros(0)
+    coefs = []
+    for p in range(1, p_max + 1):
+        num = 0.0
+        den = 0.0
+        for i in range(len(f)):
+            fp, bp = f[i][1:], b[i][:-1]
+            num += float(fp @ bp)
+            den += float(fp @ fp + bp @ bp)
+        k = 2.0 * num / den if den > 0 else 0.0
+        for i in range(len(f)):
+            fp, bp = f[i][1:], b[i][:-1]
+            f[i], b[i] = fp - k * bp, bp - k * fp
+        a = np.concatenate([a - k * a[::-1], [k]])
+        sigma2[p] = sigma2[p - 1] * (1.0 - k * k)
+        coefs.append(a.copy())
+    return coefs, sigma2
+
+
+def lag_matrix(x: np.ndarray, p: int, start: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows (x_t, [x_{t-1}..x_{t-p}]) for t >= start with no NaN in the row."""
+    n = len(x)
+    X = np.column_stack([x[start - i : n - i] for i in range(1, p + 1)])
+    y = x[start:]
+    ok = ~np.isnan(y) & ~np.isnan(X).any(axis=1)
+    return y[ok], X[ok]
+
+
+def ols(x: np.ndarray, p_max: int) -> tuple[list[np.ndarray], np.ndarray, int]:
+    """Conditional least-squares AR of every order on the common sample t >= p_max.
+
+    Returns (coefs by order, sigma2[0..p_max] = RSS/N_eff, N_eff).
+    """
+    x = np.asarray(x, float)
+    y, X = lag_matrix(x, p_max, p_max)
+    n_eff = len(y)
+    sigma2 = np.empty(p_max + 1)
+    sigma2[0] = float(y @ y) / n_eff
+    coefs = []
+    for p in range(1, p_max + 1):
+        a, *_ = np.linalg.lstsq(X[:, :p], y, rcond=None)
+        res = y - X[:, :p] @ a
+        sigma2[p] = float(res @ res) / n_eff
+        coefs.append(a)
+    return coefs, sigma2, n_eff
+
+
+def bic(sigma2: np.ndarray, n: int) -> np.ndarray:
+    """Paper eq. 9 for orders 1..p_max: -2 log L + (p+1) log N, Gaussian L = N log(2 pi s2) + N."""
+    s2 = np.asarray(sigma2[1:], float)
+    p = np.arange(1, len(s2) + 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = n * np.log(2 * np.pi * s2) + n + (p + 1) * np.log(n)
+    out[~(s2 > 0)] = np.nan
+    return out
+
+
+def max_root_modulus(coefs: np.ndarray) -> float:
+    """Largest |z| with z^p - A_1 z^(p-1) - ... - A_p = 0 (< 1 means stationary)."""
+    coefs = np.asarray(coefs, float)
+    if len(coefs) == 0:
+        return 0.0
+    return float(np.abs(np.roots(np.concatenate([[1.0], -coefs]))).max())
+
+
+def kstep_weights(coefs: np.ndarray, k: int) -> np.ndarray:
+    """w with x_{t+k|t} = w . [x_t, x_{t-1}, ..., x_{t-p+1}]: first row of companion^k."""
+    coefs = np.asarray(coefs, float)
+    p = len(coefs)
+    if p == 0:
+        return np.zeros(0)
+    F = np.zeros((p, p))
+    F[0] = coefs
+    F[1:, :-1] = np.eye(p - 1)
+    return np.linalg.matrix_power(F, k)[0]
+
+
+def diff_to_levels(a: np.ndarray) -> np.ndarray:
+    """Levels AR(p+1) equivalent of AR(p) on first differences: (1 - L) a(L) expanded."""
+    a = np.asarray(a, float)
+    c = np.zeros(len(a) + 1)
+    c[0] = 1.0
+    c[: len(a)] += a
+    c[1:] -= a
+    return c
+
+
+def _estimate(x: np.ndarray, p_max: int, method: str, adjusted: bool):
+    """(coefs by order, sigma2 by order, N used for BIC) for one estimator."""
+    n_valid = int((~np.isnan(x)).sum())
+    if method == "yw":
+        coefs, s2, _ = levinson_durbin(autocovariance(x, p_max, adjusted), p_max)
+        return coefs, s2, n_valid
+    if method == "burg":
+        coefs, s2 = burg(x, p_max)
+        return coefs, s2, n_valid
+    coefs, s2, n_eff = ols(x, p_max)
+    return coefs, s2, n_eff
+
+
+def fit_ar(
+    x: np.ndarray,
+    p_max: int = 20,
+    method: str = "yw",
+    order: int | None = None,
+    adjusted: bool = False,
+) -> ARFit:
+    """Fit AR(p) to deviations x (NaN = missing), p by BIC over 1..p_max unless `order` is given.
+
+    An unstable or negative-variance fit of the requested method is replaced by the next of
+    yw -> burg -> ols, with the reason in `fallback_reason`; ARFitError if none is usable.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown AR method {method!r}; choose from {', '.join(METHODS)}")
+    x = np.asarray(x, float)
+    chain = list(METHODS[METHODS.index(method) :]) + [m for m in METHODS if m != method]
+    chain = list(dict.fromkeys(chain))
+    reasons: list[str] = []
+    for m in chain:
+        coefs, s2, n = _estimate(x, p_max, m, adjusted and m == "yw")
+        table = bic(s2, n)
+        if order is not None:
+            p = order
+        elif np.all(np.isnan(table)):
+            p = 1
+        else:
+            p = int(np.nanargmin(table)) + 1
+        a = coefs[p - 1]
+        root = max_root_modulus(a)
+        problems = []
+        if not s2[p] > 0:
+            problems.append(f"variance {s2[p]:.3g} <= 0")
+        if not root < 1.0:
+            problems.append(f"unstable (largest root modulus {root:.4f})")
+        if not np.all(np.isfinite(a)):
+            problems.append("non-finite coefficients")
+        if not problems:
+            return ARFit(
+                method=m, order=p, coefs=np.asarray(a, float), sigma2=float(s2[p]), bic=table,
+                max_root=root, n=n, requested=method,
+                fallback_reason="; ".join(reasons) if reasons else None,
+            )
+        reasons.append(f"{m} AR({p}) {' and '.join(problems)}")
+    raise ARFitError("no usable AR model: " + "; ".join(reasons))

@@ -1,0 +1,171 @@
+"""Online adaptive AR(p): recursive least squares with exponential forgetting, per coordinate.
+
+Starts from the offline least-squares AR fit (order by BIC) with the matching covariance;
+the forgetting factor lambda is chosen on the training series by replaying it and keeping
+the lambda with the smallest k-step MAE. Cost per tick O(p^2) (the p x p covariance update).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from predict.ar import ARFit, fit_ar, lag_matrix
+from predict.predictors import AXES, FORMAT, _arfit_dict, _arfit_from
+from predict.stream import dot, frames_skipped, sample_xy
+
+LAMBDAS = (0.95, 0.98, 0.99, 0.995, 0.999, 1.0)
+P_TRACE_MAX = 1e12  # bound covariance wind-up when the signal stops exciting the model
+
+
+class RLSPredictor:
+    """AR(p) on deviations from the anchor with coefficients adapted online by RLS."""
+
+    name = "ar-rls"
+
+    def __init__(self, max_order: int = 20, order: int | None = None, horizon: int = 2,
+                 demean: bool = False, lam: float | None = None) -> None:
+        self.max_order = int(max_order)
+        self.order = order
+        self.horizon = int(horizon)
+        self.demean = bool(demean)
+        self.lam = lam
+        self.rate_hz = 0.0
+        self.mean = (0.0, 0.0)
+        self.fits: dict[str, ARFit] = {}
+        self.theta0: dict[str, np.ndarray] = {}
+        self.R: dict[str, np.ndarray] = {}  # information matrix X'X / N of the training fit
+        self.train_mae: dict[str, float] = {}
+
+    def fit(self, series_xy_m: np.ndarray, rate_hz: float) -> RLSPredictor:
+        xy = np.asarray(series_xy_m, float)
+        self.rate_hz = float(rate_hz)
+        valid = ~np.isnan(xy).any(axis=1)
+        anchor = np.nanmean(xy[valid], axis=0) if self.demean else xy[valid][0]
+        self.mean = (float(anchor[0]), float(anchor[1]))
+        for i, ax in enumerate(AXES):
+            dev = xy[:, i] - anchor[i]
+            dev[~valid] = np.nan
+            f = fit_ar(dev, self.max_order, "ols", self.order)
+            self.fits[ax] = f
+            self.theta0[ax] = f.coefs.copy()
+            _, X = lag_matrix(dev, f.order, f.order)
+            self.R[ax] = X.T @ X / max(len(X), 1)
+        lams = (self.lam,) if self.lam is not None else LAMBDAS
+        scores = []
+        for lam in lams:
+            self.lam = lam
+            scores.append(self._replay_mae(xy))
+        best = int(np.argmin([s[0] + s[1] for s in scores]))
+        self.lam = lams[best]
+        self.train_mae = {"x": scores[best][0], "y": scores[best][1]}
+        self.reset()
+        return self
+
+    def _replay_mae(self, xy: np.ndarray) -> tuple[float, float]:
+        k = self.horizon
+        self.reset()
+        preds = np.full_like(xy, np.nan)
+        for t in range(len(xy)):
+            self.update(t / self.rate_hz, xy[t])
+            if self._h["x"]:
+                preds[t] = self.predict(k)
+        err = np.abs(preds[:-k] - xy[k:])
+        burn = min(len(err) // 4, 2 * max(len(self.theta0[ax]) for ax in AXES))
+        e = err[burn:]
+        return float(np.nanmean(e[:, 0])), float(np.nanmean(e[:, 1]))
+
+    def _P0(self, ax: str) -> np.ndarray:
+        n_eff = 1.0 / (1.0 - self.lam) if self.lam < 1 else max(self.fits[ax].n, 1)
+        return np.linalg.pinv(self.R[ax]) / n_eff
+
+    def reset(self) -> None:
+        self._theta = {ax: self.theta0[ax].copy() for ax in self.theta0}
+        self._P = {ax: self._P0(ax) for ax in self.theta0} if self.lam is not None else {}
+        self._h: dict[str, list[float]] = {ax: [] for ax in AXES}
+        self._anchor = self.mean if self.demean else None
+        self._t_last: float | None = None
+        self._gap = 0
+
+    def _coast(self) -> None:
+        for ax in AXES:
+            h = self._h[ax]
+            if h:
+                h.insert(0, float(self._theta[ax] @ h[: len(self._theta[ax])]))
+                h.pop()
+        self._gap += 1
+
+    def update(self, t_s: float, xy_m) -> None:
+        s = sample_xy(xy_m)
+        for _ in range(frames_skipped(self._t_last, t_s, self.rate_hz)):
+            self._coast()
+        self._t_last = t_s
+        if s is None:
+            self._coast()
+            return
+        if self._anchor is None:
+            self._anchor = s
+        for i, ax in enumerate(AXES):
+            d = s[i] - self._anchor[i]
+            h = self._h[ax]
+            p = len(self._theta[ax])
+            if not h or self._gap >= p:
+                self._h[ax] = [d] * p
+                continue
+            if self._gap == 0:  # adapt only on a regressor made of real measurements
+                phi = np.asarray(h)
+                P, th = self._P[ax], self._theta[ax]
+                Pphi = P @ phi
+                g = Pphi / (self.lam + phi @ Pphi)
+                th += g * (d - th @ phi)
+                P -= np.outer(g, Pphi)
+                P /= self.lam
+                if np.trace(P) > P_TRACE_MAX:
+                    self._P[ax] = self._P0(ax)
+            h.insert(0, d)
+            h.pop()
+        self._gap = 0
+
+    def predict(self, k: int) -> np.ndarray:
+        if not self._h["x"]:
+            raise RuntimeError("ar-rls: predict() before any measurement")
+        out = []
+        for i, ax in enumerate(AXES):
+            th = self._theta[ax].tolist()
+            h = list(self._h[ax])
+            for _ in range(k):
+                h.insert(0, dot(th, h))
+                h.pop()
+            out.append(self._anchor[i] + h[0])
+        return np.array(out)
+
+    def describe(self) -> dict:
+        f = self.fits
+        return {
+            "order": {ax: f[ax].order for ax in AXES},
+            "coefficients": {ax: [float(a) for a in self.theta0[ax]] for ax in AXES},
+            "sigma2": {ax: f[ax].sigma2 for ax in AXES},
+            "bic": {ax: [None if np.isnan(b) else float(b) for b in f[ax].bic] for ax in AXES},
+            "stationary": {ax: f[ax].stationary for ax in AXES},
+            "forgetting": self.lam,
+        }
+
+    def to_dict(self) -> dict:
+        return {
+            "format": FORMAT, "name": self.name, "rate_hz": self.rate_hz,
+            "config": {"max_order": self.max_order, "order": self.order,
+                       "horizon": self.horizon, "demean": self.demean, "lam": self.lam},
+            "mean": list(self.mean),
+            "fits": {ax: _arfit_dict(self.fits[ax]) for ax in AXES},
+            "R": {ax: self.R[ax].tolist() for ax in AXES},
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RLSPredictor:
+        p = cls(**d["config"])
+        p.rate_hz = d["rate_hz"]
+        p.mean = tuple(d["mean"])
+        p.fits = {ax: _arfit_from(d["fits"][ax]) for ax in AXES}
+        p.theta0 = {ax: p.fits[ax].coefs.copy() for ax in AXES}
+        p.R = {ax: np.asarray(d["R"][ax], float) for ax in AXES}
+        p.reset()
+        return p

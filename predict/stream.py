@@ -1,0 +1,35 @@
+"""Streaming helpers shared by the predictors: dropped-frame detection from timestamps and
+validity of one camera sample. Plain-Python scalar math: on 2-12 element state it is faster
+than numpy (benchmarks/predict_bench.py measures the per-tick cost)."""
+
+from __future__ import annotations
+
+import math
+
+MAX_COAST_S = 2.0  # beyond this a gap is not coasted further; the model state is held
+
+
+def sample_xy(xy) -> tuple[float, float] | None:
+    """(x, y) floats, or None for a dropped frame (None or any NaN coordinate)."""
+    if xy is None:
+        return None
+    x, y = float(xy[0]), float(xy[1])
+    if math.isnan(x) or math.isnan(y):
+        return None
+    return x, y
+
+
+def frames_skipped(t_last_s: float | None, t_s: float, rate_hz: float) -> int:
+    """Frames missing between two updates, from their timestamps (0 for consecutive frames)."""
+    if t_last_s is None or not rate_hz or not math.isfinite(t_s):
+        return 0
+    n = int(round((t_s - t_last_s) * rate_hz)) - 1
+    return max(0, min(n, int(MAX_COAST_S * rate_hz)))
+
+
+def dot(w: tuple[float, ...], h: list[float]) -> float:
+    """w . h for short sequences (pure Python; h newest first, may be longer than w)."""
+    s = 0.0
+    for a, b in zip(w, h, strict=False):
+        s += a * b
+    return s
