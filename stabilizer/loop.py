@@ -81,6 +81,18 @@ def _or_nan(xy) -> tuple[float, float]:
     return (float(xy[0]), float(xy[1])) if _finite(xy) else (np.nan, np.nan)
 
 
+class _Predicted:
+    """Base position k frames ahead; a predictor that cannot answer yet (warm-up, NaN) falls
+    back to the last measured base (feedback only), so no NaN ever becomes a goal."""
+
+    def __init__(self, predictor: BasePredictor, last_base_xy_m: np.ndarray):
+        self.predictor, self.last = predictor, last_base_xy_m
+
+    def __call__(self, k: int) -> np.ndarray:
+        p = np.asarray(self.predictor.predict(k), float) if k > 0 else self.last
+        return p if _finite(p) else self.last
+
+
 def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: BasePredictor,
              actuators: Actuators, config: LoopConfig = LoopConfig(),
              say: TextIO | None = sys.stderr) -> LoopLog:
@@ -119,12 +131,7 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: BasePredictor
         pred_pan = pred_ext = (np.nan, np.nan)
         clamped = False
         if not holding:
-            def predicted(k: int) -> np.ndarray:
-                # A predictor that cannot answer yet (warm-up, NaN) falls back to the last
-                # measured base: feedback only, never a NaN goal.
-                p = np.asarray(predictor.predict(k), float) if k > 0 else last_base
-                return p if _finite(p) else last_base
-
+            predicted = _Predicted(predictor, last_base)
             previous_pan = START_PAN_RAD if last_goal is None else last_goal.pan_rad
             p_pan, p_ext = predicted(config.horizon_pan), predicted(config.horizon_ext)
             pred_pan, pred_ext = _or_nan(p_pan), _or_nan(p_ext)

@@ -126,8 +126,11 @@ def in_limits(sent):
             and np.all(np.abs(sent[:, 0]) <= np.pi))
 
 
+RANDOM_DROPS = np.random.default_rng(3).random(600) < 0.2
+
+
 @pytest.mark.parametrize("drop", [
-    lambda i, r=np.random.default_rng(3).random(600): r[i] < 0.2,     # 20 % random
+    lambda i: RANDOM_DROPS[i],                                       # 20 % random
     lambda i: (i % 40) >= 30,                                        # bursts of 10
 ])
 def test_dropped_frames_coast_within_limits_without_nan(drop):
