@@ -82,15 +82,21 @@ def _or_nan(xy) -> tuple[float, float]:
 
 
 class _Predicted:
-    """Base position k frames ahead; a predictor that cannot answer yet (warm-up, NaN) falls
-    back to the last measured base (feedback only), so no NaN ever becomes a goal."""
+    """Base position k frames ahead; a predictor that cannot answer yet (RuntimeError before
+    its first measurement, or NaN) falls back to the last measured base (feedback only), so
+    no NaN ever becomes a goal."""
 
     def __init__(self, predictor: BasePredictor, last_base_xy_m: np.ndarray):
         self.predictor, self.last = predictor, last_base_xy_m
 
     def __call__(self, k: int) -> np.ndarray:
-        p = np.asarray(self.predictor.predict(k), float) if k > 0 else self.last
-        return p if _finite(p) else self.last
+        if k <= 0:
+            return self.last
+        try:
+            p = np.asarray(self.predictor.predict(k), float)
+        except RuntimeError:
+            return self.last
+        return p if _finite(p) and p.shape == (2,) else self.last
 
 
 def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: BasePredictor,
