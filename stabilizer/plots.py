@@ -73,10 +73,10 @@ def plot_runs(runs: dict[str, np.ndarray], path: Path, title: str = "") -> Path:
         base0 = runs[name][np.isfinite(_col(runs[name], "base_x"))][:1]
         b0 = (np.array([_col(base0, "base_x")[0], _col(base0, "base_y")[0]])
               if len(base0) else np.zeros(2))
-        for axis, c in (("x", "tab:blue"), ("y", "tab:orange")):
-            ts.plot(t, (_col(runs[name], f"base_{axis}") - b0[axis == "y"]) * 100, color=c,
+        for j, axis, c in ((0, "x", "tab:blue"), (1, "y", "tab:orange")):
+            ts.plot(t, (_col(runs[name], f"base_{axis}") - b0[j]) * 100, color=c,
                     lw=0.8, label=f"base {axis}")
-            ts.plot(t, (_col(runs[name], f"pred_ext_{axis}") - b0[axis == "y"]) * 100, color=c,
+            ts.plot(t, (_col(runs[name], f"pred_ext_{axis}") - b0[j]) * 100, color=c,
                     lw=0.8, ls=":", label=f"predicted {axis}")
             ts.plot(t, _col(runs[name], f"err_d{axis}") * 100, color=c, lw=0.8, alpha=0.5,
                     ls="--", label=f"error d{axis}")
