@@ -9,6 +9,7 @@ import threading
 import cv2
 import numpy as np
 import pytest
+from stabilizer_scene import TAG_SIZE_M, K, camera_pose, plane_to_pixel_h, render
 
 from stabilizer.interfaces import Frame
 from stabilizer.tracker import (
@@ -71,56 +72,6 @@ def test_one_family_per_detector_and_known_ids():
         AprilTagTracker(plane, base_id=587, ee_id=1)
     with pytest.raises(TrackerConfigError, match="must differ"):
         AprilTagTracker(plane, base_id=3, ee_id=3)
-
-
-# --- synthetic scenes: an overhead pinhole camera looking at two tags on the table plane ---
-
-K = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])
-TAG_SIZE_M = 0.04
-
-
-def camera_pose(tilt_rad=0.15):
-    """Plane -> camera: camera 0.9 m above the plane, looking down, slightly tilted."""
-    r_down = np.diag([1.0, -1.0, -1.0])       # plane y forward = image up, z towards camera
-    r_tilt, _ = cv2.Rodrigues(np.array([tilt_rad, 0.05, 0.02]))
-    r = r_tilt @ r_down
-    t = np.array([0.0, 0.1, 0.9])
-    return r, t
-
-
-def plane_to_pixel_h(r, t):
-    """Homography of the z = 0 plane into OpenCV pixels: K [r1 r2 t]."""
-    return K @ np.c_[r[:, 0], r[:, 1], t]
-
-
-def tag_texture(tag_id, bit_px=12):
-    """Canonical tag36h11 black square (8 x 8 bits) with a white margin of 2 bits."""
-    aruco = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
-    marker = cv2.aruco.generateImageMarker(aruco, tag_id, 8 * bit_px, borderBits=1)
-    return cv2.copyMakeBorder(marker, 2 * bit_px, 2 * bit_px, 2 * bit_px, 2 * bit_px,
-                              cv2.BORDER_CONSTANT, value=255), bit_px
-
-
-def render(tags_xy_m, ids, r, t, size=(640, 480), supersample=4):
-    """Grey image of tags centred at tags_xy_m (m) on the plane: warped at 4x, area-averaged."""
-    s = supersample
-    # OpenCV convention at both scales: x_hi = s x + (s - 1) / 2
-    to_hi = np.array([[s, 0, (s - 1) / 2], [0, s, (s - 1) / 2], [0, 0, 1]])
-    hi_size = (size[0] * s, size[1] * s)
-    image = np.full(hi_size[::-1], 255, np.uint8)
-    h_plane = to_hi @ plane_to_pixel_h(r, t)
-    for (x, y), tag_id in zip(tags_xy_m, ids, strict=True):
-        tex, bit_px = tag_texture(tag_id)
-        metres_per_px = TAG_SIZE_M / (8 * bit_px)
-        c = (tex.shape[0] - 1) / 2  # texture centre in OpenCV convention
-        # texture pixel (u, v) -> plane: u right = +x, v down = -y
-        tex_to_plane = np.array([[metres_per_px, 0, x - c * metres_per_px],
-                                 [0, -metres_per_px, y + c * metres_per_px], [0, 0, 1]])
-        h = h_plane @ tex_to_plane
-        mask = cv2.warpPerspective(np.full_like(tex, 255), h, hi_size, flags=cv2.INTER_NEAREST)
-        warped = cv2.warpPerspective(tex, h, hi_size, flags=cv2.INTER_LINEAR)
-        image = np.where(mask > 0, warped, image)
-    return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
 
 TRUE_XY = np.array([[0.03, 0.05], [-0.06, 0.21]])

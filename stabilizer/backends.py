@@ -1,0 +1,166 @@
+"""Where the loop runs: a small factory from options to a backend (camera frames, tracker,
+actuators, and for the simulator the true base motion for the oracle).
+
+Only the simulator exists today; a hardware backend (dynamixel-sdk servos, a live camera)
+adds one branch to `make_backend` and its options (port, baud, ids, camera device) to
+`BackendOptions`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
+from stabilizer.session import SessionMeta, SessionWriter
+from stabilizer.tracker import AprilTagTracker, HomographyPlane
+
+TRAINING_SAMPLES = 3604
+"""Paper: the AR model was fitted on N = 3604 camera samples of motion with motors held."""
+TRAINING_SEED_OFFSET = 100_003
+"""The training realisation of a seeded disturbance uses seed + this: never the scored one."""
+
+
+class BackendError(ValueError):
+    """A backend cannot be built from the options (bad motion source, unknown backend)."""
+
+
+@dataclass(frozen=True)
+class BackendOptions:
+    """Everything that selects and configures a backend."""
+
+    kind: str = "sim"
+    motion: str = "ar11"
+    seed: int = 0
+    camera: str = "render"
+    duration_s: float = 60.0
+    motion_t_s: np.ndarray | None = None
+    motion_xy_m: np.ndarray | None = None
+
+
+class PassThroughTracker:
+    """The ideal camera measures plane positions itself; frames carry the observation."""
+
+    def observe(self, frame: Frame) -> Observation:
+        return frame.observation if frame.observation is not None else \
+            Observation(frame.t_s, None, None)
+
+
+class _GoalTap:
+    """Actuators that remember the last goal sent (for motors.csv)."""
+
+    def __init__(self, arm: Actuators):
+        self.arm, self.last_goal = arm, None
+
+    def send(self, goal) -> None:
+        self.last_goal = goal
+        self.arm.send(goal)
+
+    def read(self):
+        return self.arm.read()
+
+    def close(self) -> None:
+        self.arm.close()
+
+
+@dataclass
+class Backend:
+    """A runnable backend: frames (iterating advances the world), tracker, actuators."""
+
+    frames: Callable[[], Iterator[Frame]]
+    tracker: Tracker
+    arm: Actuators
+    frame_period_s: float
+    n_frames: int
+    base_true_m: Callable[[float], np.ndarray] | None
+    metadata: SessionMeta | None
+    ee_true_m: Callable[[], np.ndarray] | None = None
+
+    def recording(self, frames: Iterator[Frame], target: Path, force: bool) -> Iterator[Frame]:
+        """Pass frames through while writing them (and truth, motors) as a session; the
+        goals the loop sends are tapped from `arm`."""
+        if self.metadata is None:
+            raise BackendError("this backend cannot record sessions")
+        self.arm = tap = _GoalTap(self.arm)
+        return self._record(frames, SessionWriter(target, self.metadata, force=force), tap)
+
+    def _record(self, frames, writer: SessionWriter, tap: _GoalTap) -> Iterator[Frame]:
+        with writer:
+            for frame in frames:
+                if frame.image is None:
+                    raise BackendError("--record needs image frames (--camera render)")
+                writer.add_frame(frame.t_s, frame.image)
+                yield frame
+                state = self.arm.read()
+                goal = tap.last_goal
+                if goal is not None:
+                    writer.add_motors(frame.t_s, goal.pan_rad, state.pan_rad, goal.ext_motor_rad,
+                                      state.ext_motor_rad)
+                if self.base_true_m is not None and self.ee_true_m is not None:
+                    writer.add_truth(frame.t_s, self.base_true_m(frame.t_s), self.ee_true_m())
+
+
+def _sim_backend(options: BackendOptions) -> Backend:
+    """The embedded simulator (sim.backend)."""
+    from sim.backend import SimConfig, make_sim
+    from sim.motion import MotionError, motion_from_spec, series_motion
+
+    try:
+        if options.motion_xy_m is not None:
+            motion = series_motion(options.motion_t_s, options.motion_xy_m, source="replay")
+        else:
+            motion = motion_from_spec(options.motion, options.duration_s, options.seed)
+    except (MotionError, OSError) as exc:
+        raise BackendError(str(exc)) from None
+    sim = make_sim(SimConfig(motion=motion, camera=options.camera, seed=options.seed,
+                             duration_s=options.duration_s))
+    meta = sim.session_metadata()
+    meta = meta if isinstance(meta, SessionMeta) else SessionMeta.from_dict(meta)
+    if options.camera == "ideal":
+        tracker: Tracker = PassThroughTracker()
+    else:
+        tracker = AprilTagTracker(HomographyPlane(meta.homography()), meta.base_tag_id,
+                                  meta.ee_tag_id, family=meta.tag_family)
+    period = 1.0 / meta.nominal_rate_hz
+    return Backend(frames=sim.camera.frames, tracker=tracker, arm=sim.arm,
+                   frame_period_s=period, n_frames=int(options.duration_s / period),
+                   base_true_m=sim.base_true_m, metadata=meta,
+                   ee_true_m=getattr(sim, "ee_true_m", None))
+
+
+def make_backend(options: BackendOptions) -> Backend:
+    """The backend named by options.kind (today: `sim`)."""
+    if options.kind == "sim":
+        return _sim_backend(options)
+    raise BackendError(f"unknown backend {options.kind!r} (available: sim)")
+
+
+def training_series(options: BackendOptions, fit_s: float):
+    """The predictor's training data and its rate: a separate seeded realisation of a
+    synthetic disturbance (paper-size, N = 3604), or the first fit_s seconds of a recorded
+    one, which is then cut from the disturbance the loop is scored on."""
+    from sim.motion import AR_RATE_HZ, MotionError, motion_from_spec
+
+    rate = AR_RATE_HZ
+    try:
+        if options.motion == "ar11":
+            n = TRAINING_SAMPLES
+            motion = motion_from_spec("ar11", n / rate, options.seed + TRAINING_SEED_OFFSET)
+            t = np.arange(n) / rate
+            return np.array([motion.position(ti) for ti in t]), rate, options
+        full = motion_from_spec(options.motion, options.duration_s + fit_s, options.seed)
+    except (MotionError, OSError) as exc:
+        raise BackendError(str(exc)) from None
+    t = np.arange(0, full.end_s, 1 / rate)
+    n_fit = int(round(fit_s * rate))
+    if n_fit < 50 or len(t) - n_fit < 50:
+        raise BackendError(f"motion {options.motion} ({full.end_s:.1f} s) is too short for "
+                           f"--fit-s {fit_s:g} plus a run")
+    xy = np.array([full.position(ti) for ti in t])
+    run_t, run_xy = t[n_fit:] - t[n_fit], xy[n_fit:]
+    duration = min(options.duration_s, float(run_t[-1]))
+    return xy[:n_fit], rate, replace(options, motion_t_s=run_t, motion_xy_m=run_xy,
+                                     duration_s=duration)
