@@ -298,6 +298,8 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
         raise BadInput(f"{predictor_path}: predictor file not found")
     models, ext_dict = load_models(model_path, pan_model_path)
     h = parse_horizon(horizon)
+    if h == "auto" and ext_dict is None:
+        raise BadInput("--horizon auto needs --model MODEL.json (its delay_s)")
 
     options = BackendOptions(kind=backend, motion=motion, seed=seed, camera=camera,
                              duration_s=duration_s)
@@ -324,8 +326,6 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
             training, rate_hz, options = training_series(options, fit_s)
         frame_period = 1.0 / rate_hz
         if h == "auto":
-            if ext_dict is None:
-                raise BadInput("--horizon auto needs --model MODEL.json (its delay_s)")
             k = auto_horizon(models[1].delay_s, frame_period)
             h = (k, k)
         specs = [RunSpec(predict_name, h[0], h[1], preview)]

@@ -4,6 +4,7 @@ motion, its prediction and the error over time."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import matplotlib
@@ -92,6 +93,9 @@ def plot_runs(runs: dict[str, np.ndarray], path: Path, title: str = "") -> Path:
     kde_ax.legend(fontsize=8, markerscale=4)
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=110)
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
-    return Path(path)
+    os.replace(tmp, path)
+    return path

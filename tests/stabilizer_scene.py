@@ -54,3 +54,24 @@ def render(tags_xy_m, ids, r, t, size=(640, 480), supersample=4):
     return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
 
+
+
+def write_session(target, n=80, rate_hz=26.0, ee_wobble_m=0.01, base_id=0, ee_id=1):
+    """A recorded session of a moving base and an end-effector wobbling by ee_wobble_m in x;
+    returns the true end-effector x offsets from its start (m)."""
+    from stabilizer.session import SessionMeta, SessionWriter
+
+    r, t = camera_pose(0.0)
+    h = plane_to_pixel_h(r, t)
+    meta = SessionMeta(frame_width=640, frame_height=480, camera_matrix=K.tolist(),
+                       tag_size_m=TAG_SIZE_M, base_tag_id=base_id, ee_tag_id=ee_id,
+                       nominal_rate_hz=rate_hz, source="camera",
+                       plane_homography_px_to_m=np.linalg.inv(h).tolist())
+    times = np.arange(n) / rate_hz
+    dx = ee_wobble_m * np.sin(2 * np.pi * 0.7 * times)
+    with SessionWriter(target, meta) as w:
+        for ti, dxi in zip(times, dx, strict=True):
+            base = (0.02 * np.sin(2 * np.pi * 0.5 * ti), -0.05)
+            ee = (dxi, 0.12)
+            w.add_frame(float(ti), render([base, ee], (base_id, ee_id), r, t))
+    return dx
