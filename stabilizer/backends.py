@@ -20,6 +20,11 @@ from stabilizer.tracker import AprilTagTracker, HomographyPlane
 
 TRAINING_SAMPLES = 3604
 """Paper: the AR model was fitted on N = 3604 camera samples of motion with motors held."""
+PROFILE_VELOCITY = (46, 125)
+"""Dynamixel profile velocity registers for the paper's 1.1 / 3.0 rad/s speed limits
+(REFERENCE.md section 6): the servo shapes its goal, the stabilizer never exceeds them."""
+MOTION_ALIASES = {"ar11": "ar"}
+"""CLI names of the sim's motion specs (`ar11`: paper Table 3 AR(11) models)."""
 TRAINING_SEED_OFFSET = 100_003
 """The training realisation of a seeded disturbance uses seed + this: never the scored one."""
 
@@ -112,11 +117,12 @@ def _sim_backend(options: BackendOptions) -> Backend:
         if options.motion_xy_m is not None:
             motion = series_motion(options.motion_t_s, options.motion_xy_m, source="replay")
         else:
-            motion = motion_from_spec(options.motion, options.duration_s, options.seed)
+            motion = motion_from_spec(MOTION_ALIASES.get(options.motion, options.motion),
+                                      options.duration_s, options.seed)
     except (MotionError, OSError) as exc:
         raise BackendError(str(exc)) from None
     sim = make_sim(SimConfig(motion=motion, camera=options.camera, seed=options.seed,
-                             duration_s=options.duration_s))
+                             duration_s=options.duration_s, profile_velocity=PROFILE_VELOCITY))
     meta = sim.session_metadata()
     meta = meta if isinstance(meta, SessionMeta) else SessionMeta.from_dict(meta)
     if options.camera == "ideal":
@@ -148,10 +154,11 @@ def training_series(options: BackendOptions, fit_s: float):
     try:
         if options.motion == "ar11":
             n = TRAINING_SAMPLES
-            motion = motion_from_spec("ar11", n / rate, options.seed + TRAINING_SEED_OFFSET)
+            motion = motion_from_spec("ar", n / rate, options.seed + TRAINING_SEED_OFFSET)
             t = np.arange(n) / rate
             return np.array([motion.position(ti) for ti in t]), rate, options
-        full = motion_from_spec(options.motion, options.duration_s + fit_s, options.seed)
+        full = motion_from_spec(MOTION_ALIASES.get(options.motion, options.motion),
+                                options.duration_s + fit_s, options.seed)
     except (MotionError, OSError) as exc:
         raise BackendError(str(exc)) from None
     t = np.arange(0, full.end_s, 1 / rate)
