@@ -1,0 +1,191 @@
+"""Reading motion recordings into plane metres at the camera rate: motion CSV (`t,x,y`, m),
+OpenSim/Vicon `.trc` marker files (mm or m; Y is vertical so the overhead plane is X-Z),
+recorded session directories with `truth.csv`; resampling, gap report and the bad-input
+checks (InputError carries the one-line message the CLI prints with exit code 2)."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+IRREGULAR_REL = 0.05  # timestamp spread (max-min of dt, relative to the median) that warns
+GAP_FACTOR = 1.5  # a time step this many median periods long is a gap, not interpolated
+
+
+class InputError(ValueError):
+    """Bad input: unreadable file, missing columns, too few samples, constant series."""
+
+
+@dataclass
+class Motion:
+    """A base-position series: times (s), plane positions (m, NaN = missing), provenance."""
+
+    t_s: np.ndarray
+    xy_m: np.ndarray
+    source: str
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def rate_hz(self) -> float:
+        return float(1.0 / np.median(np.diff(self.t_s))) if len(self.t_s) > 1 else 0.0
+
+
+def _float(s: str) -> float:
+    s = s.strip()
+    if s == "" or s.lower() in ("nan", "na", "null"):
+        return float("nan")
+    return float(s)
+
+
+def read_motion_csv(path: Path, cols: tuple[str, str, str] = ("t", "x", "y")) -> Motion:
+    """Motion CSV: header row with `t,x,y` (metres), `#` comment lines; empty cell = missing."""
+    try:
+        with open(path, newline="") as fh:
+            rows = [r for r in csv.reader(line for line in fh if not line.lstrip().startswith("#"))
+                    if r and any(c.strip() for c in r)]
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read {path}: {getattr(e, 'strerror', None) or e}") from None
+    if not rows:
+        raise InputError(f"{path}: empty file (expected a header row {','.join(cols)})")
+    header = [h.strip() for h in rows[0]]
+    missing = [c for c in cols if c not in header]
+    if missing:
+        raise InputError(f"{path}: missing column(s) {', '.join(missing)} "
+                         f"(found: {', '.join(header) or 'none'})")
+    idx = [header.index(c) for c in cols]
+    data = np.full((len(rows) - 1, 3), np.nan)
+    for i, r in enumerate(rows[1:]):
+        try:
+            data[i] = [_float(r[j]) if j < len(r) else np.nan for j in idx]
+        except ValueError:
+            raise InputError(f"{path}: line {i + 2}: not a number in {r!r}") from None
+    return Motion(data[:, 0], data[:, 1:], str(path))
+
+
+def read_trc(path: Path, marker: str) -> Motion:
+    """OpenSim .trc marker file: marker's X and Z (overhead plane; Y is vertical) in metres."""
+    try:
+        lines = Path(path).read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise InputError(f"cannot read {path}: {getattr(e, 'strerror', None) or e}") from None
+    if len(lines) < 6 or not lines[0].startswith("PathFileType"):
+        raise InputError(f"{path}: not a .trc marker file (no PathFileType header)")
+    keys = lines[1].split("\t")
+    vals = lines[2].split("\t")
+    meta = dict(zip(keys, vals, strict=False))
+    units = meta.get("Units", "mm").strip().lower()
+    scale = {"mm": 1e-3, "m": 1.0, "cm": 1e-2}.get(units)
+    if scale is None:
+        raise InputError(f"{path}: unknown units {units!r} (mm, cm or m)")
+    names = [n.strip() for n in lines[3].split("\t")]
+    markers = [n for n in names[2:] if n]
+    if marker not in markers:
+        raise InputError(f"{path}: no marker {marker!r} (markers: {', '.join(markers)})")
+    col = 2 + 3 * markers.index(marker)  # Frame#, Time, then X/Y/Z per marker
+    rows = []
+    for line in lines[4:]:
+        f = line.split("\t")
+        try:
+            float(f[0])
+        except (ValueError, IndexError):
+            continue  # the X1/Y1/Z1 row and blank lines
+        try:
+            rows.append([_float(f[1]), *(_float(f[c]) if c < len(f) else np.nan
+                                          for c in (col, col + 2))])
+        except ValueError:
+            raise InputError(f"{path}: not a number in frame {f[0]}") from None
+    if not rows:
+        raise InputError(f"{path}: no data rows")
+    d = np.asarray(rows)
+    return Motion(d[:, 0], d[:, 1:] * scale, f"{path}:{marker}")
+
+
+def read_motion(path: str | Path, marker: str | None = None) -> Motion:
+    """Any supported recording: .trc (needs marker), session directory (truth.csv), CSV."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"cannot read {p}: no such file or directory")
+    if p.is_dir():
+        truth = p / "truth.csv"
+        if not truth.exists():
+            raise InputError(f"{p}: session directory without truth.csv "
+                             "(camera sessions need the tracker: use `stabilize`)")
+        m = read_motion_csv(truth, ("t", "base_x", "base_y"))
+    elif p.suffix.lower() == ".trc":
+        if not marker:
+            raise InputError(f"{p}: a .trc file needs --marker NAME")
+        m = read_trc(p, marker)
+    else:
+        m = read_motion_csv(p)
+    check_motion(m)
+    return m
+
+
+def check_motion(m: Motion) -> None:
+    """Times finite and strictly increasing; each coordinate present and not constant."""
+    if len(m.t_s) < 2:
+        raise InputError(f"{m.source}: {len(m.t_s)} sample(s); need a series")
+    if not np.all(np.isfinite(m.t_s)):
+        raise InputError(f"{m.source}: missing or non-numeric time stamps")
+    if np.any(np.diff(m.t_s) <= 0):
+        i = int(np.flatnonzero(np.diff(m.t_s) <= 0)[0])
+        raise InputError(f"{m.source}: time stamps not increasing at sample {i + 1} "
+                         f"({m.t_s[i]:g} then {m.t_s[i + 1]:g} s)")
+    for j, ax in enumerate("xy"):
+        v = m.xy_m[:, j][~np.isnan(m.xy_m[:, j])]
+        if len(v) == 0:
+            raise InputError(f"{m.source}: coordinate {ax} has no values")
+        if np.ptp(v) == 0:
+            raise InputError(f"{m.source}: coordinate {ax} is constant ({v[0]:g} m); "
+                             "nothing to model")
+
+
+def resample(m: Motion, rate_hz: float) -> Motion:
+    """Linear interpolation onto a uniform grid at rate_hz; never across NaN or time gaps.
+
+    Warns for irregular timestamps; a regular series already at rate_hz is kept as is.
+    """
+    dt = np.diff(m.t_s)
+    med = float(np.median(dt))
+    warnings = list(m.warnings)
+    spread = float((dt.max() - dt.min()) / med)
+    if spread > IRREGULAR_REL:
+        warnings.append(f"irregular time stamps (steps {dt.min() * 1e3:.1f}-{dt.max() * 1e3:.1f} "
+                        f"ms, median {med * 1e3:.1f} ms): resampled to {rate_hz:g} Hz")
+    if spread <= IRREGULAR_REL and abs(1.0 / med - rate_hz) <= 0.005 * rate_hz:
+        return Motion(m.t_s.copy(), m.xy_m.copy(), m.source, warnings)
+    t = m.t_s[0] + np.arange(int(np.floor((m.t_s[-1] - m.t_s[0]) * rate_hz + 1e-9)) + 1) / rate_hz
+    i = np.clip(np.searchsorted(m.t_s, t, side="right") - 1, 0, len(m.t_s) - 2)
+    t0, t1 = m.t_s[i], m.t_s[i + 1]
+    w = ((t - t0) / (t1 - t0))[:, None]
+    xy = (1 - w) * m.xy_m[i] + w * m.xy_m[i + 1]
+    exact = np.isclose(w[:, 0], 0.0)
+    xy[exact] = m.xy_m[i[exact]]  # on a source sample: no need for the next one
+    gap = (t1 - t0) > GAP_FACTOR * med
+    xy[gap & ~exact] = np.nan
+    return Motion(t, xy, m.source, warnings)
+
+
+def gap_report(m: Motion) -> dict:
+    """Missing samples (NaN rows): count, number of runs, longest run (frames and s)."""
+    bad = np.isnan(m.xy_m).any(axis=1)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], bad.astype(int), [0]])))
+    runs = edges[1::2] - edges[::2]
+    longest = int(runs.max()) if len(runs) else 0
+    period = 1.0 / m.rate_hz if m.rate_hz else 0.0
+    return {"missing": int(bad.sum()), "gaps": int(len(runs)), "longest_frames": longest,
+            "longest_s": longest * period}
+
+
+def write_motion_csv(path: Path, t_s: np.ndarray, xy_m: np.ndarray, comment: str = "") -> None:
+    """Motion CSV `t,x,y` (metres); NaN written as an empty cell."""
+    with open(path, "w", newline="") as fh:
+        if comment:
+            fh.write(f"# {comment}\n")
+        fh.write("t,x,y\n")
+        for t, (x, y) in zip(t_s, xy_m, strict=True):
+            fh.write(f"{t:.6f},{'' if np.isnan(x) else f'{x:.9g}'},"
+                     f"{'' if np.isnan(y) else f'{y:.9g}'}\n")
