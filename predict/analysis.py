@@ -12,6 +12,7 @@ from statsmodels.tsa.stattools import acf, adfuller, pacf
 from predict.base import Predictor, make_predictor
 
 CM = 100.0
+SEPARATOR = 64  # NaN rows between concatenated recordings (longer than any lag or coast)
 
 
 def adf(x: np.ndarray) -> dict:
@@ -70,25 +71,36 @@ def error_stats(e: np.ndarray) -> dict:
             "n": int(ok.sum())}
 
 
-def validate(p: Predictor, t_s: np.ndarray, xy_m: np.ndarray, k: int, start: int) -> dict:
-    """k-step validation of a fitted predictor on samples >= start of (t, xy), beside hold.
+def validate_jobs(p: Predictor, jobs: list[tuple[np.ndarray, np.ndarray, int]], k: int
+                  ) -> tuple[dict, list[tuple[np.ndarray, ...]]]:
+    """Pooled k-step validation of a fitted predictor beside hold.
 
-    The whole series is streamed (samples before `start` are warm-up, not scored), so a
-    chronological split sees the same anchor and history it would have live.
+    jobs: (t, xy, start) per recording; each whole recording is streamed and only targets at
+    index >= start are scored, so a chronological split sees the anchor and history it would
+    have live. Returns (stats, per job (t, xy, predictions, hold predictions, start)).
     """
-    pred = stream_predictions(p, t_s, xy_m, k)
-    hold = stream_predictions(make_predictor("hold"), t_s, xy_m, k)
-    e = kstep_errors(pred, xy_m, k, start)
-    eh = kstep_errors(hold, xy_m, k, start)
-    s = error_stats(e)
-    h = error_stats(eh)
-    first = int(np.argmax(~np.isnan(xy_m).any(axis=1)))
+    e, eh, runs = [], [], []
+    finite = True
+    for t, xy, start in jobs:
+        pr = stream_predictions(p, t, xy, k)
+        ho = stream_predictions(make_predictor("hold"), t, xy, k)
+        first = int(np.argmax(~np.isnan(xy).any(axis=1)))
+        finite = finite and bool(np.isfinite(pr[first:]).all())
+        e.append(kstep_errors(pr, xy, k, start))
+        eh.append(kstep_errors(ho, xy, k, start))
+        runs.append((t, xy, pr, ho, start))
+    s = error_stats(np.vstack(e))
+    h = error_stats(np.vstack(eh))
     s.update({"hold_mae_x_cm": h["mae_x_cm"], "hold_mae_y_cm": h["mae_y_cm"],
-              "hold_std_x_cm": h["std_x_cm"], "hold_std_y_cm": h["std_y_cm"],
-              "finite": bool(np.isfinite(pred[first:]).all())})
+              "hold_std_x_cm": h["std_x_cm"], "hold_std_y_cm": h["std_y_cm"], "finite": finite})
     for ax in "xy":
         s[f"reduction_{ax}_pct"] = 100.0 * (1 - s[f"mae_{ax}_cm"] / h[f"mae_{ax}_cm"])
-    return s
+    return s, runs
+
+
+def validate(p: Predictor, t_s: np.ndarray, xy_m: np.ndarray, k: int, start: int) -> dict:
+    """k-step validation on samples >= start of one recording (see validate_jobs)."""
+    return validate_jobs(p, [(t_s, xy_m, start)], k)[0]
 
 
 def choose_method(xy_m: np.ndarray, rate_hz: float, k: int, candidates: list[str],
@@ -113,3 +125,43 @@ def choose_method(xy_m: np.ndarray, rate_hz: float, k: int, candidates: list[str
         if v["finite"]:
             scores[name] = v["mae_x_cm"] + v["mae_y_cm"]
     return min(scores, key=scores.get), scores
+
+
+def concat_recordings(xys: list[np.ndarray]) -> np.ndarray:
+    """One training series from several recordings, each as deviations from its first sample,
+    separated by NaN rows (missing frames) so no lag spans two recordings."""
+    if len(xys) == 1:
+        return xys[0]
+    parts = []
+    for xy in xys:
+        first = xy[int(np.argmax(~np.isnan(xy).any(axis=1)))]
+        parts += [xy - first, np.full((SEPARATOR, 2), np.nan)]
+    return np.vstack(parts[:-1])
+
+
+def leave_one_out(recs: dict[str, tuple[np.ndarray, np.ndarray]], rate_hz: float, k: int,
+                  methods: list[str], **kwargs) -> dict:
+    """Leave-one-recording-out k-step validation: fit on the other recordings, stream the
+    held-out one whole. Also 'chosen': per fold the method choose_method picks on the
+    training recordings only. Returns pooled stats per method and the choices per fold."""
+    errors: dict[str, list[np.ndarray]] = {m: [] for m in ["hold", *methods, "chosen"]}
+    chosen: dict[str, str] = {}
+    finite = {m: True for m in errors}
+    for test, (t, xy) in recs.items():
+        train = concat_recordings([v[1] for n, v in recs.items() if n != test])
+        chosen[test], _ = choose_method(train, rate_hz, k, methods, **kwargs)
+        fitted = {}
+        for m in dict.fromkeys(["hold", *methods, chosen[test]]):
+            fitted[m] = make_predictor(m, horizon=k, **kwargs).fit(train, rate_hz)
+        fitted["chosen"] = fitted[chosen[test]]
+        for m in errors:
+            pr = stream_predictions(fitted[m], t, xy, k)
+            finite[m] = finite[m] and bool(np.isfinite(pr[int(np.argmax(~np.isnan(xy).any(
+                axis=1))):]).all())
+            errors[m].append(kstep_errors(pr, xy, k))
+    stats = {m: error_stats(np.vstack(e)) for m, e in errors.items()}
+    for m, s in stats.items():
+        s["finite"] = finite[m]
+        for ax in "xy":
+            s[f"ratio_{ax}"] = s[f"mae_{ax}_cm"] / stats["hold"][f"mae_{ax}_cm"]
+    return {"stats": stats, "chosen": chosen}

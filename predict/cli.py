@@ -21,9 +21,8 @@ from predict.analysis import (
     acf_pacf,
     adf,
     choose_method,
-    error_stats,
-    kstep_errors,
-    stream_predictions,
+    concat_recordings,
+    validate_jobs,
 )
 from predict.ar import ARFitError
 from predict.base import PREDICTORS, make_predictor
@@ -31,23 +30,10 @@ from predict.io import InputError, Motion, gap_report, read_motion, resample
 
 MIN_TRAIN = 20  # samples
 PER_ORDER = 5  # training samples per AR order at least
-SEPARATOR = 64  # NaN rows between concatenated recordings (longer than any lag or coast)
 
 
 class Failed(Exception):
     """The computation ran but failed its own checks (exit 3)."""
-
-
-def concat_recordings(xys: list[np.ndarray]) -> np.ndarray:
-    """One training series from several recordings, each as deviations from its first sample,
-    separated by NaN rows (missing frames) so no lag spans two recordings."""
-    if len(xys) == 1:
-        return xys[0]
-    parts = []
-    for xy in xys:
-        first = xy[int(np.argmax(~np.isnan(xy).any(axis=1)))]
-        parts += [xy - first, np.full((SEPARATOR, 2), np.nan)]
-    return np.vstack(parts[:-1])
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -55,27 +41,6 @@ def _atomic_write(path: Path, text: str) -> None:
     with os.fdopen(fd, "w") as fh:
         fh.write(text)
     os.replace(tmp, path)
-
-
-def evaluate(p, jobs: list[tuple[np.ndarray, np.ndarray, int]], k: int):
-    """Pooled k-step errors of p and of hold over validation jobs (t, xy, first scored index)."""
-    e, eh, preds = [], [], []
-    for t, xy, start in jobs:
-        pr = stream_predictions(p, t, xy, k)
-        ho = stream_predictions(make_predictor("hold"), t, xy, k)
-        first = int(np.argmax(~np.isnan(xy).any(axis=1)))
-        if not np.isfinite(pr[first:]).all():
-            raise Failed(f"{p.name}: non-finite prediction")
-        e.append(kstep_errors(pr, xy, k, start))
-        eh.append(kstep_errors(ho, xy, k, start))
-        preds.append((t, xy, pr, ho, start))
-    s = error_stats(np.vstack(e))
-    h = error_stats(np.vstack(eh))
-    s.update({"hold_mae_x_cm": h["mae_x_cm"], "hold_mae_y_cm": h["mae_y_cm"],
-              "hold_std_x_cm": h["std_x_cm"], "hold_std_y_cm": h["std_y_cm"]})
-    for ax in "xy":
-        s[f"reduction_{ax}_pct"] = 100.0 * (1 - s[f"mae_{ax}_cm"] / h[f"mae_{ax}_cm"])
-    return s, preds
 
 
 def method_entry(name: str, train: np.ndarray, rate: float, k: int, jobs, opts: dict):
@@ -88,7 +53,9 @@ def method_entry(name: str, train: np.ndarray, rate: float, k: int, jobs, opts: 
     stationary = d.get("stationary")
     if stationary and not all(v is None or v for v in stationary.values()):
         raise Failed(f"{name}: unstable model used")
-    v, preds = evaluate(p, jobs, k)
+    v, preds = validate_jobs(p, jobs, k)
+    if not v["finite"]:
+        raise Failed(f"{name}: non-finite prediction")
     entry = {"method": name, "horizon": k, **d,
              "bic": None if d.get("bic") is None else
              {"orders": list(range(1, len(d["bic"]["x"]) + 1)), **d["bic"]},

@@ -237,6 +237,21 @@ class LinearPredictor:
         }
 
     @classmethod
+    def from_coefs(cls, coefs_x, coefs_y, rate_hz: float, sigma2=(np.nan, np.nan)
+                   ) -> LinearPredictor:
+        """A fixed, known AR model (e.g. the paper's Table 3) as an `ar` predictor."""
+        p = cls("ar", order=max(len(coefs_x), len(coefs_y)))
+        p.rate_hz = float(rate_hz)
+        for ax, a, s2 in zip(AXES, (coefs_x, coefs_y), sigma2, strict=True):
+            a = np.asarray(a, float)
+            p.levels[ax] = a
+            p.fits[ax] = ARFit(method="given", order=len(a), coefs=a, sigma2=float(s2),
+                               bic=np.full(len(a), np.nan), max_root=max_root_modulus(a), n=0,
+                               requested="given")
+        p.reset()
+        return p
+
+    @classmethod
     def from_dict(cls, d: dict) -> LinearPredictor:
         p = cls(d["name"], **d["config"])
         p.rate_hz = d["rate_hz"]
