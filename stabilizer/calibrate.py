@@ -1,0 +1,163 @@
+"""Plane calibration from one camera frame: AprilTags laid at known plane positions (m) ->
+the pixel-to-plane homography that session.json stores (`plane_homography_px_to_m`).
+
+Procedure: lay at least four tags of the tracker's family flat at the height the arm's tags
+move in, measure their centres in the plane frame (x right, y forward, metres), capture one
+frame, run `python -m stabilizer.calibrate FRAME --tag ID:X,Y ...`. With five or more tags
+the fit is over-determined and its residual is checked; a bad residual exits 3.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+import cv2
+import numpy as np
+
+from stabilizer.camera_live import CameraError, CameraFrames
+from stabilizer.session import SessionError, SessionMeta
+from stabilizer.tracker import TrackerConfigError, apply_homography, detect_tags, make_detector
+
+MAX_RESIDUAL_M = 0.003
+"""A calibration whose worst tag misses its measured position by more than 3 mm is refused."""
+
+
+class CalibrationError(ValueError):
+    """Too few known tags seen (bad input) - one line."""
+
+
+def fit_plane_homography(centres_px: np.ndarray, plane_xy_m: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """DLT homography H with plane ~ H [px, 1] (least squares over all points, no RANSAC so a
+    mismeasured tag shows in the residuals); returns (H, residual per tag in m)."""
+    if len(centres_px) < 4:
+        raise CalibrationError(f"need at least 4 known tags in view, found {len(centres_px)}")
+    h, _ = cv2.findHomography(np.asarray(centres_px, float), np.asarray(plane_xy_m, float), 0)
+    if h is None:
+        raise CalibrationError("tag centres are degenerate (collinear?); spread them out")
+    residual = np.linalg.norm(apply_homography(h, centres_px) - plane_xy_m, axis=1)
+    return h, residual
+
+
+def default_camera_matrix(width: int, height: int) -> list[list[float]]:
+    """Pinhole guess (f = width px, about 53 deg horizontal field) when no intrinsics are known;
+    the homography does not use it."""
+    return [[float(width), 0.0, (width - 1) / 2], [0.0, float(width), (height - 1) / 2],
+            [0.0, 0.0, 1.0]]
+
+
+def calibrate_image(image: np.ndarray, known_m: dict[int, tuple[float, float]],
+                    family: str = "tag36h11") -> dict:
+    """Detect the known tags in a grey image and fit the homography; a report dict."""
+    found = {d.tag_id: d for d in detect_tags(make_detector(family), image)}
+    ids = sorted(set(found) & set(known_m))
+    missing = sorted(set(known_m) - set(found))
+    px = np.array([found[i].centre_px for i in ids]).reshape(-1, 2)
+    xy = np.array([known_m[i] for i in ids], float).reshape(-1, 2)
+    h, residual = fit_plane_homography(px, xy)
+    return {"homography": h, "ids": ids, "missing": missing, "residual_m": residual,
+            "checked": len(ids) > 4}
+
+
+def _parse_tag(text: str) -> tuple[int, tuple[float, float]]:
+    try:
+        tag, xy = text.split(":")
+        x, y = (float(v) for v in xy.split(","))
+        return int(tag), (x, y)
+    except ValueError:
+        raise click.BadParameter(f"--tag wants ID:X,Y (metres), got {text!r}") from None
+
+
+def _first_frame(source: str) -> np.ndarray:
+    path = Path(source)
+    if path.is_file() and path.suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp", ".pgm"):
+        image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise CalibrationError(f"{path}: cannot read image")
+        return image
+    frames = CameraFrames(source, pace=False, max_frames=1).frames()
+    frame = next(iter(frames), None)
+    if frame is None:
+        raise CalibrationError(f"{source}: no frame")
+    return frame.image
+
+
+@click.command("calibrate")
+@click.argument("source")
+@click.option("--tag", "tags", multiple=True, required=True, metavar="ID:X,Y",
+              help="A tag of known centre position in the plane (m); at least 4, 5+ checks.")
+@click.option("--family", default="tag36h11", show_default=True)
+@click.option("--base-id", type=int, default=0, show_default=True)
+@click.option("--ee-id", type=int, default=1, show_default=True)
+@click.option("--tag-size", "tag_size_m", type=float, default=0.04, show_default=True,
+              help="Black-square side of the arm's tags (m).")
+@click.option("--rate", "rate_hz", type=float, default=26.0, show_default=True,
+              help="Nominal camera rate (Hz) written to the calibration.")
+@click.option("--out", "out_path", type=click.Path(path_type=Path), required=True,
+              help="Calibration JSON (session.json fields) for stabilize --calibration.")
+@click.option("--force", is_flag=True, help="Overwrite --out.")
+@click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
+def command(source, tags, family, base_id, ee_id, tag_size_m, rate_hz, out_path, force,
+            as_json):
+    """Fit the plane homography from a frame (SOURCE: image, video file or camera index)."""
+    if out_path.exists() and not force:
+        raise CalibrationError(f"{out_path} exists (use --force to overwrite)")
+    known = dict(_parse_tag(t) for t in tags)
+    try:
+        image = _first_frame(source)
+        report = calibrate_image(image, known, family)
+        h_img, w_img = image.shape[:2]
+        meta = SessionMeta(frame_width=w_img, frame_height=h_img,
+                           camera_matrix=default_camera_matrix(w_img, h_img),
+                           tag_size_m=tag_size_m, base_tag_id=base_id, ee_tag_id=ee_id,
+                           nominal_rate_hz=rate_hz, source="camera",
+                           plane_homography_px_to_m=report["homography"].tolist(),
+                           tag_family=family,
+                           notes=f"calibrated from {source} with tags {report['ids']}").validate()
+    except (CameraError, SessionError, TrackerConfigError) as exc:
+        raise CalibrationError(str(exc)) from None
+    worst = float(report["residual_m"].max())
+    out = {"calibration": str(out_path), "tags_used": report["ids"],
+           "tags_missing": report["missing"], "max_residual_mm": worst * 1e3,
+           "checked": report["checked"]}
+    if report["checked"] and worst > MAX_RESIDUAL_M:
+        raise _FailedCalibration(f"worst tag misses its measured position by {worst * 1e3:.1f} "
+                                 f"mm (> {MAX_RESIDUAL_M * 1e3:.0f} mm): re-measure the tags")
+    tmp = out_path.with_name(f".{out_path.name}.tmp")
+    tmp.write_text(meta.to_json())
+    tmp.replace(out_path)
+    if not report["checked"]:
+        click.echo("calibrate: warning: only 4 tags, the fit is exact and unchecked; "
+                   "use 5 or more", err=True)
+    if as_json:
+        click.echo(json.dumps(out))
+    else:
+        click.echo(f"wrote {out_path}: {len(report['ids'])} tags {report['ids']}, worst "
+                   f"residual {worst * 1e3:.2f} mm" +
+                   (f", not seen: {report['missing']}" if report["missing"] else ""))
+
+
+class _FailedCalibration(Exception):
+    """The fit ran but failed its residual check (exit 3)."""
+
+
+def main(argv=None) -> int:
+    try:
+        command.main(args=argv, prog_name="calibrate", standalone_mode=False)
+    except click.UsageError as exc:
+        click.echo(f"calibrate: error: {exc.format_message()}", err=True)
+        return 2
+    except CalibrationError as exc:
+        click.echo(f"calibrate: error: {exc}", err=True)
+        return 2
+    except _FailedCalibration as exc:
+        click.echo(f"calibrate: check failed: {exc}", err=True)
+        return 3
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
