@@ -1,0 +1,405 @@
+"""The simulator backend the closed loop runs against: a pymunk world, two simulated
+Dynamixels on a 50 Hz bus, the wearer's motion and an overhead camera.
+
+`make_sim(cfg)` gives a `SimBackend` with `.camera` (a FrameSource: iterating its frames
+advances the world to each frame's delivery time), `.arm` (Actuators: goals go out at the
+next bus tick, reads return the latest bus sample), `.base_true_m(t)` (the true base
+position at any time, future included, for the `oracle` predictor), `.ee_true_m()`, `.t_s`,
+`.session_metadata()` and a truth log.
+
+Delay budget (defaults; a camera-observed DoF-3 step identified against the encoder
+dynamics sees the sum of the camera terms, ~76.5 ms, the paper's tau_d = 76.48 ms):
+  - camera: capture time is mid-exposure; exposure 12 ms -> the frame is complete 6 ms later;
+    sensor readout, USB transport and driver buffering 53.5 ms (Astra at 30 fps reads out
+    in ~33 ms, plus one buffered frame of driver/ROS queueing); tag detection 17 ms
+    (REFERENCE.md section 7, 640x480 median) -> delivery = capture + 76.5 ms;
+  - bus: a goal waits for the next 50 Hz tick (0-20 ms, 10 ms on average in the closed loop;
+    0 in `sim step`, which commands on a tick), then 1 ms of packet transfer and return
+    delay before the servo applies it; positions are sampled in the same bus cycle;
+  - motor lag: the calibrated drive lag (31.5 ms MX-64, 37.0 ms MX-28) is the third pole of
+    the Table 2 dynamics, part of the identified model, not of tau_d.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from sim.camera import PinholeCamera, TagRenderer
+from sim.dynamixel import MX28, MX64, RAD_PER_TICK, SimDynamixel
+from sim.motion import Trajectory, motion_from_spec
+from sim.world import World
+from stabilizer.interfaces import Frame, JointState, Observation
+from stabilizer.kinematics import (
+    EE_OFFSET_M,
+    EXT_MOTOR_RANGE_RAD,
+    EXTENSION_RANGE_M,
+    PAN_RANGE_RAD,
+    PINION_RADIUS_M,
+    START_EXT_MOTOR_RAD,
+    START_PAN_RAD,
+    JointGoal,
+    fk_planar,
+)
+from stabilizer.session import SessionMeta
+
+BASE_NOMINAL_XY_M = (0.0, 0.0)
+"""Plane origin at the base's start; the start pose puts the end-effector at (0, 0.57)."""
+PAN_ZERO_RAD = -math.pi
+"""Pan shaft tick 0 is joint angle -pi: the joint range (-pi, pi) is one turn, 0..4096."""
+EXT_ZERO_TICK = 1024
+"""DoF-3 motor angle 0 (d3 = 0.33 m) sits at tick 1024."""
+
+
+@dataclass
+class SimConfig:
+    """Everything that defines a simulated run (seconds, metres)."""
+
+    motion: str | Trajectory = "ar"
+    seed: int = 0
+    camera: str = "render"
+    duration_s: float = 60.0
+    physics_dt_s: float = 1e-3
+    bus_rate_hz: float = 50.0
+    bus_latency_s: float = 0.001
+    camera_rate_hz: float = 26.0
+    exposure_s: float = 0.012
+    transport_s: float = 0.0535
+    processing_s: float = 0.017
+    blur: bool = True
+    noise_grey: float = 2.0
+    ideal_noise_m: float = 3e-4
+    frame_drop_prob: float = 0.0
+    tag_size_m: float = 0.06
+    base_tag_id: int = 0
+    ee_tag_id: int = 1
+    torque_on: bool = True
+    profile_velocity: tuple[int, int] = (0, 0)
+    start_pan_rad: float = START_PAN_RAD
+    start_ext_motor_rad: float = START_EXT_MOTOR_RAD
+    """Profile velocity registers (pan, ext) written at start; 0 = unlimited (Table 2)."""
+
+    def __post_init__(self):
+        if self.camera not in ("render", "ideal"):
+            raise ValueError(f"camera must be 'render' or 'ideal', got {self.camera!r}")
+        if not 0 < self.physics_dt_s <= 1e-3:
+            raise ValueError(f"physics step must be in (0, 1 ms], got {self.physics_dt_s}")
+        if self.duration_s <= 0:
+            raise ValueError(f"duration must be positive, got {self.duration_s}")
+        if self.base_tag_id == self.ee_tag_id:
+            raise ValueError("base and end-effector tag ids must differ")
+        if not 0 <= self.frame_drop_prob < 1:
+            raise ValueError(f"frame drop probability must be in [0, 1), got "
+                             f"{self.frame_drop_prob}")
+
+    @property
+    def camera_latency_s(self) -> float:
+        """Capture (mid-exposure) to delivery: exposure tail + transport + detection."""
+        return self.exposure_s / 2 + self.transport_s + self.processing_s
+
+
+@dataclass
+class TruthLog:
+    """Per physics step: time, base and end-effector plane positions, pan angle, d3."""
+
+    t_s: np.ndarray
+    base_xy_m: np.ndarray
+    ee_xy_m: np.ndarray
+    pan_rad: np.ndarray
+    d3_m: np.ndarray
+    n: int = 0
+
+    def at(self, t_s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Base, end-effector (m) and pan (rad) interpolated at time(s) t_s (<= now)."""
+        tt = self.t_s[:self.n]
+        f = lambda col: np.interp(t_s, tt, col[:self.n])  # noqa: E731
+        base = np.stack([f(self.base_xy_m[:, 0]), f(self.base_xy_m[:, 1])], -1)
+        ee = np.stack([f(self.ee_xy_m[:, 0]), f(self.ee_xy_m[:, 1])], -1)
+        return base, ee, f(self.pan_rad)
+
+
+@dataclass
+class BusSample:
+    """One bus cycle: sample time, goals (rad) and present positions (rad) of both joints."""
+
+    t_s: float
+    goal_pan: float
+    present_pan: float
+    goal_ext: float
+    present_ext: float
+    fault: str | None = None
+
+
+def pan_to_ticks(pan_rad: float) -> int:
+    return int(round((pan_rad - PAN_ZERO_RAD) / RAD_PER_TICK))
+
+
+def ticks_to_pan(ticks: int) -> float:
+    return ticks * RAD_PER_TICK + PAN_ZERO_RAD
+
+
+def ext_to_ticks(ext_motor_rad: float) -> int:
+    return int(round(ext_motor_rad / RAD_PER_TICK)) + EXT_ZERO_TICK
+
+
+def ticks_to_ext(ticks: int) -> float:
+    return (ticks - EXT_ZERO_TICK) * RAD_PER_TICK
+
+
+class SimBackend:
+    """World + servos + bus + camera, advanced on a fixed physics step (see module doc)."""
+
+    def __init__(self, cfg: SimConfig):
+        self.cfg = cfg
+        seeds = np.random.SeedSequence(cfg.seed).spawn(4)
+        motion = cfg.motion
+        if isinstance(motion, str):
+            motion = motion_from_spec(motion, cfg.duration_s, int(seeds[0].generate_state(1)[0]))
+        self.motion: Trajectory = motion
+        dt = cfg.physics_dt_s
+        self._dt = dt
+        n = int(math.ceil((cfg.duration_s + 2 * cfg.camera_latency_s + 0.1) / dt)) + 2
+        t = np.arange(n) * dt
+        self._base = self.motion.position(t) + np.asarray(BASE_NOMINAL_XY_M)
+        self._base_x = self._base[:, 0].tolist()
+        self._base_y = self._base[:, 1].tolist()
+        accel = self.motion.acceleration(t)
+        self._base_ax, self._base_ay = accel[:, 0].tolist(), accel[:, 1].tolist()
+        self._n_max = n - 1
+        self.pan = SimDynamixel(MX64, 1, theta0_rad=pan_to_ticks(cfg.start_pan_rad)
+                                * RAD_PER_TICK)
+        self.ext = SimDynamixel(MX28, 2, theta0_rad=ext_to_ticks(cfg.start_ext_motor_rad)
+                                * RAD_PER_TICK,
+                                hard_stops_rad=tuple(ext_to_ticks(v) * RAD_PER_TICK
+                                                     for v in EXT_MOTOR_RANGE_RAD))
+        for servo, lo, hi, pv in ((self.pan, pan_to_ticks(PAN_RANGE_RAD[0]),
+                                   pan_to_ticks(PAN_RANGE_RAD[1]), cfg.profile_velocity[0]),
+                                  (self.ext, ext_to_ticks(EXT_MOTOR_RANGE_RAD[0]),
+                                   ext_to_ticks(EXT_MOTOR_RANGE_RAD[1]),
+                                   cfg.profile_velocity[1])):
+            servo["min_position_limit"] = lo
+            servo["max_position_limit"] = hi
+            servo["profile_velocity"] = pv
+            servo["torque_enable"] = int(cfg.torque_on)
+        self.world = World(self._base[0], self._pan_now(), self._d3_now())
+        self._n = 0
+        self._load_pan = 0.0
+        self._load_ext = 0.0
+        self.truth = TruthLog(t.copy(), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n),
+                              np.zeros(n))
+        self._record_truth()
+        # bus
+        self._bus_period = 1.0 / cfg.bus_rate_hz
+        self._next_tick_n = 0
+        self._pending_goal: JointGoal | None = None
+        self._write_at_n: int | None = None
+        self._write_goal: JointGoal | None = None
+        self.bus_log: list[BusSample] = []
+        self._sample_bus()
+        self.camera = SimCamera(self, seeds[1], seeds[2])
+        self.arm = SimArm(self)
+
+    # ---- time
+    @property
+    def t_s(self) -> float:
+        return self._n * self._dt
+
+    def _pan_now(self) -> float:
+        return self.pan.theta + PAN_ZERO_RAD
+
+    def _d3_now(self) -> float:
+        return EXTENSION_RANGE_M[0] + PINION_RADIUS_M * (self.ext.theta
+                                                         - EXT_ZERO_TICK * RAD_PER_TICK)
+
+    def advance_to(self, t_s: float) -> None:
+        """Run physics steps until the simulated time reaches t_s (rounded up to a step)."""
+        target = min(int(math.ceil(t_s / self._dt - 1e-9)), self._n_max)
+        dt = self._dt
+        pan, ext, world = self.pan, self.ext, self.world
+        bx, by = self._base_x, self._base_y
+        bax, bay = self._base_ax, self._base_ay
+        truth = self.truth
+        tb, te, tp, td = truth.base_xy_m, truth.ee_xy_m, truth.pan_rad, truth.d3_m
+        ext_zero = EXT_ZERO_TICK * RAD_PER_TICK
+        d3_min = EXTENSION_RANGE_M[0]
+        r = PINION_RADIUS_M
+        while self._n < target:
+            # bus events at the current instant come first: a goal sent now makes this tick
+            if self._n >= self._next_tick_n:
+                self._bus_tick()
+            if self._write_at_n is not None and self._n >= self._write_at_n:
+                self._bus_transfer()
+            n = self._n + 1
+            pan.step(dt, self._load_pan)
+            ext.step(dt, self._load_ext)
+            pan_rad = pan.theta + PAN_ZERO_RAD
+            d3 = d3_min + r * (ext.theta - ext_zero)
+            torque, force = world.step(dt, (bx[n], by[n]), (bax[n], bay[n]), pan_rad, pan.omega,
+                                       d3)
+            self._load_pan = torque
+            self._load_ext = force * r
+            self._n = n
+            ang, dist = world.joints()
+            tb[n] = bx[n], by[n]
+            te[n] = world.end_effector_xy()
+            tp[n] = ang
+            td[n] = dist
+            truth.n = n + 1
+
+    def _record_truth(self) -> None:
+        n = self._n
+        ang, dist = self.world.joints()
+        self.truth.base_xy_m[n] = self._base_x[n], self._base_y[n]
+        self.truth.ee_xy_m[n] = self.world.end_effector_xy()
+        self.truth.pan_rad[n] = ang
+        self.truth.d3_m[n] = dist
+        self.truth.n = n + 1
+
+    # ---- bus
+    def _bus_tick(self) -> None:
+        """A 50 Hz bus cycle starts: the latest goal goes out, arriving after the latency."""
+        self._write_goal, self._pending_goal = self._pending_goal, None
+        self._write_at_n = self._n + int(round(self.cfg.bus_latency_s / self._dt))
+        k = round(self._next_tick_n * self._dt / self._bus_period) + 1
+        self._next_tick_n = int(round(k * self._bus_period / self._dt))
+        if self._write_at_n <= self._n:
+            self._bus_transfer()
+
+    def _bus_transfer(self) -> None:
+        """Sync write of the goals (if any) and sync read of the present positions."""
+        self._write_at_n = None
+        goal = self._write_goal
+        if goal is not None:
+            for servo, ticks in ((self.pan, pan_to_ticks(goal.pan_rad)),
+                                 (self.ext, ext_to_ticks(goal.ext_motor_rad))):
+                if servo["torque_enable"]:
+                    servo["goal_position"] = ticks
+        self._sample_bus()
+
+    def _sample_bus(self) -> None:
+        faults = [f"{s.model.name} id {s['id']}: hardware error {s['hardware_error_status']:#04x}"
+                  for s in (self.pan, self.ext) if s["hardware_error_status"]]
+        self.bus_log.append(BusSample(
+            self.t_s, ticks_to_pan(self.pan["goal_position"]),
+            ticks_to_pan(self.pan["present_position"]),
+            ticks_to_ext(self.ext["goal_position"]), ticks_to_ext(self.ext["present_position"]),
+            "; ".join(faults) or None))
+
+    # ---- truth
+    def base_true_m(self, t_s: float) -> np.ndarray:
+        """True base position at any time t_s (past or future): the motion is known ahead."""
+        return self.motion.position(t_s) + np.asarray(BASE_NOMINAL_XY_M)
+
+    def ee_true_m(self) -> np.ndarray:
+        """True end-effector position now."""
+        return self.truth.ee_xy_m[self._n].copy()
+
+    def start_ee_m(self) -> np.ndarray:
+        """End-effector position of the nominal start pose (arm along +y, mid extension)."""
+        return fk_planar(BASE_NOMINAL_XY_M, START_PAN_RAD,
+                         EXTENSION_RANGE_M[0] + PINION_RADIUS_M * START_EXT_MOTOR_RAD
+                         + EE_OFFSET_M)
+
+    def session_metadata(self, notes: str = "") -> SessionMeta:
+        """session.json content for the rendered camera (intrinsics, plane homography, pose)."""
+        cam = self.camera.model
+        cfg = {k: v for k, v in asdict(self.cfg).items() if k != "motion"}
+        cfg["motion"] = self.motion.source
+        return SessionMeta(
+            frame_width=cam.size_wh[0], frame_height=cam.size_wh[1],
+            camera_matrix=cam.camera_matrix.tolist(),
+            plane_homography_px_to_m=cam.px_to_plane().tolist(),
+            camera_pose={"rvec": cam.rvec.tolist(), "tvec": cam.tvec.tolist()},
+            tag_size_m=self.cfg.tag_size_m, base_tag_id=self.cfg.base_tag_id,
+            ee_tag_id=self.cfg.ee_tag_id, nominal_rate_hz=self.cfg.camera_rate_hz,
+            source="sim", notes=(notes + " " if notes else "") + f"sim config: {cfg}")
+
+
+@dataclass
+class SimArm:
+    """Actuators on the simulated bus: send() queues a goal for the next bus tick."""
+
+    backend: SimBackend
+    sent: list = field(default_factory=list)
+
+    def send(self, goal: JointGoal) -> None:
+        """Queue goal (rad); the next 50 Hz bus cycle writes it (limits clamp in the servo)."""
+        self.backend._pending_goal = goal
+        self.sent.append((self.backend.t_s, goal))
+
+    def read(self) -> JointState:
+        """The latest bus sample of the present positions (with a fault, if any)."""
+        s = self.backend.bus_log[-1]
+        return JointState(s.t_s, s.present_pan, s.present_ext, s.fault)
+
+    def close(self) -> None:
+        """Torque off on both servos."""
+        for servo in (self.backend.pan, self.backend.ext):
+            servo["torque_enable"] = 0
+
+
+class SimCamera:
+    """FrameSource: 26 Hz frames delivered `camera_latency_s` after capture (mid-exposure)."""
+
+    def __init__(self, backend: SimBackend, seed_render, seed_obs):
+        self.backend = backend
+        cfg = backend.cfg
+        start_ee = backend.start_ee_m()
+        centre = (0.5 * (BASE_NOMINAL_XY_M[0] + start_ee[0]),
+                  0.5 * (BASE_NOMINAL_XY_M[1] + start_ee[1]))
+        self.model = PinholeCamera.overhead(centre)
+        self._rng = np.random.default_rng(seed_obs)
+        self.period_s = 1.0 / cfg.camera_rate_hz
+        self.phase_s = float(self._rng.uniform(0.0, self.period_s))
+        self.renderer = (TagRenderer(self.model, (cfg.base_tag_id, cfg.ee_tag_id),
+                                     cfg.tag_size_m, cfg.noise_grey,
+                                     int(seed_render.generate_state(1)[0]))
+                         if cfg.camera == "render" else None)
+        self.capture_t_s: list[float] = []
+
+    def frames(self) -> Iterator[Frame]:
+        """Frames in capture order until the configured duration; each advances the world."""
+        b, cfg = self.backend, self.backend.cfg
+        k = 0
+        while True:
+            t_cap = self.phase_s + k * self.period_s
+            if t_cap > cfg.duration_s:
+                return
+            b.advance_to(t_cap + cfg.camera_latency_s)
+            dropped = cfg.frame_drop_prob > 0 and self._rng.random() < cfg.frame_drop_prob
+            if not dropped:
+                self.capture_t_s.append(t_cap)
+                yield self._frame(k, t_cap)
+            k += 1
+
+    def _frame(self, k: int, t_cap: float) -> Frame:
+        cfg = self.backend.cfg
+        truth = self.backend.truth
+        if self.renderer is None:
+            base, ee, _ = truth.at(t_cap)
+            noise = self._rng.normal(0.0, cfg.ideal_noise_m, 4)
+            return Frame(k, t_cap, None, Observation(t_cap, base + noise[:2], ee + noise[2:]))
+        n_sub = 1
+        if cfg.blur:
+            # enough sub-instants that a tag moves < 0.5 px between them
+            _, ee0, _ = truth.at(t_cap - cfg.exposure_s / 2)
+            _, ee1, _ = truth.at(t_cap + cfg.exposure_s / 2)
+            b0 = self.backend._base[int(round((t_cap - cfg.exposure_s / 2) / cfg.physics_dt_s))]
+            b1 = self.backend._base[int(round((t_cap + cfg.exposure_s / 2) / cfg.physics_dt_s))]
+            move_m = max(np.hypot(*(ee1 - ee0)), np.hypot(*(b1 - b0)))
+            n_sub = int(min(16, max(1, math.ceil(move_m / 0.0011))))
+        times = (np.array([t_cap]) if n_sub == 1 else
+                 t_cap + cfg.exposure_s * ((np.arange(n_sub) + 0.5) / n_sub - 0.5))
+        base, ee, pan = truth.at(times)
+        poses = [[(cfg.base_tag_id, base[i, 0], base[i, 1], 0.0),
+                  (cfg.ee_tag_id, ee[i, 0], ee[i, 1], pan[i] - START_PAN_RAD)]
+                 for i in range(n_sub)]
+        return Frame(k, t_cap, self.renderer.render(poses))
+
+
+def make_sim(cfg: SimConfig | None = None) -> SimBackend:
+    """Build a simulator backend (world at the start pose, servos holding it)."""
+    return SimBackend(cfg or SimConfig())

@@ -1,0 +1,113 @@
+"""The pymunk world of the planar task: the wearer's forearm as a kinematic base driven by
+velocity, the pan link on a pivot (DoF-1), the extension slide on a groove along the link
+(DoF-3 through a rack and pinion), joint limits, the end-effector point.
+
+Coupling with the servos: each servo model owns its motor dynamics (calibrated effective
+inertia that already includes the link, see sim.dynamixel); pymunk enforces the servo's
+joint motion on the links (a SimpleMotor for the pan, the rack as a PinJoint whose length
+follows the pinion), the groove and the limits. What the servos feel as load is what the
+link inertia in their own models does not cover: the inertial forces from the wearer's
+accelerating forearm and the Coriolis/centripetal terms, computed from the bodies' state.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pymunk
+
+from stabilizer.kinematics import EE_OFFSET_M, EXTENSION_RANGE_M, PAN_RANGE_RAD, PINION_RADIUS_M
+
+LINK_MASS_KG = 0.25
+LINK_LENGTH_M = 0.45
+SLIDE_MASS_KG = 0.15
+"""Slide, wrist and end-effector, carried at the slide anchor (d3 from the pivot)."""
+POSITION_GAIN_1_S = 200.0
+"""Drift correction of the pan SimpleMotor towards the servo's shaft angle."""
+
+
+class World:
+    """Bodies and constraints; `step(dt, base_xy, pan_rad, pan_rate, d3_m)` advances it."""
+
+    def __init__(self, base_xy_m, pan_rad: float, d3_m: float):
+        self.space = space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        self.base = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        self.base.position = tuple(base_xy_m)
+        self.link = pymunk.Body(LINK_MASS_KG, LINK_MASS_KG * LINK_LENGTH_M ** 2 / 12)
+        self.link.center_of_gravity = (LINK_LENGTH_M / 2, 0.0)
+        self.link.angle = pan_rad                      # angle first: it turns about the CoG
+        self.link.position = tuple(base_xy_m)
+        self.slide = pymunk.Body(SLIDE_MASS_KG, 1e-4)
+        self.slide.angle = pan_rad
+        self.slide.position = self.link.local_to_world((d3_m, 0.0))
+        pivot = pymunk.PivotJoint(self.base, self.link, (0, 0), (0, 0))
+        self.pan_motor = pymunk.SimpleMotor(self.base, self.link, 0.0)
+        self.pan_motor.max_force = 50.0
+        pan_limit = pymunk.RotaryLimitJoint(self.base, self.link, *PAN_RANGE_RAD)
+        groove = pymunk.GrooveJoint(self.link, self.slide, (EXTENSION_RANGE_M[0], 0.0),
+                                    (EXTENSION_RANGE_M[1], 0.0), (0, 0))
+        self.rack = pymunk.PinJoint(self.link, self.slide, (0, 0), (0, 0))
+        self.rack.distance = d3_m
+        self.rack.max_force = 200.0
+        # near-complete error correction per step: the rack follows the pinion within ~2 steps
+        self.rack.error_bias = 1e-300
+        self.rack.max_bias = math.inf
+        lock = pymunk.GearJoint(self.link, self.slide, 0.0, 1.0)
+        space.add(self.base, self.link, self.slide, pivot, self.pan_motor, pan_limit, groove,
+                  self.rack, lock)
+        self._pan_inertia_fixed = (self.link.moment + LINK_MASS_KG * (LINK_LENGTH_M / 2) ** 2
+                                   + self.slide.moment)
+
+    def step(self, dt_s: float, base_next_xy_m, base_accel_xy_m_s2, pan_rad: float,
+             pan_rate_rad_s: float, d3_m: float) -> tuple[float, float]:
+        """Move the base to base_next_xy_m by velocity over dt_s, make the links follow the
+        servos; return the loads the servos feel beyond the links' own joint-space inertia
+        (which the servo models carry): pan torque (N m) and rack force (N)."""
+        b, link = self.base, self.link
+        p = b.position
+        b.velocity = ((base_next_xy_m[0] - p.x) / dt_s, (base_next_xy_m[1] - p.y) / dt_s)
+        # SimpleMotor rate is the negative relative angular speed (REFERENCE.md section 8)
+        self.pan_motor.rate = -(pan_rate_rad_s + POSITION_GAIN_1_S * (pan_rad - link.angle))
+        self.rack.distance = d3_m
+        self.space.step(dt_s)
+        return self.loads(base_accel_xy_m_s2)
+
+    def loads(self, base_accel_xy_m_s2) -> tuple[float, float]:
+        """Loads from the moving base, in the base's accelerating frame: pan torque
+        sum_i m_i (r_i x a_B) + 2 m_s d3 d3' w (Coriolis), rack force m_s (a_B . u - d3 w^2).
+
+        pymunk reports constraint impulses as magnitudes (Chipmunk's cpfabs), so the signed
+        reactions are computed from the bodies' state instead."""
+        ax, ay = base_accel_xy_m_s2
+        a = self.link.angle
+        c, s = math.cos(a), math.sin(a)
+        w = self.link.angular_velocity
+        d = self.slide.position - self.base.position
+        v = self.slide.velocity - self.base.velocity
+        d3 = d.length
+        d3_rate = (d.x * v.x + d.y * v.y) / d3
+        moment_arm = LINK_MASS_KG * LINK_LENGTH_M / 2 + SLIDE_MASS_KG * d3
+        torque = moment_arm * (c * ay - s * ax) + 2 * SLIDE_MASS_KG * d3 * d3_rate * w
+        force = SLIDE_MASS_KG * (c * ax + s * ay - d3 * w * w)
+        return torque, force
+
+    def pan_inertia_kgm2(self, d3_m: float) -> float:
+        """Moment of inertia of link and slide about the pivot (what the pan servo carries)."""
+        return self._pan_inertia_fixed + SLIDE_MASS_KG * d3_m * d3_m
+
+    @staticmethod
+    def slide_inertia_kgm2() -> float:
+        """Slide mass reflected to the pinion: m r^2."""
+        return SLIDE_MASS_KG * PINION_RADIUS_M ** 2
+
+    def end_effector_xy(self) -> tuple[float, float]:
+        """End-effector point: EE_OFFSET_M beyond the slide anchor along the link."""
+        p = self.slide.position
+        a = self.slide.angle
+        return p.x + EE_OFFSET_M * math.cos(a), p.y + EE_OFFSET_M * math.sin(a)
+
+    def joints(self) -> tuple[float, float]:
+        """World pan angle (rad) and extension d3 (m) as the bodies stand."""
+        d = self.slide.position - self.link.position
+        return self.link.angle, d.length
