@@ -1,0 +1,171 @@
+"""Scripted simulator runs the CLI and the benchmarks share: a joint step test (encoder or
+camera sensor) and a recorded camera session. Pure orchestration over `SimBackend`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sim.backend import SimBackend, SimConfig, make_sim, ticks_to_ext, ticks_to_pan
+from stabilizer.kinematics import (
+    EXT_MOTOR_RANGE_RAD,
+    START_EXT_MOTOR_RAD,
+    START_PAN_RAD,
+    JointGoal,
+    ik_planar,
+    reach_to_motor,
+    wrap_angle,
+)
+from stabilizer.session import SessionWriter
+
+STEP_TIME_S = 0.5
+"""Step tests command the step at 0.5 s, on a bus tick (as a step script writing in the bus
+loop would): the bus adds only its 1 ms transfer latency."""
+
+JOINTS = ("pan", "extension")
+
+
+@dataclass
+class StepRun:
+    """A step response: times (s), goal u and measured y, both relative to the start pose."""
+
+    t_s: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    joint: str
+    sensor: str
+    amplitude: float
+
+
+def step_start(joint: str, amplitude: float) -> tuple[float, float]:
+    """Start pose of a step test: pan at the start pose; an extension step is centred in the
+    DoF-3 travel so that it stays inside the rack's range."""
+    if joint == "pan":
+        return START_PAN_RAD, START_EXT_MOTOR_RAD
+    lo, hi = EXT_MOTOR_RANGE_RAD
+    start = START_EXT_MOTOR_RAD - amplitude / 2
+    if not (lo <= start <= hi and lo <= start + amplitude <= hi):
+        raise ValueError(f"extension step of {amplitude} rad does not fit the DoF-3 travel "
+                         f"({hi - lo:.3f} rad)")
+    return START_PAN_RAD, start
+
+
+def run_step(joint: str, amplitude: float, sensor: str, duration_s: float, seed: int,
+             rate_hz: float | None = None, camera: str = "ideal",
+             profile_velocity: tuple[int, int] = (0, 0)) -> StepRun:
+    """Step one joint by `amplitude` (rad of the joint's motor) at STEP_TIME_S and log it:
+    encoder: present position from the bus samples (50 Hz), or probed at rate_hz;
+    camera: joint value through IK from each frame's tag positions, stamped at delivery."""
+    if joint not in JOINTS:
+        raise ValueError(f"joint must be one of {JOINTS}, got {joint!r}")
+    if duration_s <= STEP_TIME_S + 0.5:
+        raise ValueError(f"duration must exceed {STEP_TIME_S + 0.5} s, got {duration_s}")
+    pan0, ext0 = step_start(joint, amplitude)
+    cfg = SimConfig(motion="none", seed=seed, camera=camera, duration_s=duration_s,
+                    blur=False, start_pan_rad=pan0, start_ext_motor_rad=ext0,
+                    profile_velocity=profile_velocity)
+    sim = make_sim(cfg)
+    goal = (JointGoal(pan0 + amplitude, ext0) if joint == "pan"
+            else JointGoal(pan0, ext0 + amplitude))
+    sent = False
+
+    def command(t_s: float) -> None:
+        nonlocal sent
+        if not sent and t_s >= STEP_TIME_S - 1e-9:
+            sim.arm.send(goal)
+            sent = True
+
+    def u_of(t: np.ndarray) -> np.ndarray:
+        return np.where(t >= STEP_TIME_S - 1e-9, amplitude, 0.0)
+
+    if sensor == "encoder":
+        sim.advance_to(STEP_TIME_S)
+        command(sim.t_s)
+        if rate_hz is None:
+            sim.advance_to(duration_s)
+            log = sim.bus_log[1:]
+            t = np.array([s.t_s for s in log])
+            y = np.array([s.present_pan - pan0 if joint == "pan" else s.present_ext - ext0
+                          for s in log])
+        else:
+            t = np.arange(0.0, duration_s, 1.0 / rate_hz)
+            y = np.empty(len(t))
+            servo = sim.pan if joint == "pan" else sim.ext
+            conv, ref = (ticks_to_pan, pan0) if joint == "pan" else (ticks_to_ext, ext0)
+            for i, ti in enumerate(t):
+                sim.advance_to(ti)
+                y[i] = conv(servo["present_position"]) - ref
+            t = np.round(t / cfg.physics_dt_s) * cfg.physics_dt_s
+        return StepRun(t, u_of(t), y, joint, sensor, amplitude)
+    if sensor != "camera":
+        raise ValueError(f"sensor must be encoder or camera, got {sensor!r}")
+    tracker = None if camera == "ideal" else _PlaneTracker(sim)
+    rows = []
+    for frame in sim.camera.frames():
+        obs = frame.observation if tracker is None else tracker.observe(frame)
+        t_del = sim.t_s
+        if obs.base_xy_m is not None and obs.ee_xy_m is not None:
+            theta, reach = ik_planar(obs.base_xy_m, obs.ee_xy_m)
+            y = (wrap_angle(theta, pan0) - pan0 if joint == "pan"
+                 else reach_to_motor(reach) - ext0)
+            rows.append((t_del, y))
+        if not sent and t_del + sim.camera.period_s > STEP_TIME_S:
+            sim.advance_to(STEP_TIME_S)          # the step goes out on its bus tick
+            command(sim.t_s)
+    t, y = (np.array(c) for c in zip(*rows, strict=True))
+    return StepRun(t, u_of(t), y, joint, sensor, amplitude)
+
+
+class _PlaneTracker:
+    """Minimal tag tracker for step tests on rendered frames: pupil-apriltags centres through
+    the camera's image->plane homography (the stabilizer has the full tracker)."""
+
+    def __init__(self, sim: SimBackend):
+        import pupil_apriltags
+
+        self.detector = pupil_apriltags.Detector(families="tag36h11")
+        self.h = sim.camera.model.px_to_plane()
+        self.ids = (sim.cfg.base_tag_id, sim.cfg.ee_tag_id)
+
+    def observe(self, frame):
+        from stabilizer.interfaces import Observation
+        from stabilizer.session import px_to_plane
+
+        found = {d.tag_id: px_to_plane(self.h, d.center - 0.5)[0]
+                 for d in self.detector.detect(frame.image)}
+        return Observation(frame.t_s, found.get(self.ids[0]), found.get(self.ids[1]))
+
+
+def record_session(out: Path, cfg: SimConfig, hold_motors: bool, step: tuple[str, float] | None,
+                   force: bool, progress: Callable[[float], None] | None = None) -> SimBackend:
+    """Run the simulator with the rendered camera and write a recorded session (DESIGN.md):
+    video, frames.csv, truth.csv at the capture times, motors.csv at the bus samples."""
+    if step is not None:
+        pan0, ext0 = step_start(*step)
+        cfg.start_pan_rad, cfg.start_ext_motor_rad = pan0, ext0
+    cfg.torque_on = hold_motors or step is not None
+    sim = make_sim(cfg)
+    what = ("motors held" if hold_motors else "motors off") if step is None else \
+        f"{step[0]} step of {step[1]} rad at {STEP_TIME_S} s"
+    meta = sim.session_metadata(notes=f"sim record: {what}, motion {sim.motion.source}, "
+                                      f"seed {cfg.seed}.")
+    with SessionWriter(out, meta, force=force) as writer:
+        sent = False
+        for frame in sim.camera.frames():
+            if step is not None and not sent and sim.t_s >= STEP_TIME_S:
+                joint, amp = step
+                sim.arm.send(JointGoal(cfg.start_pan_rad + (amp if joint == "pan" else 0.0),
+                                       cfg.start_ext_motor_rad
+                                       + (amp if joint == "extension" else 0.0)))
+                sent = True
+            writer.add_frame(frame.t_s, frame.image)
+            base, ee, _ = sim.truth.at(frame.t_s)
+            writer.add_truth(frame.t_s, base, ee)
+            if progress is not None:
+                progress(frame.t_s)
+        for s in sim.bus_log[1:]:
+            writer.add_motors(s.t_s, s.goal_pan, s.present_pan, s.goal_ext, s.present_ext)
+    return sim
