@@ -103,21 +103,23 @@ class SimConfig:
 
 @dataclass
 class TruthLog:
-    """Per physics step: time, base and end-effector plane positions, pan angle, d3."""
+    """Per physics step (first n valid): time, base and end-effector plane positions (m),
+    pan angle (rad), d3 (m) of the pymunk world."""
 
     t_s: np.ndarray
     base_xy_m: np.ndarray
-    ee_xy_m: np.ndarray
+    ee_x: np.ndarray
+    ee_y: np.ndarray
     pan_rad: np.ndarray
     d3_m: np.ndarray
     n: int = 0
 
     def at(self, t_s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Base, end-effector (m) and pan (rad) interpolated at time(s) t_s (<= now)."""
+        """Base, end-effector (m) and pan (rad) linearly interpolated at time(s) t_s (<= now)."""
         tt = self.t_s[:self.n]
         f = lambda col: np.interp(t_s, tt, col[:self.n])  # noqa: E731
         base = np.stack([f(self.base_xy_m[:, 0]), f(self.base_xy_m[:, 1])], -1)
-        ee = np.stack([f(self.ee_xy_m[:, 0]), f(self.ee_xy_m[:, 1])], -1)
+        ee = np.stack([f(self.ee_x), f(self.ee_y)], -1)
         return base, ee, f(self.pan_rad)
 
 
@@ -188,9 +190,11 @@ class SimBackend:
         self._n = 0
         self._load_pan = 0.0
         self._load_ext = 0.0
-        self.truth = TruthLog(t.copy(), np.zeros((n, 2)), np.zeros((n, 2)), np.zeros(n),
-                              np.zeros(n))
-        self._record_truth()
+        self.truth = TruthLog(t, self._base, np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))
+        ee0 = self.world.end_effector_xy()
+        self.truth.ee_x[0], self.truth.ee_y[0] = ee0
+        self.truth.pan_rad[0], self.truth.d3_m[0] = self.world.joints()
+        self.truth.n = 1
         # bus
         self._bus_period = 1.0 / cfg.bus_rate_hz
         self._next_tick_n = 0
@@ -222,7 +226,7 @@ class SimBackend:
         bx, by = self._base_x, self._base_y
         bax, bay = self._base_ax, self._base_ay
         truth = self.truth
-        tb, te, tp, td = truth.base_xy_m, truth.ee_xy_m, truth.pan_rad, truth.d3_m
+        tex, tey, tp, td = truth.ee_x, truth.ee_y, truth.pan_rad, truth.d3_m
         ext_zero = EXT_ZERO_TICK * RAD_PER_TICK
         d3_min = EXTENSION_RANGE_M[0]
         r = PINION_RADIUS_M
@@ -232,31 +236,22 @@ class SimBackend:
                 self._bus_tick()
             if self._write_at_n is not None and self._n >= self._write_at_n:
                 self._bus_transfer()
-            n = self._n + 1
+            n0 = self._n
+            n = n0 + 1
             pan.step(dt, self._load_pan)
             ext.step(dt, self._load_ext)
-            pan_rad = pan.theta + PAN_ZERO_RAD
-            d3 = d3_min + r * (ext.theta - ext_zero)
-            torque, force = world.step(dt, (bx[n], by[n]), (bax[n], bay[n]), pan_rad, pan.omega,
-                                       d3)
-            self._load_pan = torque
+            load_pan, force, ee_x, ee_y, ang, d3w = world.step(
+                dt, (bx[n0], by[n0]), (bx[n], by[n]), (bax[n], bay[n]),
+                pan.theta + PAN_ZERO_RAD, pan.omega,
+                d3_min + r * (ext.theta - ext_zero))
+            self._load_pan = load_pan
             self._load_ext = force * r
             self._n = n
-            ang, dist = world.joints()
-            tb[n] = bx[n], by[n]
-            te[n] = world.end_effector_xy()
+            tex[n] = ee_x
+            tey[n] = ee_y
             tp[n] = ang
-            td[n] = dist
-            truth.n = n + 1
-
-    def _record_truth(self) -> None:
-        n = self._n
-        ang, dist = self.world.joints()
-        self.truth.base_xy_m[n] = self._base_x[n], self._base_y[n]
-        self.truth.ee_xy_m[n] = self.world.end_effector_xy()
-        self.truth.pan_rad[n] = ang
-        self.truth.d3_m[n] = dist
-        self.truth.n = n + 1
+            td[n] = d3w
+        truth.n = self._n + 1
 
     # ---- bus
     def _bus_tick(self) -> None:
@@ -295,7 +290,7 @@ class SimBackend:
 
     def ee_true_m(self) -> np.ndarray:
         """True end-effector position now."""
-        return self.truth.ee_xy_m[self._n].copy()
+        return np.array([self.truth.ee_x[self._n], self.truth.ee_y[self._n]])
 
     def start_ee_m(self) -> np.ndarray:
         """End-effector position of the nominal start pose (arm along +y, mid extension)."""

@@ -35,6 +35,7 @@ from scipy.linalg import expm
 
 TICKS_PER_REV = 4096
 RAD_PER_TICK = 2 * math.pi / TICKS_PER_REV
+TICKS_PER_RAD = TICKS_PER_REV / (2 * math.pi)
 RAD_S_PER_PROFILE_UNIT = 0.229 * 2 * math.pi / 60
 """Profile / present velocity unit: 0.229 rpm."""
 
@@ -162,7 +163,7 @@ class SimDynamixel:
                  hard_stops_rad: tuple[float, float] | None = None):
         self.model = model
         self.hard_stops_rad = hard_stops_rad
-        self._disc: dict[float, tuple] = {}
+        self._step_dt = None
         self.theta = float(theta0_rad)
         self.omega = 0.0
         self.torque = 0.0
@@ -254,7 +255,7 @@ class SimDynamixel:
     # ---- physics
     def ticks(self) -> int:
         """Encoder reading: shaft angle quantised to 4096 ticks per revolution."""
-        return int(round(self.theta / RAD_PER_TICK))
+        return math.floor(self.theta * TICKS_PER_RAD + 0.5)
 
     @property
     def goal_rad(self) -> float:
@@ -262,28 +263,29 @@ class SimDynamixel:
 
     def step(self, dt_s: float, load_torque_Nm: float = 0.0) -> None:
         """Advance the firmware loop and the shaft by dt_s under an external load torque."""
-        m = self.model
+        if dt_s != self._step_dt:
+            self._prepare(dt_s)
         regs = self._regs
         goal = regs["goal_position"] * RAD_PER_TICK
-        vmax = regs["profile_velocity"] * RAD_S_PER_PROFILE_UNIT
-        if vmax > 0:
+        vmax_step = regs["profile_velocity"] * self._profile_per_step
+        if vmax_step > 0:
             d = goal - self.reference
-            lim = vmax * dt_s
-            self.reference += lim if d > lim else (-lim if d < -lim else d)
+            self.reference += vmax_step if d > vmax_step else (-vmax_step if d < -vmax_step
+                                                               else d)
         else:
             self.reference = goal
+        th, w, tq = self.theta, self.omega, self.torque
         if regs["torque_enable"]:
-            err = self.reference - round(self.theta / RAD_PER_TICK) * RAD_PER_TICK
-            gain = m.kp_Nm_per_rad / m.p_gain_register
-            cmd = gain * regs["position_p_gain"] * err
+            err = self.reference - math.floor(th * TICKS_PER_RAD + 0.5) * RAD_PER_TICK
+            cmd = self._gain_per_unit * regs["position_p_gain"] * err
             if regs["position_i_gain"] or regs["position_d_gain"]:
                 # firmware scaling: KPI = I / 65536 per ms, KPD = D / 16 (relative to P / 128)
                 self._integral += err * dt_s * 1000
-                cmd += gain * 128 * (regs["position_i_gain"] / 65536 * self._integral
-                                     + regs["position_d_gain"] / 16
-                                     * (err - self._last_error))
+                cmd += self._gain_per_unit * 128 * (
+                    regs["position_i_gain"] / 65536 * self._integral
+                    + regs["position_d_gain"] / 16 * (err - self._last_error))
                 self._last_error = err
-            stall = m.stall_torque_Nm
+            stall = self._stall
             if cmd > stall or cmd < -stall:
                 cmd = stall if cmd > 0 else -stall
                 self._saturated_s += dt_s
@@ -293,31 +295,38 @@ class SimDynamixel:
                 self._saturated_s = 0.0
         else:
             cmd = 0.0                                    # drive off: back-EMF braking only
-        disc = self._disc.get(dt_s)
-        if disc is None:
-            disc = self._disc[dt_s] = _discretise(m, dt_s)
-        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = disc[0]
-        (b00, b01), (b10, b11), (b20, b21) = disc[1]
-        th, w, tq = self.theta, self.omega, self.torque
-        self.theta = a00 * th + a01 * w + a02 * tq + b00 * cmd + b01 * load_torque_Nm
-        self.omega = a10 * th + a11 * w + a12 * tq + b10 * cmd + b11 * load_torque_Nm
-        self.torque = a20 * th + a21 * w + a22 * tq + b20 * cmd + b21 * load_torque_Nm
+        a01, a02, a11, a12, a21, a22, b00, b01, b10, b11, b20, b21 = self._coef
+        th = th + a01 * w + a02 * tq + b00 * cmd + b01 * load_torque_Nm
+        self.omega = a11 * w + a12 * tq + b10 * cmd + b11 * load_torque_Nm
+        self.torque = a21 * w + a22 * tq + b20 * cmd + b21 * load_torque_Nm
         stops = self.hard_stops_rad
         if stops is not None:
-            if self.theta < stops[0]:
-                self.theta, self.omega = stops[0], max(self.omega, 0.0)
-            elif self.theta > stops[1]:
-                self.theta, self.omega = stops[1], min(self.omega, 0.0)
-        self._heat(dt_s)
-
-    def _heat(self, dt_s: float) -> None:
-        """Winding loss i^2 R into a first-order thermal mass; trips overheating."""
-        m = self.model
-        current = self.torque / m.torque_constant_Nm_A
-        rise = current * current * m.winding_resistance_ohm * m.thermal_resistance_K_W
-        self.temperature_C += (m.ambient_C + rise - self.temperature_C) * dt_s / m.thermal_time_s
-        if self.temperature_C > self._regs["temperature_limit"]:
+            if th < stops[0]:
+                th, self.omega = stops[0], max(self.omega, 0.0)
+            elif th > stops[1]:
+                th, self.omega = stops[1], min(self.omega, 0.0)
+        self.theta = th
+        # winding loss i^2 R into a first-order thermal mass
+        temp = self.temperature_C
+        temp += (self._ambient + self._heat_per_Nm2 * tq * tq - temp) * self._thermal_alpha
+        self.temperature_C = temp
+        if temp > regs["temperature_limit"]:
             self._fault(ERR_OVERHEATING)
+
+    def _prepare(self, dt_s: float) -> None:
+        """Per-step constants: exact discretisation and unit conversions for this dt."""
+        m = self.model
+        (_, a01, a02), (_, a11, a12), (_, a21, a22) = _discretise(m, dt_s)[0]
+        (b00, b01), (b10, b11), (b20, b21) = _discretise(m, dt_s)[1]
+        self._coef = (a01, a02, a11, a12, a21, a22, b00, b01, b10, b11, b20, b21)
+        self._profile_per_step = RAD_S_PER_PROFILE_UNIT * dt_s
+        self._gain_per_unit = m.kp_Nm_per_rad / m.p_gain_register
+        self._stall = m.stall_torque_Nm
+        self._ambient = m.ambient_C
+        self._heat_per_Nm2 = (m.winding_resistance_ohm * m.thermal_resistance_K_W
+                              / m.torque_constant_Nm_A ** 2)
+        self._thermal_alpha = dt_s / m.thermal_time_s
+        self._step_dt = dt_s
 
     def _fault(self, bit: int) -> None:
         """Set a hardware error bit and shut the torque off, as the firmware's shutdown does."""

@@ -25,6 +25,10 @@ SLIDE_MASS_KG = 0.15
 POSITION_GAIN_1_S = 200.0
 """Drift correction of the pan SimpleMotor towards the servo's shaft angle."""
 
+_SET_VELOCITY = pymunk.Body.velocity.fset
+_SET_RATE = pymunk.SimpleMotor.rate.fset
+_SET_DISTANCE = pymunk.PinJoint.distance.fset
+
 
 class World:
     """Bodies and constraints; `step(dt, base_xy, pan_rad, pan_rate, d3_m)` advances it."""
@@ -56,37 +60,45 @@ class World:
         lock = pymunk.GearJoint(self.link, self.slide, 0.0, 1.0)
         space.add(self.base, self.link, self.slide, pivot, self.pan_motor, pan_limit, groove,
                   self.rack, lock)
+        self._angle = pan_rad
         self._pan_inertia_fixed = (self.link.moment + LINK_MASS_KG * (LINK_LENGTH_M / 2) ** 2
                                    + self.slide.moment)
 
-    def step(self, dt_s: float, base_next_xy_m, base_accel_xy_m_s2, pan_rad: float,
-             pan_rate_rad_s: float, d3_m: float) -> tuple[float, float]:
-        """Move the base to base_next_xy_m by velocity over dt_s, make the links follow the
-        servos; return the loads the servos feel beyond the links' own joint-space inertia
-        (which the servo models carry): pan torque (N m) and rack force (N)."""
-        b, link = self.base, self.link
-        p = b.position
-        b.velocity = ((base_next_xy_m[0] - p.x) / dt_s, (base_next_xy_m[1] - p.y) / dt_s)
+    def step(self, dt_s: float, base_xy_m, base_next_xy_m, base_accel_xy_m_s2,
+             pan_rad: float, pan_rate_rad_s: float, d3_m: float) -> tuple:
+        """Move the base from base_xy_m to base_next_xy_m by velocity over dt_s and make the
+        links follow the servos. Returns (pan load N m, rack load N, end-effector x, y (m),
+        pan angle (rad), d3 (m)) of the new state; the loads are what the servos feel beyond
+        the links' own joint-space inertia (which the servo models carry)."""
+        vx = (base_next_xy_m[0] - base_xy_m[0]) / dt_s
+        vy = (base_next_xy_m[1] - base_xy_m[1]) / dt_s
+        # property setters called directly: pymunk's __setattr__ guard costs ~1 us per write
+        _SET_VELOCITY(self.base, (vx, vy))
         # SimpleMotor rate is the negative relative angular speed (REFERENCE.md section 8)
-        self.pan_motor.rate = -(pan_rate_rad_s + POSITION_GAIN_1_S * (pan_rad - link.angle))
-        self.rack.distance = d3_m
+        _SET_RATE(self.pan_motor, -(pan_rate_rad_s + POSITION_GAIN_1_S
+                                    * (pan_rad - self._angle)))
+        _SET_DISTANCE(self.rack, d3_m)
         self.space.step(dt_s)
-        return self.loads(base_accel_xy_m_s2)
+        a = self._angle = self.link.angle
+        w = self.link.angular_velocity
+        p = self.slide.position
+        v = self.slide.velocity
+        dx, dy = p.x - base_next_xy_m[0], p.y - base_next_xy_m[1]
+        d3 = math.sqrt(dx * dx + dy * dy)
+        c, s = math.cos(a), math.sin(a)
+        d3_rate = (dx * (v.x - vx) + dy * (v.y - vy)) / d3
+        torque, force = self._loads(base_accel_xy_m_s2, c, s, w, d3, d3_rate)
+        return torque, force, p.x + EE_OFFSET_M * c, p.y + EE_OFFSET_M * s, a, d3
 
-    def loads(self, base_accel_xy_m_s2) -> tuple[float, float]:
-        """Loads from the moving base, in the base's accelerating frame: pan torque
+    @staticmethod
+    def _loads(base_accel_xy_m_s2, c: float, s: float, w: float, d3: float,
+               d3_rate: float) -> tuple[float, float]:
+        """Loads from the moving base, in its accelerating frame: pan torque
         sum_i m_i (r_i x a_B) + 2 m_s d3 d3' w (Coriolis), rack force m_s (a_B . u - d3 w^2).
 
         pymunk reports constraint impulses as magnitudes (Chipmunk's cpfabs), so the signed
         reactions are computed from the bodies' state instead."""
         ax, ay = base_accel_xy_m_s2
-        a = self.link.angle
-        c, s = math.cos(a), math.sin(a)
-        w = self.link.angular_velocity
-        d = self.slide.position - self.base.position
-        v = self.slide.velocity - self.base.velocity
-        d3 = d.length
-        d3_rate = (d.x * v.x + d.y * v.y) / d3
         moment_arm = LINK_MASS_KG * LINK_LENGTH_M / 2 + SLIDE_MASS_KG * d3
         torque = moment_arm * (c * ay - s * ax) + 2 * SLIDE_MASS_KG * d3 * d3_rate * w
         force = SLIDE_MASS_KG * (c * ax + s * ay - d3 * w * w)
