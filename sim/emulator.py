@@ -311,8 +311,12 @@ class PtyEmulator:
     """
 
     def __init__(self, bus: Bus, link: Path | None = None, faults: list[ScheduledFault] = (),
-                 physics_dt_s: float = 0.001):
+                 physics_dt_s: float = 0.001, world=None):
         self.bus = bus
+        self.world = world
+        self.linger_s = 3.0
+        """With a world: keep serving this long after its session ends (torque-off writes)."""
+        """Optional sim.emulator_world.WorldSession: owns time (advance) and extra sockets."""
         self.link = Path(link) if link else None
         self.schedule = sorted(faults, key=lambda f: f.at_s)
         self.physics_dt_s = physics_dt_s
@@ -328,6 +332,7 @@ class PtyEmulator:
         self._thread: threading.Thread | None = None
         self._t_sim_s = 0.0
         self._t0_s = time.monotonic()
+        self._line_free_s = 0.0
 
     # -- lifetime ------------------------------------------------------------------------
     def start(self) -> PtyEmulator:
@@ -348,6 +353,8 @@ class PtyEmulator:
         self.close()
 
     def close(self) -> None:
+        if self.world is not None:
+            self.world.close()
         if self.link is not None and self.link.is_symlink():
             self.link.unlink()
         for fd in (self._master, self._slave):
@@ -375,9 +382,21 @@ class PtyEmulator:
         while not self._stop.is_set():
             if duration_s is not None and self.elapsed_s() >= duration_s:
                 break
+            if self.world is not None and self.world.done(self.linger_s):
+                break
             self._advance()
-            ready, _, _ = select.select([self._master], [], [], self.physics_dt_s)
-            if not ready:
+            extra = self.world.fds() if self.world is not None else []
+            timeout = self.physics_dt_s
+            if self.world is not None and self.world.timeout_s() is not None:
+                timeout = min(timeout, self.world.timeout_s())
+            ready, _, _ = select.select([self._master, *extra], [], [], timeout)
+            if self.world is not None:
+                with self.lock:
+                    for sock in ready:
+                        if sock is not self._master:
+                            self.world.on_readable(sock)
+                    self.world.emit_due()
+            if self._master not in ready:
                 continue
             try:
                 chunk = os.read(self._master, 4096)
@@ -403,6 +422,9 @@ class PtyEmulator:
         with self.lock:
             while self.schedule and self.schedule[0].at_s <= now_s:
                 self.inject(self.schedule.pop(0))
+            if self.world is not None:
+                self.world.advance()
+                return
             while self._t_sim_s + self.physics_dt_s <= now_s:
                 self.bus.step(self.physics_dt_s)
                 self._t_sim_s += self.physics_dt_s
@@ -426,14 +448,15 @@ class PtyEmulator:
         with self.lock:
             replies = self.bus.replies(packet)
             fates = [self.bus.faults.take() for _ in replies]
+        # The pty delivers instantly; the wire does not: the instruction occupies the line
+        # after whatever is still on it, then each reply follows its return delay.
+        due = max(t_rx, self._line_free_s) + wire_time_s(n_bytes, self.bus.baud)
+        self._line_free_s = due
         if not replies:
             return
         if self.host_baud() != self.bus.baud:
             self.stats.baud_mismatch += 1  # real servos would see only framing errors
             return
-        # The pty delivers instantly; wait out the instruction's wire time, then each reply's
-        # return delay and wire time, one device after the other.
-        due = t_rx + wire_time_s(n_bytes, self.bus.baud)
         pending = deque(zip(replies, fates, strict=True))
         while pending:
             (delay_s, frame), fate = pending.popleft()
@@ -448,6 +471,7 @@ class PtyEmulator:
             except OSError:
                 return
             self.stats.replies_out += 1
+        self._line_free_s = due
 
 
 def _sleep_until(t_s: float) -> None:

@@ -44,10 +44,24 @@ def _int_list(text: str, what: str) -> list[int]:
 @click.option("--fault", "faults", multiple=True, metavar="KIND:T[:N]",
               help="Inject a fault T s after start: drop:T[:N] drops N replies, crc:T[:N] "
                    "corrupts N CRCs, overload:T[:ID] raises overload on a servo. Repeatable.")
-@click.option("--duration", type=float, default=None, help="Stop after this many seconds.")
+@click.option("--world/--no-world", default=True, show_default=True,
+              help="Mount the servos in the pymunk world (ids 1,2 = mx64 pan, mx28 extension) "
+                   "or serve free-standing servos with any ids.")
+@click.option("--motion", default="ar11", show_default=True,
+              help="World: the wearer's motion (as stabilize --motion).")
+@click.option("--seed", type=int, default=0, show_default=True, help="World: motion seed.")
+@click.option("--camera", type=click.Choice(["ideal", "render"]), default="ideal",
+              show_default=True, help="World: exact positions + noise, or rendered frames.")
+@click.option("--camera-link", type=click.Path(path_type=Path), default=None,
+              help="World: serve the camera on this Unix socket (stabilize --camera-device "
+                   "stream:PATH); the world clock starts when the client reads frames.")
+@click.option("--duration", type=float, default=None,
+              help="World: session length (s, default 60; the emulator exits 3 s after it). "
+                   "No world: stop after this many seconds.")
 @click.option("--force", is_flag=True, help="Replace an existing symlink at --link.")
 @click.option("--json", "as_json", is_flag=True, help="Print the final summary as one JSON object.")
-def emulate(link, ids, models, baud, start_ticks, faults, duration, force, as_json):
+def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, camera,
+            camera_link, duration, force, as_json):
     """Serve an emulated Dynamixel Protocol 2.0 bus (MX-64/MX-28 control tables) on a pty."""
     id_list = _int_list(ids, "--ids")
     model_list = [m.strip().lower() for m in models.split(",") if m.strip()]
@@ -66,14 +80,34 @@ def emulate(link, ids, models, baud, start_ticks, faults, duration, force, as_js
         for f in schedule:
             if f.kind == "overload" and f.dxl_id not in id_list:
                 raise ValueError(f"fault overload names id {f.dxl_id}, not on the bus {id_list}")
-        bus = make_bus(id_list, model_list, baud, ticks)
+        if world and (id_list != [1, 2] or model_list != ["mx64", "mx28"]):
+            raise ValueError("the world has ids 1,2 = mx64,mx28; use --no-world for others")
+        if camera_link is not None and not world:
+            raise ValueError("--camera-link needs the world")
+        if duration is not None and duration <= 0:
+            raise ValueError(f"--duration must be positive, got {duration}")
+        bus = None if world else make_bus(id_list, model_list, baud, ticks)
     except ValueError as exc:
         raise click.UsageError(str(exc)) from None
-    if link.is_symlink() and force:
-        link.unlink()
-    elif link.exists() or link.is_symlink():
-        raise click.UsageError(f"{link} exists; use --force to replace a stale link")
-    emu = PtyEmulator(bus, link, schedule)
+    for path in (link, camera_link):
+        if path is None:
+            continue
+        if (path.is_symlink() or path.is_socket()) and force:
+            path.unlink()
+        elif path.exists() or path.is_symlink():
+            raise click.UsageError(f"{path} exists; use --force to replace a stale link")
+    session = None
+    if world:
+        from sim.emulator_world import WorldSession
+        from sim.motion import MotionError
+
+        try:
+            session = WorldSession(motion, seed, camera, duration or 60.0, camera_link, baud)
+        except (MotionError, OSError, ValueError) as exc:
+            raise click.UsageError(str(exc)) from None
+        bus = session.bus
+        duration = None
+    emu = PtyEmulator(bus, link, schedule, world=session)
     names = ", ".join(f"{i} ({m})" for i, m in zip(id_list, model_list, strict=True))
     click.echo(f"emulating ids {names} at {baud} baud on {emu.port} -> {link}; Ctrl-C stops",
                err=True)
@@ -90,6 +124,8 @@ def emulate(link, ids, models, baud, start_ticks, faults, duration, force, as_js
         "packets_in": emu.stats.packets_in, "replies_out": emu.stats.replies_out,
         "crc_errors_in": emu.stats.crc_errors_in, "baud_mismatch": emu.stats.baud_mismatch,
         "dropped": bus.faults.dropped, "corrupted": bus.faults.corrupted,
+        **(session.truth_errors_cm() if session is not None else {}),
+        **({"frames_sent": session.frames_sent} if session is not None else {}),
         "servos": {str(i): {"torque": d.register(TORQUE_ENABLE, 1),
                             "hardware_error": d.hardware_error(),
                             "position_tick": d.position_tick,

@@ -16,6 +16,7 @@ construction:
 
 from __future__ import annotations
 
+import select
 import signal
 import threading
 import time
@@ -152,6 +153,17 @@ def _comm_text(result: int) -> str:
     return _COMM_TEXT.get(result, f"communication error {result}")
 
 
+class WaitingPortHandler(sdk.PortHandler):
+    """The SDK's PortHandler, but a read with nothing to read waits up to 1 ms in select()
+    instead of spinning: replies arrive as fast (select wakes on the first byte), the SDK's
+    timeout checks still run every millisecond, and a CPU core is not burnt per transaction."""
+
+    def readPort(self, length):  # noqa: N802 - the SDK's name
+        if self.ser.in_waiting == 0:
+            select.select([self.ser.fileno()], [], [], 0.001)
+        return self.ser.read(length)
+
+
 class DynamixelActuators:
     """Actuators (stabilizer.interfaces) on two Dynamixels; use as a context manager.
 
@@ -166,7 +178,7 @@ class DynamixelActuators:
         self.retries = retries
         self.error_poll_every = error_poll_every
         self.clock = clock
-        self.port = port_handler or sdk.PortHandler(port)
+        self.port = port_handler or WaitingPortHandler(port)
         self.ph = sdk.PacketHandler(2.0)
         self.round_trips_s: list[float] = []
         self.retried = 0

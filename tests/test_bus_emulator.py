@@ -7,10 +7,13 @@ import sys
 import time
 
 import dynamixel_sdk as sdk
+import numpy as np
 import pytest
 
 from sim import emulator as em
 from sim.emulator import PtyEmulator, ScheduledFault, make_bus, wire_time_s
+from stabilizer.dynamixel_backend import DynamixelActuators
+from stabilizer.kinematics import JointGoal
 
 
 @pytest.fixture
@@ -66,24 +69,22 @@ def test_sync_and_bulk_round_trips_move_the_servos(bus_and_port):
     assert br.getData(1, em.MODEL_NUMBER, 2) == 311 and br.getData(2, em.GOAL_POSITION, 4) == 1400
 
 
-def test_reply_timing_follows_baud_and_return_delay():
-    """A read at 57600 baud takes the wire time of 14 + 15 bytes plus the 500 us return delay."""
-    bus = make_bus([1], ["mx64"], baud=57600)
+def test_tick_timing_follows_baud_and_return_delay():
+    """A backend tick at 57600 baud: sync write (24 bytes), sync read (16) and two replies
+    (15 each, after 500 us return delay each) take at least their wire time, 13.2 ms."""
+    bus = make_bus([1, 2], ["mx64", "mx28"], baud=57600, start_ticks=[3072, 1583])
     with PtyEmulator(bus) as emu:
-        port = sdk.PortHandler(emu.port)
-        assert port.openPort() and port.setBaudRate(57600)
-        ph = sdk.PacketHandler(2.0)
-        times = []
-        for _ in range(20):
-            t0 = time.perf_counter()
-            assert ph.read4ByteTxRx(port, 1, em.PRESENT_POSITION)[1] == sdk.COMM_SUCCESS
-            times.append(time.perf_counter() - t0)
-        expected = wire_time_s(14 + 15, 57600) + 500e-6
-        times.sort()
-        assert expected <= times[10] < expected + 3e-3
+        with DynamixelActuators(emu.port, baud=57600) as act:
+            for _ in range(30):
+                act.send(JointGoal(1.6, 0.9))
+                act.read()
+            rt = np.asarray(act.round_trips_s)
+        expected = wire_time_s(24 + 16 + 2 * 15, 57600) + 2 * 500e-6
+        assert expected - 2e-4 <= rt.min() and np.median(rt) < expected + 10e-3
         # A client at the wrong baud rate hears nothing, as on a real bus.
-        port.setBaudRate(1_000_000)
-        assert ph.ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT
+        port = sdk.PortHandler(emu.port)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        assert sdk.PacketHandler(2.0).ping(port, 1)[1] == sdk.COMM_RX_TIMEOUT
         assert emu.stats.baud_mismatch == 1
         port.closePort()
 
@@ -115,7 +116,7 @@ def test_scheduled_fault_parsing():
 def test_emulate_cli_serves_and_reports(tmp_path):
     link = tmp_path / "dxl"
     proc = subprocess.Popen([sys.executable, "-m", "sim.emulator_cli", "--link", str(link),
-                             "--baud", "1000000", "--duration", "1.5", "--json"],
+                             "--baud", "1000000", "--duration", "1.5", "--json", "--no-world"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     for _ in range(100):
         if link.is_symlink():
@@ -143,6 +144,6 @@ def test_emulate_cli_serves_and_reports(tmp_path):
 ])
 def test_emulate_cli_bad_input_exits_2(tmp_path, args, message):
     proc = subprocess.run([sys.executable, "-m", "sim.emulator_cli", "--link",
-                           str(tmp_path / "dxl"), *args], capture_output=True, text=True,
-                          timeout=20)
+                           str(tmp_path / "dxl"), "--no-world", *args],
+                          capture_output=True, text=True, timeout=20)
     assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr

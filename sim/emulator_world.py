@@ -1,0 +1,159 @@
+"""The emulated bus's servos mounted in the pymunk world (`sim.backend`), advanced in real
+time, with the world's overhead camera served on a Unix socket (`stabilizer.camera_stream`).
+
+This is what makes `sim emulate` an emulated *arm*: the MX-64 and MX-28 on the pty are the
+simulator's own calibrated servos under the world's loads, the wearer's motion moves the
+base, and a client sees the camera frames at their delivery time. Built from the same
+motion, seed and profile velocities as `stabilize --backend sim`, so the two runs face the
+identical disturbance.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sim.backend import SimConfig, make_sim
+from sim.emulator import Bus, ServoOnBus
+from sim.motion import motion_from_spec
+from stabilizer.camera_stream import encode_message
+
+MOTION_ALIASES = {"ar11": "ar"}
+PROFILE_VELOCITY = (46, 125)
+"""As `stabilize --backend sim` starts its servos (the paper's 1.1 / 3.0 rad/s)."""
+
+
+class WorldSession:
+    """A SimBackend whose servos are on a Bus and whose clock is the wall clock.
+
+    The clock starts when a camera client asks for frames (or at once without a camera
+    link), so configuring the servos over the bus does not eat into the session.
+    """
+
+    def __init__(self, motion: str = "ar11", seed: int = 0, camera: str = "ideal",
+                 duration_s: float = 60.0, camera_link: Path | None = None, baud: int = 57600):
+        trajectory = motion_from_spec(MOTION_ALIASES.get(motion, motion), duration_s, seed)
+        self.sim = make_sim(SimConfig(motion=trajectory, camera=camera, seed=seed,
+                                      duration_s=duration_s, profile_velocity=PROFILE_VELOCITY))
+        self.bus = Bus({1: ServoOnBus(self.sim.pan), 2: ServoOnBus(self.sim.ext)}, baud)
+        self.camera = camera
+        self.link = Path(camera_link) if camera_link else None
+        self._listener = self._client = None
+        self._frames = None
+        self._next_due_s = None
+        self._k = 0
+        self.frames_sent = 0
+        self.t0_wall: float | None = None
+        self.finished_wall: float | None = None
+        if self.link is not None:
+            self._listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            self._listener.bind(str(self.link))
+            self._listener.listen(1)
+        else:
+            self.t0_wall = time.monotonic()
+
+    # -- hooks called by PtyEmulator's serve loop ----------------------------------------
+    def fds(self) -> list:
+        return [s for s in (self._listener, self._client) if s is not None]
+
+    def advance(self) -> None:
+        """Physics up to the wall clock (nothing before the clock starts)."""
+        if self.t0_wall is not None:
+            self.sim.advance_to(min(time.monotonic() - self.t0_wall, self.sim.cfg.duration_s + 1))
+
+    def timeout_s(self) -> float | None:
+        if self._next_due_s is None or self.t0_wall is None:
+            return None
+        return max(0.0, self.t0_wall + self._next_due_s - time.monotonic())
+
+    def on_readable(self, sock) -> None:
+        if sock is self._listener:
+            client, _ = self._listener.accept()
+            if self._client is not None:  # one viewer at a time
+                client.close()
+                return
+            self._client = client
+            meta = self.sim.session_metadata(notes="emulated arm (sim emulate)")
+            client.sendall(encode_message({"meta": _meta_dict(meta), "camera": self.camera}))
+        elif sock is self._client:
+            data = self._client.recv(64)
+            if not data:
+                self._drop_client()
+            elif self.t0_wall is None:
+                self.t0_wall = time.monotonic()
+                self._frames = self.sim.camera.frames()
+                cam = self.sim.camera
+                self._next_due_s = cam.phase_s + self.sim.cfg.camera_latency_s
+
+    def emit_due(self) -> None:
+        """Send every frame whose delivery time has come."""
+        while self._frames is not None and self.t0_wall is not None and \
+                time.monotonic() - self.t0_wall >= self._next_due_s:
+            frame = next(self._frames, None)
+            if frame is None:
+                self.finished_wall = time.monotonic()
+                self._frames = None
+                self._drop_client()
+                return
+            self._k += 1
+            cam = self.sim.camera
+            self._next_due_s = cam.phase_s + self._k * cam.period_s + self.sim.cfg.camera_latency_s
+            self._send(frame)
+
+    def done(self, linger_s: float) -> bool:
+        """The session is over: all frames sent (or, without a camera, the duration passed)
+        at least linger_s ago."""
+        if self.link is None and self.t0_wall is not None and self.finished_wall is None and \
+                time.monotonic() - self.t0_wall > self.sim.cfg.duration_s:
+            self.finished_wall = time.monotonic()
+        return self.finished_wall is not None and time.monotonic() - self.finished_wall > linger_s
+
+    def _send(self, frame) -> None:
+        if frame.image is None:
+            obs = frame.observation
+            header = {"index": frame.index, "t": frame.t_s,
+                      "base": None if obs.base_xy_m is None else list(map(float, obs.base_xy_m)),
+                      "ee": None if obs.ee_xy_m is None else list(map(float, obs.ee_xy_m))}
+            msg = encode_message(header)
+        else:
+            h, w = frame.image.shape
+            msg = encode_message({"index": frame.index, "t": frame.t_s, "w": w, "h": h},
+                                 frame.image)
+        try:
+            self._client.sendall(msg)
+            self.frames_sent += 1
+        except OSError:
+            self._drop_client()
+
+    def _drop_client(self) -> None:
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+
+    def close(self) -> None:
+        self._drop_client()
+        if self._listener is not None:
+            self._listener.close()
+            self._listener = None
+            if self.link is not None and self.link.exists():
+                os.unlink(self.link)
+
+    def truth_errors_cm(self) -> dict[str, float]:
+        """Mean |dx|, |dy| (cm) of the true end-effector from its start over the session."""
+        n = self.sim.truth.n
+        if n < 2:
+            return {}
+        ee = np.c_[self.sim.truth.ee_x[:n], self.sim.truth.ee_y[:n]]
+        err = np.abs(ee - self.sim.start_ee_m()) * 100
+        return {"truth_mean_abs_dx_cm": float(err[:, 0].mean()),
+                "truth_mean_abs_dy_cm": float(err[:, 1].mean()),
+                "world_t_s": float(self.sim.t_s)}
+
+
+def _meta_dict(meta) -> dict:
+    return json.loads(meta.to_json())
