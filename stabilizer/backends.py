@@ -44,6 +44,12 @@ class BackendOptions:
     duration_s: float = 60.0
     motion_t_s: np.ndarray | None = None
     motion_xy_m: np.ndarray | None = None
+    port: str | None = None
+    baud: int = 57600
+    ids: tuple[int, int] = (1, 2)
+    models: tuple[str, str] = ("mx64", "mx28")
+    camera_device: str | None = None
+    calibration: Path | None = None
 
 
 class PassThroughTracker:
@@ -137,11 +143,26 @@ def _sim_backend(options: BackendOptions) -> Backend:
                    ee_true_m=getattr(sim, "ee_true_m", None))
 
 
+def _dynamixel_backend(options: BackendOptions) -> Backend:
+    """Real servos (dynamixel-sdk) and a camera (stabilizer.hardware)."""
+    from stabilizer.hardware import HardwareConfigError, dynamixel_parts
+
+    try:
+        p = dynamixel_parts(options)
+    except HardwareConfigError as exc:
+        raise BackendError(str(exc)) from None
+    return Backend(frames=p.frames, tracker=p.tracker or PassThroughTracker(), arm=p.arm,
+                   frame_period_s=p.frame_period_s, n_frames=p.n_frames, base_true_m=None,
+                   metadata=p.metadata)
+
+
 def make_backend(options: BackendOptions) -> Backend:
-    """The backend named by options.kind (today: `sim`)."""
+    """The backend named by options.kind: `sim` or `dynamixel`."""
     if options.kind == "sim":
         return _sim_backend(options)
-    raise BackendError(f"unknown backend {options.kind!r} (available: sim)")
+    if options.kind == "dynamixel":
+        return _dynamixel_backend(options)
+    raise BackendError(f"unknown backend {options.kind!r} (available: sim, dynamixel)")
 
 
 def training_series(options: BackendOptions, fit_s: float):

@@ -21,6 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from stabilizer.backends import BackendError, BackendOptions, make_backend, training_series
+from stabilizer.dynamixel_backend import BusFault
 from stabilizer.faults import DroppingTracker
 from stabilizer.loop import LOG_COLUMNS, LoopConfig, LoopLog, run_loop
 from stabilizer.metrics import (
@@ -101,6 +102,7 @@ def run_spec(spec: RunSpec, options: BackendOptions, training_xy_m, rate_hz: flo
              record: Path | None = None, force: bool = False) -> dict:
     """Build a fresh backend (same seed: identical disturbance), run the loop, measure it."""
     backend = make_backend(options)
+    arm = backend.arm
     tracker = backend.tracker
     dropper = None
     if drop[0] > 0:
@@ -126,7 +128,11 @@ def run_spec(spec: RunSpec, options: BackendOptions, training_xy_m, rate_hz: flo
         bar.close()
         backend.arm.close()
     wall_s = time.perf_counter() - start
-    return summarise(spec, log, wall_s, dropper)
+    out = summarise(spec, log, wall_s, dropper)
+    bus_stats = getattr(arm, "round_trip_stats_ms", None)
+    if bus_stats is not None:
+        out["bus"] = bus_stats()
+    return out
 
 
 def _counted(frames, bar):
@@ -253,8 +259,21 @@ def load_models(model_path, pan_model_path):
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--camera", type=click.Choice(["render", "ideal"]), default="render",
               show_default=True, help="rendered AprilTag frames + tracker, or exact positions")
-@click.option("--backend", type=click.Choice(["sim"]), default="sim", show_default=True,
-              help="where the loop runs (hardware backends plug into stabilizer.backends)")
+@click.option("--backend", type=click.Choice(["sim", "dynamixel"]), default="sim",
+              show_default=True,
+              help="where the loop runs: the simulator, or Dynamixel servos + a camera")
+@click.option("--port", default=None, help="dynamixel: serial port of the U2D2 (/dev/ttyUSB0) "
+              "or an emulator link (sim emulate --link)")
+@click.option("--baud", type=int, default=57600, show_default=True,
+              help="dynamixel: bus baud rate (the servos' baud rate register)")
+@click.option("--ids", default="1,2", show_default=True,
+              help="dynamixel: ids of the pan (MX-64) and extension (MX-28) servos")
+@click.option("--camera-device", default=None,
+              help="dynamixel: camera index (0), device (/dev/video2), video file, or "
+                   "stream:SOCK (sim emulate --camera-link)")
+@click.option("--calibration", type=click.Path(path_type=Path), default=None,
+              help="dynamixel: plane calibration JSON (python -m stabilizer.calibrate) or a "
+                   "session.json, for --camera-device INDEX|PATH")
 @click.option("--compare", is_flag=True,
               help="run none, the chosen predictor and oracle on the identical disturbance")
 @click.option("--replay", "replay_path", type=click.Path(path_type=Path),
@@ -278,8 +297,9 @@ def load_models(model_path, pan_model_path):
 @click.option("--force", is_flag=True, help="overwrite --log/--plot/--record outputs")
 @click.option("--json", "as_json", is_flag=True, help="one JSON object on stdout")
 def command(predict_name, horizon, model_path, pan_model_path, preview, predictor_path, motion,
-            duration_s, seed, camera, backend, compare, replay_path, evaluate, fit_s,
-            hold_timeout_s, drop_rate, burst, record_dir, log_path, plot_path, force, as_json):
+            duration_s, seed, camera, backend, port, baud, ids, camera_device, calibration,
+            compare, replay_path, evaluate, fit_s, hold_timeout_s, drop_rate, burst, record_dir,
+            log_path, plot_path, force, as_json):
     """Hold the arm's end-effector still while the wearer moves; report Table-4 errors."""
     for path, what in ((log_path, "log"), (plot_path, "plot"), (record_dir, "record")):
         refuse_overwrite(path, force, what)
@@ -301,10 +321,19 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
     if h == "auto" and ext_dict is None:
         raise BadInput("--horizon auto needs --model MODEL.json (its delay_s)")
 
+    try:
+        id_pair = tuple(int(i) for i in ids.split(","))
+    except ValueError:
+        id_pair = ()
+    if len(id_pair) != 2:
+        raise BadInput(f"--ids must be two integers PAN,EXT, got {ids!r}")
     options = BackendOptions(kind=backend, motion=motion, seed=seed, camera=camera,
-                             duration_s=duration_s)
+                             duration_s=duration_s, port=port, baud=baud, ids=id_pair,
+                             camera_device=camera_device, calibration=calibration)
     training, rate_hz = None, None
     header_source = f"simulator, {motion} disturbance, {camera} camera, seed {seed}"
+    if backend == "dynamixel":
+        header_source = f"Dynamixel bus {port} at {baud} baud, camera {camera_device}"
     if replay_path is not None:
         try:
             session = read_session(replay_path)
@@ -363,6 +392,11 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
             click.echo(json.dumps(runs[0]))
         else:
             click.echo(table(runs, header))
+            if "bus" in runs[0]:
+                b = runs[0]["bus"]
+                click.echo(f"bus round trip per tick: median {b.get('median_ms', 0):.2f} ms, "
+                           f"p95 {b.get('p95_ms', 0):.2f} ms, max {b.get('max_ms', 0):.2f} ms, "
+                           f"{b.get('retries', 0)} retries")
     return 0
 
 
@@ -425,6 +459,9 @@ def main(argv=None) -> int:
         return 2
     except FailedCheck as exc:
         click.echo(f"stabilize: check failed: {exc}", err=True)
+        return 3
+    except BusFault as exc:
+        click.echo(f"stabilize: stopped, torque off: {exc}", err=True)
         return 3
     return 0
 

@@ -11,7 +11,8 @@ construction:
 - a timeout or corrupt reply is retried `retries` times, then the servos are stopped and
   `BusFault` carries a one-line reason; a hardware error (overload, ...) stops at once;
 - torque goes off in close(), called on normal exit, on any exception and on Ctrl-C or
-  SIGTERM (context manager + signal handler).
+  SIGTERM (context manager or the caller's finally; SIGTERM is turned into
+  KeyboardInterrupt from construction until close()).
 """
 
 from __future__ import annotations
@@ -195,6 +196,9 @@ class DynamixelActuators:
         for s in self.servos:
             self._sync_read.addParam(s.dxl_id)
             self._error_read.addParam(s.dxl_id)
+        if threading.current_thread() is threading.main_thread():
+            # From here on a plain `kill` also ends in close(): torque off.
+            self._old_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
         try:
             self._configure()
         except BaseException:
@@ -398,8 +402,6 @@ class DynamixelActuators:
             self._restore_sigterm()
 
     def __enter__(self) -> DynamixelActuators:
-        if threading.current_thread() is threading.main_thread():
-            self._old_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -412,5 +414,5 @@ class DynamixelActuators:
 
 
 def _raise_keyboard_interrupt(signum, frame):
-    """SIGTERM behaves like Ctrl-C inside the context manager, so close() runs."""
+    """SIGTERM behaves like Ctrl-C while the servos are live, so close() runs."""
     raise KeyboardInterrupt(f"signal {signum}")

@@ -1,0 +1,86 @@
+"""The hardware backend (`stabilize --backend dynamixel`): Dynamixel servos on a serial bus
+(`stabilizer.dynamixel_backend`) and a camera: a live device or a video file through OpenCV
+(`stabilizer.camera_live`, plane calibration from `--calibration`), or an emulated arm's
+camera stream (`--camera-device stream:SOCK`, calibration included).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from stabilizer.camera_live import CameraError, CameraFrames
+from stabilizer.camera_stream import PREFIX, StreamCamera, StreamError
+from stabilizer.dynamixel_backend import DynamixelActuators, default_servos
+from stabilizer.interfaces import Frame, Tracker
+from stabilizer.session import SessionError, SessionMeta
+from stabilizer.tracker import AprilTagTracker, HomographyPlane, TrackerConfigError
+
+
+def read_calibration(path: Path) -> SessionMeta:
+    """A calibration file (`python -m stabilizer.calibrate`) or any session.json."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "session.json"
+    try:
+        return SessionMeta.from_dict(json.loads(path.read_text()))
+    except FileNotFoundError:
+        raise SessionError(f"{path}: calibration file not found") from None
+    except json.JSONDecodeError as exc:
+        raise SessionError(f"{path}: invalid JSON ({exc.msg})") from None
+
+
+class HardwareConfigError(ValueError):
+    """The hardware backend cannot be built from the options (one line)."""
+
+
+@dataclass
+class HardwareParts:
+    """What stabilizer.backends wraps into a Backend; tracker None = the frames carry exact
+    observations (an emulated ideal camera)."""
+
+    frames: Callable[[], Iterator[Frame]]
+    tracker: Tracker | None
+    arm: DynamixelActuators
+    frame_period_s: float
+    n_frames: int
+    metadata: SessionMeta
+
+
+def dynamixel_parts(options) -> HardwareParts:
+    """Camera, tracker and servos for options.kind == 'dynamixel'."""
+    error_cls = HardwareConfigError
+    if not options.port:
+        raise error_cls("--backend dynamixel needs --port (e.g. /dev/ttyUSB0 for a U2D2)")
+    if not options.camera_device:
+        raise error_cls("--backend dynamixel needs --camera-device INDEX|PATH|stream:SOCK")
+    try:
+        if str(options.camera_device).startswith(PREFIX):
+            camera = StreamCamera(options.camera_device)
+            meta = camera.meta
+            tracker = (None if camera.camera == "ideal" else
+                       AprilTagTracker(HomographyPlane(meta.homography()), meta.base_tag_id,
+                                       meta.ee_tag_id, family=meta.tag_family))
+        else:
+            if options.calibration is None:
+                raise error_cls("--camera-device needs --calibration FILE (python -m "
+                                "stabilizer.calibrate, or a session.json)")
+            meta = read_calibration(options.calibration)
+            camera = CameraFrames(options.camera_device, duration_s=options.duration_s)
+            if camera.size_wh != (meta.frame_width, meta.frame_height):
+                raise error_cls(f"camera {options.camera_device} gives {camera.size_wh[0]}x"
+                                f"{camera.size_wh[1]} frames, calibration is for "
+                                f"{meta.frame_width}x{meta.frame_height}")
+            tracker = AprilTagTracker(HomographyPlane(meta.homography()), meta.base_tag_id,
+                                      meta.ee_tag_id, family=meta.tag_family)
+    except (CameraError, StreamError, SessionError, TrackerConfigError) as exc:
+        raise error_cls(str(exc)) from None
+    # BusFault (no servo, wrong model, ...) propagates: the CLI exits 3 with its reason.
+    arm = DynamixelActuators(options.port, options.baud,
+                             default_servos(tuple(options.ids), tuple(options.models)))
+    period = 1.0 / meta.nominal_rate_hz
+    return HardwareParts(camera.frames, tracker, arm, period, int(options.duration_s / period),
+                         replace(meta, source="camera",
+                                 notes=f"recorded live from {options.camera_device}"))
