@@ -89,6 +89,8 @@ class Backend:
     base_true_m: Callable[[float], np.ndarray] | None
     metadata: SessionMeta | None
     ee_true_m: Callable[[], np.ndarray] | None = None
+    ee_target_xy_m: tuple[float, float] | None = None
+    """Hold the end-effector here (m); None: the nominal start pose from the first base."""
 
     def recording(self, frames: Iterator[Frame], target: Path, force: bool) -> Iterator[Frame]:
         """Pass frames through while writing them (and truth, motors) as a session; the
@@ -153,7 +155,7 @@ def _dynamixel_backend(options: BackendOptions) -> Backend:
         raise BackendError(str(exc)) from None
     return Backend(frames=p.frames, tracker=p.tracker or PassThroughTracker(), arm=p.arm,
                    frame_period_s=p.frame_period_s, n_frames=p.n_frames, base_true_m=None,
-                   metadata=p.metadata)
+                   metadata=p.metadata, ee_target_xy_m=p.ee_target_xy_m)
 
 
 def make_backend(options: BackendOptions) -> Backend:

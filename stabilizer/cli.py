@@ -116,7 +116,8 @@ def run_spec(spec: RunSpec, options: BackendOptions, training_xy_m, rate_hz: flo
         raise BadInput(str(exc)) from None
     shaper = (LagAwareShaper(models[0], models[1], spec.horizon_pan, spec.horizon_ext,
                              backend.frame_period_s) if spec.preview else None)
-    config = LoopConfig(spec.horizon_pan, spec.horizon_ext, hold_timeout_s, shaper=shaper)
+    config = LoopConfig(spec.horizon_pan, spec.horizon_ext, hold_timeout_s, shaper=shaper,
+                        ee_target_xy_m=backend.ee_target_xy_m)
     frames = backend.frames()
     if record is not None:
         frames = backend.recording(frames, record, force)

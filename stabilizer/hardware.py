@@ -19,6 +19,17 @@ from stabilizer.session import SessionError, SessionMeta
 from stabilizer.tracker import AprilTagTracker, HomographyPlane, TrackerConfigError
 
 
+def start_position(camera: CameraFrames, tracker: Tracker) -> tuple[float, float]:
+    """Where the end-effector is before the run (first frame): the position to hold, which
+    is also the reference `stabilize --replay --evaluate` measures a recording against."""
+    frame = next(iter(CameraFrames(camera.device, pace=False, max_frames=1).frames()), None)
+    obs = tracker.observe(frame) if frame is not None else None
+    if obs is None or obs.ee_xy_m is None:
+        raise HardwareConfigError(f"end-effector tag not seen in the first frame of "
+                                  f"{camera.device}; point the camera at the arm")
+    return float(obs.ee_xy_m[0]), float(obs.ee_xy_m[1])
+
+
 def read_calibration(path: Path) -> SessionMeta:
     """A calibration file (`python -m stabilizer.calibrate`) or any session.json."""
     path = Path(path)
@@ -47,11 +58,13 @@ class HardwareParts:
     frame_period_s: float
     n_frames: int
     metadata: SessionMeta
+    ee_target_xy_m: tuple[float, float] | None = None
 
 
 def dynamixel_parts(options) -> HardwareParts:
     """Camera, tracker and servos for options.kind == 'dynamixel'."""
     error_cls = HardwareConfigError
+    target = None  # an emulated arm starts in the nominal start pose, like the simulator
     if not options.port:
         raise error_cls("--backend dynamixel needs --port (e.g. /dev/ttyUSB0 for a U2D2)")
     if not options.camera_device:
@@ -75,6 +88,7 @@ def dynamixel_parts(options) -> HardwareParts:
                                 f"{meta.frame_width}x{meta.frame_height}")
             tracker = AprilTagTracker(HomographyPlane(meta.homography()), meta.base_tag_id,
                                       meta.ee_tag_id, family=meta.tag_family)
+            target = start_position(camera, tracker)
     except (CameraError, StreamError, SessionError, TrackerConfigError) as exc:
         raise error_cls(str(exc)) from None
     # BusFault (no servo, wrong model, ...) propagates: the CLI exits 3 with its reason.
@@ -83,4 +97,4 @@ def dynamixel_parts(options) -> HardwareParts:
     period = 1.0 / meta.nominal_rate_hz
     return HardwareParts(camera.frames, tracker, arm, period, int(options.duration_s / period),
                          replace(meta, source="camera",
-                                 notes=f"recorded live from {options.camera_device}"))
+                                 notes=f"recorded live from {options.camera_device}"), target)
