@@ -419,8 +419,9 @@ class PtyEmulator:
     def _advance(self) -> None:
         """Step the servos up to wall time; arm scheduled faults that are due."""
         now_s = self.elapsed_s()
+        fault_s = now_s if self.world is None else self.world.elapsed_s()
         with self.lock:
-            while self.schedule and self.schedule[0].at_s <= now_s:
+            while self.schedule and fault_s is not None and self.schedule[0].at_s <= fault_s:
                 self.inject(self.schedule.pop(0))
             if self.world is not None:
                 self.world.advance()

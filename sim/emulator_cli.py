@@ -42,8 +42,9 @@ def _int_list(text: str, what: str) -> list[int]:
 @click.option("--start-ticks", default=None,
               help="Initial positions (ticks) per id; default: the arm's start pose.")
 @click.option("--fault", "faults", multiple=True, metavar="KIND:T[:N]",
-              help="Inject a fault T s after start: drop:T[:N] drops N replies, crc:T[:N] "
-                   "corrupts N CRCs, overload:T[:ID] raises overload on a servo. Repeatable.")
+              help="Inject a fault at T s (world clock; without a world, after start): "
+                   "drop:T[:N] drops N replies, crc:T[:N] corrupts N CRCs, overload:T[:ID] "
+                   "raises overload on a servo. Repeatable.")
 @click.option("--world/--no-world", default=True, show_default=True,
               help="Mount the servos in the pymunk world (ids 1,2 = mx64 pan, mx28 extension) "
                    "or serve free-standing servos with any ids.")

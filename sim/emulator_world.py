@@ -66,6 +66,10 @@ class WorldSession:
         if self.t0_wall is not None:
             self.sim.advance_to(min(time.monotonic() - self.t0_wall, self.sim.cfg.duration_s + 1))
 
+    def elapsed_s(self) -> float | None:
+        """Seconds on the world clock (None before it starts)."""
+        return None if self.t0_wall is None else time.monotonic() - self.t0_wall
+
     def timeout_s(self) -> float | None:
         if self._next_due_s is None or self.t0_wall is None:
             return None
@@ -81,7 +85,10 @@ class WorldSession:
             meta = self.sim.session_metadata(notes="emulated arm (sim emulate)")
             client.sendall(encode_message({"meta": _meta_dict(meta), "camera": self.camera}))
         elif sock is self._client:
-            data = self._client.recv(64)
+            try:
+                data = self._client.recv(64)
+            except OSError:  # the client went away mid-stream
+                data = b""
             if not data:
                 self._drop_client()
             elif self.t0_wall is None:
@@ -96,8 +103,6 @@ class WorldSession:
                 time.monotonic() - self.t0_wall >= self._next_due_s:
             frame = next(self._frames, None)
             if frame is None:
-                self.finished_wall = time.monotonic()
-                self._frames = None
                 self._drop_client()
                 return
             self._k += 1
@@ -131,9 +136,13 @@ class WorldSession:
             self._drop_client()
 
     def _drop_client(self) -> None:
+        """The viewer is gone: the session is over (the bus keeps answering)."""
         if self._client is not None:
             self._client.close()
             self._client = None
+        if self._frames is not None:
+            self._frames = None
+            self.finished_wall = time.monotonic()
 
     def close(self) -> None:
         self._drop_client()
