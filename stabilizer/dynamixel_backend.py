@@ -52,6 +52,9 @@ PROTOCOL1_MODEL_NUMBERS = {310: "mx64", 29: "mx28"}
 TICKS_PER_REV = 4096
 PROFILE_VELOCITY_RPM_PER_UNIT = 0.229
 ALERT_BIT = 0x80
+DRAIN_S = 0.02
+"""Wait before a retry for a late reply to arrive and be flushed (longer than any servo's
+return delay plus a USB latency-timer period)."""
 
 HARDWARE_ERRORS = {1: "input voltage", 4: "overheating", 8: "motor encoder",
                    16: "electrical shock", 32: "overload"}
@@ -262,9 +265,17 @@ class DynamixelActuators:
                                    f"{self.ph.getRxPacketError(error).split('] ')[-1]}")
                 return out
             if attempt < self.retries:
-                self.retried += 1
+                self._drain()
         raise BusFault(f"servo {s.dxl_id} ({s.name}): {_comm_text(result)} to {what} "
                        f"after {self.retries + 1} tries")
+
+    def _drain(self) -> None:
+        """Before a retry: free the port, let a late reply land, and discard it. The SDK
+        matches replies by id only, so a late status would otherwise answer the next request."""
+        self.retried += 1
+        self.port.is_using = False
+        time.sleep(DRAIN_S)
+        self.port.clearPort()
 
     def _write(self, s: ServoSpec, address: int, size: int, value: int) -> None:
         fn = {1: self.ph.write1ByteTxRx, 2: self.ph.write2ByteTxRx, 4: self.ph.write4ByteTxRx}
@@ -292,7 +303,7 @@ class DynamixelActuators:
                 self._last_goal_ticks = ticks
                 return
             if attempt < self.retries:
-                self.retried += 1
+                self._drain()
         self._stop(f"sync write of goals: {_comm_text(result)} after {self.retries + 1} tries")
 
     def read(self) -> JointState:
@@ -326,9 +337,8 @@ class DynamixelActuators:
                 return values, alerts
             who = f"servo {failed.dxl_id} ({failed.name})" if failed else "sync read"
             last = f"{who}: {_comm_text(result)} to sync read of positions"
-            self.port.is_using = False
             if attempt < self.retries:
-                self.retried += 1
+                self._drain()
         self._stop(f"{last} after {self.retries + 1} tries")
 
     def _poll_hardware_errors(self) -> None:
@@ -336,9 +346,8 @@ class DynamixelActuators:
             result = self._error_read.txRxPacket()
             if result == sdk.COMM_SUCCESS:
                 break
-            self.port.is_using = False
             if attempt < self.retries:
-                self.retried += 1
+                self._drain()
         else:
             self._stop(f"hardware error poll: {_comm_text(result)} after {self.retries + 1} tries")
         for s in self.servos:

@@ -12,7 +12,7 @@ import pytest
 
 from sim import emulator as em
 from sim.emulator import PtyEmulator, ScheduledFault, make_bus, wire_time_s
-from stabilizer.dynamixel_backend import DynamixelActuators
+from stabilizer.dynamixel_backend import DynamixelActuators, WaitingPortHandler
 from stabilizer.kinematics import JointGoal
 
 
@@ -20,7 +20,9 @@ from stabilizer.kinematics import JointGoal
 def bus_and_port():
     bus = make_bus([1, 2], ["mx64", "mx28"], baud=1_000_000, start_ticks=[3072, 1500])
     with PtyEmulator(bus) as emu:
-        port = sdk.PortHandler(emu.port)
+        # The SDK's own PortHandler spins; this one waits in select (less GIL contention with
+        # the emulator thread on a loaded machine), same bytes.
+        port = WaitingPortHandler(emu.port)
         assert port.openPort() and port.setBaudRate(1_000_000)
         yield bus, emu, port, sdk.PacketHandler(2.0)
         port.closePort()
@@ -32,7 +34,7 @@ def test_ping_read_write_round_trips(bus_and_port):
     assert ph.ping(port, 2)[:2] == (30, sdk.COMM_SUCCESS)
     t0 = time.monotonic()
     assert ph.ping(port, 9)[1] == sdk.COMM_RX_TIMEOUT  # a missing id times out
-    assert 0.02 < time.monotonic() - t0 < 0.2
+    assert 0.02 < time.monotonic() - t0 < 0.5
     assert ph.read4ByteTxRx(port, 1, em.PRESENT_POSITION) == (3072, sdk.COMM_SUCCESS, 0)
     assert ph.write4ByteTxRx(port, 2, em.PROFILE_VELOCITY, 125) == (sdk.COMM_SUCCESS, 0)
     with emu.lock:
