@@ -13,6 +13,8 @@ from pathlib import Path
 import click
 import numpy as np
 
+from sim.emulator_cli import emulate
+
 EXIT_BAD_INPUT = 2
 EXIT_FAILED_CHECK = 3
 
@@ -156,6 +158,9 @@ def record(output, duration, motion, hold_motors, step_spec, seed, no_blur, nois
     if faults:
         click.echo(f"sim: servo fault during the run: {faults[0]}", err=True)
         sys.exit(EXIT_FAILED_CHECK)
+
+
+cli.add_command(emulate)
 
 
 def main(argv: list[str] | None = None) -> None:
