@@ -32,8 +32,8 @@ def acf_pacf(x: np.ndarray, nlags: int) -> dict:
     n = len(v)
     nlags = min(nlags, n // 2 - 1)
     r = acf(v, nlags=nlags, fft=True)
-    se = np.sqrt(np.concatenate([[0.0], (1 + 2 * np.cumsum(r[1:-1] ** 2)) / n]))
-    se[1] = np.sqrt(1.0 / n)
+    # Bartlett: var(r_k) = (1 + 2 sum_{j<k} r_j^2) / N
+    se = np.sqrt(np.concatenate([[0.0, 1.0 / n], (1 + 2 * np.cumsum(r[1:-1] ** 2)) / n]))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ph = pacf(v, nlags=nlags, method="ywm")
