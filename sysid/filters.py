@@ -1,0 +1,167 @@
+"""Exact discretisation of the SRIVC filter bank s^i / A(s), i = 0..n, at the sample times.
+
+Every SRIVC quantity (the noise-free output x_hat = B/A u, the prefiltered signals, the
+sensitivities) is a linear combination of the outputs of one bank of filters p^i / A(p)
+driven by either the commanded input (zero-order hold, optionally delayed by a fractional
+number of samples) or a measured signal (first-order hold = linear interpolation between
+samples).  The bank is the controllable-canonical realisation of 1/A(s); each sample
+interval is discretised exactly with one augmented matrix exponential, so irregular
+sampling (camera timestamps) is handled as exactly as regular sampling.  Regular grids run
+through ``scipy.signal.lfilter`` (C speed); irregular grids through a short state recursion.
+
+Time may be in any unit (SRIVC passes scaled time); A is given in descending powers, monic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import scipy.signal
+
+_REGULAR_RTOL = 1e-9
+
+
+def companion(den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """State space (F, G, C, D) of the bank [1, p, ..., p^n] / A(p), A monic descending."""
+    den = np.asarray(den, dtype=float)
+    n = den.size - 1
+    c = den[::-1][:n]  # A(p) = p^n + sum_i c_i p^i
+    F = np.diag(np.ones(n - 1), 1) if n > 1 else np.zeros((1, 1))
+    F[-1, :] = -c
+    G = np.zeros(n)
+    G[-1] = 1.0
+    C = np.vstack([np.eye(n), -c[None, :]])
+    D = np.zeros(n + 1)
+    D[-1] = 1.0
+    return F, G, C, D
+
+
+def is_regular(t: np.ndarray) -> bool:
+    """True when the sample intervals are all equal to within a relative 1e-9."""
+    h = np.diff(t)
+    return bool(np.all(np.abs(h - h.mean()) <= _REGULAR_RTOL * h.mean()))
+
+
+def _zoh_gamma(F: np.ndarray, G: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Phi = e^{F h}, Gamma = int_0^h e^{F s} ds G for each interval h (batched expm)."""
+    n = F.shape[0]
+    h = np.atleast_1d(h)
+    M = np.zeros((h.size, n + 1, n + 1))
+    M[:, :n, :n] = F[None] * h[:, None, None]
+    M[:, :n, n] = G[None] * h[:, None]
+    E = scipy.linalg.expm(M)
+    return E[:, :n, :n], E[:, :n, n]
+
+
+def _foh_gammas(F: np.ndarray, G: np.ndarray, h: np.ndarray):
+    """Phi, G0, G1 with x_{k+1} = Phi x_k + G0 w_k + G1 w_{k+1} for linear w (FOH)."""
+    n = F.shape[0]
+    h = np.atleast_1d(h)
+    M = np.zeros((h.size, n + 2, n + 2))
+    M[:, :n, :n] = F[None] * h[:, None, None]
+    M[:, :n, n] = G[None] * h[:, None]
+    M[:, n, n + 1] = h
+    E = scipy.linalg.expm(M)
+    g1 = E[:, :n, n]
+    g2 = E[:, :n, n + 1] / h[:, None]
+    return E[:, :n, :n], g1 - g2, g2
+
+
+def _delayed_index(k: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """w[k] with zeros for k < 0 (the record starts at rest)."""
+    out = np.zeros(k.shape)
+    ok = k >= 0
+    out[ok] = w[k[ok]]
+    return out
+
+
+def bank_zoh(den: np.ndarray, t: np.ndarray, u: np.ndarray, delay: float = 0.0) -> np.ndarray:
+    """Rows p^i/A(p) u(t - delay), i = 0..n, at t; u held from each sample (ZOH), 0 before t[0]."""
+    F, G, C, D = companion(den)
+    t = np.asarray(t, float)
+    u = np.asarray(u, float)
+    if delay < 0:
+        raise ValueError("delay must be >= 0")
+    if is_regular(t):
+        return _bank_zoh_regular(F, G, C, D, t, u, delay)
+    return _bank_zoh_irregular(F, G, C, D, t, u, delay)
+
+
+def _bank_zoh_regular(F, G, C, D, t, u, delay):
+    """Regular grid: modified-z two-tap recursion for the fractional part of the delay."""
+    h = (t[-1] - t[0]) / (t.size - 1)
+    q = delay / h
+    d = int(np.floor(q + 1e-12))
+    f = q - d
+    if f < 1e-12:
+        f = 0.0
+    N = t.size
+    v = _delayed_index(np.arange(N) - d, u)  # v_k = u_{k-d}
+    if f == 0.0:
+        Phi, Gam = _zoh_gamma(F, G, h)
+        num_den = scipy.signal.ss2tf(Phi[0], Gam[0][:, None], C, D[:, None])
+        return np.array([scipy.signal.lfilter(b, num_den[1], v) for b in num_den[0]])
+    Phi, Gb = _zoh_gamma(F, G, (1.0 - f) * h)
+    _, Ga0 = _zoh_gamma(F, G, f * h)
+    Phi_full = scipy.linalg.expm(F * h)
+    Ga = Phi[0] @ Ga0[0]
+    # x_{k+1} = Phi x_k + Gb v_k + Ga v_{k-1};  out_k = C x_k + D v_{k-1}
+    nb, den_z = scipy.signal.ss2tf(Phi_full, Gb[0][:, None], C, np.zeros((C.shape[0], 1)))
+    na, _ = scipy.signal.ss2tf(Phi_full, Ga[:, None], C, np.zeros((C.shape[0], 1)))
+    out = []
+    for i in range(C.shape[0]):
+        b = np.concatenate([nb[i], [0.0]]) + np.concatenate([[0.0], na[i]])
+        b = b + D[i] * np.concatenate([[0.0], den_z])
+        out.append(scipy.signal.lfilter(b, den_z, v))
+    return np.array(out)
+
+
+def _bank_zoh_irregular(F, G, C, D, t, u, delay):
+    """Irregular grid: merge sample times with the delayed switch times, ZOH on each piece."""
+    sw = t + delay
+    inner = sw[(sw > t[0]) & (sw < t[-1])]
+    grid = np.union1d(t, inner)
+    # input on [grid_a, grid_{a+1}) is u_j with j = last switch at or before grid_a
+    j = np.searchsorted(sw, grid[:-1], side="right") - 1
+    w = _delayed_index(j, u)
+    Phi, Gam = _zoh_gamma(F, G, np.diff(grid))
+    n = F.shape[0]
+    x = np.zeros(n)
+    states = np.empty((grid.size, n))
+    states[0] = x
+    for a in range(grid.size - 1):
+        x = Phi[a] @ x + Gam[a] * w[a]
+        states[a + 1] = x
+    at = np.searchsorted(grid, t)
+    js = np.searchsorted(sw, t, side="right") - 1
+    ud = _delayed_index(js, u)
+    return C @ states[at].T + D[:, None] * ud[None, :]
+
+
+def bank_foh(den: np.ndarray, t: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Rows p^i/A(p) w, i = 0..n, at t, w linear between samples (FOH), zero state at t[0].
+
+    ``w`` may be 2-D (signals in rows); the result is then (signals, n+1, N).
+    """
+    F, G, C, D = companion(den)
+    t = np.asarray(t, float)
+    W = np.atleast_2d(np.asarray(w, float))
+    if is_regular(t):
+        h = (t[-1] - t[0]) / (t.size - 1)
+        Phi, G0, G1 = _foh_gammas(F, G, h)
+        Phi, G0, G1 = Phi[0], G0[0], G1[0]
+        # xi_k = x_k - G1 w_k  ->  xi_{k+1} = Phi xi_k + (Phi G1 + G0) w_k
+        num, den_z = scipy.signal.ss2tf(Phi, (Phi @ G1 + G0)[:, None], C, (D + C @ G1)[:, None])
+        out = np.array([[scipy.signal.lfilter(b, den_z, row) for b in num] for row in W])
+    else:
+        Phi, G0, G1 = _foh_gammas(F, G, np.diff(t))
+        n = F.shape[0]
+        S = W.shape[0]
+        X = np.zeros((n, S))
+        states = np.empty((t.size, n, S))
+        states[0] = X
+        for k in range(t.size - 1):
+            X = Phi[k] @ X + np.outer(G0[k], W[:, k]) + np.outer(G1[k], W[:, k + 1])
+            states[k + 1] = X
+        out = np.einsum("in,knS->Sik", C, states) + D[None, :, None] * W[:, None, :]
+    return out if np.ndim(w) > 1 else out[0]

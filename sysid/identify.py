@@ -1,0 +1,124 @@
+"""One call from a step record to a checked model: SRIVC / TD-SRIVC, step info, horizon.
+
+``identify(t, u, y, n_poles=3, n_zeros=0, delay="auto", max_delay_s=0.3, dynamics=None,
+camera_rate_hz=None) -> Model``
+
+- ``t`` (s, strictly increasing, may be irregular), ``u`` the commanded reference (held
+  from each sample time), ``y`` the measured output.  Deviations from the rest point at the
+  start are identified (``rest_offsets``: u[0] and the mean of y before the first command
+  change are subtracted).
+- ``delay``: ``"auto"`` (grid + Gauss–Newton over [0, max_delay_s], with a 95 % interval),
+  ``None`` (no delay) or a fixed delay in seconds.
+- ``dynamics``: a ``Model`` or ``(poles, zeros)`` from an earlier fit: only the gain and
+  the delay are estimated.
+- ``camera_rate_hz`` sets the horizon k = ceil(tau_d * rate); default the data's own rate.
+
+Raises ``IdentificationFailed`` when the result is unstable, runaway, unconverged, fits
+badly or sits on the delay bound; ``ValueError`` for unusable arguments.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sysid.delay import IdentificationFailed, check_model, estimate_delay, unit_gain_shape
+from sysid.model_file import Model
+from sysid.srivc import SrivcResult, nrmse_fit, simulate, srivc
+from sysid.stepinfo import horizon_steps, step_info
+
+__all__ = ["identify", "rest_offsets", "IdentificationFailed"]
+
+
+def rest_offsets(t, u, y) -> tuple[float, float]:
+    """(u0, y0): initial command and the mean output before the command first changes."""
+    u = np.asarray(u, float)
+    y = np.asarray(y, float)
+    changed = np.nonzero(u != u[0])[0]
+    first = int(changed[0]) if changed.size else u.size
+    return float(u[0]), float(np.mean(y[: max(first, 1)]))
+
+
+def identify(
+    t,
+    u,
+    y,
+    n_poles: int = 3,
+    n_zeros: int = 0,
+    delay: str | float | None = "auto",
+    max_delay_s: float = 0.3,
+    dynamics=None,
+    camera_rate_hz: float | None = None,
+    min_fit: float = 0.5,
+    n_grid: int = 40,
+) -> Model:
+    """Identify e^(-tau s) B(s)/A(s) from a step record; see the module docstring."""
+    t = np.asarray(t, float)
+    u0, y0 = rest_offsets(t, u, y)
+    u = np.asarray(u, float) - u0
+    y = np.asarray(y, float) - y0
+    rate = 1.0 / float(np.median(np.diff(t)))
+    cam = rate if camera_rate_hz is None else float(camera_rate_hz)
+    if isinstance(delay, str) and delay != "auto":
+        raise ValueError(f"delay must be 'auto', None or seconds, not {delay!r}")
+    if dynamics is not None:
+        poles, zeros = (
+            (dynamics.poles, dynamics.zeros) if isinstance(dynamics, Model) else dynamics
+        )
+        n_poles, n_zeros = len(poles), len(zeros)
+    ci = None
+    if delay == "auto":
+        if max_delay_s <= 0:
+            raise ValueError("max delay must be > 0")
+        est = estimate_delay(
+            t, u, y, n_poles, n_zeros, max_delay_s,
+            dynamics=None if dynamics is None else (poles, zeros), n_grid=n_grid,
+        )
+        res, tau, ci = est.model, est.delay_s, est.delay_ci_s
+        cov, names = est.covariance, est.parameter_names
+        converged = est.converged
+    else:
+        tau = 0.0 if delay is None else float(delay)
+        if tau < 0:
+            raise ValueError("delay must be >= 0")
+        if dynamics is not None:
+            num0, den0 = unit_gain_shape(poles, zeros)
+            g, _ = simulate(num0, den0, t, u, tau)
+            K = float(g @ y) / float(g @ g)
+            x = K * g
+            res = SrivcResult(
+                num=K * num0, den=den0, covariance=np.zeros((1, 1)), iterations=1,
+                converged=True, fit=nrmse_fit(y, x), loss=float(np.mean((y - x) ** 2)),
+                delay_s=tau, y_hat=x,
+            )
+            sigma2 = float(np.sum((y - x) ** 2)) / max(y.size - 1, 1)
+            cov, names = np.array([[sigma2 / float(g @ g)]]), ("gain",)
+        else:
+            res = srivc(t, u, y, n_poles, n_zeros, tau)
+            cov = res.covariance
+            names = tuple(f"a{i}" for i in range(1, n_poles + 1)) + tuple(
+                f"b{j}" for j in range(n_zeros + 1)
+            )
+        converged = res.converged
+    check_model(res, rate, tau, max_delay_s if delay == "auto" else None, min_fit)
+    if not converged:
+        raise IdentificationFailed("delay Gauss–Newton did not converge")
+    try:
+        info = step_info(res.num, res.den)
+    except ValueError as exc:
+        raise IdentificationFailed(str(exc)) from exc
+    return Model(
+        num=res.num,
+        den=res.den,
+        delay_s=tau,
+        delay_ci_s=ci,
+        fit_nrmse=res.fit,
+        sample_rate_hz=rate,
+        camera_rate_hz=cam,
+        horizon_steps=horizon_steps(tau, cam),
+        iterations=res.iterations,
+        converged=converged,
+        step_info=info,
+        covariance=cov,
+        parameter_names=names,
+        n_samples=int(t.size),
+    )

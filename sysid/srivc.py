@@ -1,0 +1,248 @@
+"""SRIVC: simplified refined instrumental variables for continuous-time output-error models.
+
+Model (REFERENCE.md section 5): ``x(t) = B(s)/A(s) u(t - tau)``, ``y = x + e``, A monic of
+degree n, B of degree m < n, e white.  For a known delay tau this module estimates
+theta = [a_1..a_n, b_0..b_m] (``den = [1, a_1..a_n]``, ``num = [b_0..b_m]``, descending
+powers of s):
+
+1. start: least squares on the state-variable filter 1/(s + lambda)^n (lambda picked from a
+   short log grid by output-error loss of the LS model);
+2. iterate: reflect unstable roots of A, simulate the auxiliary output x_hat = B/A u,
+   prefilter u, y and x_hat with s^i/A(s) (exact ZOH for u, FOH for y and x_hat, see
+   ``sysid.filters``), solve the instrumental-variable normal equations (x_hat-based
+   instruments, column-equilibrated), stop on relative parameter change or the cap;
+3. covariance sigma^2 (sum zeta zeta^T)^-1 from the noise-free instruments, NRMSE fit.
+
+Time is scaled by the root radius ``max |a_i|^(1/i)`` so the filter bank is well
+conditioned whatever the units; results are returned in the caller's units (seconds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sysid.filters import bank_foh, bank_zoh
+
+
+@dataclass(frozen=True)
+class SrivcResult:
+    """One SRIVC estimate; polynomials in descending powers of s, covariance over theta."""
+
+    num: np.ndarray
+    den: np.ndarray
+    covariance: np.ndarray
+    iterations: int
+    converged: bool
+    fit: float
+    loss: float
+    delay_s: float
+    y_hat: np.ndarray
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Roots of A(s)."""
+        return np.roots(self.den)
+
+    @property
+    def zeros(self) -> np.ndarray:
+        """Roots of B(s)."""
+        return np.roots(self.num) if self.num.size > 1 else np.array([], dtype=complex)
+
+    @property
+    def stable(self) -> bool:
+        """All poles strictly in the left half plane."""
+        return bool(np.all(self.poles.real < 0))
+
+
+def nrmse_fit(y: np.ndarray, y_hat: np.ndarray) -> float:
+    """NRMSE fit = 1 - ||y - y_hat|| / ||y - mean(y)|| (MATLAB / CONTSID convention)."""
+    return float(1.0 - np.linalg.norm(y - y_hat) / np.linalg.norm(y - np.mean(y)))
+
+
+def root_radius(den: np.ndarray) -> float:
+    """Time scale max_i |a_i|^(1/i) of a monic A(s) (rad per unit time)."""
+    a = np.abs(np.asarray(den, float)[1:])
+    return float(np.max(a ** (1.0 / np.arange(1, a.size + 1))))
+
+
+def stabilise(den: np.ndarray) -> np.ndarray:
+    """Reflect right-half-plane roots of A(s) into the left half plane (real part -> -|re|)."""
+    r = np.roots(den)
+    if np.all(r.real < 0):
+        return np.asarray(den, float)
+    r = -np.abs(r.real) + 1j * r.imag
+    r[r.real == 0] -= 1e-9
+    return np.real(np.poly(r))
+
+
+def scale_factors(n: int, m: int, w: float) -> np.ndarray:
+    """Diagonal S with theta = S theta_scaled for time scaled by w (a_i ~ w^i, b_j ~ w^(n-m+j))."""
+    return np.concatenate([w ** np.arange(1, n + 1), w ** (n - m + np.arange(m + 1))])
+
+
+def split_theta(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """theta -> (num, den) with den monic."""
+    return np.asarray(theta[n:], float), np.concatenate([[1.0], theta[:n]])
+
+
+def simulate(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free output x_hat = B/A u(t - delay) and its time derivative at t (ZOH input)."""
+    num = np.asarray(num, float)
+    den = np.asarray(den, float)
+    n, m = den.size - 1, num.size - 1
+    w = root_radius(den)
+    ts = (np.asarray(t, float) - t[0]) * w
+    S = scale_factors(n, m, w)
+    theta_s = np.concatenate([den[1:], num]) / S
+    num_s, den_s = split_theta(theta_s, n)
+    ub = bank_zoh(den_s, ts, u, delay * w)
+    x = num_s @ ub[m::-1]
+    dx = (num_s @ ub[m + 1 :: -1][: m + 1]) * w
+    return x, dx
+
+
+def output_jacobian(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """x_hat and d x_hat / d[a_1..a_n, b_0..b_m, tau] (columns), exact sensitivities."""
+    num = np.asarray(num, float)
+    den = np.asarray(den, float)
+    n, m = den.size - 1, num.size - 1
+    w = root_radius(den)
+    ts = (np.asarray(t, float) - t[0]) * w
+    S = scale_factors(n, m, w)
+    num_s, den_s = split_theta(np.concatenate([den[1:], num]) / S, n)
+    ub = bank_zoh(den_s, ts, u, delay * w)
+    x = num_s @ ub[m::-1]
+    xb = bank_foh(den_s, ts, x)
+    J = np.column_stack([-xb[n - 1 :: -1].T, ub[m::-1].T]) / S[None, :]
+    dtau = -(num_s @ ub[m + 1 :: -1][: m + 1]) * w
+    return x, np.column_stack([J, dtau])
+
+
+def _regressors(den_f, ts, u, y, num_s, n, m, delay_s):
+    """Prefiltered regressor phi, instrument zeta, target y_f^(n), and x_hat (scaled time)."""
+    ub = bank_zoh(den_f, ts, u, delay_s)
+    x = num_s @ ub[m::-1]
+    yb, xb = bank_foh(den_f, ts, np.vstack([y, x]))
+    uf = ub[m::-1].T
+    phi = np.column_stack([-yb[n - 1 :: -1].T, uf])
+    zeta = np.column_stack([-xb[n - 1 :: -1].T, uf])
+    return phi, zeta, yb[n], x
+
+
+def _solve_equilibrated(zeta: np.ndarray, phi: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """theta from zeta^T phi theta = zeta^T target with column equilibration."""
+    d = 1.0 / np.maximum(np.linalg.norm(phi, axis=0), 1e-300)
+    M = (zeta * d).T @ (phi * d)
+    r = (zeta * d).T @ target
+    return np.linalg.solve(M, r) * d
+
+
+def _lssvf(ts, u, y, n, m, delay_s):
+    """Least-squares state-variable-filter estimate with filter 1/(s+1)^n in scaled time."""
+    den_f = np.real(np.poly(-np.ones(n)))
+    ub = bank_zoh(den_f, ts, u, delay_s)
+    yb = bank_foh(den_f, ts, y)
+    phi = np.column_stack([-yb[n - 1 :: -1].T, ub[m::-1].T])
+    d = 1.0 / np.maximum(np.linalg.norm(phi, axis=0), 1e-300)
+    theta, *_ = np.linalg.lstsq(phi * d, yb[n], rcond=None)
+    return theta * d
+
+
+def _output_loss(theta_s, ts, u, y, n, m, delay_s) -> tuple[float, np.ndarray]:
+    """Mean squared output error of a scaled-time model (stabilised for simulation)."""
+    num_s, den_s = split_theta(theta_s, n)
+    den_s = stabilise(den_s)
+    ub = bank_zoh(den_s, ts, u, delay_s)
+    x = num_s @ ub[m::-1]
+    return float(np.mean((y - x) ** 2)), x
+
+
+def initial_estimate(t, u, y, n: int, m: int, delay: float = 0.0, n_lambda: int = 7):
+    """LSSVF start: (num, den) with the lowest output-error loss over a log grid of lambda."""
+    t = np.asarray(t, float) - t[0]
+    span = t[-1]
+    h = np.median(np.diff(t))
+    best = None
+    for lam in np.geomspace(6.0 / span, 0.5 / h, n_lambda):
+        ts = t * lam
+        try:
+            theta_s = _lssvf(ts, u, y, n, m, delay * lam)
+        except np.linalg.LinAlgError:
+            continue
+        if not np.all(np.isfinite(theta_s)):
+            continue
+        loss, _ = _output_loss(theta_s, ts, u, y, n, m, delay * lam)
+        if best is None or loss < best[0]:
+            best = (loss, theta_s * scale_factors(n, m, lam))
+    if best is None:
+        raise np.linalg.LinAlgError("least-squares start failed for every filter bandwidth")
+    return split_theta(best[1], n)
+
+
+def srivc(
+    t,
+    u,
+    y,
+    n_poles: int = 3,
+    n_zeros: int = 0,
+    delay: float = 0.0,
+    init: tuple[np.ndarray, np.ndarray] | None = None,
+    max_iter: int = 50,
+    tol: float = 1e-9,
+) -> SrivcResult:
+    """SRIVC estimate of B/A (n_poles, n_zeros) for input delay ``delay`` (s); see module doc."""
+    n, m = int(n_poles), int(n_zeros)
+    if n < 1 or m < 0 or m >= n:
+        raise ValueError("need n_poles >= 1 and 0 <= n_zeros < n_poles")
+    t = np.asarray(t, float) - t[0]
+    u = np.asarray(u, float)
+    y = np.asarray(y, float)
+    num0, den0 = init if init is not None else initial_estimate(t, u, y, n, m, delay)
+    w = root_radius(stabilise(np.asarray(den0, float)))
+    if not np.isfinite(w) or w <= 0:
+        w = 1.0 / np.median(np.diff(t))
+    S = scale_factors(n, m, w)
+    ts = t * w
+    dly = delay * w
+    theta = np.concatenate([np.asarray(den0, float)[1:], np.asarray(num0, float)]) / S
+    converged = False
+    iterations = 0
+    for it in range(1, max_iter + 1):
+        iterations = it
+        num_s, den_s = split_theta(theta, n)
+        den_f = stabilise(den_s)
+        phi, zeta, target, _ = _regressors(den_f, ts, u, y, num_s, n, m, dly)
+        new = _solve_equilibrated(zeta, phi, target)
+        change = np.linalg.norm(new - theta) / max(np.linalg.norm(new), 1e-300)
+        theta = new
+        if not np.all(np.isfinite(theta)):
+            break
+        if change < tol:
+            converged = True
+            break
+    loss, x = _output_loss(theta, ts, u, y, n, m, dly) if np.all(np.isfinite(theta)) else (
+        np.inf,
+        np.full_like(y, np.nan),
+    )
+    num_s, den_s = split_theta(theta, n)
+    if np.all(np.isfinite(theta)):
+        _, zeta, _, _ = _regressors(stabilise(den_s), ts, u, y, num_s, n, m, dly)
+        P = loss * np.linalg.pinv(zeta.T @ zeta)
+    else:
+        P = np.full((n + m + 1, n + m + 1), np.nan)
+    theta_u = theta * S
+    num, den = split_theta(theta_u, n)
+    fit = nrmse_fit(y, x) if np.isfinite(loss) else -np.inf
+    return SrivcResult(
+        num=num,
+        den=den,
+        covariance=P * np.outer(S, S),
+        iterations=iterations,
+        converged=converged,
+        fit=fit,
+        loss=loss,
+        delay_s=float(delay),
+        y_hat=x,
+    )

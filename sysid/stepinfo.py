@@ -1,0 +1,86 @@
+"""Step characteristics (paper Table 2) of the delay-free model, and the prediction horizon.
+
+python-control's ``step_info`` is used on a fine simulation of the unit-DC-gain model,
+minding its traps (REFERENCE.md section 5): it does not interpolate (so the time grid is
+fine: 20 000 points over the settling horizon), does not subtract the initial value (the
+response starts at 0), ignores ``final_output=0`` and measures settling against the final
+value (we pass ``yfinal=1`` explicitly on the normalised response).  Its ``bandwidth``
+misbehaves for a negative DC gain, so the -3 dB frequency is found here on |G(jw)/G(0)|.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import control
+import numpy as np
+import scipy.optimize
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """Table-2 rows: 10-90 % rise, 2 % settling, overshoot, peak time, -3 dB bandwidth."""
+
+    rise_time_s: float
+    settling_time_s: float
+    overshoot_pct: float
+    peak_time_s: float
+    bandwidth_hz: float
+
+    def to_dict(self) -> dict:
+        """Plain dict with the DESIGN.md key names."""
+        return asdict(self)
+
+
+def _normalised(num, den) -> control.TransferFunction:
+    """num/den divided by its DC gain (which must be finite and non-zero)."""
+    num = np.atleast_1d(np.asarray(num, float))
+    den = np.atleast_1d(np.asarray(den, float))
+    if den[-1] == 0 or num[-1] == 0:
+        raise ValueError("step characteristics need a finite, non-zero DC gain")
+    return control.tf(num * den[-1] / num[-1], den)
+
+
+def bandwidth_hz(num, den) -> float:
+    """First frequency (Hz) where |G(jw)| falls to |G(0)|/sqrt(2), any sign of DC gain."""
+    g = _normalised(num, den)
+    b, a = np.asarray(g.num[0][0], float), np.asarray(g.den[0][0], float)
+    radius = max(np.max(np.abs(np.roots(den))), 1e-6)
+
+    def db3(logw):
+        s = 1j * 10.0**logw
+        return np.abs(np.polyval(b, s) / np.polyval(a, s)) - 1.0 / math.sqrt(2.0)
+
+    logw = np.linspace(math.log10(radius) - 4, math.log10(radius) + 4, 2001)
+    vals = db3(logw)
+    below = np.nonzero(vals < 0)[0]
+    if below.size == 0:
+        return float("inf")
+    i = int(below[0])
+    if i == 0:
+        return float(10.0 ** logw[0] / (2 * math.pi))
+    root = scipy.optimize.brentq(lambda v: float(db3(v)), logw[i - 1], logw[i], xtol=1e-14)
+    return float(10.0**root / (2 * math.pi))
+
+
+def step_info(num, den, n_points: int = 20_001) -> StepInfo:
+    """Table-2 characteristics of the delay-free num/den from a fine simulation."""
+    g = _normalised(num, den)
+    slowest = float(np.min(np.abs(np.roots(den).real)))
+    t_end = 12.0 / max(slowest, 1e-9)
+    T = np.linspace(0.0, t_end, n_points)
+    resp = control.step_response(g, T)
+    info = control.step_info(np.asarray(resp.outputs).ravel(), T, yfinal=1.0)
+    return StepInfo(
+        rise_time_s=float(info["RiseTime"]),
+        settling_time_s=float(info["SettlingTime"]),
+        overshoot_pct=float(info["Overshoot"]),
+        peak_time_s=float(info["PeakTime"]),
+        bandwidth_hz=bandwidth_hz(num, den),
+    )
+
+
+def horizon_steps(delay_s: float, camera_rate_hz: float) -> int:
+    """Prediction horizon k = ceil(tau_d / camera period) (at least 0)."""
+    return max(int(math.ceil(delay_s * camera_rate_hz - 1e-9)), 0)
