@@ -151,7 +151,7 @@ def estimate_delay(
     if dynamics is not None:
         num0, den0 = unit_gain_shape(*dynamics)
 
-        def fit_at(tau, init=None):
+        def fit_at(tau, init=None, tol=None):
             K, x, _ = _fixed_gain(num0, den0, t, u, y, tau)
             return _as_result(K * num0, den0, t, y, x, tau, 1, True, np.zeros((1, 1)))
 
@@ -162,8 +162,9 @@ def estimate_delay(
 
     else:
 
-        def fit_at(tau, init=None):
-            return _srivc_at(t, u, y, n_poles, n_zeros, tau, init=init)
+        def fit_at(tau, init=None, tol=1e-9):
+            cap = 20 if tol > 1e-9 else 50
+            return _srivc_at(t, u, y, n_poles, n_zeros, tau, init=init, max_iter=cap, tol=tol)
 
         def jacobian(res, tau):
             return output_jacobian(res.num, res.den, t, u, tau)
@@ -172,7 +173,7 @@ def estimate_delay(
     best = None
     init = None
     for i, tau in enumerate(grid):
-        res = fit_at(tau, init)
+        res = fit_at(tau, init, tol=1e-6)
         if res is None:
             init = None
             continue
@@ -183,7 +184,7 @@ def estimate_delay(
     if best is None:
         raise IdentificationFailed("no delay in [0, max-delay] gave a stable model")
 
-    res, tau = best, best.delay_s
+    res, tau = fit_at(best.delay_s, (best.num, best.den)) or best, best.delay_s
     converged = False
     gn_iterations = 0
     for it in range(1, max_gn + 1):
@@ -192,6 +193,12 @@ def estimate_delay(
         d = 1.0 / np.maximum(np.linalg.norm(J, axis=0), 1e-300)
         # tau step of the joint Gauss-Newton step = variable-projection step on the profile
         step = float(np.linalg.lstsq(J * d, y - x, rcond=None)[0][-1] * d[-1])
+        # stop once the step is negligible against the statistical precision of tau
+        Jd = J * d
+        var_tau = np.linalg.pinv(Jd.T @ Jd)[-1, -1] * d[-1] ** 2 * np.sum((y - x) ** 2) / N
+        if abs(step) < max(tol_tau, 1e-3 * np.sqrt(max(var_tau, 0.0))):
+            converged = True
+            break
         accepted = None
         alpha = 1.0
         cand = tau

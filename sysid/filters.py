@@ -15,7 +15,6 @@ Time may be in any unit (SRIVC passes scaled time); A is given in descending pow
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 import scipy.signal
 
 _REGULAR_RTOL = 1e-9
@@ -42,6 +41,37 @@ def is_regular(t: np.ndarray) -> bool:
     return bool(np.all(np.abs(h - h.mean()) <= _REGULAR_RTOL * h.mean()))
 
 
+def expm_batch(M: np.ndarray) -> np.ndarray:
+    """e^M for a stack of small matrices: Taylor (degree 12) with scaling and squaring.
+
+    scipy.linalg.expm loops in Python over a stack; this is one vectorised pass.
+    """
+    M = np.asarray(M, float)
+    norm = np.max(np.sum(np.abs(M), axis=-2))  # largest 1-norm over the stack
+    s = max(0, int(np.ceil(np.log2(norm / 0.25)))) if norm > 0 else 0
+    A = M / 2.0**s
+    E = np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
+    term = E.copy()
+    for k in range(1, 13):
+        term = term @ A / k
+        E += term
+    for _ in range(s):
+        E = E @ E
+    return E
+
+
+def linear_scan(Phi: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """States x_0 = 0, x_{k+1} = Phi_k x_k + d_k (d: (N, n, S)) by a log2(N)-step prefix scan."""
+    P = Phi.copy()
+    D = d.copy()
+    off = 1
+    while off < P.shape[0]:
+        D[off:] = P[off:] @ D[:-off] + D[off:]
+        P[off:] = P[off:] @ P[:-off]
+        off *= 2
+    return np.concatenate([np.zeros((1,) + D.shape[1:]), D])
+
+
 def _zoh_gamma(F: np.ndarray, G: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Phi = e^{F h}, Gamma = int_0^h e^{F s} ds G for each interval h (batched expm)."""
     n = F.shape[0]
@@ -49,7 +79,7 @@ def _zoh_gamma(F: np.ndarray, G: np.ndarray, h: np.ndarray) -> tuple[np.ndarray,
     M = np.zeros((h.size, n + 1, n + 1))
     M[:, :n, :n] = F[None] * h[:, None, None]
     M[:, :n, n] = G[None] * h[:, None]
-    E = scipy.linalg.expm(M)
+    E = expm_batch(M)
     return E[:, :n, :n], E[:, :n, n]
 
 
@@ -61,7 +91,7 @@ def _foh_gammas(F: np.ndarray, G: np.ndarray, h: np.ndarray):
     M[:, :n, :n] = F[None] * h[:, None, None]
     M[:, :n, n] = G[None] * h[:, None]
     M[:, n, n + 1] = h
-    E = scipy.linalg.expm(M)
+    E = expm_batch(M)
     g1 = E[:, :n, n]
     g2 = E[:, :n, n + 1] / h[:, None]
     return E[:, :n, :n], g1 - g2, g2
@@ -103,7 +133,7 @@ def _bank_zoh_regular(F, G, C, D, t, u, delay):
         return np.array([scipy.signal.lfilter(b, num_den[1], v) for b in num_den[0]])
     Phi, Gb = _zoh_gamma(F, G, (1.0 - f) * h)
     _, Ga0 = _zoh_gamma(F, G, f * h)
-    Phi_full = scipy.linalg.expm(F * h)
+    Phi_full = expm_batch(F * h)
     Ga = Phi[0] @ Ga0[0]
     # x_{k+1} = Phi x_k + Gb v_k + Ga v_{k-1};  out_k = C x_k + D v_{k-1}
     nb, den_z = scipy.signal.ss2tf(Phi_full, Gb[0][:, None], C, np.zeros((C.shape[0], 1)))
@@ -125,13 +155,7 @@ def _bank_zoh_irregular(F, G, C, D, t, u, delay):
     j = np.searchsorted(sw, grid[:-1], side="right") - 1
     w = _delayed_index(j, u)
     Phi, Gam = _zoh_gamma(F, G, np.diff(grid))
-    n = F.shape[0]
-    x = np.zeros(n)
-    states = np.empty((grid.size, n))
-    states[0] = x
-    for a in range(grid.size - 1):
-        x = Phi[a] @ x + Gam[a] * w[a]
-        states[a + 1] = x
+    states = linear_scan(Phi, (Gam * w[:, None])[:, :, None])[:, :, 0]
     at = np.searchsorted(grid, t)
     js = np.searchsorted(sw, t, side="right") - 1
     ud = _delayed_index(js, u)
@@ -155,13 +179,7 @@ def bank_foh(den: np.ndarray, t: np.ndarray, w: np.ndarray) -> np.ndarray:
         out = np.array([[scipy.signal.lfilter(b, den_z, row) for b in num] for row in W])
     else:
         Phi, G0, G1 = _foh_gammas(F, G, np.diff(t))
-        n = F.shape[0]
-        S = W.shape[0]
-        X = np.zeros((n, S))
-        states = np.empty((t.size, n, S))
-        states[0] = X
-        for k in range(t.size - 1):
-            X = Phi[k] @ X + np.outer(G0[k], W[:, k]) + np.outer(G1[k], W[:, k + 1])
-            states[k + 1] = X
+        drive = G0[:, :, None] * W.T[:-1, None, :] + G1[:, :, None] * W.T[1:, None, :]
+        states = linear_scan(Phi, drive)
         out = np.einsum("in,knS->Sik", C, states) + D[None, :, None] * W[:, None, :]
     return out if np.ndim(w) > 1 else out[0]
