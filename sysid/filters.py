@@ -97,6 +97,20 @@ def _foh_gammas(F: np.ndarray, G: np.ndarray, h: np.ndarray):
     return E[:, :n, :n], g1 - g2, g2
 
 
+def _ss2tf(Phi, B, C, D) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete transfer functions of all outputs (rows of C) from Markov parameters."""
+    n = Phi.shape[0]
+    den = np.real(np.poly(Phi))
+    markov = np.empty((C.shape[0], n + 1))
+    markov[:, 0] = D
+    v = B
+    for k in range(1, n + 1):
+        markov[:, k] = C @ v
+        v = Phi @ v
+    num = np.array([np.convolve(den, row)[: n + 1] for row in markov])
+    return num, den
+
+
 def _delayed_index(k: np.ndarray, w: np.ndarray) -> np.ndarray:
     """w[k] with zeros for k < 0 (the record starts at rest)."""
     out = np.zeros(k.shape)
@@ -129,15 +143,15 @@ def _bank_zoh_regular(F, G, C, D, t, u, delay):
     v = _delayed_index(np.arange(N) - d, u)  # v_k = u_{k-d}
     if f == 0.0:
         Phi, Gam = _zoh_gamma(F, G, h)
-        num_den = scipy.signal.ss2tf(Phi[0], Gam[0][:, None], C, D[:, None])
-        return np.array([scipy.signal.lfilter(b, num_den[1], v) for b in num_den[0]])
+        num, den_z = _ss2tf(Phi[0], Gam[0], C, D)
+        return np.array([scipy.signal.lfilter(b, den_z, v) for b in num])
     Phi, Gb = _zoh_gamma(F, G, (1.0 - f) * h)
     _, Ga0 = _zoh_gamma(F, G, f * h)
     Phi_full = expm_batch(F * h)
     Ga = Phi[0] @ Ga0[0]
     # x_{k+1} = Phi x_k + Gb v_k + Ga v_{k-1};  out_k = C x_k + D v_{k-1}
-    nb, den_z = scipy.signal.ss2tf(Phi_full, Gb[0][:, None], C, np.zeros((C.shape[0], 1)))
-    na, _ = scipy.signal.ss2tf(Phi_full, Ga[:, None], C, np.zeros((C.shape[0], 1)))
+    nb, den_z = _ss2tf(Phi_full, Gb[0], C, np.zeros(C.shape[0]))
+    na, _ = _ss2tf(Phi_full, Ga, C, np.zeros(C.shape[0]))
     out = []
     for i in range(C.shape[0]):
         b = np.concatenate([nb[i], [0.0]]) + np.concatenate([[0.0], na[i]])
@@ -175,7 +189,7 @@ def bank_foh(den: np.ndarray, t: np.ndarray, w: np.ndarray) -> np.ndarray:
         Phi, G0, G1 = _foh_gammas(F, G, h)
         Phi, G0, G1 = Phi[0], G0[0], G1[0]
         # xi_k = x_k - G1 w_k  ->  xi_{k+1} = Phi xi_k + (Phi G1 + G0) w_k
-        num, den_z = scipy.signal.ss2tf(Phi, (Phi @ G1 + G0)[:, None], C, (D + C @ G1)[:, None])
+        num, den_z = _ss2tf(Phi, Phi @ G1 + G0, C, D + C @ G1)
         out = np.array([[scipy.signal.lfilter(b, den_z, row) for b in num] for row in W])
     else:
         Phi, G0, G1 = _foh_gammas(F, G, np.diff(t))

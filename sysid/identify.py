@@ -4,9 +4,10 @@
 camera_rate_hz=None) -> Model``
 
 - ``t`` (s, strictly increasing, may be irregular), ``u`` the commanded reference (held
-  from each sample time), ``y`` the measured output.  Deviations from the rest point at the
-  start are identified (``rest_offsets``: u[0] and the mean of y before the first command
-  change are subtracted).
+  from each sample time), ``y`` the measured output.  A step test starts at rest, so by
+  default deviations from that rest point are identified (``rest_offsets``: u[0] and the
+  mean of y before the first command change are subtracted).  Pass
+  ``subtract_rest=False`` for records that start from zero state with u[0] != 0 (PRBS).
 - ``delay``: ``"auto"`` (grid + Gauss–Newton over [0, max_delay_s], with a 95 % interval),
   ``None`` (no delay) or a fixed delay in seconds.
 - ``dynamics``: a ``Model`` or ``(poles, zeros)`` from an earlier fit: only the gain and
@@ -50,10 +51,11 @@ def identify(
     camera_rate_hz: float | None = None,
     min_fit: float = 0.5,
     n_grid: int = 40,
+    subtract_rest: bool = True,
 ) -> Model:
     """Identify e^(-tau s) B(s)/A(s) from a step record; see the module docstring."""
     t = np.asarray(t, float)
-    u0, y0 = rest_offsets(t, u, y)
+    u0, y0 = rest_offsets(t, u, y) if subtract_rest else (0.0, 0.0)
     u = np.asarray(u, float) - u0
     y = np.asarray(y, float) - y0
     rate = 1.0 / float(np.median(np.diff(t)))
