@@ -7,17 +7,23 @@ next bus tick, reads return the latest bus sample), `.base_true_m(t)` (the true 
 position at any time, future included, for the `oracle` predictor), `.ee_true_m()`, `.t_s`,
 `.session_metadata()` and a truth log.
 
-Delay budget (defaults; a camera-observed DoF-3 step identified against the encoder
-dynamics sees the sum of the camera terms, ~76.5 ms, the paper's tau_d = 76.48 ms):
-  - camera: capture time is mid-exposure; exposure 12 ms -> the frame is complete 6 ms later;
-    sensor readout, USB transport and driver buffering 53.5 ms (Astra at 30 fps reads out
-    in ~33 ms, plus one buffered frame of driver/ROS queueing); tag detection 17 ms
-    (REFERENCE.md section 7, 640x480 median) -> delivery = capture + 76.5 ms;
-  - bus: a goal waits for the next 50 Hz tick (0-20 ms, 10 ms on average in the closed loop;
+Delay budget (defaults). A camera-observed DoF-3 step identified by sysid against the
+encoder dynamics measures tau_d = 71.9-75.3 ms over seeds 0-9 (median 74.4 ms; paper
+76.48 ms). The paper's figure sits 0.44 ms under the k = 2 boundary (2 frames = 76.92 ms),
+so the budget is centred ~2 ms lower to keep the horizon at 2 frames:
+  - camera, capture (mid-exposure) to delivery, 72.5 ms: the rest of the 12 ms exposure
+    (6 ms); sensor readout, USB transport and driver buffering (49.5 ms: an Astra-class
+    UVC camera reads out in ~33 ms, plus driver/ROS queueing); tag detection (17 ms,
+    REFERENCE.md section 7, 640x480 median);
+  - bus: a goal waits for the next 50 Hz tick (0-20 ms, 10 ms on average in a closed loop;
     0 in `sim step`, which commands on a tick), then 1 ms of packet transfer and return
-    delay before the servo applies it; positions are sampled in the same bus cycle;
+    delay before the servo applies it; positions are sampled in the same bus cycle. The
+    encoder step contains the 1 ms too, so tau_d sees it only as the ~1 ms a delay-free
+    third-order model cannot absorb;
   - motor lag: the calibrated drive lag (31.5 ms MX-64, 37.0 ms MX-28) is the third pole of
     the Table 2 dynamics, part of the identified model, not of tau_d.
+A closed loop thus sees about 72.5 + 1 + 10 (mean bus wait) = 83.5 ms from capture to the
+servo acting, plus the motor's own dynamics.
 """
 
 from __future__ import annotations
@@ -65,15 +71,18 @@ class SimConfig:
     physics_dt_s: float = 1e-3
     bus_rate_hz: float = 50.0
     bus_latency_s: float = 0.001
+    bus_phase_s: float = 0.0
+    camera_phase_s: float | None = None
+    """Capture time of frame 0 (s, within one period); None: drawn from the seed."""
     camera_rate_hz: float = 26.0
     exposure_s: float = 0.012
-    transport_s: float = 0.0535
+    transport_s: float = 0.0495
     processing_s: float = 0.017
     blur: bool = True
     noise_grey: float = 2.0
     ideal_noise_m: float = 3e-4
     frame_drop_prob: float = 0.0
-    tag_size_m: float = 0.06
+    tag_size_m: float = 0.08
     base_tag_id: int = 0
     ee_tag_id: int = 1
     torque_on: bool = True
@@ -197,7 +206,8 @@ class SimBackend:
         self.truth.n = 1
         # bus
         self._bus_period = 1.0 / cfg.bus_rate_hz
-        self._next_tick_n = 0
+        self._bus_k = 0
+        self._next_tick_n = self._tick_step(0)
         self._pending_goal: JointGoal | None = None
         self._write_at_n: int | None = None
         self._write_goal: JointGoal | None = None
@@ -242,7 +252,7 @@ class SimBackend:
             ext.step(dt, self._load_ext)
             load_pan, force, ee_x, ee_y, ang, d3w = world.step(
                 dt, (bx[n0], by[n0]), (bx[n], by[n]), (bax[n], bay[n]),
-                pan.theta + PAN_ZERO_RAD, pan.omega,
+                pan.theta + PAN_ZERO_RAD,
                 d3_min + r * (ext.theta - ext_zero))
             self._load_pan = load_pan
             self._load_ext = force * r
@@ -258,10 +268,15 @@ class SimBackend:
         """A 50 Hz bus cycle starts: the latest goal goes out, arriving after the latency."""
         self._write_goal, self._pending_goal = self._pending_goal, None
         self._write_at_n = self._n + int(round(self.cfg.bus_latency_s / self._dt))
-        k = round(self._next_tick_n * self._dt / self._bus_period) + 1
-        self._next_tick_n = int(round(k * self._bus_period / self._dt))
+        self._bus_k += 1
+        self._next_tick_n = self._tick_step(self._bus_k)
         if self._write_at_n <= self._n:
             self._bus_transfer()
+
+    def _tick_step(self, k: int) -> int:
+        """Physics step index of bus tick k (ticks at bus_phase_s + k / bus_rate_hz)."""
+        return int(round((self.cfg.bus_phase_s % self._bus_period + k * self._bus_period)
+                         / self._dt))
 
     def _bus_transfer(self) -> None:
         """Sync write of the goals (if any) and sync read of the present positions."""
@@ -348,7 +363,8 @@ class SimCamera:
         self.model = PinholeCamera.overhead(centre)
         self._rng = np.random.default_rng(seed_obs)
         self.period_s = 1.0 / cfg.camera_rate_hz
-        self.phase_s = float(self._rng.uniform(0.0, self.period_s))
+        drawn = float(self._rng.uniform(0.0, self.period_s))
+        self.phase_s = drawn if cfg.camera_phase_s is None else cfg.camera_phase_s
         self.renderer = (TagRenderer(self.model, (cfg.base_tag_id, cfg.ee_tag_id),
                                      cfg.tag_size_m, cfg.noise_grey,
                                      int(seed_render.generate_state(1)[0]))

@@ -2,9 +2,10 @@
 markers at their true plane poses, sensor noise, optional motion blur.
 
 Geometry: the camera looks straight down on the plane (x right, y forward, z up), so image
-u grows with x and v with -y. Orbbec Astra-like intrinsics (f = 570 px) from 1.25 m give
-~2.2 mm per pixel: the whole arm (base to end-effector 0.57 m) plus about +/-18 cm of wearer
-motion fit the 480-pixel height.
+u grows with x and v with -y. Orbbec Astra-like intrinsics (f = 570 px) from 1.5 m give
+~2.6 mm per pixel: the whole arm (base to end-effector 0.57 m) plus about +/-30 cm of wearer
+motion (the AR(11) models reach +/-25 cm in a minute) fit the 480-pixel height; 8 cm tags
+are ~30 px wide.
 
 Rendering only touches the tags' regions: each tag is warped from a canonical bitmap into a
 4x supersampled patch of its bounding box and area-averaged down (anti-aliased edges, exact
@@ -24,7 +25,7 @@ import numpy as np
 
 FRAME_SIZE_WH = (640, 480)
 FOCAL_PX = 570.0
-HEIGHT_M = 1.25
+HEIGHT_M = 1.5
 SUPERSAMPLE = 4
 CELL_PX = 16
 """Canonical bitmap resolution: pixels per tag cell."""

@@ -3,6 +3,7 @@ camera sensor) and a recorded camera session. Pure orchestration over `SimBacken
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,8 +23,9 @@ from stabilizer.kinematics import (
 from stabilizer.session import SessionWriter
 
 STEP_TIME_S = 0.5
-"""Step tests command the step at 0.5 s, on a bus tick (as a step script writing in the bus
-loop would): the bus adds only its 1 ms transfer latency."""
+"""Step tests command the step at 0.5 s (camera sensor: at the first frame delivery after it),
+on a bus tick, as a step script writing in its bus cycle would: the bus adds only its 1 ms
+transfer latency. A closed loop pays a further 0-20 ms waiting for the next tick."""
 
 JOINTS = ("pan", "extension")
 
@@ -67,6 +69,15 @@ def run_step(joint: str, amplitude: float, sensor: str, duration_s: float, seed:
     cfg = SimConfig(motion="none", seed=seed, camera=camera, duration_s=duration_s,
                     blur=False, start_pan_rad=pan0, start_ext_motor_rad=ext0,
                     profile_velocity=profile_velocity)
+    t_step = STEP_TIME_S
+    if sensor == "camera":
+        # a camera-driven step script: the goal goes out in the bus cycle that follows the
+        # first frame delivered after STEP_TIME_S, so u steps exactly at a logged sample
+        cam = make_sim(cfg).camera
+        k = math.ceil((STEP_TIME_S - cfg.camera_latency_s - cam.phase_s) / cam.period_s)
+        t_step = cam.phase_s + k * cam.period_s + cfg.camera_latency_s
+        t_step = math.ceil(t_step / cfg.physics_dt_s - 1e-9) * cfg.physics_dt_s
+        cfg.bus_phase_s = t_step
     sim = make_sim(cfg)
     goal = (JointGoal(pan0 + amplitude, ext0) if joint == "pan"
             else JointGoal(pan0, ext0 + amplitude))
@@ -74,12 +85,12 @@ def run_step(joint: str, amplitude: float, sensor: str, duration_s: float, seed:
 
     def command(t_s: float) -> None:
         nonlocal sent
-        if not sent and t_s >= STEP_TIME_S - 1e-9:
+        if not sent and t_s >= t_step - 1e-9:
             sim.arm.send(goal)
             sent = True
 
     def u_of(t: np.ndarray) -> np.ndarray:
-        return np.where(t >= STEP_TIME_S - 1e-9, amplitude, 0.0)
+        return np.where(t >= t_step - 1e-9, amplitude, 0.0)
 
     if sensor == "encoder":
         sim.advance_to(STEP_TIME_S)
@@ -112,9 +123,7 @@ def run_step(joint: str, amplitude: float, sensor: str, duration_s: float, seed:
             y = (wrap_angle(theta, pan0) - pan0 if joint == "pan"
                  else reach_to_motor(reach) - ext0)
             rows.append((t_del, y))
-        if not sent and t_del + sim.camera.period_s > STEP_TIME_S:
-            sim.advance_to(STEP_TIME_S)          # the step goes out on its bus tick
-            command(sim.t_s)
+        command(t_del)
     t, y = (np.array(c) for c in zip(*rows, strict=True))
     return StepRun(t, u_of(t), y, joint, sensor, amplitude)
 

@@ -22,8 +22,6 @@ LINK_MASS_KG = 0.25
 LINK_LENGTH_M = 0.45
 SLIDE_MASS_KG = 0.15
 """Slide, wrist and end-effector, carried at the slide anchor (d3 from the pivot)."""
-POSITION_GAIN_1_S = 200.0
-"""Drift correction of the pan SimpleMotor towards the servo's shaft angle."""
 
 _SET_VELOCITY = pymunk.Body.velocity.fset
 _SET_RATE = pymunk.SimpleMotor.rate.fset
@@ -61,11 +59,12 @@ class World:
         space.add(self.base, self.link, self.slide, pivot, self.pan_motor, pan_limit, groove,
                   self.rack, lock)
         self._angle = pan_rad
+        self._slide_xy = tuple(self.slide.position)
         self._pan_inertia_fixed = (self.link.moment + LINK_MASS_KG * (LINK_LENGTH_M / 2) ** 2
                                    + self.slide.moment)
 
     def step(self, dt_s: float, base_xy_m, base_next_xy_m, base_accel_xy_m_s2,
-             pan_rad: float, pan_rate_rad_s: float, d3_m: float) -> tuple:
+             pan_rad: float, d3_m: float) -> tuple:
         """Move the base from base_xy_m to base_next_xy_m by velocity over dt_s and make the
         links follow the servos. Returns (pan load N m, rack load N, end-effector x, y (m),
         pan angle (rad), d3 (m)) of the new state; the loads are what the servos feel beyond
@@ -75,14 +74,21 @@ class World:
         # property setters called directly: pymunk's __setattr__ guard costs ~1 us per write
         _SET_VELOCITY(self.base, (vx, vy))
         # SimpleMotor rate is the negative relative angular speed (REFERENCE.md section 8)
-        _SET_RATE(self.pan_motor, -(pan_rate_rad_s + POSITION_GAIN_1_S
-                                    * (pan_rad - self._angle)))
+        # (the rate that lands the link on the servo's angle at the end of the step)
+        _SET_RATE(self.pan_motor, -(pan_rad - self._angle) / dt_s)
         _SET_DISTANCE(self.rack, d3_m)
+        # the pinion drives the slide: give it the velocity that lands it where the rack puts
+        # it, so the pin constraint only removes residual error instead of lagging behind
+        tx = base_next_xy_m[0] + d3_m * math.cos(pan_rad)
+        ty = base_next_xy_m[1] + d3_m * math.sin(pan_rad)
+        px, py = self._slide_xy
+        _SET_VELOCITY(self.slide, ((tx - px) / dt_s, (ty - py) / dt_s))
         self.space.step(dt_s)
         a = self._angle = self.link.angle
         w = self.link.angular_velocity
         p = self.slide.position
         v = self.slide.velocity
+        self._slide_xy = (p.x, p.y)
         dx, dy = p.x - base_next_xy_m[0], p.y - base_next_xy_m[1]
         d3 = math.sqrt(dx * dx + dy * dy)
         c, s = math.cos(a), math.sin(a)
