@@ -40,6 +40,8 @@ class StepRun:
     joint: str
     sensor: str
     amplitude: float
+    y_shaft: np.ndarray | None = None
+    """Encoder probe runs only: the unquantised shaft angle (a simulator-only probe)."""
 
 
 def step_start(joint: str, amplitude: float) -> tuple[float, float]:
@@ -104,12 +106,15 @@ def run_step(joint: str, amplitude: float, sensor: str, duration_s: float, seed:
         else:
             t = np.arange(0.0, duration_s, 1.0 / rate_hz)
             y = np.empty(len(t))
+            shaft = np.empty(len(t))
             servo = sim.pan if joint == "pan" else sim.ext
             conv, ref = (ticks_to_pan, pan0) if joint == "pan" else (ticks_to_ext, ext0)
             for i, ti in enumerate(t):
                 sim.advance_to(ti)
                 y[i] = conv(servo["present_position"]) - ref
+                shaft[i] = conv(0) + servo.theta - ref
             t = np.round(t / cfg.physics_dt_s) * cfg.physics_dt_s
+            return StepRun(t, u_of(t), y, joint, sensor, amplitude, shaft)
         return StepRun(t, u_of(t), y, joint, sensor, amplitude)
     if sensor != "camera":
         raise ValueError(f"sensor must be encoder or camera, got {sensor!r}")
