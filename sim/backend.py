@@ -229,7 +229,8 @@ class SimBackend:
                                                          - EXT_ZERO_TICK * RAD_PER_TICK)
 
     def advance_to(self, t_s: float) -> None:
-        """Run physics steps until the simulated time reaches t_s (rounded up to a step)."""
+        """Run physics steps until the simulated time reaches t_s (rounded up to a step;
+        capped at the configured duration plus the camera latency and 0.1 s)."""
         target = min(int(math.ceil(t_s / self._dt - 1e-9)), self._n_max)
         dt = self._dt
         pan, ext, world = self.pan, self.ext, self.world
