@@ -371,21 +371,23 @@ class SimCamera:
                                      int(seed_render.generate_state(1)[0]))
                          if cfg.camera == "render" else None)
         self.capture_t_s: list[float] = []
+        self._next_k = 0
 
     def frames(self) -> Iterator[Frame]:
-        """Frames in capture order until the configured duration; each advances the world."""
+        """Frames in capture order until the configured duration; each advances the world.
+        A second call continues after the last frame delivered (time only runs forward)."""
         b, cfg = self.backend, self.backend.cfg
-        k = 0
         while True:
+            k = self._next_k
             t_cap = self.phase_s + k * self.period_s
             if t_cap > cfg.duration_s:
                 return
             b.advance_to(t_cap + cfg.camera_latency_s)
+            self._next_k = k + 1
             dropped = cfg.frame_drop_prob > 0 and self._rng.random() < cfg.frame_drop_prob
             if not dropped:
                 self.capture_t_s.append(t_cap)
                 yield self._frame(k, t_cap)
-            k += 1
 
     def _frame(self, k: int, t_cap: float) -> Frame:
         cfg = self.backend.cfg

@@ -72,6 +72,7 @@ def test_interfaces_and_oracle():
     assert sim.t_s == pytest.approx(last.t_s + sim.cfg.camera_latency_s, abs=1e-3)
     np.testing.assert_allclose(last.observation.base_xy_m, sim.base_true_m(last.t_s),
                                atol=5 * sim.cfg.ideal_noise_m)
+    assert list(sim.camera.frames()) == []                  # time only runs forward
     future = sim.base_true_m(sim.t_s + 0.5)
     assert future.shape == (2,)
     reach = np.hypot(*(sim.ee_true_m() - sim.base_true_m(sim.t_s)))
