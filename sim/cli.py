@@ -143,6 +143,9 @@ def record(output, duration, motion, hold_motors, step_spec, seed, no_blur, nois
                                  lambda t: bar.update(round(t, 1) - bar.n))
     except (MotionError, SessionError, ValueError) as exc:
         raise BadInput(str(exc)) from None
+    if sim.motion.end_s < duration:
+        click.echo(f"sim: warning: motion {sim.motion.source} ends at {sim.motion.end_s:.2f} s; "
+                   "the base holds its last position after that", err=True)
     faults = sorted({s.fault for s in sim.bus_log if s.fault})
     summary = {"output": str(output), "frames": len(sim.camera.capture_t_s),
                "duration_s": duration, "motion": sim.motion.source, "seed": seed,

@@ -67,3 +67,14 @@ def test_series_bridges_gaps_and_rejects_garbage():
         series_motion(t[::-1], xy)
     with pytest.raises(MotionError):
         motion_from_spec(str(t), 1.0, 0)
+
+
+def test_real_trc_marker_drives_the_base(shared_data):
+    """A real Vicon .trc marker (read by predict.io) as the wearer's motion."""
+    f = shared_data / "motion" / "vicon_arm" / "ABD02.trc"
+    m = motion_from_spec(f"{f}:centelbow", 2.0, 0)
+    assert m.end_s > 2.0
+    np.testing.assert_allclose(m.position(0.0), [0, 0], atol=1e-12)
+    assert 0.01 < np.ptp(m.position(np.linspace(0, m.end_s, 500)), axis=0).max() < 1.0
+    with pytest.raises(MotionError, match="nosuch"):
+        motion_from_spec(f"{f}:nosuch", 2.0, 0)
