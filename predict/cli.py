@@ -50,9 +50,9 @@ def method_entry(name: str, train: np.ndarray, rate: float, k: int, jobs, opts: 
     except ARFitError as e:
         raise Failed(f"{name}: {e}") from None
     d = p.describe()
-    stationary = d.get("stationary")
-    if stationary and not all(v is None or v for v in stationary.values()):
-        raise Failed(f"{name}: unstable model used")
+    for key in ("stationary", "filter_stable"):
+        if d.get(key) and not all(d[key].values()):
+            raise Failed(f"{name}: unstable model ({key} {d[key]})")
     v, preds = validate_jobs(p, jobs, k)
     if not v["finite"]:
         raise Failed(f"{name}: non-finite prediction")

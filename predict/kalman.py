@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from filterpy.common import Q_continuous_white_noise
 from filterpy.kalman import KalmanFilter
-from scipy.linalg import block_diag
+from scipy.linalg import block_diag, solve_discrete_are
 from statsmodels.tsa.statespace.mlemodel import MLEModel
 
 from predict.predictors import AXES, FORMAT
@@ -27,6 +27,13 @@ def kinematic_F(n: int, dt: float) -> np.ndarray:
     return F
 
 
+def steady_state_pole(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
+    """Largest |eigenvalue| of the steady-state filter (I - K H) F (< 1: the filter is stable)."""
+    P = solve_discrete_are(F.T, H.T, Q, R)
+    K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+    return float(np.abs(np.linalg.eigvals((np.eye(len(F)) - K @ H) @ F)).max())
+
+
 class _KinematicSSM(MLEModel):
     """One coordinate as an n-state kinematic chain with white highest derivative noise."""
 
@@ -42,7 +49,7 @@ class _KinematicSSM(MLEModel):
         return np.array([0.0, np.log(0.01)])
 
     def update(self, params, **kwargs):
-        params = super().update(params, **kwargs)
+        params = np.clip(super().update(params, **kwargs), -30.0, 30.0)  # unit-scale data
         self["state_cov"] = np.exp(params[0]) * self.Q1
         self["obs_cov", 0, 0] = np.exp(params[1])
 
@@ -148,8 +155,16 @@ class KalmanPredictor:
         return (self._Fk[k] @ self._kf.x)[:, 0]
 
     def describe(self) -> dict:
-        return {"order": {ax: DIMS[self.model] for ax in AXES}, "coefficients": None,
-                "sigma2": None, "bic": None, "stationary": {"x": True, "y": True},
+        """Kinematic models are not stationary processes (stationary: None); what must hold is
+        that the filter itself is stable: largest steady-state pole < 1."""
+        n = DIMS[self.model]
+        dt = 1.0 / self.rate_hz
+        poles = {ax: steady_state_pole(kinematic_F(n, dt), np.eye(1, n),
+                                       self.q[ax] * Q_continuous_white_noise(n, dt, 1.0),
+                                       np.array([[self.r[ax]]])) for ax in AXES}
+        return {"order": {ax: n for ax in AXES}, "coefficients": None, "sigma2": None,
+                "bic": None, "stationary": None, "filter_pole": poles,
+                "filter_stable": {ax: poles[ax] < 1 for ax in AXES},
                 "q": dict(self.q), "r": dict(self.r)}
 
     def to_dict(self) -> dict:

@@ -64,7 +64,7 @@ class HoldPredictor:
 
     def describe(self) -> dict:
         return {"order": {"x": 0, "y": 0}, "coefficients": {"x": [], "y": []},
-                "sigma2": None, "bic": None, "stationary": {"x": True, "y": True}}
+                "sigma2": None, "bic": None, "stationary": None}
 
     def to_dict(self) -> dict:
         return {"format": FORMAT, "name": self.name, "rate_hz": self.rate_hz}

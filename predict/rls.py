@@ -2,7 +2,9 @@
 
 Starts from the offline least-squares AR fit (order by BIC) with the matching covariance;
 the forgetting factor lambda is chosen on the training series by replaying it and keeping
-the lambda with the smallest k-step MAE. Cost per tick O(p^2) (the p x p covariance update).
+the lambda with the smallest k-step MAE. Cost per tick O(p^2) (the p x p covariance
+update). Dropped frames are coasted on the offline model; k-step predictions use the
+adapted coefficients.
 """
 
 from __future__ import annotations
@@ -80,6 +82,7 @@ class RLSPredictor:
 
     def reset(self) -> None:
         self._theta = {ax: self.theta0[ax].copy() for ax in self.theta0}
+        self._theta0t = {ax: tuple(map(float, self.theta0[ax])) for ax in self.theta0}
         self._P = {ax: self._P0(ax) for ax in self.theta0} if self.lam is not None else {}
         self._h: dict[str, list[float]] = {ax: [] for ax in AXES}
         self._anchor = self.mean if self.demean else None
@@ -87,10 +90,12 @@ class RLSPredictor:
         self._gap = 0
 
     def _coast(self) -> None:
+        # coast on the offline (stationary-checked) model: adapted coefficients are not
+        # root-checked per tick, and a long recursion must not run on an unchecked model
         for ax in AXES:
             h = self._h[ax]
             if h:
-                h.insert(0, float(self._theta[ax] @ h[: len(self._theta[ax])]))
+                h.insert(0, dot(self._theta0t[ax], h))
                 h.pop()
         self._gap += 1
 
