@@ -6,10 +6,13 @@ checks (InputError carries the one-line message the CLI prints with exit code 2)
 from __future__ import annotations
 
 import csv
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from predict.base import Predictor, load_predictor
 
 IRREGULAR_REL = 0.05  # timestamp spread (max-min of dt, relative to the median) that warns
 GAP_FACTOR = 1.5  # a time step this many median periods long is a gap, not interpolated
@@ -189,3 +192,15 @@ def write_motion_csv(path: Path, t_s: np.ndarray, xy_m: np.ndarray, comment: str
         for t, (x, y) in zip(t_s, xy_m, strict=True):
             fh.write(f"{t:.6f},{'' if np.isnan(x) else f'{x:.9g}'},"
                      f"{'' if np.isnan(y) else f'{y:.9g}'}\n")
+
+
+def read_predictor(path: str | Path) -> Predictor:
+    """A fitted predictor from a `predict --save` file (InputError if it is not one)."""
+    try:
+        d = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError(f"cannot read predictor file {path}: {e}") from None
+    try:
+        return load_predictor(d)
+    except (ValueError, KeyError, TypeError) as e:
+        raise InputError(f"{path}: {e}") from None

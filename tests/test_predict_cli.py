@@ -185,3 +185,16 @@ def test_failed_checks_exit_3(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(pp, "fit_ar", broken)
     code, out, err = run([small_csv(tmp_path), "--method", "ar"], capsys)
     assert code == 3 and "unstable" in err and "Traceback" not in err
+
+
+def test_read_predictor_file(tmp_path, capsys):
+    from predict.io import InputError, read_predictor
+
+    save = tmp_path / "p.json"
+    code, _, err = run([small_csv(tmp_path), "--save", save], capsys)
+    assert code == 0, err
+    p = read_predictor(save)
+    assert p.name == "ar"
+    (tmp_path / "bad.json").write_text('{"format": "other"}')
+    with pytest.raises(InputError, match="not a predictor file"):
+        read_predictor(tmp_path / "bad.json")
