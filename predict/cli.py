@@ -50,6 +50,10 @@ def method_entry(name: str, train: np.ndarray, rate: float, k: int, jobs, opts: 
     except ARFitError as e:
         raise Failed(f"{name}: {e}") from None
     d = p.describe()
+    for ax, reason in (d.get("fallback") or {}).items():
+        if reason:
+            click.echo(f"warning: {name} {ax}: {reason}; used {d['estimator'][ax]} instead",
+                       err=True)
     for key in ("stationary", "filter_stable"):
         if d.get(key) and not all(d[key].values()):
             raise Failed(f"{name}: unstable model ({key} {d[key]})")
@@ -240,7 +244,9 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
     return 3 if failures else 0
 
 
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.command(context_settings={"help_option_names": ["-h", "--help"]},
+               epilog="Exit codes: 0 ok, 2 bad input or usage, 3 a computation failed its own "
+                      "checks (no usable AR model, non-finite predictions).")
 @click.argument("files", nargs=-1, required=True, type=click.Path())
 @click.option("--marker", default=None, help="Marker name in a .trc file (e.g. centelbow).")
 @click.option("--horizon", "-k", default=2, show_default=True, help="Prediction horizon (frames).")

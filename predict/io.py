@@ -49,8 +49,11 @@ def read_motion_csv(path: Path, cols: tuple[str, str, str] = ("t", "x", "y")) ->
         with open(path, newline="") as fh:
             rows = [r for r in csv.reader(line for line in fh if not line.lstrip().startswith("#"))
                     if r and any(c.strip() for c in r)]
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read {path}: {getattr(e, 'strerror', None) or e}") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"cannot read {path}: not a text file (byte {e.start} is not UTF-8)"
+                         ) from None
+    except OSError as e:
+        raise InputError(f"cannot read {path}: {e.strerror or e}") from None
     if not rows:
         raise InputError(f"{path}: empty file (expected a header row {','.join(cols)})")
     header = [h.strip() for h in rows[0]]
@@ -72,8 +75,11 @@ def read_trc(path: Path, marker: str) -> Motion:
     """OpenSim .trc marker file: marker's X and Z (overhead plane; Y is vertical) in metres."""
     try:
         lines = Path(path).read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read {path}: {getattr(e, 'strerror', None) or e}") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"cannot read {path}: not a text file (byte {e.start} is not UTF-8)"
+                         ) from None
+    except OSError as e:
+        raise InputError(f"cannot read {path}: {e.strerror or e}") from None
     if len(lines) < 6 or not lines[0].startswith("PathFileType"):
         raise InputError(f"{path}: not a .trc marker file (no PathFileType header)")
     keys = lines[1].split("\t")
