@@ -198,3 +198,21 @@ def test_read_predictor_file(tmp_path, capsys):
     (tmp_path / "bad.json").write_text('{"format": "other"}')
     with pytest.raises(InputError, match="not a predictor file"):
         read_predictor(tmp_path / "bad.json")
+
+
+def test_unstable_yule_walker_is_reported_not_used(tmp_path, capsys):
+    # one smooth raise and return per coordinate: adjusted Yule-Walker goes unstable
+    n = 400
+    t = np.arange(n) / 26
+    rng = np.random.default_rng(3)
+    bump = 0.1 * (1 - np.cos(2 * np.pi * np.arange(n) / 300))
+    xy = np.column_stack([bump, 0.5 * bump]) + rng.normal(0, 1e-4, (n, 2))
+    path = tmp_path / "raise.csv"
+    write_motion_csv(path, t, xy)
+    code, out, err = run([path, "--json", "--adjusted"], capsys)
+    assert code == 0
+    d = json.loads(out)
+    for ax in "xy":
+        assert d["fallback"][ax] and "unstable" in d["fallback"][ax]
+        assert d["estimator"][ax] in ("burg", "ols") and d["stationary"][ax]
+    assert "warning: ar x: yw" in err
