@@ -85,15 +85,17 @@ def _as_result(num, den, t, y, x, tau, iterations, converged, cov) -> SrivcResul
     )
 
 
-def _srivc_at(t, u, y, n, m, tau, init=None, max_iter=50, tol=1e-9) -> SrivcResult:
-    """SRIVC at delay tau; a failed warm start falls back to the least-squares start."""
+def _srivc_at(t, u, y, n, m, tau, init=None, max_iter=50, tol=1e-9, fallback=True):
+    """SRIVC at delay tau; an unstable warm start falls back to the least-squares start."""
     res = None
     if init is not None:
         try:
             res = srivc(t, u, y, n, m, tau, init=init, max_iter=max_iter, tol=tol)
         except np.linalg.LinAlgError:
             res = None
-        if res is not None and (not np.isfinite(res.loss) or not res.stable):
+        if res is not None and not np.isfinite(res.loss):
+            res = None
+        if res is not None and not res.stable and fallback:
             res = None
     if res is None:
         try:
@@ -151,7 +153,7 @@ def estimate_delay(
     if dynamics is not None:
         num0, den0 = unit_gain_shape(*dynamics)
 
-        def fit_at(tau, init=None, tol=None):
+        def fit_at(tau, init=None, tol=None, fallback=None):
             K, x, _ = _fixed_gain(num0, den0, t, u, y, tau)
             return _as_result(K * num0, den0, t, y, x, tau, 1, True, np.zeros((1, 1)))
 
@@ -162,9 +164,10 @@ def estimate_delay(
 
     else:
 
-        def fit_at(tau, init=None, tol=1e-9):
-            cap = 20 if tol > 1e-9 else 50
-            return _srivc_at(t, u, y, n_poles, n_zeros, tau, init=init, max_iter=cap, tol=tol)
+        def fit_at(tau, init=None, tol=1e-9, fallback=True):
+            cap = 10 if tol > 1e-9 else 50
+            return _srivc_at(t, u, y, n_poles, n_zeros, tau, init=init, max_iter=cap, tol=tol,
+                             fallback=fallback)
 
         def jacobian(res, tau):
             return output_jacobian(res.num, res.den, t, u, tau)
@@ -172,13 +175,15 @@ def estimate_delay(
     grid_loss = np.full(n_grid, np.inf)
     best = None
     init = None
+    restart = True  # stop least-squares restarts inside a run of unstable grid points
     for i, tau in enumerate(grid):
-        res = fit_at(tau, init, tol=1e-6)
+        res = fit_at(tau, init, tol=1e-4, fallback=restart)  # the grid only ranks delays
         if res is None:
-            init = None
             continue
         grid_loss[i] = res.loss
-        init = (res.num, res.den) if res.stable else None
+        restart = res.stable
+        if res.stable:
+            init = (res.num, res.den)
         if res.stable and (best is None or res.loss < best.loss):
             best = res
     if best is None:
@@ -233,7 +238,7 @@ def estimate_delay(
         warm = (res.num, res.den)
 
         def profile(tt):
-            r2 = _srivc_at(t, u, y, n_poles, n_zeros, tt, init=warm, max_iter=30, tol=1e-8)
+            r2 = _srivc_at(t, u, y, n_poles, n_zeros, tt, init=warm, max_iter=30, tol=1e-7)
             return r2.loss if r2 is not None else np.inf
 
     _, J = jacobian(res, tau)

@@ -190,7 +190,7 @@ def bank_foh(den: np.ndarray, t: np.ndarray, w: np.ndarray) -> np.ndarray:
         Phi, G0, G1 = Phi[0], G0[0], G1[0]
         # xi_k = x_k - G1 w_k  ->  xi_{k+1} = Phi xi_k + (Phi G1 + G0) w_k
         num, den_z = _ss2tf(Phi, Phi @ G1 + G0, C, D + C @ G1)
-        out = np.array([[scipy.signal.lfilter(b, den_z, row) for b in num] for row in W])
+        out = np.stack([scipy.signal.lfilter(b, den_z, W, axis=-1) for b in num], axis=1)
     else:
         Phi, G0, G1 = _foh_gammas(F, G, np.diff(t))
         drive = G0[:, :, None] * W.T[:-1, None, :] + G1[:, :, None] * W.T[1:, None, :]

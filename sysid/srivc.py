@@ -159,7 +159,7 @@ def _output_loss(theta_s, ts, u, y, n, m, delay_s) -> tuple[float, np.ndarray]:
     return float(np.mean((y - x) ** 2)), x
 
 
-def initial_estimate(t, u, y, n: int, m: int, delay: float = 0.0, n_lambda: int = 7):
+def initial_estimate(t, u, y, n: int, m: int, delay: float = 0.0, n_lambda: int = 5):
     """LSSVF start: (num, den) with the lowest output-error loss over a log grid of lambda."""
     t = np.asarray(t, float) - t[0]
     span = t[-1]
