@@ -49,11 +49,15 @@ def test_camera_rate_with_encoder_dynamics(encoder_model):
         m = identify(t, u, y, dynamics=encoder_model, camera_rate_hz=CAMERA_HZ)
         errors.append(m.delay_s - TAU_D_S)
         horizons.append(m.horizon_steps)
-    errors = np.abs(errors)
-    assert np.mean(errors < 0.006) >= 0.90, np.sort(errors)
+        assert m.horizon_steps == (2 if m.delay_s <= 2 / CAMERA_HZ else 3)
+    errors = np.array(errors)
+    assert np.mean(np.abs(errors) < 0.006) >= 0.90, np.sort(errors)
+    assert abs(errors.mean()) < 0.001  # no bias beyond 1 ms over 50 runs
+    # tau_d = 76.48 ms is 0.44 ms below the 2-frame boundary 76.92 ms while one 26 Hz step
+    # gives a ~2.7 ms standard deviation, so k = ceil(tau_hat * 26) is 2 or 3 (about half
+    # each); at the truth it is 2.
     assert set(horizons) <= {2, 3}
-    # the truth sits 0.44 ms under the 2-frame boundary; the median estimate gives k = 2
-    assert horizon_steps(TAU_D_S + np.median(np.asarray(errors) * 0), CAMERA_HZ) == 2
+    assert horizons.count(2) >= 15
 
 
 @pytest.mark.slow
