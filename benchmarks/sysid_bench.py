@@ -19,9 +19,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sysid import identify  # noqa: E402
+from sysid import IdentificationFailed, identify  # noqa: E402
 from sysid.srivc import srivc  # noqa: E402
 from sysid.synth import (  # noqa: E402
+    DOF1_DEN,
     DOF3_DEN,
     RAO_GARNIER_DEN,
     RAO_GARNIER_NUM,
@@ -143,15 +144,64 @@ def fit_times(repeats: int) -> None:
           f"7161-sample CLI vs the 2 s target: {rows[4][1] / 2.0:.2f}")
 
 
+def acceptance(runs: int) -> None:
+    """The issue's delay acceptance figures on seeded simulated records (same as the tests)."""
+    print(f"\nDelay acceptance ({runs} seeded runs each)")
+    cases = (("DoF-1", DOF1_DEN, 0.2, 0.0213), ("DoF-3", DOF3_DEN, 1.0, TAU_D_S))
+    for name, den, step, tau in cases:
+        err = []
+        for seed in range(runs):
+            t, u, y = step_record(den, rate_hz=200, duration_s=4.0,
+                                  steps=((0.5, step), (2.5, 0.0)), delay_s=tau,
+                                  noise_std=0.005 * step, seed=seed)
+            err.append(identify(t, u, y).delay_s - tau)
+        err = np.abs(err)
+        print(f"  encoder 200 Hz, 0.5 % noise, {name}, tau {1e3 * tau:.2f} ms: |error| < 2 ms in "
+              f"{np.sum(err < 0.002)}/{runs}, median |error| {1e3 * np.median(err):.3f} ms, "
+              f"max {1e3 * err.max():.3f} ms")
+    t, u, y = step_record(DOF3_DEN, rate_hz=200, duration_s=4.0, noise_std=0.005, seed=100)
+    enc = identify(t, u, y, delay=None)
+    fixed, horizons, covered, fails, free_err, widths = [], [], 0, [], [], []
+    for seed in range(runs):
+        t, u, y = step_record(DOF3_DEN, rate_hz=26.0, duration_s=3.0, steps=((0.5, 1.0),),
+                              delay_s=TAU_D_S, noise_std=0.02, jitter_s=0.004, seed=seed)
+        m = identify(t, u, y, dynamics=enc, camera_rate_hz=26.0)
+        fixed.append(m.delay_s - TAU_D_S)
+        horizons.append(m.horizon_steps)
+        try:
+            mf = identify(t, u, y, camera_rate_hz=26.0)
+        except IdentificationFailed as exc:
+            fails.append(str(exc))
+            continue
+        covered += mf.delay_ci_s[0] <= TAU_D_S <= mf.delay_ci_s[1]
+        free_err.append(mf.delay_s - TAU_D_S)
+        widths.append(mf.delay_ci_s[1] - mf.delay_ci_s[0])
+    fixed = np.array(fixed)
+    print(f"  camera 26 Hz +/-4 ms jitter, 2 % noise, one step, --dynamics from encoder: "
+          f"|error| < 6 ms in {np.sum(np.abs(fixed) < 0.006)}/{runs}, mean error "
+          f"{1e3 * fixed.mean():+.2f} ms, std {1e3 * fixed.std():.2f} ms; horizon_steps 2 in "
+          f"{horizons.count(2)}/{runs}, 3 in {horizons.count(3)}/{runs}")
+    print(f"  same records, dynamics free: 95 % interval covers the truth in {covered}/{runs} "
+          f"(failures counted as misses), {len(fails)} reported failures (exit 3), median "
+          f"width {1e3 * np.median(widths):.1f} ms, "
+          f"delay error std {1e3 * np.std(free_err):.1f} ms")
+    for f in fails:
+        print(f"    failure: {f}")
+
+
 @click.command()
 @click.option("--runs", default=100, show_default=True, help="Rao–Garnier Monte Carlo runs.")
 @click.option("--demo-runs", default=10, show_default=True, help="Seeds per CONTSID demo.")
 @click.option("--repeats", default=5, show_default=True, help="Repeats per timing.")
-def main(runs: int, demo_runs: int, repeats: int) -> None:
+@click.option("--acceptance-runs", default=50, show_default=True,
+              help="Seeded runs per delay acceptance figure (0 to skip).")
+def main(runs: int, demo_runs: int, repeats: int, acceptance_runs: int) -> None:
     """Print the sysid accuracy and speed figures."""
     rao_garnier(runs)
     contsid_demos(demo_runs)
     fit_times(repeats)
+    if acceptance_runs:
+        acceptance(acceptance_runs)
 
 
 if __name__ == "__main__":

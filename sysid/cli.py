@@ -213,7 +213,7 @@ def main(file, poles, zeros, delay_text, max_delay, camera_rate, dynamics, as_js
         rec, warning = to_rest(rec)
         if warning:
             click.echo(f"{PROG}: warning: {warning}", err=True)
-        if dyn is None and (delay == "auto" and max_delay >= rec.t[-1] - rec.t[0]):
+        if delay == "auto" and max_delay >= rec.t[-1] - rec.t[0]:
             raise InputError("--max-delay is not shorter than the record")
     except InputError as exc:
         return _fail(2, str(exc))

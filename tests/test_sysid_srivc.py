@@ -75,10 +75,13 @@ def test_noise_free_third_order_with_delay_recovered_to_1e6():
 
 
 def test_noise_free_irregular_sampling_recovered_exactly():
-    t, u, y = step_record(DOF3_DEN, rate_hz=50, duration_s=4.0, delay_s=0.031,
+    t, u, y = step_record(DOF3_DEN, rate_hz=50, duration_s=4.0, delay_s=TAU_D_S,
                           steps=((0.5, 1.0), (2.2, 0.2)), jitter_s=0.006, seed=4)
-    res = srivc(t, u, y, 3, 0, delay=0.031)
-    np.testing.assert_allclose(res.den, DOF3_DEN, rtol=1e-6)
+    m = identify(t, u, y)
+    assert abs(m.delay_s - TAU_D_S) / TAU_D_S < 1e-6
+    np.testing.assert_allclose(m.den, DOF3_DEN, rtol=1e-6)
+    res = srivc(t, u, y, 3, 0, delay=TAU_D_S)
+    np.testing.assert_allclose(res.num, [DOF3_DEN[-1]], rtol=1e-6)
 
 
 @pytest.mark.parametrize("name", ["dof1", "dof3"])
