@@ -338,6 +338,8 @@ class SimArm:
 
     def send(self, goal: JointGoal) -> None:
         """Queue goal (rad); the next 50 Hz bus cycle writes it (limits clamp in the servo)."""
+        if not (math.isfinite(goal.pan_rad) and math.isfinite(goal.ext_motor_rad)):
+            raise ValueError(f"joint goal must be finite, got {goal}")
         self.backend._pending_goal = goal
         self.sent.append((self.backend.t_s, goal))
 

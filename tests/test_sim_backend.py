@@ -89,6 +89,12 @@ def test_same_seed_same_run_other_seed_differs():
     assert not np.allclose(a, c)
 
 
+def test_non_finite_goal_rejected_at_send():
+    sim = make_sim(SimConfig(motion="none", camera="ideal", duration_s=1.0))
+    with pytest.raises(ValueError, match="finite"):
+        sim.arm.send(JointGoal(float("nan"), 0.5))
+
+
 def test_bad_config_is_rejected():
     with pytest.raises(ValueError, match="physics step"):
         SimConfig(physics_dt_s=0.002)
