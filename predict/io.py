@@ -6,10 +6,13 @@ checks (InputError carries the one-line message the CLI prints with exit code 2)
 from __future__ import annotations
 
 import csv
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from predict.base import Predictor, load_predictor
 
 IRREGULAR_REL = 0.05  # timestamp spread (max-min of dt, relative to the median) that warns
 GAP_FACTOR = 1.5  # a time step this many median periods long is a gap, not interpolated
@@ -46,8 +49,11 @@ def read_motion_csv(path: Path, cols: tuple[str, str, str] = ("t", "x", "y")) ->
         with open(path, newline="") as fh:
             rows = [r for r in csv.reader(line for line in fh if not line.lstrip().startswith("#"))
                     if r and any(c.strip() for c in r)]
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read {path}: {getattr(e, 'strerror', None) or e}") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"cannot read {path}: not a text file (byte {e.start} is not UTF-8)"
+                         ) from None
+    except OSError as e:
+        raise InputError(f"cannot read {path}: {e.strerror or e}") from None
     if not rows:
         raise InputError(f"{path}: empty file (expected a header row {','.join(cols)})")
     header = [h.strip() for h in rows[0]]
@@ -69,8 +75,11 @@ def read_trc(path: Path, marker: str) -> Motion:
     """OpenSim .trc marker file: marker's X and Z (overhead plane; Y is vertical) in metres."""
     try:
         lines = Path(path).read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as e:
-        raise InputError(f"cannot read {path}: {getattr(e, 'strerror', None) or e}") from None
+    except UnicodeDecodeError as e:
+        raise InputError(f"cannot read {path}: not a text file (byte {e.start} is not UTF-8)"
+                         ) from None
+    except OSError as e:
+        raise InputError(f"cannot read {path}: {e.strerror or e}") from None
     if len(lines) < 6 or not lines[0].startswith("PathFileType"):
         raise InputError(f"{path}: not a .trc marker file (no PathFileType header)")
     keys = lines[1].split("\t")
@@ -189,3 +198,15 @@ def write_motion_csv(path: Path, t_s: np.ndarray, xy_m: np.ndarray, comment: str
         for t, (x, y) in zip(t_s, xy_m, strict=True):
             fh.write(f"{t:.6f},{'' if np.isnan(x) else f'{x:.9g}'},"
                      f"{'' if np.isnan(y) else f'{y:.9g}'}\n")
+
+
+def read_predictor(path: str | Path) -> Predictor:
+    """A fitted predictor from a `predict --save` file (InputError if it is not one)."""
+    try:
+        d = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError(f"cannot read predictor file {path}: {e}") from None
+    try:
+        return load_predictor(d)
+    except (ValueError, KeyError, TypeError) as e:
+        raise InputError(f"{path}: {e}") from None
