@@ -1,0 +1,257 @@
+"""Acceptance measurements of `stabilize` (issue 6). Prints figures and ratios.
+
+    python benchmarks/stabilize_bench.py paper     # --compare --predict ar --horizon 2, 120 s
+    python benchmarks/stabilize_bench.py search    # configuration grid (tuning seed, ideal camera)
+    python benchmarks/stabilize_bench.py best      # best configuration, 5 seeds x 120 s
+    python benchmarks/stabilize_bench.py real      # real arm recordings, leave-one-out fits
+    python benchmarks/stabilize_bench.py replay    # replay of every session in recordings/
+    python benchmarks/stabilize_bench.py tracker   # reference photos: corner error, ms/frame
+
+Tuning (search) uses seed 1000 and its own training realisation; the 5 evaluation seeds
+(0..4) are never used for choosing the configuration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import glob
+import io
+import json
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from stabilizer.backends import BackendOptions, training_series  # noqa: E402
+from stabilizer.cli import RunSpec, comparison, main, run_spec  # noqa: E402
+from stabilizer.metrics import gap_closed_pct, reduction_pct, table4  # noqa: E402
+from stabilizer.preview import EXT_MODEL, PAN_MODEL  # noqa: E402
+
+SHARED = ROOT.parent / "shared" / "data"
+MODELS = (PAN_MODEL, EXT_MODEL)
+FOV_HALF_M = 0.075
+"""The camera's field of view fits ~15 cm of arm motion (paper): recordings are scaled so
+their largest deviation from the start is 7.5 cm (never enlarged)."""
+
+BEST = dict(predict="ar-ols", horizon_pan=4, horizon_ext=6, preview=False)
+"""Chosen by `search` on the tuning seed; updated from its output."""
+
+
+def quiet_run(spec, options, training, rate, drop=(0.0, 1)):
+    with contextlib.redirect_stderr(io.StringIO()):
+        return run_spec(spec, options, training, rate, MODELS, 0.5, drop, None)
+
+
+def cli_json(args):
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+        code = main([*args, "--json"])
+    assert code == 0, code
+    return json.loads(out.getvalue())
+
+
+def paper(args):
+    cmd = ["--compare", "--predict", "ar", "--horizon", "2", "--duration", str(args.duration),
+           "--seed", str(args.seed)]
+    t0 = time.perf_counter()
+    got = cli_json(cmd)
+    wall = time.perf_counter() - t0
+    print(f"stabilize {' '.join(cmd)}   ({wall:.0f} s wall)")
+    for r in got["runs"]:
+        print(f"  {r['predict']:<8} |dx| {r['mean_abs_dx_cm']:.3f} +/- {r['std_abs_dx_cm']:.3f} cm"
+              f"   |dy| {r['mean_abs_dy_cm']:.3f} +/- {r['std_abs_dy_cm']:.3f} cm   "
+              f"clamped {r['clamped_setpoints']}  RT {r['realtime_factor']:.1f}x")
+    print(f"  reduction ar vs none: x {got['reduction_x_pct']:.1f} %  y {got['reduction_y_pct']:.1f}"
+          f" %   (paper 19.4 % / 20.1 %)")
+    print(f"  oracle k=2 reduction: x {got['oracle_reduction_x_pct']:.1f} %  "
+          f"y {got['oracle_reduction_y_pct']:.1f} %")
+
+
+def search(args):
+    options = BackendOptions(camera="ideal", seed=1000, duration_s=args.duration)
+    training, rate, options = training_series(options, 30.0)
+    none = quiet_run(RunSpec("none", 0, 0, False), options, training, rate)
+    rows = []
+    grid = [(p, hp, he, pv) for p in args.predictors.split(",")
+            for hp in range(2, 6) for he in range(2, 9) for pv in (False, True)
+            if not (pv and (hp > 3 or he > 4))]
+    for p, hp, he, pv in grid:
+        r = quiet_run(RunSpec(p, hp, he, pv), options, training, rate)
+        rx = reduction_pct(none["mean_abs_dx_cm"], r["mean_abs_dx_cm"])
+        ry = reduction_pct(none["mean_abs_dy_cm"], r["mean_abs_dy_cm"])
+        rows.append((min(rx, ry), rx, ry, p, hp, he, pv))
+    for o_h in ((2, 2), (3, 5), (4, 6), (5, 8)):
+        r = quiet_run(RunSpec("oracle", *o_h, False), options, training, rate)
+        print(f"oracle k={o_h}: x {reduction_pct(none['mean_abs_dx_cm'], r['mean_abs_dx_cm']):.1f}"
+              f" %  y {reduction_pct(none['mean_abs_dy_cm'], r['mean_abs_dy_cm']):.1f} %")
+    rows.sort(reverse=True)
+    print(f"none: |dx| {none['mean_abs_dx_cm']:.3f} cm |dy| {none['mean_abs_dy_cm']:.3f} cm")
+    print("min-red  red_x  red_y  predictor  k_pan k_ext preview")
+    for row in rows[:25]:
+        print(f"{row[0]:7.1f} {row[1]:6.1f} {row[2]:6.1f}  {row[3]:<10} {row[4]:5d} {row[5]:5d} "
+              f"{row[6]}")
+
+
+def _triple(spec_best):
+    return [RunSpec("none", 0, 0, False), spec_best,
+            RunSpec("oracle", spec_best.horizon_pan, spec_best.horizon_ext, spec_best.preview)]
+
+
+def _report(name, per_seed):
+    """per_seed: list of dicts none/best/oracle -> run dict; averages of reductions."""
+    red = {a: [] for a in ("x", "y")}
+    ored = {a: [] for a in ("x", "y")}
+    for runs in per_seed:
+        for a in ("x", "y"):
+            k = f"mean_abs_d{a}_cm"
+            red[a].append(reduction_pct(runs["none"][k], runs["best"][k]))
+            ored[a].append(reduction_pct(runs["none"][k], runs["oracle"][k]))
+    mean = {a: float(np.mean(red[a])) for a in red}
+    omean = {a: float(np.mean(ored[a])) for a in ored}
+    print(f"{name}: mean reduction x {mean['x']:.1f} %  y {mean['y']:.1f} %   (per seed x "
+          f"{', '.join(f'{v:.1f}' for v in red['x'])}; y {', '.join(f'{v:.1f}' for v in red['y'])})")
+    print(f"{name}: oracle reduction x {omean['x']:.1f} %  y {omean['y']:.1f} %;  gap closed "
+          f"x {100 * mean['x'] / omean['x']:.0f} %  y {100 * mean['y'] / omean['y']:.0f} %")
+    sat = [runs["best"]["extension_saturated"] for runs in per_seed]
+    clamp = [runs["best"]["clamped_setpoints"] for runs in per_seed]
+    frames = [runs["best"]["frames"] for runs in per_seed]
+    print(f"{name}: extension saturated {sum(sat)} of {sum(frames)} ticks, clamped setpoints "
+          f"{sum(clamp)} (none: {sum(r['none']['clamped_setpoints'] for r in per_seed)})")
+
+
+def best(args):
+    spec = RunSpec(**BEST)
+    print(f"best: {spec}; {args.camera} camera, {args.duration:g} s, seeds 0..{args.seeds - 1}")
+    per_seed = []
+    for seed in range(args.seeds):
+        options = BackendOptions(camera=args.camera, seed=seed, duration_s=args.duration)
+        training, rate, options = training_series(options, 30.0)
+        runs = dict(zip(("none", "best", "oracle"),
+                        (quiet_run(s, options, training, rate) for s in _triple(spec)),
+                        strict=True))
+        per_seed.append(runs)
+        print(f"  seed {seed}: " + "  ".join(
+            f"{n} |dx| {r['mean_abs_dx_cm']:.3f} |dy| {r['mean_abs_dy_cm']:.3f}"
+            for n, r in runs.items()) + f"  RT {runs['best']['realtime_factor']:.1f}x")
+    _report("ar11 sim", per_seed)
+
+
+def recordings_26hz():
+    """Every real elbow/wrist recording as (name, t, xy deviation, scaled into the FOV)."""
+    from sim.motion import AR_RATE_HZ, recorded_motion
+    out = []
+    for path in sorted(glob.glob(str(SHARED / "motion" / "vicon_arm" / "*.trc"))):
+        m = recorded_motion(path, "centelbow")
+        t = np.arange(0, m.end_s, 1 / AR_RATE_HZ)
+        xy = np.array([m.position(ti) for ti in t])
+        xy = xy - xy[0]
+        scale = min(1.0, FOV_HALF_M / np.abs(xy).max())
+        out.append((Path(path).stem, t, xy * scale, scale))
+    return out, AR_RATE_HZ
+
+
+def real(args):
+    recs, rate = recordings_26hz()
+    spec = RunSpec(**BEST)
+    print(f"real recordings (vicon_arm centelbow, scaled into +/-{FOV_HALF_M * 100:.1f} cm), "
+          f"leave-one-recording-out fits, {args.camera} camera; best {spec}")
+    per = []
+    pooled = {n: [] for n in ("none", "best", "oracle")}
+    for seed in range(args.seeds):
+        for i, (name, t, xy, scale) in enumerate(recs):
+            others = [r[2] for j, r in enumerate(recs) if j != i]
+            training = np.vstack([np.vstack([o, np.full((1, 2), np.nan)]) for o in others])
+            options = BackendOptions(camera=args.camera, seed=seed, motion_t_s=t,
+                                     motion_xy_m=xy, duration_s=float(t[-1]) - 0.05)
+            runs = dict(zip(("none", "best", "oracle"),
+                            (quiet_run(s, options, training, rate) for s in _triple(spec)),
+                            strict=True))
+            per.append(runs)
+            for n, r in runs.items():
+                pooled[n].append(r)
+            if seed == 0:
+                print(f"  {name} (x{scale:.2f}): " + "  ".join(
+                    f"{n} |dx| {r['mean_abs_dx_cm']:.3f} |dy| {r['mean_abs_dy_cm']:.3f}"
+                    for n, r in runs.items()))
+    # pooled over recordings and seeds, weighted by samples
+    means = {}
+    for n, rs in pooled.items():
+        w = np.array([r["samples"] for r in rs])
+        means[n] = {a: float(np.sum(w * [r[f"mean_abs_d{a}_cm"] for r in rs]) / w.sum())
+                    for a in ("x", "y")}
+    for a in ("x", "y"):
+        print(f"  pooled {a}: none {means['none'][a]:.3f} cm, best {means['best'][a]:.3f} cm, "
+              f"oracle {means['oracle'][a]:.3f} cm -> reduction "
+              f"{reduction_pct(means['none'][a], means['best'][a]):.1f} %, oracle "
+              f"{reduction_pct(means['none'][a], means['oracle'][a]):.1f} %, gap closed "
+              f"{gap_closed_pct(means['none'][a], means['best'][a], means['oracle'][a]):.0f} %")
+    _report("real (per recording x seed, unweighted)", per)
+
+
+def replay(args):
+    sessions = sorted(p.parent for p in (ROOT / "recordings").glob("*/session.json"))
+    if not sessions:
+        print("no sessions in recordings/")
+    for s in sessions:
+        t0 = time.perf_counter()
+        got = cli_json(["--replay", str(s), "--compare", "--camera", "ideal"])
+        wall = time.perf_counter() - t0
+        dur = got["runs"][0]["duration_s"] + 30.0
+        print(f"{s.name}: end to end {wall:.1f} s for {dur:.0f} s of video -> "
+              f"{dur / wall:.1f}x real time (3 configurations); reduction x "
+              f"{got['reduction_x_pct']:.1f} % y {got['reduction_y_pct']:.1f} %")
+        t0 = time.perf_counter()
+        ev = cli_json(["--replay", str(s), "--evaluate"])
+        wall = time.perf_counter() - t0
+        print(f"{s.name}: --evaluate {ev['frames']} frames in {wall:.1f} s -> "
+              f"{ev['duration_s'] / wall:.1f}x real time; recorded |dx| {ev['mean_abs_dx_cm']:.3f}"
+              f" |dy| {ev['mean_abs_dy_cm']:.3f} cm")
+
+
+def tracker(args):
+    import cv2
+
+    from stabilizer.tracker import LIBRARY_TO_OPENCV_PX, detect_tags, make_detector
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_stabilizer_tracker import read_reference
+    for refine in (False, True):
+        det = make_detector(refine_edges=refine)
+        errs, found, total, times = [], 0, 0, []
+        for img_path in sorted((SHARED / "apriltag" / "aprilrobotics").glob("*.jpg")):
+            img = cv2.imread(str(img_path), cv2.IMREAD_GRAYSCALE)
+            for _ in range(5):
+                t0 = time.perf_counter()
+                tags = detect_tags(det, img)
+                times.append(time.perf_counter() - t0)
+            for tag_id, ref in read_reference(img_path.with_suffix(".txt")):
+                total += 1
+                c = [d.corners_px - LIBRARY_TO_OPENCV_PX for d in tags if d.tag_id == tag_id]
+                b = min(c, key=lambda x: np.abs(x - ref).max(), default=None)
+                if b is not None and np.abs(b - ref).max() < 1.0:
+                    found += 1
+                    errs.extend(np.linalg.norm(b - ref, axis=1))
+        print(f"refine_edges={int(refine)}: {found}/{total} reference tags, median corner error "
+              f"{np.median(errs):.5f} px, max {np.max(errs):.3f} px, "
+              f"{1000 * np.median(times):.1f} ms per 799x533 photo")
+
+
+def main_(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("what", choices=("paper", "search", "best", "real", "replay", "tracker"))
+    ap.add_argument("--duration", type=float, default=120.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--camera", default="render")
+    ap.add_argument("--predictors", default="ar,ar-ols,ar-burg,ar-diff,kalman-cv")
+    args = ap.parse_args(argv)
+    globals()[args.what](args)
+
+
+if __name__ == "__main__":
+    main_()
