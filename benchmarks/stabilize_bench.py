@@ -20,7 +20,6 @@ import io
 import json
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -29,8 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from stabilizer.backends import BackendOptions, training_series  # noqa: E402
-from stabilizer.cli import RunSpec, comparison, main, run_spec  # noqa: E402
-from stabilizer.metrics import gap_closed_pct, reduction_pct, table4  # noqa: E402
+from stabilizer.cli import RunSpec, main, run_spec  # noqa: E402
+from stabilizer.metrics import gap_closed_pct, reduction_pct  # noqa: E402
 from stabilizer.preview import EXT_MODEL, PAN_MODEL  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
@@ -67,8 +66,8 @@ def paper(args):
         print(f"  {r['predict']:<8} |dx| {r['mean_abs_dx_cm']:.3f} +/- {r['std_abs_dx_cm']:.3f} cm"
               f"   |dy| {r['mean_abs_dy_cm']:.3f} +/- {r['std_abs_dy_cm']:.3f} cm   "
               f"clamped {r['clamped_setpoints']}  RT {r['realtime_factor']:.1f}x")
-    print(f"  reduction ar vs none: x {got['reduction_x_pct']:.1f} %  y {got['reduction_y_pct']:.1f}"
-          f" %   (paper 19.4 % / 20.1 %)")
+    print(f"  reduction ar vs none: x {got['reduction_x_pct']:.1f} %  "
+          f"y {got['reduction_y_pct']:.1f} %   (paper 19.4 % / 20.1 %)")
     print(f"  oracle k=2 reduction: x {got['oracle_reduction_x_pct']:.1f} %  "
           f"y {got['oracle_reduction_y_pct']:.1f} %")
 
@@ -114,8 +113,12 @@ def _report(name, per_seed):
             ored[a].append(reduction_pct(runs["none"][k], runs["oracle"][k]))
     mean = {a: float(np.mean(red[a])) for a in red}
     omean = {a: float(np.mean(ored[a])) for a in ored}
-    print(f"{name}: mean reduction x {mean['x']:.1f} %  y {mean['y']:.1f} %   (per seed x "
-          f"{', '.join(f'{v:.1f}' for v in red['x'])}; y {', '.join(f'{v:.1f}' for v in red['y'])})")
+    per_x = ", ".join(f"{v:.1f}" for v in red["x"])
+    per_y = ", ".join(f"{v:.1f}" for v in red["y"])
+    per_x = ", ".join(f"{v:.1f}" for v in red["x"])
+    per_y = ", ".join(f"{v:.1f}" for v in red["y"])
+    print(f"{name}: mean reduction x {mean['x']:.1f} %  y {mean['y']:.1f} %   "
+          f"(per run x {per_x}; y {per_y})")
     print(f"{name}: oracle reduction x {omean['x']:.1f} %  y {omean['y']:.1f} %;  gap closed "
           f"x {100 * mean['x'] / omean['x']:.0f} %  y {100 * mean['y'] / omean['y']:.0f} %")
     sat = [runs["best"]["extension_saturated"] for runs in per_seed]
