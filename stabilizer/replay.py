@@ -15,10 +15,6 @@ from stabilizer.interfaces import Frame, Observation
 from stabilizer.session import Session
 from stabilizer.tracker import AprilTagTracker, HomographyPlane
 
-REPLAY_QUAD_DECIMATE = 2.0
-"""Quad search on a half-size image (4x faster, REFERENCE.md section 7); edges are still
-refined on the full image, so corners stay sub-pixel."""
-
 
 class ReplayError(ValueError):
     """The session's video does not show the tags session.json names."""
@@ -39,11 +35,11 @@ class TrackedSession:
         return float((len(self.t_s) - 1) / (self.t_s[-1] - self.t_s[0]))
 
 
-def tracker_for_session(session: Session, quad_decimate: float = REPLAY_QUAD_DECIMATE):
+def tracker_for_session(session: Session) -> AprilTagTracker:
     """AprilTag tracker configured from session.json (family, ids, plane homography)."""
     m = session.meta
     return AprilTagTracker(HomographyPlane(m.homography()), m.base_tag_id, m.ee_tag_id,
-                           family=m.tag_family, quad_decimate=quad_decimate)
+                           family=m.tag_family)
 
 
 def observe_all(frames: Iterable[Frame], tracker, threads: int = 2,

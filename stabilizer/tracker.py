@@ -147,18 +147,24 @@ class AprilTagTracker:
     """Tracker over the base and end-effector tags; one pupil-apriltags Detector per thread.
 
     Tags with other ids are ignored (listed in `Observation.seen_ids`); a tag decoded with
-    more than `max_hamming` bit errors counts as not seen."""
+    more than `max_hamming` bit errors counts as not seen.
+
+    Defaults (quad search on a half-size image blurred by sigma 0.8, edges refined on the
+    full image): on the simulator's noisy 640x480 frames, 0.1 mm median plane error at
+    ~3 ms per frame, against 0.14 mm at 55+ ms with decimate 1, sigma 0 (pixel noise makes
+    the unblurred quad search slow)."""
 
     def __init__(self, plane: PlaneCalibration, base_id: int, ee_id: int,
-                 family: str = "tag36h11", quad_decimate: float = 1.0,
-                 refine_edges: bool = True, decode_sharpening: float = 0.25,
-                 max_hamming: int = 1):
+                 family: str = "tag36h11", quad_decimate: float = 2.0,
+                 quad_sigma: float = 0.8, refine_edges: bool = True,
+                 decode_sharpening: float = 0.25, max_hamming: int = 1):
         check_tag_ids(family, base_id, ee_id)
         self.plane = plane
         self.base_id, self.ee_id = int(base_id), int(ee_id)
         self.max_hamming = max_hamming
         self._detector_args = dict(family=family, quad_decimate=quad_decimate,
-                                   refine_edges=refine_edges, decode_sharpening=decode_sharpening)
+                                   quad_sigma=quad_sigma, refine_edges=refine_edges,
+                                   decode_sharpening=decode_sharpening)
         self._local = threading.local()
 
     def detector(self) -> pupil_apriltags.Detector:
