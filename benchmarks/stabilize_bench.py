@@ -38,8 +38,9 @@ FOV_HALF_M = 0.075
 """The camera's field of view fits ~15 cm of arm motion (paper): recordings are scaled so
 their largest deviation from the start is 7.5 cm (never enlarged)."""
 
-BEST = dict(predict="ar-ols", horizon_pan=4, horizon_ext=6, preview=False)
-"""Chosen by `search` on the tuning seed; updated from its output."""
+BEST = dict(predict="ar", horizon_pan=4, horizon_ext=6, preview=True)
+"""Chosen by `search` on the tuning seed 1000 (ideal camera, 60 s): per-joint horizons near
+the servo lags (pan 4, extension 6 frames) with the lag-aware preview."""
 
 
 def quiet_run(spec, options, training, rate, drop=(0.0, 1)):
@@ -252,7 +253,12 @@ def main_(argv=None):
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--camera", default="render")
     ap.add_argument("--predictors", default="ar,ar-ols,ar-burg,ar-diff,kalman-cv")
+    ap.add_argument("--best", help="override the best configuration: PREDICTOR:KPAN,KEXT[:preview]")
     args = ap.parse_args(argv)
+    if args.best:
+        name, h, *pv = args.best.split(":")
+        kp, ke = (int(v) for v in h.split(","))
+        BEST.update(predict=name, horizon_pan=kp, horizon_ext=ke, preview=bool(pv))
     globals()[args.what](args)
 
 
