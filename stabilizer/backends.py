@@ -25,6 +25,9 @@ PROFILE_VELOCITY = (46, 125)
 (REFERENCE.md section 6): the servo shapes its goal, the stabilizer never exceeds them."""
 MOTION_ALIASES = {"ar11": "ar"}
 """CLI names of the sim's motion specs (`ar11`: paper Table 3 AR(11) models)."""
+FOV_HALF_M = 0.075
+"""The camera's field of view fits ~15 cm of arm motion (paper): `scale="fov"` shrinks a
+recorded motion so its largest deviation from the start is 7.5 cm (never enlarges it)."""
 TRAINING_SEED_OFFSET = 100_003
 """The training realisation of a seeded disturbance uses seed + this: never the scored one."""
 
@@ -44,6 +47,7 @@ class BackendOptions:
     duration_s: float = 60.0
     motion_t_s: np.ndarray | None = None
     motion_xy_m: np.ndarray | None = None
+    scale: float | str = 1.0
 
 
 class PassThroughTracker:
@@ -147,7 +151,8 @@ def make_backend(options: BackendOptions) -> Backend:
 def training_series(options: BackendOptions, fit_s: float):
     """The predictor's training data and its rate: a separate seeded realisation of a
     synthetic disturbance (paper-size, N = 3604), or the first fit_s seconds of a recorded
-    one, which is then cut from the disturbance the loop is scored on."""
+    one, which is then cut from the disturbance the loop is scored on (fit_s = 0: no
+    training part, for a predictor read from a file)."""
     from sim.motion import AR_RATE_HZ, MotionError, motion_from_spec
 
     rate = AR_RATE_HZ
@@ -163,11 +168,19 @@ def training_series(options: BackendOptions, fit_s: float):
         raise BackendError(str(exc)) from None
     t = np.arange(0, full.end_s, 1 / rate)
     n_fit = int(round(fit_s * rate))
-    if n_fit < 50 or len(t) - n_fit < 50:
+    if (fit_s > 0 and n_fit < 50) or len(t) - n_fit < 50:
         raise BackendError(f"motion {options.motion} ({full.end_s:.1f} s) is too short for "
                            f"--fit-s {fit_s:g} plus a run")
     xy = np.array([full.position(ti) for ti in t])
+    xy = (xy - xy[0]) * motion_scale(xy - xy[0], options.scale)
     run_t, run_xy = t[n_fit:] - t[n_fit], xy[n_fit:]
     duration = min(options.duration_s, float(run_t[-1]))
     return xy[:n_fit], rate, replace(options, motion_t_s=run_t, motion_xy_m=run_xy,
                                      duration_s=duration)
+
+
+def motion_scale(deviation_xy_m: np.ndarray, scale: float | str) -> float:
+    """A number, or "fov": the factor that fits the largest deviation into +/- FOV_HALF_M."""
+    if scale == "fov":
+        return float(min(1.0, FOV_HALF_M / np.nanmax(np.abs(deviation_xy_m))))
+    return float(scale)

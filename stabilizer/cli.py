@@ -20,7 +20,13 @@ import click
 import numpy as np
 from tqdm import tqdm
 
-from stabilizer.backends import BackendError, BackendOptions, make_backend, training_series
+from stabilizer.backends import (
+    BackendError,
+    BackendOptions,
+    make_backend,
+    motion_scale,
+    training_series,
+)
 from stabilizer.faults import DroppingTracker
 from stabilizer.loop import LOG_COLUMNS, LoopConfig, LoopLog, run_loop
 from stabilizer.metrics import (
@@ -112,6 +118,10 @@ def run_spec(spec: RunSpec, options: BackendOptions, training_xy_m, rate_hz: flo
                                     predictor_file=predictor_file)
     except PredictorChoiceError as exc:
         raise BadInput(str(exc)) from None
+    if predictor_file is not None and spec.predict not in ("none", "oracle") \
+            and predictor.name != spec.predict:
+        raise BadInput(f"--predict {spec.predict} but {predictor_file} holds a "
+                       f"{predictor.name} predictor")
     shaper = (LagAwareShaper(models[0], models[1], spec.horizon_pan, spec.horizon_ext,
                              backend.frame_period_s) if spec.preview else None)
     config = LoopConfig(spec.horizon_pan, spec.horizon_ext, hold_timeout_s, shaper=shaper)
@@ -248,6 +258,9 @@ def load_models(model_path, pan_model_path):
                    "motion-only realisation (ar11) or the first --fit-s seconds")
 @click.option("--motion", default="ar11", show_default=True,
               help="disturbance: ar11 (paper Table 3) or a motion CSV (t,x,y) / .trc file")
+@click.option("--scale", "scale", default="1", show_default=True,
+              help="scale a recorded --motion or --replay disturbance: a factor, or fov "
+                   "(largest deviation fitted into the camera's +/-7.5 cm)")
 @click.option("--duration", "duration_s", type=float, default=60.0, show_default=True,
               help="simulated seconds")
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -278,7 +291,7 @@ def load_models(model_path, pan_model_path):
 @click.option("--force", is_flag=True, help="overwrite --log/--plot/--record outputs")
 @click.option("--json", "as_json", is_flag=True, help="one JSON object on stdout")
 def command(predict_name, horizon, model_path, pan_model_path, preview, predictor_path, motion,
-            duration_s, seed, camera, backend, compare, replay_path, evaluate, fit_s,
+            scale, duration_s, seed, camera, backend, compare, replay_path, evaluate, fit_s,
             hold_timeout_s, drop_rate, burst, record_dir, log_path, plot_path, force, as_json):
     """Hold the arm's end-effector still while the wearer moves; report Table-4 errors."""
     for path, what in ((log_path, "log"), (plot_path, "plot"), (record_dir, "record")):
@@ -296,13 +309,20 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
         raise BadInput("--evaluate needs --replay SESSION")
     if predictor_path is not None and not Path(predictor_path).is_file():
         raise BadInput(f"{predictor_path}: predictor file not found")
+    if scale != "fov":
+        try:
+            scale = float(scale)
+        except ValueError:
+            raise BadInput(f"--scale must be a number or fov, got {scale!r}") from None
+        if not 0 < scale < 100:
+            raise BadInput(f"--scale must be positive, got {scale}")
     models, ext_dict = load_models(model_path, pan_model_path)
     h = parse_horizon(horizon)
     if h == "auto" and ext_dict is None:
         raise BadInput("--horizon auto needs --model MODEL.json (its delay_s)")
 
     options = BackendOptions(kind=backend, motion=motion, seed=seed, camera=camera,
-                             duration_s=duration_s)
+                             duration_s=duration_s, scale=scale)
     training, rate_hz = None, None
     header_source = f"simulator, {motion} disturbance, {camera} camera, seed {seed}"
     if replay_path is not None:
@@ -318,12 +338,15 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
         if evaluate:
             return evaluate_output(replay_path, tracked, as_json, plot_path)
         base = fill_gaps(tracked.t_s, tracked.base_xy_m)
-        options, training, rate_hz = recorded_disturbance(options, tracked.t_s, base, fit_s)
+        base = (base - base[0]) * motion_scale(base - base[0], scale)
+        options, training, rate_hz = recorded_disturbance(
+            options, tracked.t_s, base, 0.0 if predictor_path is not None else fit_s)
         header_source = (f"replay of {replay_path} ({len(tracked.t_s)} frames tracked), "
                          f"simulated arm, {camera} camera")
     try:
         if training is None:
-            training, rate_hz, options = training_series(options, fit_s)
+            training, rate_hz, options = training_series(
+                options, 0.0 if predictor_path is not None else fit_s)
         frame_period = 1.0 / rate_hz
         if h == "auto":
             k = auto_horizon(models[1].delay_s, frame_period)
@@ -350,8 +373,9 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
         plot_runs({label(r): r["_log"] for r in runs}, plot_path, title=header_source)
     for r in runs:
         r.pop("_log")
-    header = (f"stabilize: {options.duration_s:g} s, {header_source}, "
-              f"predictor fitted on {len(training)} samples")
+    fitted = (f"predictor read from {predictor_path}" if predictor_path is not None
+              else f"predictor fitted on {len(training)} samples")
+    header = f"stabilize: {options.duration_s:g} s, {header_source}, {fitted}"
     if compare:
         c = comparison(runs)
         if as_json:
@@ -370,7 +394,7 @@ def recorded_disturbance(options: BackendOptions, t_s, base_xy_m, fit_s: float):
     """A recorded base motion split into a fitting part (first fit_s s) and the disturbance."""
     rate = (len(t_s) - 1) / (t_s[-1] - t_s[0])
     n_fit = int(round(fit_s * rate))
-    if n_fit < 50 or len(t_s) - n_fit < 50:
+    if (fit_s > 0 and n_fit < 50) or len(t_s) - n_fit < 50:
         raise BadInput(f"recording of {t_s[-1] - t_s[0]:.1f} s is too short for --fit-s "
                        f"{fit_s:g} (needs 50 frames each for fitting and for the run)")
     run_t, run_xy = t_s[n_fit:] - t_s[n_fit], base_xy_m[n_fit:]

@@ -76,3 +76,23 @@ def test_record_then_replay_and_evaluate(capsys, tmp_path):
     rep = run_json(capsys, "--replay", str(session), "--predict", "ar", "--fit-s", "2.5",
                    "--camera", "ideal")
     assert rep["frames"] > 50 and np.isfinite(rep["mean_abs_dx_cm"])
+
+
+def test_horizon_auto_from_a_model_file_per_joint_preview_and_predictor_file(capsys, tmp_path):
+    model = tmp_path / "ext.json"
+    model.write_text(json.dumps({"num": [1273.4729], "den": [1, 27.112, 296.6156, 1273.4729],
+                                 "delay_s": 0.07648}))
+    got = run_json(capsys, "--camera", "ideal", "--duration", "5", "--horizon", "auto",
+                   "--model", str(model))
+    assert got["horizon"] == 2                       # ceil(76.48 ms * 26 Hz)
+    got = run_json(capsys, "--camera", "ideal", "--duration", "5", "--horizon", "4,6",
+                   "--preview")
+    assert got["horizon"] == [4, 6] and got["preview"] is True
+    from predict.base import make_predictor
+    rng = np.random.default_rng(0)
+    walk = np.cumsum(rng.normal(0, 1e-3, (2000, 2)), axis=0)
+    pfile = tmp_path / "pred.json"
+    pfile.write_text(json.dumps(make_predictor("ar-ols").fit(walk, 26.0).to_dict()))
+    got = run_json(capsys, "--camera", "ideal", "--duration", "5", "--predict", "ar-ols",
+                   "--predictor", str(pfile))
+    assert got["predict"] == "ar-ols" and np.isfinite(got["mean_abs_dx_cm"])
