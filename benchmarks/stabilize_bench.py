@@ -199,14 +199,16 @@ def real(args):
 
 
 def replay(args):
-    sessions = sorted(p.parent for p in (ROOT / "recordings").glob("*/session.json"))
+    sessions = ([Path(p) for p in args.sessions] if args.sessions else
+                sorted(p.parent for p in (ROOT / "recordings").glob("*/session.json")))
     if not sessions:
         print("no sessions in recordings/")
     for s in sessions:
         t0 = time.perf_counter()
-        got = cli_json(["--replay", str(s), "--compare", "--camera", "ideal"])
+        got = cli_json(["--replay", str(s), "--compare", "--camera", "ideal",
+                        "--fit-s", str(args.fit_s)])
         wall = time.perf_counter() - t0
-        dur = got["runs"][0]["duration_s"] + 30.0
+        dur = got["runs"][0]["duration_s"] + args.fit_s
         print(f"{s.name}: end to end {wall:.1f} s for {dur:.0f} s of video -> "
               f"{dur / wall:.1f}x real time (3 configurations); reduction x "
               f"{got['reduction_x_pct']:.1f} % y {got['reduction_y_pct']:.1f} %")
@@ -253,6 +255,8 @@ def main_(argv=None):
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--camera", default="render")
     ap.add_argument("--predictors", default="ar,ar-ols,ar-burg,ar-diff,kalman-cv")
+    ap.add_argument("--sessions", nargs="*", help="replay: these sessions, not recordings/")
+    ap.add_argument("--fit-s", type=float, default=10.0, help="replay: seconds to fit on")
     ap.add_argument("--best", help="override the best configuration: PREDICTOR:KPAN,KEXT[:preview]")
     args = ap.parse_args(argv)
     if args.best:
