@@ -74,10 +74,10 @@ def dynamixel_parts(options) -> HardwareParts:
         if str(options.camera_device).startswith(PREFIX):
             camera = StreamCamera(options.camera_device)
             meta = camera.meta
+            # Tracked like `--backend sim` tracks its rendered frames, for a like-for-like run.
             tracker = (None if camera.camera == "ideal" else
                        AprilTagTracker(HomographyPlane(meta.homography()), meta.base_tag_id,
-                                       meta.ee_tag_id, family=meta.tag_family,
-                                       quad_decimate=REPLAY_QUAD_DECIMATE))
+                                       meta.ee_tag_id, family=meta.tag_family))
         else:
             if options.calibration is None:
                 raise error_cls("--camera-device needs --calibration FILE (python -m "
