@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import subprocess
 import sys
 import tempfile
@@ -44,6 +45,7 @@ def main() -> int:
         bus = subprocess.run([py, "-m", "stabilizer.cli", "--backend", "dynamixel", "--port",
                               str(link), "--baud", str(a.baud), "--camera-device",
                               f"stream:{sock}", *common], capture_output=True, text=True)
+        emu.send_signal(signal.SIGTERM)  # the session is over (or never started)
         emu_out, _ = emu.communicate(timeout=60)
     if bus.returncode != 0:
         print(f"stabilize --backend dynamixel failed ({bus.returncode}): {bus.stderr.strip()}")

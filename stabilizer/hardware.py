@@ -15,7 +15,6 @@ from stabilizer.camera_live import CameraError, CameraFrames
 from stabilizer.camera_stream import PREFIX, StreamCamera, StreamError
 from stabilizer.dynamixel_backend import DynamixelActuators, default_servos
 from stabilizer.interfaces import Frame, Tracker
-from stabilizer.replay import REPLAY_QUAD_DECIMATE
 from stabilizer.session import SessionError, SessionMeta
 from stabilizer.tracker import AprilTagTracker, HomographyPlane, TrackerConfigError
 
@@ -88,11 +87,10 @@ def dynamixel_parts(options) -> HardwareParts:
                 raise error_cls(f"camera {options.camera_device} gives {camera.size_wh[0]}x"
                                 f"{camera.size_wh[1]} frames, calibration is for "
                                 f"{meta.frame_width}x{meta.frame_height}")
-            # The replay's tracker settings: a recording evaluates to the live run's numbers,
-            # and half-size quad search keeps a 26 Hz camera in real time.
+            # Built exactly as the replay builds its tracker (stabilizer.replay), so that a
+            # recording evaluates to the live run's numbers.
             tracker = AprilTagTracker(HomographyPlane(meta.homography()), meta.base_tag_id,
-                                      meta.ee_tag_id, family=meta.tag_family,
-                                      quad_decimate=REPLAY_QUAD_DECIMATE)
+                                      meta.ee_tag_id, family=meta.tag_family)
             target = start_position(camera, tracker)
     except (CameraError, StreamError, SessionError, TrackerConfigError) as exc:
         raise error_cls(str(exc)) from None
