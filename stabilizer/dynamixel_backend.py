@@ -245,7 +245,6 @@ class DynamixelActuators:
                 self._write(s, ADDR_MAX_POSITION_LIMIT, 4, hi)
             self._write(s, ADDR_PROFILE_VELOCITY, 4, profile_velocity_units(s.speed_limit_rad_s))
             present = self._read(s, ADDR_PRESENT_POSITION, 4)
-            present = present - (1 << 32) if present & 0x80000000 else present
             if not lo <= present <= hi:
                 raise BusFault(f"servo {s.dxl_id} ({s.name}) is at tick {present}, outside its "
                                f"joint limits {lo}..{hi}; move it by hand with torque off")
@@ -277,16 +276,38 @@ class DynamixelActuators:
         time.sleep(DRAIN_S)
         self.port.clearPort()
 
+    def _status(self, dxl_id: int, length: int) -> tuple[bytes, int, int]:
+        """Receive the status packet of dxl_id carrying `length` data bytes: (data, result,
+        error). The SDK matches replies by id only; a late reply to an earlier request (other
+        length) is skipped here instead of being taken for this one."""
+        while True:
+            rx, result = self.ph.rxPacket(self.port, False)
+            if result != sdk.COMM_SUCCESS:
+                return b"", result, 0
+            if rx[4] == dxl_id and rx[7] == 0x55 and rx[5] | (rx[6] << 8) == length + 4:
+                return bytes(rx[9:9 + length]), result, rx[8]
+
     def _write(self, s: ServoSpec, address: int, size: int, value: int) -> None:
-        fn = {1: self.ph.write1ByteTxRx, 2: self.ph.write2ByteTxRx, 4: self.ph.write4ByteTxRx}
-        self._retry(lambda: fn[size](self.port, s.dxl_id, address, value), s,
-                    f"write at {address}")
+        data = list(int(value).to_bytes(size, "little", signed=value < 0))
+
+        def op():
+            result = self.ph.writeTxOnly(self.port, s.dxl_id, address, size, data)
+            if result != sdk.COMM_SUCCESS:
+                return b"", result, 0
+            self.port.setPacketTimeout(11)
+            return self._status(s.dxl_id, 0)
+
+        self._retry(op, s, f"write at {address}")
 
     def _read(self, s: ServoSpec, address: int, size: int) -> int:
-        fn = {1: self.ph.read1ByteTxRx, 2: self.ph.read2ByteTxRx, 4: self.ph.read4ByteTxRx}
-        value, _, _ = self._retry(lambda: fn[size](self.port, s.dxl_id, address), s,
-                                  f"read at {address}")
-        return value
+        def op():
+            result = self.ph.readTx(self.port, s.dxl_id, address, size)
+            if result != sdk.COMM_SUCCESS:
+                return b"", result, 0
+            return self._status(s.dxl_id, size)
+
+        data, _, _ = self._retry(op, s, f"read at {address}")
+        return int.from_bytes(data, "little", signed=size == 4)
 
     # -- the Actuators interface ---------------------------------------------------------
     def send(self, goal: JointGoal) -> None:
@@ -326,8 +347,9 @@ class DynamixelActuators:
             values, alerts, failed = [], False, None
             if result == sdk.COMM_SUCCESS:
                 for s in self.servos:
-                    # readRx keeps the status error byte, which GroupSyncRead.rxPacket drops.
-                    data, result, error = self.ph.readRx(self.port, s.dxl_id, 4)
+                    # Our own receive keeps the status error byte (GroupSyncRead.rxPacket
+                    # drops it) and checks the reply's length.
+                    data, result, error = self._status(s.dxl_id, 4)
                     if result != sdk.COMM_SUCCESS:
                         failed = s
                         break
@@ -343,15 +365,20 @@ class DynamixelActuators:
 
     def _poll_hardware_errors(self) -> None:
         for attempt in range(self.retries + 1):
-            result = self._error_read.txRxPacket()
+            statuses = []
+            result = self._error_read.txPacket()
+            for s in self.servos:
+                if result != sdk.COMM_SUCCESS:
+                    break
+                data, result, _ = self._status(s.dxl_id, 1)
+                statuses.append(data[0] if data else 0)
             if result == sdk.COMM_SUCCESS:
                 break
             if attempt < self.retries:
                 self._drain()
         else:
             self._stop(f"hardware error poll: {_comm_text(result)} after {self.retries + 1} tries")
-        for s in self.servos:
-            status = self._error_read.getData(s.dxl_id, ADDR_HARDWARE_ERROR, 1)
+        for s, status in zip(self.servos, statuses, strict=True):
             if status:
                 self._stop(f"servo {s.dxl_id} ({s.name}) hardware error: "
                            f"{', '.join(decode_hardware_error(status))}")

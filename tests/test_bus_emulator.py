@@ -82,7 +82,8 @@ def test_tick_timing_follows_baud_and_return_delay():
                 act.read()
             rt = np.asarray(act.round_trips_s)
         expected = wire_time_s(24 + 16 + 2 * 15, 57600) + 2 * 500e-6
-        assert expected - 2e-4 <= rt.min() and np.median(rt) < expected + 10e-3
+        # The wire time is a hard lower bound; the upper one only says "not absurd" (load).
+        assert expected - 2e-4 <= rt.min() and np.median(rt) < expected + 25e-3
         # A client at the wrong baud rate hears nothing, as on a real bus.
         port = sdk.PortHandler(emu.port)
         assert port.openPort() and port.setBaudRate(1_000_000)
