@@ -131,3 +131,21 @@ def test_video_file_as_camera_records_a_session_that_evaluates_the_same(tmp_path
                        str(source / "video.mkv"), "--calibration", str(source / "session.json"),
                        "--record", str(rec))
     assert again.returncode == 2 and "exists" in again.stderr
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_or_kill_of_stabilize_turns_torque_off(tmp_path, sig):
+    emu, link, sock = _emulator(tmp_path, "--camera-link", str(tmp_path / "cam.sock"),
+                                "--duration", "30")
+    run = subprocess.Popen([PY, "-m", "stabilizer.cli", "--backend", "dynamixel", "--port",
+                            str(link), "--baud", "1000000", "--camera-device", f"stream:{sock}",
+                            "--duration", "30", "--predict", "none"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)  # startup and a couple of seconds of loop
+    assert run.poll() is None
+    run.send_signal(sig)
+    _, err = run.communicate(timeout=20)
+    summary = _stop(emu)
+    assert run.returncode == 2 and err.strip().splitlines()[-1] == "stabilize: aborted"
+    assert summary["frames_sent"] > 10
+    assert [s["torque"] for s in summary["servos"].values()] == [0, 0]
