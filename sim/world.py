@@ -16,7 +16,7 @@ import math
 
 import pymunk
 
-from stabilizer.kinematics import EE_OFFSET_M, EXTENSION_RANGE_M, PAN_RANGE_RAD, PINION_RADIUS_M
+from stabilizer.kinematics import EE_OFFSET_M, EXTENSION_RANGE_M, PAN_RANGE_RAD
 
 LINK_MASS_KG = 0.25
 LINK_LENGTH_M = 0.45
@@ -29,7 +29,7 @@ _SET_DISTANCE = pymunk.PinJoint.distance.fset
 
 
 class World:
-    """Bodies and constraints; `step(dt, base_xy, pan_rad, pan_rate, d3_m)` advances it."""
+    """Bodies and constraints; `step(...)` advances them by one physics step."""
 
     def __init__(self, base_xy_m, pan_rad: float, d3_m: float):
         self.space = space = pymunk.Space()
@@ -52,7 +52,7 @@ class World:
         self.rack = pymunk.PinJoint(self.link, self.slide, (0, 0), (0, 0))
         self.rack.distance = d3_m
         self.rack.max_force = 200.0
-        # near-complete error correction per step: the rack follows the pinion within ~2 steps
+        # stiff rack: residual position error is removed within the step
         self.rack.error_bias = 1e-300
         self.rack.max_bias = math.inf
         lock = pymunk.GearJoint(self.link, self.slide, 0.0, 1.0)
@@ -60,8 +60,6 @@ class World:
                   self.rack, lock)
         self._angle = pan_rad
         self._slide_xy = tuple(self.slide.position)
-        self._pan_inertia_fixed = (self.link.moment + LINK_MASS_KG * (LINK_LENGTH_M / 2) ** 2
-                                   + self.slide.moment)
 
     def step(self, dt_s: float, base_xy_m, base_next_xy_m, base_accel_xy_m_s2,
              pan_rad: float, d3_m: float) -> tuple:
@@ -109,15 +107,6 @@ class World:
         torque = moment_arm * (c * ay - s * ax) + 2 * SLIDE_MASS_KG * d3 * d3_rate * w
         force = SLIDE_MASS_KG * (c * ax + s * ay - d3 * w * w)
         return torque, force
-
-    def pan_inertia_kgm2(self, d3_m: float) -> float:
-        """Moment of inertia of link and slide about the pivot (what the pan servo carries)."""
-        return self._pan_inertia_fixed + SLIDE_MASS_KG * d3_m * d3_m
-
-    @staticmethod
-    def slide_inertia_kgm2() -> float:
-        """Slide mass reflected to the pinion: m r^2."""
-        return SLIDE_MASS_KG * PINION_RADIUS_M ** 2
 
     def end_effector_xy(self) -> tuple[float, float]:
         """End-effector point: EE_OFFSET_M beyond the slide anchor along the link."""
