@@ -127,9 +127,14 @@ def _human(model: Model, name: str, n_samples: int) -> str:
         )
     else:
         lines.append(f"  tau_d = {1e3 * model.delay_s:.2f} ms   (fixed)")
+    how = (
+        "dynamics held from --dynamics; gain and delay estimated"
+        if model.parameter_names[:1] == ("gain",)
+        else f"{model.iterations} SRIVC iterations, "
+        f"{'converged' if model.converged else 'NOT converged'}"
+    )
     lines += [
-        f"  NRMSE fit = {model.fit_nrmse:.4f}   ({model.iterations} SRIVC iterations, "
-        f"{'converged' if model.converged else 'NOT converged'})",
+        f"  NRMSE fit = {model.fit_nrmse:.4f}   ({how})",
         f"  horizon k = ceil(tau_d / camera period) = {model.horizon_steps}   "
         f"(camera {model.camera_rate_hz:.4g} Hz)",
         "",
