@@ -7,7 +7,8 @@ number of samples) or a measured signal (first-order hold = linear interpolation
 samples).  The bank is the controllable-canonical realisation of 1/A(s); each sample
 interval is discretised exactly with one augmented matrix exponential, so irregular
 sampling (camera timestamps) is handled as exactly as regular sampling.  Regular grids run
-through ``scipy.signal.lfilter`` (C speed); irregular grids through a short state recursion.
+through ``scipy.signal.lfilter`` (C speed); irregular grids through a log2(N)-step
+prefix scan of the per-interval recursion (vectorised, no Python loop over samples).
 
 Time may be in any unit (SRIVC passes scaled time); A is given in descending powers, monic.
 """
