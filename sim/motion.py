@@ -14,15 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-AR_RATE_HZ = 26.0
-"""Table 3 was fitted on ~26 Hz camera samples."""
-
-TABLE3_X = (1.2619, -0.0722, -0.0686, 0.0050, -0.0406, -0.2326, 0.2070, -0.0372, -0.1961,
-            0.1999, -0.0510)
-TABLE3_Y = (1.6304, -0.3713, -0.2085, -0.1065, 0.0342, -0.0755, 0.2587, -0.1537, -0.1247,
-            0.0516, 0.0598)
-TABLE3_VAR = (6.6439e-5, 8.0532e-6)
-"""Paper Table 3: AR(11) coefficients A1..A11 and innovation variances (m^2), x and y."""
+from predict.paper import PAPER_RATE_HZ as AR_RATE_HZ
+from predict.paper import TABLE3, simulate_ar
 
 
 class MotionError(ValueError):
@@ -62,25 +55,14 @@ class Trajectory:
         return np.where(inside, self._spline(t, 2), 0.0)
 
 
-def ar_series(coefs, variance: float, n: int, rng: np.random.Generator) -> np.ndarray:
-    """x_k = sum_i a_i x_{k-i} + e_k, e ~ N(0, sigma^2), started at rest (x = 0 before k = 0)."""
-    a = np.asarray(coefs, dtype=float)
-    p = len(a)
-    e = rng.normal(0.0, np.sqrt(variance), n)
-    x = np.zeros(n + p)
-    rev = a[::-1]
-    for k in range(n):
-        x[k + p] = rev @ x[k:k + p] + e[k]
-    return x[p:]
-
-
 def ar_motion(duration_s: float, seed: int, scale: float = 1.0) -> Trajectory:
     """The paper's AR(11) motion (Table 3) at 26 Hz, x and y independent, from rest at t = 0."""
     rng_x, rng_y = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
     n = int(np.ceil(duration_s * AR_RATE_HZ)) + 2
     t = np.arange(n) / AR_RATE_HZ
-    xy = np.column_stack([ar_series(TABLE3_X, TABLE3_VAR[0], n, rng_x),
-                          ar_series(TABLE3_Y, TABLE3_VAR[1], n, rng_y)])
+    # the paper's series include the rest sample x_0 = 0; drop it (the ramp below starts at rest)
+    xy = np.column_stack([simulate_ar(TABLE3[ax]["coefs"], TABLE3[ax]["sigma2"], n + 1, rng)[1:]
+                          for ax, rng in (("x", rng_x), ("y", rng_y))])
     # the series starts at rest: the first innovation is a step, smooth it in over 0.5 s
     ramp = np.clip(t / 0.5, 0, 1)[:, None] ** 2
     return Trajectory(t, scale * xy * ramp, f"ar11(seed={seed})")

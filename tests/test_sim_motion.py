@@ -5,23 +5,20 @@ import pytest
 from statsmodels.regression.linear_model import yule_walker
 from statsmodels.tsa.arima_process import ArmaProcess
 
+from predict.paper import TABLE3, simulate_ar
 from sim.motion import (
-    TABLE3_VAR,
-    TABLE3_X,
-    TABLE3_Y,
     MotionError,
     ar_motion,
-    ar_series,
     motion_from_spec,
     series_motion,
     sines_motion,
 )
 
 
-@pytest.mark.parametrize("coefs, var, std_m", [(TABLE3_X, TABLE3_VAR[0], 0.084),
-                                               (TABLE3_Y, TABLE3_VAR[1], 0.066)])
-def test_ar_series_has_table3_statistics(coefs, var, std_m):
-    x = ar_series(coefs, var, 60000, np.random.default_rng(0))[2000:]
+@pytest.mark.parametrize("axis, std_m", [("x", 0.084), ("y", 0.066)])
+def test_ar_series_has_table3_statistics(axis, std_m):
+    coefs, var = TABLE3[axis]["coefs"], TABLE3[axis]["sigma2"]
+    x = simulate_ar(coefs, var, 60000, np.random.default_rng(0))[2000:]
     theory = ArmaProcess(np.r_[1, -np.asarray(coefs)], [1]).acovf(1)[0] * var
     assert np.sqrt(theory) == pytest.approx(std_m, rel=0.03)      # REFERENCE.md section 3
     assert np.var(x) == pytest.approx(theory, rel=0.15)
