@@ -167,10 +167,15 @@ def summarise(spec: RunSpec, log: LoopLog, wall_s: float, dropper) -> dict:
     return out
 
 
+def chosen_run(runs: list[dict]) -> dict:
+    """The user's configuration among the runs (--compare adds none and oracle)."""
+    return next(r for r in runs if r["chosen"])
+
+
 def comparison(runs: list[dict]) -> dict:
-    """Reductions of the chosen predictor (second run) against none, gap closed to oracle."""
+    """Reductions of the chosen configuration against none, and the gap closed to oracle."""
     by = {r["predict"]: r for r in runs}
-    none, chosen = by["none"], runs[1] if len(runs) > 1 else runs[0]
+    none, chosen = by["none"], chosen_run(runs)
     out = {"reduction_x_pct": reduction_pct(none["mean_abs_dx_cm"], chosen["mean_abs_dx_cm"]),
            "reduction_y_pct": reduction_pct(none["mean_abs_dy_cm"], chosen["mean_abs_dy_cm"])}
     if "oracle" in by:
@@ -210,7 +215,7 @@ def table(runs: list[dict], header: str) -> str:
 
 
 def comparison_text(runs: list[dict], c: dict) -> str:
-    chosen = runs[1] if len(runs) > 1 else runs[0]
+    chosen = chosen_run(runs)
     lines = ["", f"reduction vs none ({label(chosen)}): x {c['reduction_x_pct']:.1f} %, "
                  f"y {c['reduction_y_pct']:.1f} %   (paper Table 4, AR k=2: "
                  f"{PAPER['reduction_x_pct']} % / {PAPER['reduction_y_pct']} %)"]
@@ -351,21 +356,23 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
         if h == "auto":
             k = auto_horizon(models[1].delay_s, frame_period)
             h = (k, k)
-        specs = [RunSpec(predict_name, h[0], h[1], preview)]
+        none = RunSpec("none", 0, 0, False)
+        user = none if predict_name == "none" else RunSpec(predict_name, h[0], h[1], preview)
+        specs = [user]
         if compare:
-            specs = [RunSpec("none", 0, 0, False), specs[0], RunSpec("oracle", h[0], h[1],
-                                                                      preview)]
+            specs = [none, user, RunSpec("oracle", *h, preview)]
             specs = [s for i, s in enumerate(specs) if s not in specs[:i]]
         runs = []
         for spec in specs:
-            rec = record_dir if spec == specs[min(1, len(specs) - 1)] else None
+            rec = record_dir if spec == user else None
             runs.append(run_spec(spec, options, training, rate_hz, models, hold_timeout_s,
                                  (drop_rate, burst), predictor_path, rec, force))
+            runs[-1]["chosen"] = spec == user
     except (BackendError, SessionError) as exc:
         raise BadInput(str(exc)) from None
 
     check_metrics(runs)
-    chosen = runs[1] if len(runs) > 1 else runs[0]
+    chosen = chosen_run(runs)
     if log_path is not None:
         write_atomic(log_path, format_csv(LOG_COLUMNS, chosen["_log"]))
     if plot_path is not None:
