@@ -6,7 +6,10 @@ Built on pupil-apriltags 1.0.4 with the workarounds of REFERENCE.md section 7:
 - `estimate_tag_pose` leaks memory and flips poses: never used; the pose comes from
   `cv2.solvePnP(..., SOLVEPNP_IPPE_SQUARE)` or, preferred overhead, a plane homography;
 - library corners sit 0.5 px off OpenCV's pixel convention: shifted on the way out;
-- a Detector is not thread-safe: one per thread (threading.local).
+- a Detector is not thread-safe: one per thread (threading.local);
+- `Detector.__del__` frees the tag families before the detector, whose destroy then walks
+  the freed families (use after free: an intermittent segfault when trackers come and go,
+  seen here after ~50 runs in one process): `SafeDetector` frees them in the right order.
 
 Pixel coordinates leaving this module use OpenCV's convention (centre of the top-left
 pixel at (0, 0)); `PlaneCalibration` objects take pixels in that convention.
@@ -63,15 +66,32 @@ def check_tag_ids(family: str, *tag_ids: int) -> None:
         raise TrackerConfigError(f"base and end-effector tag ids must differ, got {tag_ids}")
 
 
+class SafeDetector(pupil_apriltags.Detector):
+    """pupil-apriltags Detector whose destructor frees the detector before its families
+    (apriltag_detector_destroy clears the families it holds, so they must still exist)."""
+
+    def __del__(self):
+        if self.tag_detector_ptr is None:
+            return
+        self.libc.apriltag_detector_destroy.restype = None
+        self.libc.apriltag_detector_destroy(self.tag_detector_ptr)
+        self.tag_detector_ptr = None
+        for family, tf in self.tag_families.items():
+            destroy = getattr(self.libc, f"{family}_destroy")
+            destroy.restype = None
+            destroy(tf)
+        self.tag_families = {}
+
+
 def make_detector(family: str = "tag36h11", quad_decimate: float = 1.0,
                   quad_sigma: float = 0.0, refine_edges: bool = True,
-                  decode_sharpening: float = 0.25, nthreads: int = 1) -> pupil_apriltags.Detector:
+                  decode_sharpening: float = 0.25, nthreads: int = 1) -> SafeDetector:
     """A pupil-apriltags Detector for one family with decode_sharpening really applied."""
     if len(family.split()) != 1:
         raise TrackerConfigError(
             f"one family per detector (pupil-apriltags registers only one of {family!r})")
     check_tag_ids(family)
-    detector = pupil_apriltags.Detector(
+    detector = SafeDetector(
         families=family, nthreads=nthreads, quad_decimate=quad_decimate,
         quad_sigma=quad_sigma, refine_edges=int(refine_edges), decode_sharpening=0.0)
     # The binding casts decode_sharpening to int before passing it on; write the C field.

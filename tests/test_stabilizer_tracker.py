@@ -125,3 +125,24 @@ def test_one_detector_per_thread():
         th.join()
     assert detectors[0] is not detectors[1]
     assert tracker.detector() is tracker.detector()
+
+
+def test_detector_destroyed_before_its_families():
+    # pupil-apriltags frees the families first, then apriltag_detector_destroy walks them
+    # (use after free, an intermittent segfault); SafeDetector reverses the order.
+    calls = []
+
+    class Recorder:
+        def __getattr__(self, name):
+            def fn(*args):
+                calls.append(name)
+            return fn
+
+    detector = make_detector()
+    real_libc, detector.libc = detector.libc, Recorder()
+    try:
+        detector.__del__()
+    finally:
+        detector.libc = real_libc
+    assert calls == ["apriltag_detector_destroy", "tag36h11_destroy"]
+    assert detector.tag_detector_ptr is None
