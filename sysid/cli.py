@@ -127,9 +127,14 @@ def _human(model: Model, name: str, n_samples: int) -> str:
         )
     else:
         lines.append(f"  tau_d = {1e3 * model.delay_s:.2f} ms   (fixed)")
+    how = (
+        "dynamics held from --dynamics; gain and delay estimated"
+        if model.parameter_names[:1] == ("gain",)
+        else f"{model.iterations} SRIVC iterations, "
+        f"{'converged' if model.converged else 'NOT converged'}"
+    )
     lines += [
-        f"  NRMSE fit = {model.fit_nrmse:.4f}   ({model.iterations} SRIVC iterations, "
-        f"{'converged' if model.converged else 'NOT converged'})",
+        f"  NRMSE fit = {model.fit_nrmse:.4f}   ({how})",
         f"  horizon k = ceil(tau_d / camera period) = {model.horizon_steps}   "
         f"(camera {model.camera_rate_hz:.4g} Hz)",
         "",
@@ -213,7 +218,7 @@ def main(file, poles, zeros, delay_text, max_delay, camera_rate, dynamics, as_js
         rec, warning = to_rest(rec)
         if warning:
             click.echo(f"{PROG}: warning: {warning}", err=True)
-        if dyn is None and (delay == "auto" and max_delay >= rec.t[-1] - rec.t[0]):
+        if delay == "auto" and max_delay >= rec.t[-1] - rec.t[0]:
             raise InputError("--max-delay is not shorter than the record")
     except InputError as exc:
         return _fail(2, str(exc))
