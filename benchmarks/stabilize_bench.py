@@ -75,7 +75,7 @@ def paper(args):
 
 def search(args):
     options = BackendOptions(camera="ideal", seed=1000, duration_s=args.duration)
-    training, rate, options = training_series(options, 30.0)
+    training, rate, options, _ = training_series(options, 30.0)
     none = quiet_run(RunSpec("none", 0, 0, False), options, training, rate)
     rows = []
     grid = [(p, hp, he, pv) for p in args.predictors.split(",")
@@ -135,7 +135,7 @@ def best(args):
     per_seed = []
     for seed in range(args.seeds):
         options = BackendOptions(camera=args.camera, seed=seed, duration_s=args.duration)
-        training, rate, options = training_series(options, 30.0)
+        training, rate, options, _ = training_series(options, 30.0)
         runs = dict(zip(("none", "best", "oracle"),
                         (quiet_run(s, options, training, rate) for s in _triple(spec)),
                         strict=True))
@@ -205,11 +205,11 @@ def replay(args):
         print("no sessions in recordings/")
     for s in sessions:
         t0 = time.perf_counter()
-        got = cli_json(["--replay", str(s), "--compare", "--camera", "ideal",
-                        "--fit-s", str(args.fit_s)])
+        fit = [] if s.resolve() == Path(args.fit_on).resolve() else ["--fit-on", args.fit_on]
+        got = cli_json(["--replay", str(s), "--compare", "--camera", "ideal", *fit])
         wall = time.perf_counter() - t0
-        dur = got["runs"][0]["duration_s"] + args.fit_s
-        print(f"{s.name}: end to end {wall:.1f} s for {dur:.0f} s of video -> "
+        dur = got["runs"][0]["duration_s"]
+        print(f"{s.name}: end to end {wall:.1f} s for {dur:.1f} s of video -> "
               f"{dur / wall:.1f}x real time (3 configurations); reduction x "
               f"{got['reduction_x_pct']:.1f} % y {got['reduction_y_pct']:.1f} %")
         t0 = time.perf_counter()
@@ -256,7 +256,8 @@ def main_(argv=None):
     ap.add_argument("--camera", default="render")
     ap.add_argument("--predictors", default="ar,ar-ols,ar-burg,ar-diff,kalman-cv")
     ap.add_argument("--sessions", nargs="*", help="replay: these sessions, not recordings/")
-    ap.add_argument("--fit-s", type=float, default=10.0, help="replay: seconds to fit on")
+    ap.add_argument("--fit-on", default=str(ROOT / "recordings" / "sim_motion_held"),
+                    help="replay: motion-only session to fit on (itself: its first third)")
     ap.add_argument("--best", help="override the best configuration: PREDICTOR:KPAN,KEXT[:preview]")
     args = ap.parse_args(argv)
     if args.best:

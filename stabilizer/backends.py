@@ -148,11 +148,11 @@ def make_backend(options: BackendOptions) -> Backend:
     raise BackendError(f"unknown backend {options.kind!r} (available: sim)")
 
 
-def training_series(options: BackendOptions, fit_s: float):
-    """The predictor's training data and its rate: a separate seeded realisation of a
-    synthetic disturbance (paper-size, N = 3604), or the first fit_s seconds of a recorded
-    one, which is then cut from the disturbance the loop is scored on (fit_s = 0: no
-    training part, for a predictor read from a file)."""
+def training_series(options: BackendOptions, fit_s: float | None):
+    """The predictor's training data, its rate, the run's options and the time from which
+    the run is scored: a separate seeded realisation of a synthetic disturbance
+    (paper-size, N = 3604; scored throughout), or the first fit_s seconds of a recorded one
+    (see recorded_split)."""
     from sim.motion import AR_RATE_HZ, MotionError, motion_from_spec
 
     rate = AR_RATE_HZ
@@ -161,22 +161,34 @@ def training_series(options: BackendOptions, fit_s: float):
             n = TRAINING_SAMPLES
             motion = motion_from_spec("ar", n / rate, options.seed + TRAINING_SEED_OFFSET)
             t = np.arange(n) / rate
-            return np.array([motion.position(ti) for ti in t]), rate, options
+            return np.array([motion.position(ti) for ti in t]), rate, options, 0.0
         full = motion_from_spec(MOTION_ALIASES.get(options.motion, options.motion),
-                                options.duration_s + fit_s, options.seed)
+                                options.duration_s, options.seed)
     except (MotionError, OSError) as exc:
         raise BackendError(str(exc)) from None
     t = np.arange(0, full.end_s, 1 / rate)
-    n_fit = int(round(fit_s * rate))
-    if (fit_s > 0 and n_fit < 50) or len(t) - n_fit < 50:
-        raise BackendError(f"motion {options.motion} ({full.end_s:.1f} s) is too short for "
-                           f"--fit-s {fit_s:g} plus a run")
     xy = np.array([full.position(ti) for ti in t])
-    xy = (xy - xy[0]) * motion_scale(xy - xy[0], options.scale)
-    run_t, run_xy = t[n_fit:] - t[n_fit], xy[n_fit:]
-    duration = min(options.duration_s, float(run_t[-1]))
-    return xy[:n_fit], rate, replace(options, motion_t_s=run_t, motion_xy_m=run_xy,
-                                     duration_s=duration)
+    return recorded_split(options, t, xy, fit_s, options.motion)
+
+
+def recorded_split(options: BackendOptions, t_s: np.ndarray, xy_m: np.ndarray,
+                   fit_s: float | None, name: str):
+    """A recorded disturbance (scaled by options.scale): the predictor is fitted on its
+    first fit_s seconds (default: a third, at most 30 s); the loop runs from the recording's
+    start (the wearer at rest) for fit_s + duration seconds and is scored after fit_s."""
+    t = np.asarray(t_s, float) - t_s[0]
+    xy = np.asarray(xy_m, float) - xy_m[0]
+    xy = xy * motion_scale(xy, options.scale)
+    rate = float((len(t) - 1) / t[-1])
+    if fit_s is None:
+        fit_s = min(30.0, t[-1] / 3)
+    n_fit = int(round(fit_s * rate))
+    if (fit_s > 0 and n_fit < 40) or t[-1] - fit_s < 1.0:
+        raise BackendError(f"{name}: {t[-1]:.1f} s is too short to fit on {fit_s:g} s "
+                           f"(at least 40 frames) and score at least 1 s after it")
+    duration = min(options.duration_s + fit_s, float(t[-1]) - 1e-6)
+    run = replace(options, motion_t_s=t, motion_xy_m=xy, duration_s=duration)
+    return xy[:n_fit], rate, run, float(fit_s)
 
 
 def motion_scale(deviation_xy_m: np.ndarray, scale: float | str) -> float:

@@ -13,7 +13,7 @@ import os
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import click
@@ -25,6 +25,7 @@ from stabilizer.backends import (
     BackendOptions,
     make_backend,
     motion_scale,
+    recorded_split,
     training_series,
 )
 from stabilizer.faults import DroppingTracker
@@ -104,13 +105,13 @@ def progress_bar(total: int, label: str):
 
 def run_spec(spec: RunSpec, options: BackendOptions, training_xy_m, rate_hz: float,
              models, hold_timeout_s: float, drop: tuple[float, int], predictor_file,
-             record: Path | None = None, force: bool = False) -> dict:
+             record: Path | None = None, force: bool = False,
+             score_from_s: float = 0.0) -> dict:
     """Build a fresh backend (same seed: identical disturbance), run the loop, measure it."""
     backend = make_backend(options)
     tracker = backend.tracker
-    dropper = None
     if drop[0] > 0:
-        tracker = dropper = DroppingTracker(tracker, drop[0], drop[1], seed=options.seed + 7)
+        tracker = DroppingTracker(tracker, drop[0], drop[1], seed=options.seed + 7)
     try:
         predictor = build_predictor(spec.predict, (spec.horizon_pan, spec.horizon_ext),
                                     training_xy_m, rate_hz, backend.frame_period_s,
@@ -136,7 +137,7 @@ def run_spec(spec: RunSpec, options: BackendOptions, training_xy_m, rate_hz: flo
         bar.close()
         backend.arm.close()
     wall_s = time.perf_counter() - start
-    return summarise(spec, log, wall_s, dropper)
+    return summarise(spec, log, wall_s, score_from_s)
 
 
 def _counted(frames, bar):
@@ -145,13 +146,15 @@ def _counted(frames, bar):
         bar.update()
 
 
-def summarise(spec: RunSpec, log: LoopLog, wall_s: float, dropper) -> dict:
-    """The --json object of one run (issue 6 keys, then extras)."""
+def summarise(spec: RunSpec, log: LoopLog, wall_s: float, score_from_s: float = 0.0) -> dict:
+    """The --json object of one run (issue 6 keys, then extras); errors scored from
+    score_from_s on (the part of a recorded disturbance the predictor was not fitted on)."""
     a = log.array()
+    scored = a[:, 0] >= score_from_s
     err = np.c_[log.column("err_dx"), log.column("err_dy")]
     lost = ~np.isfinite(a[:, LOG_COLUMNS.index("base_x")]) | ~np.isfinite(err[:, 0])
     duration = float(a[-1, 0] - a[0, 0]) if len(a) > 1 else 0.0
-    m = table4(err)
+    m = table4(err[scored])
     horizon = spec.horizon_pan if spec.horizon_pan == spec.horizon_ext else \
         [spec.horizon_pan, spec.horizon_ext]
     out = {"predict": spec.predict, "horizon": horizon, "duration_s": round(duration, 6),
@@ -162,8 +165,9 @@ def summarise(spec: RunSpec, log: LoopLog, wall_s: float, dropper) -> dict:
            "horizon_pan": spec.horizon_pan, "horizon_ext": spec.horizon_ext,
            "preview": spec.preview, "samples": m["samples"],
            "extension_saturated": extension_saturated(log.column("goal_ext")),
-           "holding_ticks": int(log.column("holding").sum()), "events": log.events}
-    out["_log"] = a
+           "holding_ticks": int(log.column("holding").sum()), "scored_from_s": score_from_s,
+           "events": log.events}
+    out["_log"] = a[scored]
     return out
 
 
@@ -279,8 +283,11 @@ def load_models(model_path, pan_model_path):
               help="recorded session: drive the simulated arm with its tracked base motion")
 @click.option("--evaluate", is_flag=True,
               help="with --replay: measure the session's own recorded end-effector error")
-@click.option("--fit-s", type=float, default=30.0, show_default=True,
-              help="seconds of a recorded disturbance used to fit the predictor (not scored)")
+@click.option("--fit-on", "fit_on", type=click.Path(path_type=Path),
+              help="fit the predictor on this motion-only session or motion file instead")
+@click.option("--fit-s", type=float, default=None,
+              help="seconds at the start of a recorded disturbance used to fit the predictor "
+                   "and not scored (default: a third of it, at most 30 s)")
 @click.option("--hold-timeout", "hold_timeout_s", type=float, default=0.5, show_default=True,
               help="seconds without the base tag before holding position")
 @click.option("--drop", "drop_rate", type=float, default=0.0, show_default=True,
@@ -296,7 +303,8 @@ def load_models(model_path, pan_model_path):
 @click.option("--force", is_flag=True, help="overwrite --log/--plot/--record outputs")
 @click.option("--json", "as_json", is_flag=True, help="one JSON object on stdout")
 def command(predict_name, horizon, model_path, pan_model_path, preview, predictor_path, motion,
-            scale, duration_s, seed, camera, backend, compare, replay_path, evaluate, fit_s,
+            scale, duration_s, seed, camera, backend, compare, replay_path, evaluate, fit_on,
+            fit_s,
             hold_timeout_s, drop_rate, burst, record_dir, log_path, plot_path, force, as_json):
     """Hold the arm's end-effector still while the wearer moves; report Table-4 errors."""
     for path, what in ((log_path, "log"), (plot_path, "plot"), (record_dir, "record")):
@@ -328,7 +336,14 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
 
     options = BackendOptions(kind=backend, motion=motion, seed=seed, camera=camera,
                              duration_s=duration_s, scale=scale)
-    training, rate_hz = None, None
+    training, rate_hz, score_from_s = None, None, 0.0
+    external_fit = None
+    if fit_on is not None and predictor_path is None:
+        external_fit = fit_series(fit_on, scale)
+    needs_fit = predict_name not in ("none", "oracle") and predictor_path is None \
+        and external_fit is None
+    if not needs_fit:
+        fit_s = 0.0
     header_source = f"simulator, {motion} disturbance, {camera} camera, seed {seed}"
     if replay_path is not None:
         try:
@@ -342,16 +357,19 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
             raise BadInput(str(exc)) from None
         if evaluate:
             return evaluate_output(replay_path, tracked, as_json, plot_path)
-        base = fill_gaps(tracked.t_s, tracked.base_xy_m)
-        base = (base - base[0]) * motion_scale(base - base[0], scale)
-        options, training, rate_hz = recorded_disturbance(
-            options, tracked.t_s, base, 0.0 if predictor_path is not None else fit_s)
+        try:
+            training, rate_hz, options, score_from_s = recorded_split(
+                options, tracked.t_s, fill_gaps(tracked.t_s, tracked.base_xy_m),
+                fit_s, str(replay_path))
+        except BackendError as exc:
+            raise BadInput(str(exc)) from None
         header_source = (f"replay of {replay_path} ({len(tracked.t_s)} frames tracked), "
                          f"simulated arm, {camera} camera")
     try:
         if training is None:
-            training, rate_hz, options = training_series(
-                options, 0.0 if predictor_path is not None else fit_s)
+            training, rate_hz, options, score_from_s = training_series(options, fit_s)
+        if external_fit is not None:
+            training, rate_hz = external_fit
         frame_period = 1.0 / rate_hz
         if h == "auto":
             k = auto_horizon(models[1].delay_s, frame_period)
@@ -366,7 +384,8 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
         for spec in specs:
             rec = record_dir if spec == user else None
             runs.append(run_spec(spec, options, training, rate_hz, models, hold_timeout_s,
-                                 (drop_rate, burst), predictor_path, rec, force))
+                                 (drop_rate, burst), predictor_path, rec, force,
+                                 score_from_s))
             runs[-1]["chosen"] = spec == user
     except (BackendError, SessionError) as exc:
         raise BadInput(str(exc)) from None
@@ -381,7 +400,9 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
     for r in runs:
         r.pop("_log")
     fitted = (f"predictor read from {predictor_path}" if predictor_path is not None
-              else f"predictor fitted on {len(training)} samples")
+              else f"predictor fitted on {len(training)} samples"
+              + (f" of {fit_on}" if external_fit is not None else "")
+              if needs_fit or external_fit is not None else "no predictor to fit")
     header = f"stabilize: {options.duration_s:g} s, {header_source}, {fitted}"
     if compare:
         c = comparison(runs)
@@ -397,17 +418,25 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
     return 0
 
 
-def recorded_disturbance(options: BackendOptions, t_s, base_xy_m, fit_s: float):
-    """A recorded base motion split into a fitting part (first fit_s s) and the disturbance."""
-    rate = (len(t_s) - 1) / (t_s[-1] - t_s[0])
-    n_fit = int(round(fit_s * rate))
-    if (fit_s > 0 and n_fit < 50) or len(t_s) - n_fit < 50:
-        raise BadInput(f"recording of {t_s[-1] - t_s[0]:.1f} s is too short for --fit-s "
-                       f"{fit_s:g} (needs 50 frames each for fitting and for the run)")
-    run_t, run_xy = t_s[n_fit:] - t_s[n_fit], base_xy_m[n_fit:]
-    options = replace(options, motion_t_s=run_t, motion_xy_m=run_xy,
-                      duration_s=float(run_t[-1]))
-    return options, base_xy_m[:n_fit], float(rate)
+def fit_series(path: Path, scale) -> tuple[np.ndarray, float]:
+    """Training data from a motion-only session (tracked from its video) or a motion file."""
+    try:
+        if Path(path).is_dir():
+            tracked = track_session(read_session(path))
+            t, xy = tracked.t_s, fill_gaps(tracked.t_s, tracked.base_xy_m)
+        else:
+            from sim.motion import AR_RATE_HZ, MotionError, motion_from_spec
+            try:
+                m = motion_from_spec(str(path), 0.0, 0)
+            except MotionError as exc:
+                raise BadInput(str(exc)) from None
+            t = np.arange(0, m.end_s, 1 / AR_RATE_HZ)
+            xy = np.array([m.position(ti) for ti in t])
+    except (SessionError, ReplayError, TrackerConfigError) as exc:
+        raise BadInput(str(exc)) from None
+    _, rate, _, _ = recorded_split(BackendOptions(scale=scale), t, xy, 0.0, str(path))
+    dev = (xy - xy[0]) * motion_scale(xy - xy[0], scale)
+    return dev, rate
 
 
 def evaluate_output(path, tracked, as_json, plot_path) -> int:

@@ -76,6 +76,9 @@ def test_record_then_replay_and_evaluate(capsys, tmp_path):
     rep = run_json(capsys, "--replay", str(session), "--predict", "ar", "--fit-s", "2.5",
                    "--camera", "ideal")
     assert rep["frames"] > 50 and np.isfinite(rep["mean_abs_dx_cm"])
+    # fitted on the first 2.5 s, which are run but not scored
+    assert rep["scored_from_s"] == 2.5
+    assert rep["samples"] == pytest.approx(rep["frames"] - 2.5 * 26, abs=2)
 
 
 def test_horizon_auto_from_a_model_file_per_joint_preview_and_predictor_file(capsys, tmp_path):
