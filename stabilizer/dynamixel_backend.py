@@ -188,10 +188,11 @@ class DynamixelActuators:
         self.retried = 0
         self.ticks = 0
         self.fault: str | None = None
+        self.unacknowledged_torque_off: list[int] = []
+        """Ids whose torque-off write got no reply at close (the broadcast still went out)."""
         self._closed = False
-        self._torque_on = False
         self._old_sigterm = None
-        self._last_goal_ticks: tuple[int, ...] | None = None
+        self._tick_start_s: float | None = None
         self._open(port, baud)
         self._sync_write = sdk.GroupSyncWrite(self.port, self.ph, ADDR_GOAL_POSITION, 4)
         self._sync_read = sdk.GroupSyncRead(self.port, self.ph, ADDR_PRESENT_POSITION, 4)
@@ -251,7 +252,6 @@ class DynamixelActuators:
             self._write(s, ADDR_GOAL_POSITION, 4, present)
         for s in self.servos:
             self._write(s, ADDR_TORQUE_ENABLE, 1, 1)
-        self._torque_on = True
 
     def _retry(self, op, s: ServoSpec, what: str):
         """Run an SDK transaction returning (..., result, error) up to 1 + retries times."""
@@ -321,7 +321,6 @@ class DynamixelActuators:
         for attempt in range(self.retries + 1):
             result = self._sync_write.txPacket()
             if result == sdk.COMM_SUCCESS:
-                self._last_goal_ticks = ticks
                 return
             if attempt < self.retries:
                 self._drain()
@@ -330,10 +329,10 @@ class DynamixelActuators:
     def read(self) -> JointState:
         """One GroupSyncRead of present positions; alerts and polled errors stop the servos."""
         self._check_running()
-        start = getattr(self, "_tick_start_s", None) or time.perf_counter()
         positions, alerts = self._sync_read_positions()
-        self.round_trips_s.append(time.perf_counter() - start)
-        self._tick_start_s = None
+        if self._tick_start_s is not None:  # a tick = the goals' write + this read
+            self.round_trips_s.append(time.perf_counter() - self._tick_start_s)
+            self._tick_start_s = None
         self.ticks += 1
         if alerts or (self.error_poll_every and self.ticks % self.error_poll_every == 0):
             self._poll_hardware_errors()
@@ -400,7 +399,7 @@ class DynamixelActuators:
         if not self.round_trips_s:
             return {"ticks": 0}
         rt = np.asarray(self.round_trips_s) * 1e3
-        return {"ticks": len(rt), "median_ms": float(np.median(rt)),
+        return {"ticks": len(rt), "reads": self.ticks, "median_ms": float(np.median(rt)),
                 "p95_ms": float(np.percentile(rt, 95)), "max_ms": float(rt.max()),
                 "retries": self.retried}
 
@@ -421,7 +420,6 @@ class DynamixelActuators:
             for s in self.servos:
                 off.addParam(s.dxl_id, [0])
             off.txPacket()
-            self.unacknowledged_torque_off = []
             for s in self.servos:
                 for _ in range(self.retries + 1):
                     self.port.is_using = False
@@ -430,7 +428,6 @@ class DynamixelActuators:
                         break
                 else:
                     self.unacknowledged_torque_off.append(s.dxl_id)
-            self._torque_on = False
             self.port.closePort()
         finally:
             if main:
