@@ -23,7 +23,7 @@ import threading
 import time
 import tty
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
@@ -41,11 +41,9 @@ from sim.dynamixel import (
 # Control table addresses used here and by tests (REFERENCE.md section 6).
 MODEL_NUMBER = 0
 FIRMWARE_VERSION = 6
-BAUD_RATE = 8
 RETURN_DELAY_TIME = 9
 MAX_POSITION_LIMIT = 48
 MIN_POSITION_LIMIT = 52
-SHUTDOWN = 63
 TORQUE_ENABLE = 64
 HARDWARE_ERROR_STATUS = 70
 PROFILE_VELOCITY = 112
@@ -58,7 +56,8 @@ BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000
               6: 4_000_000, 7: 4_500_000}
 """Baud rate register value -> bits per second."""
 
-HW_INPUT_VOLTAGE, HW_OVERHEATING, HW_ENCODER, HW_ELECTRICAL_SHOCK, HW_OVERLOAD = 1, 4, 8, 16, 32
+HW_OVERLOAD = 32
+"""Overload bit of the hardware error status (the fault the emulator injects)."""
 
 _EXTRA_ITEMS = {6: (1, 41, False), 11: (1, 3, True), 63: (1, 52, True), 65: (1, 0, True),
                 68: (1, 2, True), 144: (2, 120, False)}
@@ -294,13 +293,12 @@ _TERMIOS_BAUD = {getattr(termios, f"B{b}"): b for b in
 
 @dataclass
 class EmulatorStats:
-    """Counters a test or the CLI reports: packets in/out, faults applied, baud mismatches."""
+    """Counters a test or the CLI reports: packets in/out, bad CRCs in, baud mismatches."""
 
     packets_in: int = 0
     replies_out: int = 0
     crc_errors_in: int = 0
     baud_mismatch: int = 0
-    started_s: float = field(default_factory=time.monotonic)
 
 
 class PtyEmulator:
@@ -378,7 +376,6 @@ class PtyEmulator:
         """Answer instruction packets until stop() (or duration_s)."""
         buf = b""
         self._t0_s = time.monotonic()
-        self.stats.started_s = self._t0_s
         while not self._stop.is_set():
             if duration_s is not None and self.elapsed_s() >= duration_s:
                 break

@@ -38,7 +38,6 @@ from stabilizer.kinematics import (
 )
 
 # Control table addresses (REFERENCE.md section 6).
-ADDR_MODEL_NUMBER = 0
 ADDR_MAX_POSITION_LIMIT = 48
 ADDR_MIN_POSITION_LIMIT = 52
 ADDR_TORQUE_ENABLE = 64
