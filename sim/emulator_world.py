@@ -14,11 +14,15 @@ import json
 import os
 import socket
 import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
-from sim.backend import SimConfig, make_sim
+from sim.backend import SimCamera, SimConfig, make_sim
 from sim.emulator import Bus, ServoOnBus
 from sim.motion import motion_from_spec
 from stabilizer.camera_stream import encode_message
@@ -44,8 +48,9 @@ class WorldSession:
         self.camera = camera
         self.link = Path(camera_link) if camera_link else None
         self._listener = self._client = None
-        self._frames = None
-        self._next_due_s = None
+        self._streaming = False
+        self._pending: deque = deque()
+        self._pool = ThreadPoolExecutor(max_workers=1) if camera == "render" else None
         self._k = 0
         self.frames_sent = 0
         self.t0_wall: float | None = None
@@ -71,9 +76,7 @@ class WorldSession:
         return None if self.t0_wall is None else time.monotonic() - self.t0_wall
 
     def timeout_s(self) -> float | None:
-        if self._next_due_s is None or self.t0_wall is None:
-            return None
-        return max(0.0, self.t0_wall + self._next_due_s - time.monotonic())
+        return None  # the serve loop polls every physics step; emit_due keeps the schedule
 
     def on_readable(self, sock) -> None:
         if sock is self._listener:
@@ -93,22 +96,40 @@ class WorldSession:
                 self._drop_client()
             elif self.t0_wall is None:
                 self.t0_wall = time.monotonic()
-                self._frames = self.sim.camera.frames()
-                cam = self.sim.camera
-                self._next_due_s = cam.phase_s + self.sim.cfg.camera_latency_s
+                self._streaming = True
+
+    def _t_cap(self, k: int) -> float:
+        cam = self.sim.camera
+        return cam.phase_s + k * cam.period_s
 
     def emit_due(self) -> None:
-        """Send every frame whose delivery time has come."""
-        while self._frames is not None and self.t0_wall is not None and \
-                time.monotonic() - self.t0_wall >= self._next_due_s:
-            frame = next(self._frames, None)
-            if frame is None:
-                self._drop_client()
-                return
+        """Start each frame once its exposure is over (a rendered one on the worker thread,
+        so the bus keeps being served) and send it at capture time + camera latency, the
+        delivery time `stabilize --backend sim` uses."""
+        if not self._streaming:
+            return
+        cfg, now = self.sim.cfg, time.monotonic() - self.t0_wall
+        while self._t_cap(self._k) <= cfg.duration_s and \
+                now >= self._t_cap(self._k) + cfg.exposure_s / 2 + 2 * cfg.physics_dt_s:
+            k, t_cap = self._k, self._t_cap(self._k)
+            job = (self._pool.submit(_frame_on(self._frozen_camera()), k, t_cap) if self._pool
+                   else _Done(self.sim.camera._frame(k, t_cap)))
+            self._pending.append((t_cap, job))
             self._k += 1
-            cam = self.sim.camera
-            self._next_due_s = cam.phase_s + self._k * cam.period_s + self.sim.cfg.camera_latency_s
-            self._send(frame)
+        while self._pending and now >= self._pending[0][0] + cfg.camera_latency_s and \
+                self._pending[0][1].done():
+            self._send(self._pending.popleft()[1].result())
+        if not self._pending and self._t_cap(self._k) > cfg.duration_s:
+            self._drop_client()
+
+    def _frozen_camera(self):
+        """SimCamera's per-frame renderer over a snapshot of the truth log: the worker thread
+        renders while physics keeps appending to the live log (SimCamera.frames() cannot be
+        used: it advances the world itself)."""
+        cam = self.sim.camera
+        backend = SimpleNamespace(cfg=self.sim.cfg, truth=replace(self.sim.truth),
+                                  _base=self.sim._base)
+        return SimpleNamespace(backend=backend, renderer=cam.renderer, _rng=cam._rng)
 
     def done(self, linger_s: float) -> bool:
         """The session is over: all frames sent (or, without a camera, the duration passed)
@@ -140,12 +161,15 @@ class WorldSession:
         if self._client is not None:
             self._client.close()
             self._client = None
-        if self._frames is not None:
-            self._frames = None
+        if self._streaming:
+            self._streaming = False
+            self._pending.clear()
             self.finished_wall = time.monotonic()
 
     def close(self) -> None:
         self._drop_client()
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
         if self._listener is not None:
             self._listener.close()
             self._listener = None
@@ -162,6 +186,24 @@ class WorldSession:
         return {"truth_mean_abs_dx_cm": float(err[:, 0].mean()),
                 "truth_mean_abs_dy_cm": float(err[:, 1].mean()),
                 "world_t_s": float(self.sim.t_s)}
+
+
+def _frame_on(camera):
+    """SimCamera._frame bound to a stand-in camera (see WorldSession._frozen_camera)."""
+    return lambda k, t_cap: SimCamera._frame(camera, k, t_cap)
+
+
+class _Done:
+    """An already computed result with the Future methods emit_due uses."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def done(self) -> bool:
+        return True
+
+    def result(self):
+        return self.value
 
 
 def _meta_dict(meta) -> dict:
