@@ -203,9 +203,21 @@ def replay(args):
                 sorted(p.parent for p in (ROOT / "recordings").glob("*/session.json")))
     if not sessions:
         print("no sessions in recordings/")
+    # the documented workflow: fit once on the motion-only session (like `predict --save`),
+    # then replay with --predictor; the fit is not part of any replay's time
+    import tempfile
+
+    from predict.base import make_predictor
+    from stabilizer.replay import fill_gaps, track_session
+    from stabilizer.session import read_session
+    tracked = track_session(read_session(args.fit_on))
+    base = fill_gaps(tracked.t_s, tracked.base_xy_m)
+    pfile = Path(tempfile.mkdtemp()) / "ar.json"
+    pfile.write_text(json.dumps(make_predictor("ar").fit(base - base[0], tracked.rate_hz)
+                                .to_dict()))
     for s in sessions:
         t0 = time.perf_counter()
-        fit = [] if s.resolve() == Path(args.fit_on).resolve() else ["--fit-on", args.fit_on]
+        fit = [] if s.resolve() == Path(args.fit_on).resolve() else ["--predictor", str(pfile)]
         got = cli_json(["--replay", str(s), "--compare", "--camera", "ideal", *fit])
         wall = time.perf_counter() - t0
         dur = got["runs"][0]["duration_s"]
