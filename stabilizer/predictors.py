@@ -87,7 +87,11 @@ def build_predictor(name: str, horizons: tuple[int, ...], training_xy_m: np.ndar
         return read_predictor_file(predictor_file)
     if training_xy_m is None:
         raise PredictorChoiceError(f"predictor {name!r} needs a training series or --predictor")
-    if name == "direct":
-        return PerHorizon({h: make_predictor("direct", horizon=h).fit(training_xy_m, rate_hz)
-                           for h in sorted(set(horizons)) if h > 0})
-    return make_predictor(name).fit(training_xy_m, rate_hz)
+    try:
+        if name == "direct":
+            return PerHorizon({h: make_predictor("direct", horizon=h).fit(training_xy_m, rate_hz)
+                               for h in sorted(set(horizons)) if h > 0})
+        return make_predictor(name).fit(training_xy_m, rate_hz)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise PredictorChoiceError(f"cannot fit {name} on {len(training_xy_m)} training "
+                                   f"samples: {exc}") from None

@@ -58,6 +58,17 @@ def test_bad_inputs_one_line_exit_2(capsys, session, tmp_path):
     bad_model.write_text("{not json")
     one_line_error(capsys, "--model", str(bad_model), match="invalid JSON")
     one_line_error(capsys, "--model", str(tmp_path / "none.json"), match="cannot read")
+    one_line_error(capsys, "--scale", "huge", match="--scale")
+    one_line_error(capsys, "--duration", "-1", match="--duration")
+    one_line_error(capsys, "--drop", "1.5", match="--drop")
+    bad_pred = tmp_path / "pred.json"
+    bad_pred.write_text('{"format": "nope"}')
+    one_line_error(capsys, "--predictor", str(bad_pred), "--camera", "ideal", "--duration", "1",
+                   match="not a usable predictor file")
+    one_line_error(capsys, "--camera", "ideal", "--duration", "1", "--record",
+                   str(tmp_path / "rec"), match="needs image frames")
+    assert not (tmp_path / "rec").exists()
+    one_line_error(capsys, "--motion", str(tmp_path / "missing.csv"), match="missing.csv")
 
 
 def copy_session(src, dst):
