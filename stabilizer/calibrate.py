@@ -146,7 +146,7 @@ class _FailedCalibration(Exception):
 
 def main(argv=None) -> int:
     try:
-        command.main(args=argv, prog_name="calibrate", standalone_mode=False)
+        command.main(args=argv, prog_name="stabilize-calibrate", standalone_mode=False)
     except click.UsageError as exc:
         click.echo(f"calibrate: error: {exc.format_message()}", err=True)
         return 2
