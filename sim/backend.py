@@ -389,9 +389,10 @@ class SimCamera:
             dropped = cfg.frame_drop_prob > 0 and self._rng.random() < cfg.frame_drop_prob
             if not dropped:
                 self.capture_t_s.append(t_cap)
-                yield self._frame(k, t_cap)
+                yield self.frame_at(k, t_cap)
 
-    def _frame(self, k: int, t_cap: float) -> Frame:
+    def frame_at(self, k: int, t_cap: float) -> Frame:
+        """Frame k as captured at t_cap (the truth log must already reach t_cap + exposure)."""
         cfg = self.backend.cfg
         truth = self.backend.truth
         if self.renderer is None:

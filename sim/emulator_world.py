@@ -113,7 +113,7 @@ class WorldSession:
                 now >= self._t_cap(self._k) + cfg.exposure_s / 2 + 2 * cfg.physics_dt_s:
             k, t_cap = self._k, self._t_cap(self._k)
             job = (self._pool.submit(_frame_on(self._frozen_camera()), k, t_cap) if self._pool
-                   else _Done(self.sim.camera._frame(k, t_cap)))
+                   else _Done(self.sim.camera.frame_at(k, t_cap)))
             self._pending.append((t_cap, job))
             self._k += 1
         while self._pending and now >= self._pending[0][0] + cfg.camera_latency_s and \
@@ -190,7 +190,7 @@ class WorldSession:
 
 def _frame_on(camera):
     """SimCamera._frame bound to a stand-in camera (see WorldSession._frozen_camera)."""
-    return lambda k, t_cap: SimCamera._frame(camera, k, t_cap)
+    return lambda k, t_cap: SimCamera.frame_at(camera, k, t_cap)
 
 
 class _Done:
