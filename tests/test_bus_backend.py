@@ -25,6 +25,7 @@ from stabilizer.dynamixel_backend import (
     profile_velocity_units,
 )
 from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, JointGoal
+from tests.emulator_proc import start_emulator
 
 BAUD = 1_000_000
 START = [PAN_MAP.to_tick(START_PAN_RAD), EXT_MAP.to_tick(START_EXT_MOTOR_RAD)]
@@ -176,14 +177,8 @@ def test_ctrl_c_and_sigterm_turn_torque_off(emu, sig):
 def test_cli_scheduled_overload_ends_with_torque_off(tmp_path):
     """The emulator process injects the fault from its command line; the report shows it."""
     link = tmp_path / "dxl"
-    proc = subprocess.Popen([sys.executable, "-m", "sim.emulator_cli", "--link", str(link),
-                             "--baud", str(BAUD), "--duration", "2.5", "--json",
-                             "--fault", "overload:0.8:1"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    for _ in range(100):
-        if link.is_symlink():
-            break
-        time.sleep(0.02)
+    proc = start_emulator(link, "--baud", BAUD, "--duration", "2.5", "--json",
+                          "--fault", "overload:0.8:1")
     with pytest.raises(BusFault, match=r"servo 1 \(pan\) hardware error: overload"), \
             DynamixelActuators(str(link), baud=BAUD) as act:
         for _ in range(200):

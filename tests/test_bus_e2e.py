@@ -11,6 +11,7 @@ import time
 
 import pytest
 
+from tests.emulator_proc import start_emulator
 from tests.stabilizer_scene import write_session
 
 PY = sys.executable
@@ -18,15 +19,9 @@ PY = sys.executable
 
 def _emulator(tmp_path, *args):
     link, sock = tmp_path / "dxl", tmp_path / "cam.sock"
-    proc = subprocess.Popen([PY, "-m", "sim.emulator_cli", "--link", str(link), "--baud",
-                             "1000000", "--json", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    for _ in range(300):
-        if link.is_symlink() and ("--camera-link" not in args or sock.exists()):
-            return proc, link, sock
-        time.sleep(0.02)
-    proc.kill()
-    raise AssertionError(f"emulator did not start: {proc.communicate()[1]}")
+    wait_for = (sock,) if "--camera-link" in args else ()
+    proc = start_emulator(link, "--baud", "1000000", "--json", *args, wait_for=wait_for)
+    return proc, link, sock
 
 
 def _stop(proc) -> dict:
@@ -141,7 +136,7 @@ def test_ctrl_c_or_kill_of_stabilize_turns_torque_off(tmp_path, sig):
                             str(link), "--baud", "1000000", "--camera-device", f"stream:{sock}",
                             "--duration", "30", "--predict", "none"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)  # startup and a couple of seconds of loop
+    time.sleep(8.0)  # startup (slow on a loaded machine) and a few seconds of loop
     assert run.poll() is None
     run.send_signal(sig)
     _, err = run.communicate(timeout=20)

@@ -14,6 +14,7 @@ from sim import emulator as em
 from sim.emulator import PtyEmulator, ScheduledFault, make_bus, wire_time_s
 from stabilizer.dynamixel_backend import DynamixelActuators, WaitingPortHandler
 from stabilizer.kinematics import JointGoal
+from tests.emulator_proc import start_emulator
 
 
 @pytest.fixture
@@ -118,13 +119,8 @@ def test_scheduled_fault_parsing():
 
 def test_emulate_cli_serves_and_reports(tmp_path):
     link = tmp_path / "dxl"
-    proc = subprocess.Popen([sys.executable, "-m", "sim.emulator_cli", "--link", str(link),
-                             "--baud", "1000000", "--duration", "1.5", "--json", "--no-world"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    for _ in range(100):
-        if link.is_symlink():
-            break
-        time.sleep(0.02)
+    proc = start_emulator(link, "--baud", "1000000", "--duration", "1.5", "--json",
+                          "--no-world")
     port = sdk.PortHandler(str(link))
     assert port.openPort() and port.setBaudRate(1_000_000)
     ph = sdk.PacketHandler(2.0)
