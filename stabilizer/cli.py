@@ -36,6 +36,7 @@ from stabilizer.metrics import (
     reduction_pct,
     table4,
 )
+from stabilizer.mpc import MPCShaper
 from stabilizer.predictors import LOOP_PREDICTORS, PredictorChoiceError, build_predictor
 from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper, ModelFileError, read_model_file
 from stabilizer.replay import ReplayError, fill_gaps, recorded_errors, track_session
@@ -62,6 +63,7 @@ class RunSpec:
     horizon_pan: int
     horizon_ext: int
     preview: bool
+    mpc: bool = False
 
 
 def parse_horizon(text: str) -> tuple[int, int] | str:
@@ -123,8 +125,9 @@ def run_spec(spec: RunSpec, options: BackendOptions, training_xy_m, rate_hz: flo
             and predictor.name != spec.predict:
         raise BadInput(f"--predict {spec.predict} but {predictor_file} holds a "
                        f"{predictor.name} predictor")
-    shaper = (LagAwareShaper(models[0], models[1], spec.horizon_pan, spec.horizon_ext,
-                             backend.frame_period_s) if spec.preview else None)
+    shaper = (MPCShaper(models[0], models[1], backend.frame_period_s) if spec.mpc
+              else LagAwareShaper(models[0], models[1], spec.horizon_pan, spec.horizon_ext,
+                                  backend.frame_period_s) if spec.preview else None)
     config = LoopConfig(spec.horizon_pan, spec.horizon_ext, hold_timeout_s, shaper=shaper)
     frames = backend.frames()
     if record is not None:
@@ -163,7 +166,7 @@ def summarise(spec: RunSpec, log: LoopLog, wall_s: float, score_from_s: float = 
            "clamped_setpoints": int(log.column("clamped").sum()),
            "realtime_factor": duration / wall_s if wall_s > 0 else float("inf"),
            "horizon_pan": spec.horizon_pan, "horizon_ext": spec.horizon_ext,
-           "preview": spec.preview, "samples": m["samples"],
+           "preview": spec.preview, "mpc": spec.mpc, "samples": m["samples"],
            "extension_saturated": extension_saturated(log.column("goal_ext")),
            "holding_ticks": int(log.column("holding").sum()), "scored_from_s": score_from_s,
            "events": log.events}
@@ -201,6 +204,8 @@ def label(run: dict) -> str:
     h = run["horizon"]
     h = f"{h[0]},{h[1]}" if isinstance(h, list) else str(h)
     name = run["predict"] + ("" if run["predict"] == "none" else f" k={h}")
+    if run.get("mpc"):
+        return run["predict"] + " mpc"
     return name + (" preview" if run.get("preview") else "")
 
 
@@ -262,6 +267,9 @@ def load_models(model_path, pan_model_path):
               help="sysid model file of the pan servo (--preview); default REFERENCE fit")
 @click.option("--preview", is_flag=True,
               help="lag-aware goals: invert the servo models over the predicted trajectory")
+@click.option("--mpc", is_flag=True,
+              help="model-predictive goals: bounded least squares over the servo models and "
+                   "the predicted trajectory (stabilizer.mpc; --horizon is not used)")
 @click.option("--predictor", "predictor_path", type=click.Path(path_type=Path),
               help="fitted predictor file (predict --save); default: fitted on a separate "
                    "motion-only realisation (ar11) or the first --fit-s seconds")
@@ -302,7 +310,8 @@ def load_models(model_path, pan_model_path):
               help="PNG: Fig. 16 scatter/KDE/ellipses and time series")
 @click.option("--force", is_flag=True, help="overwrite --log/--plot/--record outputs")
 @click.option("--json", "as_json", is_flag=True, help="one JSON object on stdout")
-def command(predict_name, horizon, model_path, pan_model_path, preview, predictor_path, motion,
+def command(predict_name, horizon, model_path, pan_model_path, preview, mpc, predictor_path,
+            motion,
             scale, duration_s, seed, camera, backend, compare, replay_path, evaluate, fit_on,
             fit_s,
             hold_timeout_s, drop_rate, burst, record_dir, log_path, plot_path, force, as_json):
@@ -318,6 +327,8 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
         raise BadInput("--drop must be in [0, 1) and --burst >= 1")
     if hold_timeout_s <= 0:
         raise BadInput("--hold-timeout must be positive")
+    if mpc and preview:
+        raise BadInput("--mpc and --preview are two controllers; choose one")
     if evaluate and replay_path is None:
         raise BadInput("--evaluate needs --replay SESSION")
     if predictor_path is not None and not Path(predictor_path).is_file():
@@ -375,10 +386,11 @@ def command(predict_name, horizon, model_path, pan_model_path, preview, predicto
             k = auto_horizon(models[1].delay_s, frame_period)
             h = (k, k)
         none = RunSpec("none", 0, 0, False)
-        user = none if predict_name == "none" else RunSpec(predict_name, h[0], h[1], preview)
+        user = none if predict_name == "none" else RunSpec(predict_name, h[0], h[1], preview,
+                                                             mpc)
         specs = [user]
         if compare:
-            specs = [none, user, RunSpec("oracle", *h, preview)]
+            specs = [none, user, RunSpec("oracle", *h, preview, mpc)]
             specs = [s for i, s in enumerate(specs) if s not in specs[:i]]
         runs = []
         for spec in specs:
