@@ -6,6 +6,7 @@
     python benchmarks/stabilize_bench.py real      # real arm recordings, leave-one-out fits
     python benchmarks/stabilize_bench.py replay    # replay of every session in recordings/
     python benchmarks/stabilize_bench.py tracker   # reference photos: corner error, ms/frame
+    python benchmarks/stabilize_bench.py bound     # why y stops near 15 %: floors and splits
 
 Tuning (search) uses seed 1000 and its own training realisation; the 5 evaluation seeds
 (0..4) are never used for choosing the configuration.
@@ -29,7 +30,8 @@ sys.path.insert(0, str(ROOT))
 
 from stabilizer.backends import BackendOptions, training_series  # noqa: E402
 from stabilizer.cli import RunSpec, main, run_spec  # noqa: E402
-from stabilizer.metrics import gap_closed_pct, reduction_pct  # noqa: E402
+from stabilizer.loop import LOG_COLUMNS  # noqa: E402
+from stabilizer.metrics import gap_closed_pct, reach_floor, reduction_pct  # noqa: E402
 from stabilizer.preview import EXT_MODEL, PAN_MODEL  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
@@ -129,21 +131,112 @@ def _report(name, per_seed):
           f"{sum(clamp)} (none: {sum(r['none']['clamped_setpoints'] for r in per_seed)})")
 
 
+MPC = RunSpec("ar", 0, 0, False, mpc=True)
+ORACLE_MPC = RunSpec("oracle", 0, 0, False, mpc=True)
+
+
 def best(args):
     spec = RunSpec(**BEST)
     print(f"best: {spec}; {args.camera} camera, {args.duration:g} s, seeds 0..{args.seeds - 1}")
-    per_seed = []
+    print("  also: ar --mpc and oracle --mpc (the tighter oracle bound)")
+    per_seed, per_mpc = [], []
     for seed in range(args.seeds):
         options = BackendOptions(camera=args.camera, seed=seed, duration_s=args.duration)
         training, rate, options, _ = training_series(options, 30.0)
-        runs = dict(zip(("none", "best", "oracle"),
-                        (quiet_run(s, options, training, rate) for s in _triple(spec)),
-                        strict=True))
-        per_seed.append(runs)
+        specs = (*_triple(spec), MPC, ORACLE_MPC)
+        runs = dict(zip(("none", "best", "oracle", "mpc", "oracle-mpc"),
+                        (quiet_run(s, options, training, rate) for s in specs), strict=True))
+        per_seed.append({n: runs[n] for n in ("none", "best", "oracle")})
+        per_mpc.append({"none": runs["none"], "best": runs["mpc"], "oracle": runs["oracle-mpc"]})
         print(f"  seed {seed}: " + "  ".join(
             f"{n} |dx| {r['mean_abs_dx_cm']:.3f} |dy| {r['mean_abs_dy_cm']:.3f}"
             for n, r in runs.items()) + f"  RT {runs['best']['realtime_factor']:.1f}x")
     _report("ar11 sim", per_seed)
+    _report("ar11 sim, ar --mpc vs oracle --mpc", per_mpc)
+    # the best configuration against the tightest oracle bound
+    _report("ar11 sim, best vs oracle --mpc",
+            [{"none": a["none"], "best": a["best"], "oracle": b["oracle"]}
+             for a, b in zip(per_seed, per_mpc, strict=True)])
+
+
+def _kstep_true(series, coefs, k):
+    """k-step prediction of series[i] from series[..i-k] by the true AR model (MMSE)."""
+    a = np.asarray(coefs, float)
+    p, out = len(a), np.full(len(series), np.nan)
+    for i in range(p + k, len(series)):
+        hist = list(series[i - k - p + 1: i - k + 1])
+        for _ in range(k):
+            hist.append(float(a @ np.array(hist[::-1][:p])))
+        out[i] = hist[-1]
+    return out
+
+
+def _instant_arm_error_cm(base, used, target):
+    """|dx|, |dy| (cm) of an arm with no servo lag put at eq. 1 of the base `used` (travel
+    clipped): ee = base + (nearest reachable point to target from used) - used."""
+    return np.abs(base - used + reach_floor(used, target)).mean(0) * 100
+
+
+def bound(args):
+    """Evidence for the y limit: (1) the reach floor (target out of the 12 cm travel) and the
+    error split into ticks with the target out of reach vs within reach, for none / best /
+    ar --mpc / oracle; (2) an arm without servo lag, put at the true-model (MMSE) k-step
+    prediction, k = 2, 3 frames (the information delay): what prediction alone allows."""
+    from predict.paper import PAPER_RATE_HZ, TABLE3
+    from sim.motion import ar_motion
+
+    spec = RunSpec(**BEST)
+    c = {n: i for i, n in enumerate(LOG_COLUMNS)}
+    configs = {"none": RunSpec("none", 0, 0, False), "best": spec, "ar --mpc": MPC,
+               "oracle preview": RunSpec("oracle", 4, 6, True), "oracle --mpc": ORACLE_MPC}
+    print(f"bound: {args.camera} camera, {args.duration:g} s, seeds "
+          f"{args.seed}..{args.seed + args.seeds - 1}; |dy| split (cm, contributions to the "
+          f"mean over all ticks): out of reach + within reach")
+    acc = {n: [] for n in configs}
+    for seed in range(args.seed, args.seed + args.seeds):
+        options = BackendOptions(camera=args.camera, seed=seed, duration_s=args.duration)
+        training, rate, options, _ = training_series(options, 30.0)
+        line = []
+        for name, sp in configs.items():
+            a = quiet_run(sp, options, training, rate)["_log"]
+            base, err = a[:, [c["base_x"], c["base_y"]]], a[:, [c["err_dx"], c["err_dy"]]]
+            target = a[:, [c["ee_x"], c["ee_y"]]] - err
+            floor = np.abs(reach_floor(base, target)) * 100
+            out = floor[:, 1] > 0
+            ady = np.abs(err[:, 1]) * 100
+            n = len(ady)
+            row = (np.abs(err[:, 0]).mean() * 100, ady.mean(), ady[out].sum() / n,
+                   ady[~out].sum() / n, floor[:, 1].mean(), out.mean() * 100)
+            acc[name].append(row)
+            line.append(f"{name} {row[1]:.2f}={row[2]:.2f}+{row[3]:.2f}")
+        print(f"  seed {seed}: out of reach {row[5]:.0f} % of ticks, floor |dy| {row[4]:.3f}"
+              f" cm;  " + "  ".join(line))
+        m = ar_motion(args.duration, seed)
+        t = np.arange(0, args.duration, 1 / PAPER_RATE_HZ)
+        b = np.array([m.position(ti) for ti in t])
+        tgt = np.array([0.0, 0.57]) + b[0]
+        keep = slice(40, None)
+        inst = []
+        for k in (2, 3):
+            pred = np.c_[_kstep_true(b[:, 0], TABLE3["x"]["coefs"], k),
+                         _kstep_true(b[:, 1], TABLE3["y"]["coefs"], k)]
+            inst.append(_instant_arm_error_cm(b[keep], pred[keep], tgt))
+        acc.setdefault("instant", []).append(np.r_[inst[0], inst[1]])
+        print(f"  seed {seed}: lag-free arm at the MMSE prediction: k=2 |dx| {inst[0][0]:.3f} "
+              f"|dy| {inst[0][1]:.3f}; k=3 |dx| {inst[1][0]:.3f} |dy| {inst[1][1]:.3f} cm")
+    none = np.mean(acc["none"], 0)
+    print("mean over seeds (reductions vs none):")
+    for name in configs:
+        r = np.mean(acc[name], 0)
+        print(f"  {name:<15} |dx| {r[0]:.3f} ({reduction_pct(none[0], r[0]):5.1f} %)  |dy| "
+              f"{r[1]:.3f} ({reduction_pct(none[1], r[1]):5.1f} %) = out of reach {r[2]:.3f} "
+              f"+ within {r[3]:.3f}")
+    print(f"  reach floor |dy| {none[4]:.3f} cm ({100 * none[4] / none[1]:.0f} % of none's "
+          f"|dy|, no controller removes it); ticks out of reach {none[5]:.0f} %")
+    inst = np.mean(acc["instant"], 0)
+    print(f"  lag-free arm, MMSE prediction k=2: |dy| {inst[1]:.3f} "
+          f"({reduction_pct(none[1], inst[1]):.1f} %), k=3: {inst[3]:.3f} "
+          f"({reduction_pct(none[1], inst[3]):.1f} %)")
 
 
 def recordings_26hz():
@@ -261,7 +354,8 @@ def tracker(args):
 
 def main_(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("paper", "search", "best", "real", "replay", "tracker"))
+    ap.add_argument("what", choices=("paper", "search", "best", "real", "replay", "tracker",
+                                       "bound"))
     ap.add_argument("--duration", type=float, default=120.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--seeds", type=int, default=5)

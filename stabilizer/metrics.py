@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD
+from stabilizer.kinematics import EE_OFFSET_M, EXT_MOTOR_RANGE_RAD, EXTENSION_RANGE_M
 
 M_TO_CM = 100.0
 
@@ -41,3 +41,14 @@ def extension_saturated(goal_ext_rad: np.ndarray, tol_rad: float = 1e-9) -> int:
     g = g[np.isfinite(g)]
     lo, hi = EXT_MOTOR_RANGE_RAD
     return int(np.sum((g <= lo + tol_rad) | (g >= hi - tol_rad)))
+
+
+def reach_floor(base_xy_m: np.ndarray, target_xy_m) -> np.ndarray:
+    """Per tick, the end-effector error (m, signed x and y) of the reachable point nearest the
+    target: zero while |target - base| is within the reach range [d3_min, d3_max] + 0.18 m,
+    else the overshoot along the arm. No controller can do better on that tick."""
+    v = np.asarray(target_xy_m, float) - np.asarray(base_xy_m, float).reshape(-1, 2)
+    r = np.hypot(v[:, 0], v[:, 1])
+    lo, hi = (EXTENSION_RANGE_M[0] + EE_OFFSET_M, EXTENSION_RANGE_M[1] + EE_OFFSET_M)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return -v * ((r - np.clip(r, lo, hi)) / r)[:, None]

@@ -86,7 +86,8 @@ class JointMPC:
     lead_s: float = LEAD_S
     n_out: int = 14
     n_moves: int = 5
-    move_weight: float = 0.05
+    move_weight: float = 0.5
+    """lam of eq. MPC (tuned on seeds 1000-1002; smooths goals against prediction noise)."""
     state: np.ndarray | None = field(default=None, init=False)
     last_goal: float | None = field(default=None, init=False)
 
@@ -125,7 +126,7 @@ class MPCShaper:
 
     def __init__(self, pan_model: ServoModel, ext_model: ServoModel, frame_period_s: float,
                  lead_s: float = LEAD_S, n_out: int = 14, n_moves: int = 5,
-                 move_weight: float = 0.05):
+                 move_weight: float = 0.5):
         kw = dict(lead_s=lead_s, n_out=n_out, n_moves=n_moves, move_weight=move_weight)
         self.pan = JointMPC(pan_model, frame_period_s, PAN_RANGE_RAD, **kw)
         self.ext = JointMPC(ext_model, frame_period_s, EXT_MOTOR_RANGE_RAD, **kw)

@@ -50,6 +50,7 @@ def test_bad_inputs_one_line_exit_2(capsys, session, tmp_path):
     one_line_error(capsys, "--horizon", "auto", "--duration", "1", match="needs --model")
     one_line_error(capsys, "--no-such-flag", match="No such option")
     one_line_error(capsys, "--evaluate", match="needs --replay")
+    one_line_error(capsys, "--mpc", "--preview", match="choose one")
     one_line_error(capsys, "--replay", str(tmp_path / "nothing"), match="not a session")
     empty = tmp_path / "empty"
     empty.mkdir()
@@ -119,3 +120,12 @@ def test_outputs_not_overwritten_without_force(capsys, session, tmp_path):
 def test_help(capsys):
     code, out, _ = run(capsys, "--help")
     assert code == 0 and "--compare" in out and "--preview" in out and "--replay" in out
+
+
+def test_mpc_json_marks_the_controller_and_never_clamps(capsys):
+    code, out, _ = run(capsys, "--mpc", "--camera", "ideal", "--duration", "4", "--json")
+    assert code == 0
+    got = json.loads(out)
+    assert got["mpc"] is True and got["preview"] is False and got["predict"] == "ar"
+    assert got["clamped_setpoints"] == 0                  # MPC goals are inside the limits
+    assert np.isfinite(got["mean_abs_dy_cm"])

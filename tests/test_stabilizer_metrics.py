@@ -7,7 +7,13 @@ import pytest
 
 from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD
 from stabilizer.loop import LOG_COLUMNS
-from stabilizer.metrics import extension_saturated, gap_closed_pct, reduction_pct, table4
+from stabilizer.metrics import (
+    extension_saturated,
+    gap_closed_pct,
+    reach_floor,
+    reduction_pct,
+    table4,
+)
 from stabilizer.plots import confidence_ellipse, plot_runs
 
 
@@ -55,3 +61,11 @@ def test_fig16_plot_is_written(tmp_path):
         runs[name] = log
     out = plot_runs(runs, tmp_path / "fig.png", title="test")
     assert out.stat().st_size > 20000
+
+
+def test_reach_floor_is_the_overshoot_beyond_the_12_cm_travel():
+    # reach 0.51..0.63 m from the base; targets 0.70 m ahead, 0.50 m diagonal, 0.57 m ahead
+    base = np.array([[0.0, 0.0], [0.0, 0.0], [0.1, -0.2]])
+    target = np.array([[0.0, 0.70], [0.3, 0.4], [0.1, 0.37]])
+    got = np.array([reach_floor(b, t)[0] for b, t in zip(base, target, strict=True)])
+    assert got == pytest.approx(np.array([[0.0, -0.07], [0.006, 0.008], [0.0, 0.0]]), abs=1e-12)
