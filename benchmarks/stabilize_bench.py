@@ -42,7 +42,9 @@ their largest deviation from the start is 7.5 cm (never enlarged)."""
 
 BEST = dict(predict="ar", horizon_pan=4, horizon_ext=6, preview=True)
 """Chosen by `search` on the tuning seed 1000 (ideal camera, 60 s): per-joint horizons near
-the servo lags (pan 4, extension 6 frames) with the lag-aware preview."""
+the servo lags (pan 4, extension 6 frames) with the lag-aware preview. Re-checked on tuning
+seeds 1000-1002 (ideal camera, 120 s) against `--mpc` (stabilizer.mpc): MPC x 33.1 % / y
+13.5 %, this x 31.3 % / y 14.3 %; y, the axis short of 25 %, keeps this one (see `bound`)."""
 
 
 def quiet_run(spec, options, training, rate, drop=(0.0, 1)):
@@ -102,7 +104,8 @@ def search(args):
 
 def _triple(spec_best):
     return [RunSpec("none", 0, 0, False), spec_best,
-            RunSpec("oracle", spec_best.horizon_pan, spec_best.horizon_ext, spec_best.preview)]
+            RunSpec("oracle", spec_best.horizon_pan, spec_best.horizon_ext, spec_best.preview,
+                    spec_best.mpc)]
 
 
 def _report(name, per_seed):
@@ -364,12 +367,14 @@ def main_(argv=None):
     ap.add_argument("--sessions", nargs="*", help="replay: these sessions, not recordings/")
     ap.add_argument("--fit-on", default=str(ROOT / "recordings" / "sim_motion_held"),
                     help="replay: motion-only session to fit on (itself: its first third)")
-    ap.add_argument("--best", help="override the best configuration: PREDICTOR:KPAN,KEXT[:preview]")
+    ap.add_argument("--best", help="override the best configuration: "
+                                   "PREDICTOR:KPAN,KEXT[:preview|:mpc]")
     args = ap.parse_args(argv)
     if args.best:
         name, h, *pv = args.best.split(":")
         kp, ke = (int(v) for v in h.split(","))
-        BEST.update(predict=name, horizon_pan=kp, horizon_ext=ke, preview=bool(pv))
+        BEST.update(predict=name, horizon_pan=kp, horizon_ext=ke, preview=pv == ["preview"],
+                    mpc=pv == ["mpc"])
     globals()[args.what](args)
 
 
