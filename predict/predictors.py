@@ -12,13 +12,14 @@ from __future__ import annotations
 import numpy as np
 
 from predict.ar import ARFit, bic, diff_to_levels, fit_ar, kstep_weights, max_root_modulus
-from predict.stream import dot, frames_skipped, sample_xy
+from predict.stream import Coasting, dot, sample_xy
 
 FORMAT = "predict/1"
 AXES = ("x", "y")
 
 
-def _arfit_dict(f: ARFit) -> dict:
+def arfit_to_dict(f: ARFit) -> dict:
+    """An ARFit as JSON-serialisable values (the `fits` entries of a predictor file)."""
     return {
         "method": f.method, "order": f.order, "coefs": [float(a) for a in f.coefs],
         "sigma2": f.sigma2, "bic": [None if np.isnan(b) else float(b) for b in f.bic],
@@ -27,7 +28,8 @@ def _arfit_dict(f: ARFit) -> dict:
     }
 
 
-def _arfit_from(d: dict) -> ARFit:
+def arfit_from_dict(d: dict) -> ARFit:
+    """Inverse of arfit_to_dict."""
     return ARFit(
         method=d["method"], order=d["order"], coefs=np.asarray(d["coefs"], float),
         sigma2=d["sigma2"], bic=np.array([np.nan if b is None else b for b in d["bic"]]),
@@ -76,7 +78,7 @@ class HoldPredictor:
         return p
 
 
-class LinearPredictor:
+class LinearPredictor(Coasting):
     """AR-family predictor over per-coordinate linear k-step rules on recent positions.
 
     kind: ar (Yule-Walker, the paper's), ar-burg, ar-ols, ar-diff (AR on first differences,
@@ -163,7 +165,6 @@ class LinearPredictor:
         self._anchor: tuple[float, float] | None = self.mean if self.demean else None
         self._t_last: float | None = None
         self._gap = 0
-        self._last: tuple[float, float] | None = None
 
     def _push(self, dx: float, dy: float) -> None:
         hx, hy = self._hx, self._hy
@@ -179,15 +180,9 @@ class LinearPredictor:
             self._gap += 1
 
     def update(self, t_s: float, xy_m) -> None:
-        s = sample_xy(xy_m)
-        for _ in range(frames_skipped(self._t_last, t_s, self.rate_hz)):
-            self._coast()
-        self._t_last = t_s
+        s = self._measured(t_s, xy_m)
         if s is None:
-            self._coast()
             return
-        if self._anchor is None:
-            self._anchor = s
         dx, dy = s[0] - self._anchor[0], s[1] - self._anchor[1]
         if not self._hx or self._gap >= self.memory:
             m = self.memory
@@ -196,7 +191,6 @@ class LinearPredictor:
         else:
             self._push(dx, dy)
         self._gap = 0
-        self._last = s
 
     def predict(self, k: int) -> np.ndarray:
         wx, wy = self.weights(k)
@@ -230,7 +224,7 @@ class LinearPredictor:
             "config": {"max_order": self.max_order, "order": self.order, "demean": self.demean,
                        "horizon": self.horizon, "adjusted": self.adjusted},
             "mean": list(self.mean),
-            "fits": {ax: _arfit_dict(self.fits[ax]) for ax in AXES},
+            "fits": {ax: arfit_to_dict(self.fits[ax]) for ax in AXES},
             "levels": {ax: [float(a) for a in self.levels[ax]] for ax in AXES},
             "direct": {ax: {str(k): [float(a) for a in w] for k, w in self.direct_w[ax].items()}
                        for ax in self.direct_w},
@@ -256,7 +250,7 @@ class LinearPredictor:
         p = cls(d["name"], **d["config"])
         p.rate_hz = d["rate_hz"]
         p.mean = tuple(d["mean"])
-        p.fits = {ax: _arfit_from(d["fits"][ax]) for ax in AXES}
+        p.fits = {ax: arfit_from_dict(d["fits"][ax]) for ax in AXES}
         p.levels = {ax: np.asarray(d["levels"][ax], float) for ax in AXES}
         p.direct_w = {ax: {int(k): np.asarray(w, float) for k, w in v.items()}
                       for ax, v in d.get("direct", {}).items()}

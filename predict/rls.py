@@ -12,14 +12,14 @@ from __future__ import annotations
 import numpy as np
 
 from predict.ar import ARFit, fit_ar, lag_matrix
-from predict.predictors import AXES, FORMAT, _arfit_dict, _arfit_from
-from predict.stream import dot, frames_skipped, sample_xy
+from predict.predictors import AXES, FORMAT, arfit_from_dict, arfit_to_dict
+from predict.stream import Coasting, dot
 
 LAMBDAS = (0.95, 0.98, 0.99, 0.995, 0.999, 1.0)
 P_TRACE_MAX = 1e12  # bound covariance wind-up when the signal stops exciting the model
 
 
-class RLSPredictor:
+class RLSPredictor(Coasting):
     """AR(p) on deviations from the anchor with coefficients adapted online by RLS."""
 
     name = "ar-rls"
@@ -100,15 +100,9 @@ class RLSPredictor:
         self._gap += 1
 
     def update(self, t_s: float, xy_m) -> None:
-        s = sample_xy(xy_m)
-        for _ in range(frames_skipped(self._t_last, t_s, self.rate_hz)):
-            self._coast()
-        self._t_last = t_s
+        s = self._measured(t_s, xy_m)
         if s is None:
-            self._coast()
             return
-        if self._anchor is None:
-            self._anchor = s
         for i, ax in enumerate(AXES):
             d = s[i] - self._anchor[i]
             h = self._h[ax]
@@ -160,7 +154,7 @@ class RLSPredictor:
             "config": {"max_order": self.max_order, "order": self.order,
                        "horizon": self.horizon, "demean": self.demean, "lam": self.lam},
             "mean": list(self.mean),
-            "fits": {ax: _arfit_dict(self.fits[ax]) for ax in AXES},
+            "fits": {ax: arfit_to_dict(self.fits[ax]) for ax in AXES},
             "R": {ax: self.R[ax].tolist() for ax in AXES},
         }
 
@@ -169,7 +163,7 @@ class RLSPredictor:
         p = cls(**d["config"])
         p.rate_hz = d["rate_hz"]
         p.mean = tuple(d["mean"])
-        p.fits = {ax: _arfit_from(d["fits"][ax]) for ax in AXES}
+        p.fits = {ax: arfit_from_dict(d["fits"][ax]) for ax in AXES}
         p.theta0 = {ax: p.fits[ax].coefs.copy() for ax in AXES}
         p.R = {ax: np.asarray(d["R"][ax], float) for ax in AXES}
         p.reset()

@@ -33,3 +33,30 @@ def dot(w: tuple[float, ...], h: list[float]) -> float:
     for a, b in zip(w, h, strict=False):
         s += a * b
     return s
+
+
+class Coasting:
+    """The update() prologue of the history-based predictors (AR family, RLS): coast over
+    dropped frames and anchor the deviations at the first measurement. Subclasses define
+    _coast() (one frame on the model) and keep rate_hz, _t_last and _anchor."""
+
+    rate_hz: float
+    _t_last: float | None
+    _anchor: tuple[float, float] | None
+
+    def _coast(self) -> None:
+        raise NotImplementedError
+
+    def _measured(self, t_s: float, xy_m) -> tuple[float, float] | None:
+        """The frame's (x, y) in metres after coasting the frames missed since the last update;
+        None (and one more frame coasted) when this frame is itself dropped."""
+        s = sample_xy(xy_m)
+        for _ in range(frames_skipped(self._t_last, t_s, self.rate_hz)):
+            self._coast()
+        self._t_last = t_s
+        if s is None:
+            self._coast()
+            return None
+        if self._anchor is None:
+            self._anchor = s
+        return s
