@@ -128,18 +128,26 @@ def ols(x: np.ndarray, p_max: int) -> tuple[list[np.ndarray], np.ndarray, int]:
 
     Returns (coefs by order, sigma2[0..p_max] = RSS/N_eff, N_eff).
     """
-    x = np.asarray(x, float)
-    y, X = lag_matrix(x, p_max, p_max)
+    y, X = lag_matrix(np.asarray(x, float), p_max, p_max)
+    coefs, sigma2 = nested_lstsq(y, X)
+    return coefs, sigma2, len(y)
+
+
+def nested_lstsq(y: np.ndarray, X: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+    """Least squares y ~ X[:, :q] b for every q = 1..ncols on one sample.
+
+    Returns (b by q, sigma2[0..ncols] = RSS_q / N), sigma2[0] the RSS of the empty model.
+    """
     n_eff = len(y)
-    sigma2 = np.empty(p_max + 1)
+    sigma2 = np.empty(X.shape[1] + 1)
     sigma2[0] = float(y @ y) / n_eff
     coefs = []
-    for p in range(1, p_max + 1):
-        a, *_ = np.linalg.lstsq(X[:, :p], y, rcond=None)
-        res = y - X[:, :p] @ a
-        sigma2[p] = float(res @ res) / n_eff
-        coefs.append(a)
-    return coefs, sigma2, n_eff
+    for q in range(1, X.shape[1] + 1):
+        b, *_ = np.linalg.lstsq(X[:, :q], y, rcond=None)
+        res = y - X[:, :q] @ b
+        sigma2[q] = float(res @ res) / n_eff
+        coefs.append(b)
+    return coefs, sigma2
 
 
 def bic(sigma2: np.ndarray, n: int) -> np.ndarray:

@@ -11,7 +11,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from predict.ar import ARFit, bic, diff_to_levels, fit_ar, kstep_weights, max_root_modulus
+from predict.ar import (
+    ARFit,
+    bic,
+    diff_to_levels,
+    fit_ar,
+    kstep_weights,
+    max_root_modulus,
+    nested_lstsq,
+)
 from predict.stream import Coasting, dot, sample_xy
 
 FORMAT = "predict/1"
@@ -280,14 +288,7 @@ def direct_fit(dev: np.ndarray, h: int, p_max: int, order: int | None) -> tuple[
     n_eff = len(y)
     if n_eff <= p_max + 1:
         raise ValueError(f"too few samples for direct regression of order {p_max}")
-    s2 = np.empty(p_max + 1)
-    s2[0] = float(y @ y) / n_eff
-    coefs = []
-    for q in range(1, p_max + 1):
-        b, *_ = np.linalg.lstsq(X[:, :q], y, rcond=None)
-        r = y - X[:, :q] @ b
-        s2[q] = float(r @ r) / n_eff
-        coefs.append(b)
+    coefs, s2 = nested_lstsq(y, X)
     table = bic(s2, n_eff)
     q = order if order is not None else int(np.nanargmin(table)) + 1
     b = coefs[q - 1]
