@@ -87,16 +87,25 @@ def split_theta(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(theta[n:], float), np.concatenate([[1.0], theta[:n]])
 
 
-def simulate(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Noise-free output x_hat = B/A u(t - delay) and its time derivative at t (ZOH input)."""
+def _time_scaled(num, den, t):
+    """B/A and t rescaled by the root radius w of A (time unit 1/w s, for conditioning).
+
+    Returns (num_s, den_s, ts, S, w) with theta = S theta_scaled.
+    """
     num = np.asarray(num, float)
     den = np.asarray(den, float)
     n, m = den.size - 1, num.size - 1
     w = root_radius(den)
     ts = (np.asarray(t, float) - t[0]) * w
     S = scale_factors(n, m, w)
-    theta_s = np.concatenate([den[1:], num]) / S
-    num_s, den_s = split_theta(theta_s, n)
+    num_s, den_s = split_theta(np.concatenate([den[1:], num]) / S, n)
+    return num_s, den_s, ts, S, w
+
+
+def simulate(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Noise-free output x_hat = B/A u(t - delay) and its time derivative at t (ZOH input)."""
+    num_s, den_s, ts, _, w = _time_scaled(num, den, t)
+    m = num_s.size - 1
     ub = bank_zoh(den_s, ts, u, delay * w)
     x = num_s @ ub[m::-1]
     dx = (num_s @ ub[m + 1 :: -1][: m + 1]) * w
@@ -105,13 +114,8 @@ def simulate(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray
 
 def output_jacobian(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """x_hat and d x_hat / d[a_1..a_n, b_0..b_m, tau] (columns), exact sensitivities."""
-    num = np.asarray(num, float)
-    den = np.asarray(den, float)
-    n, m = den.size - 1, num.size - 1
-    w = root_radius(den)
-    ts = (np.asarray(t, float) - t[0]) * w
-    S = scale_factors(n, m, w)
-    num_s, den_s = split_theta(np.concatenate([den[1:], num]) / S, n)
+    num_s, den_s, ts, S, w = _time_scaled(num, den, t)
+    n, m = den_s.size - 1, num_s.size - 1
     ub = bank_zoh(den_s, ts, u, delay * w)
     x = num_s @ ub[m::-1]
     xb = bank_foh(den_s, ts, x)
