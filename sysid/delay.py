@@ -71,7 +71,7 @@ def _fixed_gain(num0, den0, t, u, y, tau):
     return K, x, _mse(y, x)
 
 
-def _as_result(num, den, t, y, x, tau, iterations, converged, cov) -> SrivcResult:
+def _as_result(num, den, y, x, tau, iterations, converged, cov) -> SrivcResult:
     return SrivcResult(
         num=np.asarray(num, float),
         den=np.asarray(den, float),
@@ -155,7 +155,7 @@ def estimate_delay(
 
         def fit_at(tau, init=None, tol=None, fallback=None):
             K, x, _ = _fixed_gain(num0, den0, t, u, y, tau)
-            return _as_result(K * num0, den0, t, y, x, tau, 1, True, np.zeros((1, 1)))
+            return _as_result(K * num0, den0, y, x, tau, 1, True, np.zeros((1, 1)))
 
         def jacobian(res, tau):
             K = res.num[0] / num0[0]

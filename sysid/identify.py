@@ -30,7 +30,7 @@ from sysid.stepinfo import horizon_steps, step_info
 __all__ = ["identify", "rest_offsets", "IdentificationFailed"]
 
 
-def rest_offsets(t, u, y) -> tuple[float, float]:
+def rest_offsets(u, y) -> tuple[float, float]:
     """(u0, y0): initial command and the mean output before the command first changes."""
     u = np.asarray(u, float)
     y = np.asarray(y, float)
@@ -55,7 +55,7 @@ def identify(
 ) -> Model:
     """Identify e^(-tau s) B(s)/A(s) from a step record; see the module docstring."""
     t = np.asarray(t, float)
-    u0, y0 = rest_offsets(t, u, y) if subtract_rest else (0.0, 0.0)
+    u0, y0 = rest_offsets(u, y) if subtract_rest else (0.0, 0.0)
     u = np.asarray(u, float) - u0
     y = np.asarray(y, float) - y0
     rate = 1.0 / float(np.median(np.diff(t)))

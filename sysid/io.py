@@ -116,7 +116,7 @@ def read_step_csv(path, t_col: str = "t", u_col: str = "u", y_col: str = "y") ->
 
 def to_rest(rec: StepRecord) -> tuple[StepRecord, str | None]:
     """Subtract the initial command and rest output; a warning text when they were not zero."""
-    u0, y0 = rest_offsets(rec.t, rec.u, rec.y)
+    u0, y0 = rest_offsets(rec.u, rec.y)
     span = float(np.max(np.abs(rec.y - y0))) or 1.0
     warning = None
     if u0 != 0.0 or abs(y0) > 0.01 * span:
