@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from stabilizer.camera_live import CameraError, CameraFrames
+from stabilizer.entry import run_command
 from stabilizer.session import SessionError, SessionMeta
 from stabilizer.tracker import TrackerConfigError, apply_homography, detect_tags, make_detector
 
@@ -145,18 +146,9 @@ class _FailedCalibration(Exception):
 
 
 def main(argv=None) -> int:
-    try:
-        command.main(args=argv, prog_name="stabilize-calibrate", standalone_mode=False)
-    except click.UsageError as exc:
-        click.echo(f"calibrate: error: {exc.format_message()}", err=True)
-        return 2
-    except CalibrationError as exc:
-        click.echo(f"calibrate: error: {exc}", err=True)
-        return 2
-    except _FailedCalibration as exc:
-        click.echo(f"calibrate: check failed: {exc}", err=True)
-        return 3
-    return 0
+    """Console entry point: exit 2 on bad input, 3 when the fit fails its residual check."""
+    return run_command(command, argv, "stabilize-calibrate", "calibrate",
+                       ((CalibrationError, "error", 2), (_FailedCalibration, "check failed", 3)))
 
 
 if __name__ == "__main__":

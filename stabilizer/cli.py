@@ -29,6 +29,7 @@ from stabilizer.backends import (
     training_series,
 )
 from stabilizer.dynamixel_backend import BusFault
+from stabilizer.entry import run_command
 from stabilizer.faults import DroppingTracker
 from stabilizer.loop import LOG_COLUMNS, LoopConfig, LoopLog, run_loop
 from stabilizer.metrics import (
@@ -515,26 +516,9 @@ def evaluate_output(path, tracked, as_json, plot_path) -> int:
 
 def main(argv=None) -> int:
     """Console entry point: one-line errors with exit codes 2 (bad input) and 3 (failed check)."""
-    try:
-        command.main(args=argv, prog_name="stabilize", standalone_mode=False)
-    except click.exceptions.Exit as exc:
-        return exc.exit_code
-    except click.exceptions.Abort:
-        click.echo("stabilize: aborted", err=True)
-        return 2
-    except click.UsageError as exc:
-        click.echo(f"stabilize: error: {exc.format_message()}", err=True)
-        return 2
-    except BadInput as exc:
-        click.echo(f"stabilize: error: {exc}", err=True)
-        return 2
-    except FailedCheck as exc:
-        click.echo(f"stabilize: check failed: {exc}", err=True)
-        return 3
-    except BusFault as exc:
-        click.echo(f"stabilize: stopped, torque off: {exc}", err=True)
-        return 3
-    return 0
+    return run_command(command, argv, "stabilize", "stabilize",
+                       ((BadInput, "error", 2), (FailedCheck, "check failed", 3),
+                        (BusFault, "stopped, torque off", 3)))
 
 
 if __name__ == "__main__":
