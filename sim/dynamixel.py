@@ -290,7 +290,7 @@ class SimDynamixel:
                 cmd = stall if cmd > 0 else -stall
                 self._saturated_s += dt_s
                 if self._saturated_s > OVERLOAD_TIME_S:
-                    self._fault(ERR_OVERLOAD)
+                    self.fault(ERR_OVERLOAD)
             else:
                 self._saturated_s = 0.0
         else:
@@ -311,7 +311,7 @@ class SimDynamixel:
         temp += (self._ambient + self._heat_per_Nm2 * tq * tq - temp) * self._thermal_alpha
         self.temperature_C = temp
         if temp > regs["temperature_limit"]:
-            self._fault(ERR_OVERHEATING)
+            self.fault(ERR_OVERHEATING)
 
     def _prepare(self, dt_s: float) -> None:
         """Per-step constants: exact discretisation and unit conversions for this dt."""
@@ -328,7 +328,7 @@ class SimDynamixel:
         self._thermal_alpha = dt_s / m.thermal_time_s
         self._step_dt = dt_s
 
-    def _fault(self, bit: int) -> None:
+    def fault(self, bit: int) -> None:
         """Set a hardware error bit and shut the torque off, as the firmware's shutdown does."""
         self._regs["hardware_error_status"] |= bit
         self._regs["torque_enable"] = 0

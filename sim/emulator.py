@@ -180,7 +180,7 @@ class ServoOnBus:
 
     def raise_hardware_error(self, bits: int) -> None:
         """Set hardware error bits; as the firmware's shutdown does, torque goes off."""
-        self.servo._fault(bits)  # the firmware path SimDynamixel itself uses on overload
+        self.servo.fault(bits)  # the firmware path SimDynamixel itself uses on overload
 
 
 @dataclass
