@@ -30,7 +30,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -390,6 +391,14 @@ class SimCamera:
             if not dropped:
                 self.capture_t_s.append(t_cap)
                 yield self.frame_at(k, t_cap)
+
+    def snapshot(self) -> SimpleNamespace:
+        """A stand-in camera over a snapshot of the truth log, for SimCamera.frame_at: a
+        worker thread renders while physics keeps appending to the live log (frames() cannot
+        be used: it advances the world itself)."""
+        b = self.backend
+        backend = SimpleNamespace(cfg=b.cfg, truth=replace(b.truth), _base=b._base)
+        return SimpleNamespace(backend=backend, renderer=self.renderer, _rng=self._rng)
 
     def frame_at(self, k: int, t_cap: float) -> Frame:
         """Frame k as captured at t_cap (the truth log must already reach t_cap + exposure)."""

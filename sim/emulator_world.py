@@ -16,9 +16,7 @@ import socket
 import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import replace
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -112,7 +110,7 @@ class WorldSession:
         while self._t_cap(self._k) <= cfg.duration_s and \
                 now >= self._t_cap(self._k) + cfg.exposure_s / 2 + 2 * cfg.physics_dt_s:
             k, t_cap = self._k, self._t_cap(self._k)
-            job = (self._pool.submit(_frame_on(self._frozen_camera()), k, t_cap) if self._pool
+            job = (self._pool.submit(_frame_on(self.sim.camera.snapshot()), k, t_cap) if self._pool
                    else _Done(self.sim.camera.frame_at(k, t_cap)))
             self._pending.append((t_cap, job))
             self._k += 1
@@ -121,15 +119,6 @@ class WorldSession:
             self._send(self._pending.popleft()[1].result())
         if not self._pending and self._t_cap(self._k) > cfg.duration_s:
             self._drop_client()
-
-    def _frozen_camera(self):
-        """SimCamera's per-frame renderer over a snapshot of the truth log: the worker thread
-        renders while physics keeps appending to the live log (SimCamera.frames() cannot be
-        used: it advances the world itself)."""
-        cam = self.sim.camera
-        backend = SimpleNamespace(cfg=self.sim.cfg, truth=replace(self.sim.truth),
-                                  _base=self.sim._base)
-        return SimpleNamespace(backend=backend, renderer=cam.renderer, _rng=cam._rng)
 
     def done(self, linger_s: float) -> bool:
         """The session is over: all frames sent (or, without a camera, the duration passed)
@@ -189,7 +178,7 @@ class WorldSession:
 
 
 def _frame_on(camera):
-    """SimCamera._frame bound to a stand-in camera (see WorldSession._frozen_camera)."""
+    """SimCamera.frame_at bound to a stand-in camera (SimCamera.snapshot)."""
     return lambda k, t_cap: SimCamera.frame_at(camera, k, t_cap)
 
 
