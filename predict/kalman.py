@@ -110,6 +110,12 @@ class KalmanPredictor:
         self._Fk = {}
         self.reset()
 
+    @property
+    def kf(self) -> KalmanFilter | None:
+        """The filterpy KalmanFilter (F, H, Q, R; state x, x' (, x''), y, ... in m, m/s, m/s^2);
+        None before fit."""
+        return self._kf
+
     def reset(self) -> None:
         self._started = False
         self._t_last: float | None = None

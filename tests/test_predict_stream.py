@@ -54,7 +54,7 @@ def test_kalman_one_step_matches_statsmodels_filter(data, fitted):
     mod["design"] = np.eye(1, 2)
     mod["transition"] = kinematic_F(2, dt)
     mod["selection"] = np.eye(2)
-    mod["state_cov"] = p._kf.Q[:2, :2]
+    mod["state_cov"] = p.kf.Q[:2, :2]
     mod["obs_cov"] = np.array([[p.r["x"]]])
     sm_pred = mod.ssm.filter().forecasts[0]  # prediction of z_t given z_0..z_{t-1}
     ours = stream_predictions(p, np.arange(len(z)) / RATE, data[1000:], 1)[:, 0]
