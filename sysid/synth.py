@@ -38,7 +38,7 @@ def prbs(stages: int, hold: int) -> np.ndarray:
 
 
 def step_response_at(num, den, t: np.ndarray) -> np.ndarray:
-    """Analytic unit-step response of num/den at times t (0 for t < 0), distinct poles."""
+    """Analytic unit-step response of num/den at times t (s; 0 for t < 0), distinct poles."""
     r, p, k = scipy.signal.residue(num, np.polymul(den, [1.0, 0.0]))
     t = np.asarray(t, float)
     tt = np.maximum(t, 0.0)
@@ -47,7 +47,7 @@ def step_response_at(num, den, t: np.ndarray) -> np.ndarray:
 
 
 def piecewise_response(num, den, t, t_switch, levels, delay_s: float = 0.0) -> np.ndarray:
-    """Exact x(t) for an input that jumps to ``levels[j]`` at ``t_switch[j]`` (0 before)."""
+    """Exact x(t) for an input that jumps to ``levels[j]`` at ``t_switch[j]`` (0 before; s)."""
     levels = np.asarray(levels, float)
     jumps = np.diff(np.concatenate([[0.0], levels]))
     x = np.zeros(np.size(t))
@@ -58,7 +58,7 @@ def piecewise_response(num, den, t, t_switch, levels, delay_s: float = 0.0) -> n
 
 
 def zoh_response(num, den, u: np.ndarray, ts: float, delay_samples: int = 0) -> np.ndarray:
-    """Exact ZOH response at the samples, input delayed by a whole number of samples."""
+    """Exact ZOH response at the samples (period ts in s), input delayed by whole samples."""
     Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete(scipy.signal.tf2ss(num, den), ts, "zoh")
     ud = np.concatenate([np.zeros(delay_samples), u[: u.size - delay_samples]])
     _, x, _ = scipy.signal.dlsim((Ad, Bd, Cd, Dd, ts), ud)
