@@ -1,7 +1,7 @@
 """sysid benchmark: Rao–Garnier Monte Carlo, CONTSID delay demos, fit times (seeded).
 
 Run from the project root:  python benchmarks/sysid_bench.py [--runs 100] [--quick]
-Prints the Monte Carlo table beside REFERENCE.md section 5, the two CONTSID delay demos and
+Prints the Monte Carlo table beside docs/reference.md §5, the two CONTSID delay demos and
 median fit times for 600- and 7161-sample records (library call and the CLI end to end).
 """
 
@@ -34,7 +34,7 @@ from sysid.synth import (  # noqa: E402
 
 NAMES = ["a1", "a2", "a3", "a4", "b0", "b1"]
 TRUE = np.r_[RAO_GARNIER_DEN[1:], RAO_GARNIER_NUM]
-REF = {  # REFERENCE.md section 5: mean, std at 10 dB and 0 dB
+REF = {  # docs/reference.md §5: mean, std at 10 dB and 0 dB
     10: ([5.0035, 408.04, 416.15, 1598.95, -6402.7, 1621.7], [0.062, 1.21, 4.13, 9.45, 44.7, 76.2]),
     0: ([5.010, 408.15, 416.56, 1597.1, -6409, 1667], [0.196, 3.84, 13.1, 29.7, 142, 240]),
 }

@@ -1,4 +1,4 @@
-"""Simulator of the wearable arm's planar task (issue 4).
+"""Simulator of the wearable arm's planar task.
 
 - `sim.backend`: `SimConfig`, `make_sim(cfg) -> SimBackend` (camera FrameSource, arm Actuators,
   true base/end-effector, session metadata, truth and bus logs); the delay budget.

@@ -14,7 +14,7 @@ so the budget is centred ~2 ms lower to keep the horizon at 2 frames:
   - camera, capture (mid-exposure) to delivery, 72.5 ms: the rest of the 12 ms exposure
     (6 ms); sensor readout, USB transport and driver buffering (49.5 ms: an Astra-class
     UVC camera reads out in ~33 ms, plus driver/ROS queueing); tag detection (17 ms,
-    REFERENCE.md section 7, 640x480 median);
+    docs/reference.md §7, 640x480 median);
   - bus: a goal waits for the next 50 Hz tick (0-20 ms, 10 ms on average in a closed loop;
     0 in `sim step`, which commands on a tick), then 1 ms of packet transfer and return
     delay before the servo applies it; positions are sampled in the same bus cycle. The

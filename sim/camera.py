@@ -67,7 +67,7 @@ class PinholeCamera:
 
 def canonical_tag36h11(tag_id: int) -> np.ndarray:
     """Canonical AprilRobotics tag36h11 image (10 x 10 cells, white quiet border), CELL_PX per
-    cell. cv2.aruco draws these rotated 180 degrees (REFERENCE.md section 7): undo it."""
+    cell. cv2.aruco draws these rotated 180 degrees (docs/reference.md §7): undo it."""
     dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
     marker = cv2.aruco.generateImageMarker(dictionary, tag_id, 8 * CELL_PX, borderBits=1)
     marker = np.rot90(marker, 2)

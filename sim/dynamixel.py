@@ -1,7 +1,7 @@
 """Simulated Dynamixel MX-64 / MX-28 (Protocol 2.0 control table, P-only position loop).
 
 Why this model: the paper's closed loop (manufacturer PID with only P non-zero) is third
-order with no zeros (REFERENCE.md section 2). A DC-motor drive reproduces exactly that
+order with no zeros (docs/reference.md §2). A DC-motor drive reproduces exactly that
 structure:
 
     J w' = T - b w - T_load                         (gear-side shaft, effective inertia J)
@@ -12,7 +12,7 @@ closed loop  theta/r = (Kp / (tau J)) / (s^3 + (1/tau + b/J) s^2 + (b + Kemf)/(t
 + Kp/(tau J)). Given the fitted A2, A1, A0 and the viscous friction b, requiring the drive's
 torque-speed line to match the datasheet (stall torque, no-load speed
 T_stall / (Kemf + b)) fixes J, tau, Kemf and Kp (`calibrate`). The lag tau is the fitted
-third pole; REFERENCE.md notes that no realistic inductance gives it, so it stands for the
+third pole; docs/reference.md notes that no realistic inductance gives it, so it stands for the
 firmware's command and sensing lag.
 
 Where the speed limit acts: like the real firmware, a non-zero profile velocity (item 112)
@@ -128,7 +128,7 @@ def calibrate(model: ServoModel, a2: float, a1: float, a0: float) -> ServoModel:
 
 
 TABLE2_DEN = {"MX-64": (31.9163, 513.2657, 4407.3459), "MX-28": (27.1120, 296.6156, 1273.4729)}
-"""REFERENCE.md section 2: A2, A1, A0 of the fitted closed loops (DoF-1 MX-64, DoF-3 MX-28)."""
+"""docs/reference.md §2: A2, A1, A0 of the fitted closed loops (DoF-1 MX-64, DoF-3 MX-28)."""
 
 MX64 = calibrate(ServoModel("MX-64", 311, stall_torque_Nm=6.0, stall_current_A=4.1,
                             no_load_speed_rad_s=63 * 2 * math.pi / 60, viscous_Nms=0.012),

@@ -2,7 +2,7 @@
 
 The real dynamixel-sdk opens the pty's slave side like a U2D2 serial port; this module
 answers on the master side with Protocol 2.0 status packets (`sim.protocol2`) computed from
-per-servo control tables (REFERENCE.md section 6). Replies leave after the wire time of the
+per-servo control tables (docs/reference.md §6). Replies leave after the wire time of the
 instruction at the bus baud rate, the servo's return delay time and the reply's own wire
 time, so the bus round trip the backend measures is the one real hardware would give.
 Faults are injected on request: dropped replies, corrupted CRCs, an overload in the
@@ -38,7 +38,7 @@ from sim.dynamixel import (
     SimDynamixel,
 )
 
-# Control table addresses used here and by tests (REFERENCE.md section 6).
+# Control table addresses used here and by tests (docs/reference.md §6).
 MODEL_NUMBER = 0
 FIRMWARE_VERSION = 6
 RETURN_DELAY_TIME = 9

@@ -4,7 +4,7 @@ Sources: the paper's AR(11) models (Table 3, seeded; the default), a recorded tr
 (motion CSV `t,x,y` or a `.trc` marker file, read by `predict.io`), a sum of sines, or any
 time series given as arrays (replay of a recorded session). Samples are interpolated by a
 C2 cubic spline so the kinematic base can be driven by a continuous velocity at the
-physics step (REFERENCE.md section 8: drive by velocity, never teleport).
+physics step (docs/reference.md §8: drive by velocity, never teleport).
 """
 
 from __future__ import annotations

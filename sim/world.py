@@ -71,7 +71,7 @@ class World:
         vy = (base_next_xy_m[1] - base_xy_m[1]) / dt_s
         # property setters called directly: pymunk's __setattr__ guard costs ~1 us per write
         _SET_VELOCITY(self.base, (vx, vy))
-        # SimpleMotor rate is the negative relative angular speed (REFERENCE.md section 8)
+        # SimpleMotor rate is the negative relative angular speed (docs/reference.md §8)
         # (the rate that lands the link on the servo's angle at the end of the step)
         _SET_RATE(self.pan_motor, -(pan_rad - self._angle) / dt_s)
         _SET_DISTANCE(self.rack, d3_m)

@@ -1,9 +1,8 @@
 """Where the loop runs: a small factory from options to a backend (camera frames, tracker,
 actuators, and for the simulator the true base motion for the oracle).
 
-Only the simulator exists today; a hardware backend (dynamixel-sdk servos, a live camera)
-adds one branch to `make_backend` and its options (port, baud, ids, camera device) to
-`BackendOptions`.
+Three backends: the embedded simulator (`sim`), a recorded session (replay) and real
+servos with a live camera (`dynamixel`, wired in `stabilizer.hardware`).
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ TRAINING_SAMPLES = 3604
 """Paper: the AR model was fitted on N = 3604 camera samples of motion with motors held."""
 PROFILE_VELOCITY = (46, 125)
 """Dynamixel profile velocity registers for the paper's 1.1 / 3.0 rad/s speed limits
-(REFERENCE.md section 6): the servo shapes its goal, the stabilizer never exceeds them."""
+(docs/reference.md §6): the servo shapes its goal, the stabilizer never exceeds them."""
 MOTION_ALIASES = {"ar11": "ar"}
 """CLI names of the sim's motion specs (`ar11`: paper Table 3 AR(11) models)."""
 FOV_HALF_M = 0.075

@@ -158,7 +158,7 @@ def _counted(frames, bar):
 
 
 def summarise(spec: RunSpec, log: LoopLog, wall_s: float, score_from_s: float = 0.0) -> dict:
-    """The --json object of one run (issue 6 keys, then extras); errors scored from
+    """The --json object of one run (the README's keys, then extras); errors scored from
     score_from_s on (the part of a recorded disturbance the predictor was not fitted on)."""
     a = log.array()
     scored = a[:, 0] >= score_from_s
@@ -250,7 +250,8 @@ def check_metrics(runs: list[dict]) -> None:
 
 
 def load_models(model_path, pan_model_path):
-    """(pan, ext) servo models for --preview and --horizon auto; REFERENCE fits by default."""
+    """(pan, ext) servo models for --preview and --horizon auto; by default the Table-2 fits
+    (docs/reference.md §2)."""
     ext, ext_dict = EXT_MODEL, None
     pan = PAN_MODEL
     try:
@@ -272,7 +273,7 @@ def load_models(model_path, pan_model_path):
 @click.option("--model", "model_path", type=click.Path(path_type=Path),
               help="sysid model file of the extension (tau_d for --horizon auto; --preview)")
 @click.option("--pan-model", "pan_model_path", type=click.Path(path_type=Path),
-              help="sysid model file of the pan servo (--preview); default REFERENCE fit")
+              help="sysid model file of the pan servo (--preview); default the Table-2 fit")
 @click.option("--preview", is_flag=True,
               help="lag-aware goals: invert the servo models over the predicted trajectory")
 @click.option("--mpc", is_flag=True,

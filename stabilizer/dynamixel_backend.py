@@ -37,7 +37,7 @@ from stabilizer.kinematics import (
     clamp_goal,
 )
 
-# Control table addresses (REFERENCE.md section 6).
+# Control table addresses (docs/reference.md §6).
 ADDR_MAX_POSITION_LIMIT = 48
 ADDR_MIN_POSITION_LIMIT = 52
 ADDR_TORQUE_ENABLE = 64

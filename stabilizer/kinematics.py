@@ -1,5 +1,5 @@
 """Planar kinematics of the wearable arm: the paper's 2-D IK (eq. 1), the rack-and-pinion
-extension, joint and speed limits (REFERENCE.md section 1).
+extension, joint and speed limits (docs/reference.md §1).
 
 Angles in rad, lengths in m. The plane frame is the overhead camera's: x right, y forward;
 the start pose has the arm along +y (Theta1 = pi/2).

@@ -1,9 +1,9 @@
-"""Model-predictive goals (--controller mpc): Dynamixels take only goal positions, so at each
+"""Model-predictive goals (--mpc): Dynamixels take only goal positions, so at each
 camera frame choose the goal sequence whose predicted servo response best follows the
 joint trajectory of the predicted base motion, within the joint limits, and send its first
 goal.
 
-Per joint, the closed loop P(s) = B0 / (s^3 + A2 s^2 + A1 s + A0) (REFERENCE.md section 2)
+Per joint, the closed loop P(s) = B0 / (s^3 + A2 s^2 + A1 s + A0) (docs/reference.md §2)
 is discretised exactly (zero-order hold) at the frame period. A goal chosen from the frame
 captured at t acts from t + lead_s (camera latency plus bus wait and transfer); the
 response at the capture times t + k T that the goal can still influence is linear in the
@@ -121,7 +121,7 @@ class JointMPC:
 
 
 class MPCShaper:
-    """--controller mpc: both joints by JointMPC over the predicted base trajectory (the
+    """--mpc: both joints by JointMPC over the predicted base trajectory (the
     GoalShaper of stabilizer.loop). Keeps the internal servo models between frames."""
 
     def __init__(self, pan_model: ServoModel, ext_model: ServoModel, frame_period_s: float,

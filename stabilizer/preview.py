@@ -5,7 +5,7 @@ u = (A0 q + A1 q' + A2 q'' + q''') / B0, truncated here after q'' (the third der
 predicted trajectory sampled at the camera rate is mostly noise).
 
 Models come from `sysid --save` files (`num`, `den` in descending powers of s, `delay_s`);
-REFERENCE.md section 2 gives the team's fits used when no file is given.
+docs/reference.md §2 gives the team's fits used when no file is given.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ class ServoModel:
 
 PAN_MODEL = ServoModel(4407.3459, 4407.3459, 513.2657, 31.9163)
 EXT_MODEL = ServoModel(1273.4729, 1273.4729, 296.6156, 27.1120, delay_s=0.07648)
-"""REFERENCE.md section 2: fits reproducing paper Table 2 (DoF-1, DoF-3) and tau_d."""
+"""docs/reference.md §2: fits reproducing paper Table 2 (DoF-1, DoF-3) and tau_d."""
 
 
 def model_from_dict(d: dict) -> ServoModel:

@@ -1,6 +1,6 @@
 """AprilTag tracker: grey image -> base and end-effector positions in plane metres.
 
-Built on pupil-apriltags 1.0.4 with the workarounds of REFERENCE.md section 7:
+Built on pupil-apriltags 1.0.4 with the workarounds of docs/reference.md §7:
 - `decode_sharpening` is truncated to an int by the binding: it is set on the C struct;
 - only one family per detector (a space-separated list silently registers one): refused;
 - `estimate_tag_pose` leaks memory and flips poses: never used; the pose comes from
@@ -28,7 +28,7 @@ import pupil_apriltags
 from stabilizer.interfaces import Frame, Observation
 
 LIBRARY_TO_OPENCV_PX = -0.5
-"""pupil-apriltags corners minus 0.5 px = OpenCV pixel convention (REFERENCE.md section 7)."""
+"""pupil-apriltags corners minus 0.5 px = OpenCV pixel convention (docs/reference.md §7)."""
 
 FAMILY_SIZES = {
     "tag16h5": 30, "tag25h9": 35, "tag36h11": 587, "tagCircle21h7": 38,

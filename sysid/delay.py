@@ -1,6 +1,6 @@
 """Time-delay SRIVC: estimate the input delay tau together with B(s)/A(s), or with a gain only.
 
-The problem is separable (REFERENCE.md section 5): for a given tau, SRIVC (or, with the
+The problem is separable (docs/reference.md §5): for a given tau, SRIVC (or, with the
 dynamics held fixed, a one-parameter least squares for the gain) gives the best model, so
 the loss is a profile V(tau).  V is multimodal in tau, hence
 

@@ -1,6 +1,6 @@
 """SRIVC: simplified refined instrumental variables for continuous-time output-error models.
 
-Model (REFERENCE.md section 5): ``x(t) = B(s)/A(s) u(t - tau)``, ``y = x + e``, A monic of
+Model (docs/reference.md §5): ``x(t) = B(s)/A(s) u(t - tau)``, ``y = x + e``, A monic of
 degree n, B of degree m < n, e white.  For a known delay tau this module estimates
 theta = [a_1..a_n, b_0..b_m] (``den = [1, a_1..a_n]``, ``num = [b_0..b_m]``, descending
 powers of s):

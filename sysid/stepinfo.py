@@ -1,7 +1,7 @@
 """Step characteristics (paper Table 2) of the delay-free model, and the prediction horizon.
 
 python-control's ``step_info`` is used on a fine simulation of the unit-DC-gain model,
-minding its traps (REFERENCE.md section 5): it does not interpolate (so the time grid is
+minding its traps (docs/reference.md §5): it does not interpolate (so the time grid is
 fine: 20 000 points over the settling horizon), does not subtract the initial value (the
 response starts at 0), ignores ``final_output=0`` and measures settling against the final
 value (we pass ``yfinal=1`` explicitly on the normalised response).  Its ``bandwidth``

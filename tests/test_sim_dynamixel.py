@@ -55,7 +55,7 @@ def test_goal_clamped_to_position_limits_and_encoder_quantised():
 
 @pytest.mark.parametrize("model", [MX64, MX28], ids=lambda m: m.name)
 def test_calibrated_closed_loop_is_table2(model):
-    """The linear part equals REFERENCE.md's fitted polynomial, and the simulated shaft
+    """The linear part equals docs/reference.md's fitted polynomial, and the simulated shaft
     (P loop on the quantised encoder, exact discretisation at 1 ms) reproduces Table 2."""
     from sim.dynamixel import TABLE2_DEN
 

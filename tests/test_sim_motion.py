@@ -20,7 +20,7 @@ def test_ar_series_has_table3_statistics(axis, std_m):
     coefs, var = TABLE3[axis]["coefs"], TABLE3[axis]["sigma2"]
     x = simulate_ar(coefs, var, 60000, np.random.default_rng(0))[2000:]
     theory = ArmaProcess(np.r_[1, -np.asarray(coefs)], [1]).acovf(1)[0] * var
-    assert np.sqrt(theory) == pytest.approx(std_m, rel=0.03)      # REFERENCE.md section 3
+    assert np.sqrt(theory) == pytest.approx(std_m, rel=0.03)      # docs/reference.md §3
     assert np.var(x) == pytest.approx(theory, rel=0.15)
     rho, sigma = yule_walker(x, order=11, method="mle", result_object=False)
     np.testing.assert_allclose(rho, coefs, atol=0.03)
