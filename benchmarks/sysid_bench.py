@@ -20,13 +20,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from sysid import IdentificationFailed, identify  # noqa: E402
+from sysid.paper import DOF1_DEN, DOF3_DEN, TAU_D_S  # noqa: E402
 from sysid.srivc import srivc  # noqa: E402
 from sysid.synth import (  # noqa: E402
-    DOF1_DEN,
-    DOF3_DEN,
     RAO_GARNIER_DEN,
     RAO_GARNIER_NUM,
-    TAU_D_S,
     prbs,
     step_record,
     zoh_response,

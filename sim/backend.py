@@ -36,9 +36,10 @@ from types import SimpleNamespace
 import numpy as np
 
 from sim.camera import PinholeCamera, TagRenderer
-from sim.dynamixel import MX28, MX64, RAD_PER_TICK, SimDynamixel
+from sim.dynamixel import MX28, MX64, SimDynamixel
 from sim.motion import Trajectory, motion_from_spec
 from sim.world import World
+from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP, RAD_PER_TICK
 from stabilizer.interfaces import Frame, JointState, Observation
 from stabilizer.kinematics import (
     EE_OFFSET_M,
@@ -55,10 +56,6 @@ from stabilizer.session import SessionMeta
 
 BASE_NOMINAL_XY_M = (0.0, 0.0)
 """Plane origin at the base's start; the start pose puts the end-effector at (0, 0.57)."""
-PAN_ZERO_RAD = -math.pi
-"""Pan shaft tick 0 is joint angle -pi: the joint range (-pi, pi) is one turn, 0..4096."""
-EXT_ZERO_TICK = 1024
-"""DoF-3 motor angle 0 (d3 = 0.33 m) sits at tick 1024."""
 
 
 @dataclass
@@ -145,22 +142,6 @@ class BusSample:
     fault: str | None = None
 
 
-def pan_to_ticks(pan_rad: float) -> int:
-    return int(round((pan_rad - PAN_ZERO_RAD) / RAD_PER_TICK))
-
-
-def ticks_to_pan(ticks: int) -> float:
-    return ticks * RAD_PER_TICK + PAN_ZERO_RAD
-
-
-def ext_to_ticks(ext_motor_rad: float) -> int:
-    return int(round(ext_motor_rad / RAD_PER_TICK)) + EXT_ZERO_TICK
-
-
-def ticks_to_ext(ticks: int) -> float:
-    return (ticks - EXT_ZERO_TICK) * RAD_PER_TICK
-
-
 class SimBackend:
     """World + servos + bus + camera, advanced on a fixed physics step (see module doc)."""
 
@@ -181,17 +162,16 @@ class SimBackend:
         accel = self.motion.acceleration(t)
         self._base_ax, self._base_ay = accel[:, 0].tolist(), accel[:, 1].tolist()
         self._n_max = n - 1
-        self.pan = SimDynamixel(MX64, 1, theta0_rad=pan_to_ticks(cfg.start_pan_rad)
+        self.pan = SimDynamixel(MX64, 1, theta0_rad=PAN_MAP.nearest_tick(cfg.start_pan_rad)
                                 * RAD_PER_TICK)
-        self.ext = SimDynamixel(MX28, 2, theta0_rad=ext_to_ticks(cfg.start_ext_motor_rad)
+        ext_stops = [EXT_MAP.nearest_tick(v) for v in EXT_MOTOR_RANGE_RAD]
+        self.ext = SimDynamixel(MX28, 2, theta0_rad=EXT_MAP.nearest_tick(cfg.start_ext_motor_rad)
                                 * RAD_PER_TICK,
-                                hard_stops_rad=tuple(ext_to_ticks(v) * RAD_PER_TICK
-                                                     for v in EXT_MOTOR_RANGE_RAD))
-        for servo, lo, hi, pv in ((self.pan, pan_to_ticks(PAN_RANGE_RAD[0]),
-                                   pan_to_ticks(PAN_RANGE_RAD[1]), cfg.profile_velocity[0]),
-                                  (self.ext, ext_to_ticks(EXT_MOTOR_RANGE_RAD[0]),
-                                   ext_to_ticks(EXT_MOTOR_RANGE_RAD[1]),
-                                   cfg.profile_velocity[1])):
+                                hard_stops_rad=tuple(v * RAD_PER_TICK for v in ext_stops))
+        # position limits at the nearest ticks of the joint range (extended position)
+        pan_stops = [PAN_MAP.nearest_tick(v) for v in PAN_RANGE_RAD]
+        for servo, (lo, hi), pv in ((self.pan, pan_stops, cfg.profile_velocity[0]),
+                                    (self.ext, ext_stops, cfg.profile_velocity[1])):
             servo["min_position_limit"] = lo
             servo["max_position_limit"] = hi
             servo["profile_velocity"] = pv
@@ -223,11 +203,10 @@ class SimBackend:
         return self._n * self._dt
 
     def _pan_now(self) -> float:
-        return self.pan.theta + PAN_ZERO_RAD
+        return self.pan.theta - PAN_MAP.zero_shaft_rad
 
     def _d3_now(self) -> float:
-        return EXTENSION_RANGE_M[0] + PINION_RADIUS_M * (self.ext.theta
-                                                         - EXT_ZERO_TICK * RAD_PER_TICK)
+        return EXTENSION_RANGE_M[0] + PINION_RADIUS_M * (self.ext.theta - EXT_MAP.zero_shaft_rad)
 
     def advance_to(self, t_s: float) -> None:
         """Run physics steps until the simulated time reaches t_s (rounded up to a step;
@@ -239,7 +218,7 @@ class SimBackend:
         bax, bay = self._base_ax, self._base_ay
         truth = self.truth
         tex, tey, tp, td = truth.ee_x, truth.ee_y, truth.pan_rad, truth.d3_m
-        ext_zero = EXT_ZERO_TICK * RAD_PER_TICK
+        pan_zero, ext_zero = PAN_MAP.zero_shaft_rad, EXT_MAP.zero_shaft_rad
         d3_min = EXTENSION_RANGE_M[0]
         r = PINION_RADIUS_M
         while self._n < target:
@@ -254,7 +233,7 @@ class SimBackend:
             ext.step(dt, self._load_ext)
             load_pan, force, ee_x, ee_y, ang, d3w = world.step(
                 dt, (bx[n0], by[n0]), (bx[n], by[n]), (bax[n], bay[n]),
-                pan.theta + PAN_ZERO_RAD,
+                pan.theta - pan_zero,
                 d3_min + r * (ext.theta - ext_zero))
             self._load_pan = load_pan
             self._load_ext = force * r
@@ -285,8 +264,8 @@ class SimBackend:
         self._write_at_n = None
         goal = self._write_goal
         if goal is not None:
-            for servo, ticks in ((self.pan, pan_to_ticks(goal.pan_rad)),
-                                 (self.ext, ext_to_ticks(goal.ext_motor_rad))):
+            for servo, ticks in ((self.pan, PAN_MAP.nearest_tick(goal.pan_rad)),
+                                 (self.ext, EXT_MAP.nearest_tick(goal.ext_motor_rad))):
                 if servo["torque_enable"]:
                     servo["goal_position"] = ticks
         self._sample_bus()
@@ -295,9 +274,9 @@ class SimBackend:
         faults = [f"{s.model.name} id {s['id']}: hardware error {s['hardware_error_status']:#04x}"
                   for s in (self.pan, self.ext) if s["hardware_error_status"]]
         self.bus_log.append(BusSample(
-            self.t_s, ticks_to_pan(self.pan["goal_position"]),
-            ticks_to_pan(self.pan["present_position"]),
-            ticks_to_ext(self.ext["goal_position"]), ticks_to_ext(self.ext["present_position"]),
+            self.t_s, PAN_MAP.to_rad(self.pan["goal_position"]),
+            PAN_MAP.to_rad(self.pan["present_position"]),
+            EXT_MAP.to_rad(self.ext["goal_position"]), EXT_MAP.to_rad(self.ext["present_position"]),
             "; ".join(faults) or None))
 
     # ---- truth

@@ -22,7 +22,8 @@ stabilizer writes 46 / 125 (1.1 / 3.0 rad/s) for closed-loop runs.
 
 Integration: the linear part is discretised exactly (zero-order hold of the saturated drive
 command and of the load torque over each physics step), so a 1 ms step adds only the
-firmware-like sample-and-hold; encoder quantisation is 4096 ticks per revolution.
+firmware-like sample-and-hold; the encoder quantises to whole ticks
+(`stabilizer.dynamixel_table`).
 """
 
 from __future__ import annotations
@@ -33,38 +34,18 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.linalg import expm
 
-TICKS_PER_REV = 4096
-RAD_PER_TICK = 2 * math.pi / TICKS_PER_REV
-TICKS_PER_RAD = TICKS_PER_REV / (2 * math.pi)
-RAD_S_PER_PROFILE_UNIT = 0.229 * 2 * math.pi / 60
-"""Profile / present velocity unit: 0.229 rpm."""
+from stabilizer.dynamixel_table import (
+    ADDRESS,
+    CONTROL_TABLE,
+    ERR_OVERHEATING,
+    ERR_OVERLOAD,
+    MODEL_NUMBERS,
+    RAD_PER_TICK,
+    RAD_S_PER_VELOCITY_UNIT,
+    TICKS_PER_RAD,
+)
+from sysid.paper import TABLE2
 
-# name: (address, size, writable, eeprom)
-CONTROL_TABLE: dict[str, tuple[int, int, bool, bool]] = {
-    "model_number": (0, 2, False, True),
-    "id": (7, 1, True, True),
-    "baud_rate": (8, 1, True, True),
-    "return_delay_time": (9, 1, True, True),
-    "temperature_limit": (31, 1, True, True),
-    "max_position_limit": (48, 4, True, True),
-    "min_position_limit": (52, 4, True, True),
-    "torque_enable": (64, 1, True, False),
-    "hardware_error_status": (70, 1, False, False),
-    "position_d_gain": (80, 2, True, False),
-    "position_i_gain": (82, 2, True, False),
-    "position_p_gain": (84, 2, True, False),
-    "profile_velocity": (112, 4, True, False),
-    "goal_position": (116, 4, True, False),
-    "moving": (122, 1, False, False),
-    "present_current": (126, 2, False, False),
-    "present_velocity": (128, 4, False, False),
-    "present_position": (132, 4, False, False),
-    "present_temperature": (146, 1, False, False),
-}
-ADDRESS = {addr: (name, size, w, e) for name, (addr, size, w, e) in CONTROL_TABLE.items()}
-
-ERR_OVERHEATING = 1 << 2
-ERR_OVERLOAD = 1 << 5
 OVERLOAD_TIME_S = 1.0
 """Saturated drive for this long trips the overload error (torque off), like the firmware."""
 
@@ -75,7 +56,7 @@ class ControlTableError(ValueError):
 
 
 @dataclass(frozen=True)
-class ServoModel:
+class ServoPhysics:
     """Physical parameters of one servo (SI units, gear side)."""
 
     name: str
@@ -112,7 +93,7 @@ class ServoModel:
                          self.kp_Nm_per_rad / (tau * j)])
 
 
-def calibrate(model: ServoModel, a2: float, a1: float, a0: float) -> ServoModel:
+def calibrate(model: ServoPhysics, a2: float, a1: float, a0: float) -> ServoPhysics:
     """Solve J, tau, Kemf, Kp so the closed loop is B0/(s^3+A2 s^2+A1 s+A0), B0 = A0, and the
     drive's no-load speed T_stall/(Kemf+b) equals the datasheet's."""
     damping = model.stall_torque_Nm / model.no_load_speed_rad_s      # Kemf + b
@@ -127,19 +108,17 @@ def calibrate(model: ServoModel, a2: float, a1: float, a0: float) -> ServoModel:
                    kp_Nm_per_rad=a0 * tau_j)
 
 
-TABLE2_DEN = {"MX-64": (31.9163, 513.2657, 4407.3459), "MX-28": (27.1120, 296.6156, 1273.4729)}
-"""docs/reference.md §2: A2, A1, A0 of the fitted closed loops (DoF-1 MX-64, DoF-3 MX-28)."""
-
-MX64 = calibrate(ServoModel("MX-64", 311, stall_torque_Nm=6.0, stall_current_A=4.1,
-                            no_load_speed_rad_s=63 * 2 * math.pi / 60, viscous_Nms=0.012),
-                 *TABLE2_DEN["MX-64"])
-MX28 = calibrate(ServoModel("MX-28", 30, stall_torque_Nm=2.5, stall_current_A=1.4,
-                            no_load_speed_rad_s=55 * 2 * math.pi / 60, viscous_Nms=0.004,
-                            current_unit_A=None),
-                 *TABLE2_DEN["MX-28"])
+MX64 = calibrate(ServoPhysics("MX-64", MODEL_NUMBERS["mx64"], stall_torque_Nm=6.0,
+                              stall_current_A=4.1, no_load_speed_rad_s=63 * 2 * math.pi / 60,
+                              viscous_Nms=0.012),
+                 *TABLE2["MX-64"])
+MX28 = calibrate(ServoPhysics("MX-28", MODEL_NUMBERS["mx28"], stall_torque_Nm=2.5,
+                              stall_current_A=1.4, no_load_speed_rad_s=55 * 2 * math.pi / 60,
+                              viscous_Nms=0.004, current_unit_A=None),
+                 *TABLE2["MX-28"])
 
 
-def _discretise(model: ServoModel, dt_s: float) -> tuple[tuple, tuple]:
+def _discretise(model: ServoPhysics, dt_s: float) -> tuple[tuple, tuple]:
     """Exact ZOH discretisation of x=[theta, w, T] with inputs [drive command, load torque]."""
     j, tau = model.inertia_kgm2, model.lag_s
     a = np.array([[0, 1, 0], [0, -model.viscous_Nms / j, 1 / j], [0, -model.emf_Nms / tau,
@@ -159,7 +138,7 @@ class SimDynamixel:
     semantics, signed 32 bit). hard_stops_rad are the mechanical end stops of the joint.
     """
 
-    def __init__(self, model: ServoModel, dxl_id: int = 1, theta0_rad: float = 0.0,
+    def __init__(self, model: ServoPhysics, dxl_id: int = 1, theta0_rad: float = 0.0,
                  hard_stops_rad: tuple[float, float] | None = None):
         self.model = model
         self.hard_stops_rad = hard_stops_rad
@@ -238,7 +217,7 @@ class SimDynamixel:
         if name == "present_position":
             return self.ticks()
         if name == "present_velocity":
-            return int(round(self.omega / RAD_S_PER_PROFILE_UNIT))
+            return int(round(self.omega / RAD_S_PER_VELOCITY_UNIT))
         if name == "present_current":
             if self.model.current_unit_A is None:       # MX-28: load in 0.1 % of stall torque
                 value = round(1000 * self.torque / self.model.stall_torque_Nm)
@@ -254,7 +233,7 @@ class SimDynamixel:
 
     # ---- physics
     def ticks(self) -> int:
-        """Encoder reading: shaft angle quantised to 4096 ticks per revolution."""
+        """Encoder reading: shaft angle quantised to whole ticks."""
         return math.floor(self.theta * TICKS_PER_RAD + 0.5)
 
     @property
@@ -319,7 +298,7 @@ class SimDynamixel:
         (_, a01, a02), (_, a11, a12), (_, a21, a22) = _discretise(m, dt_s)[0]
         (b00, b01), (b10, b11), (b20, b21) = _discretise(m, dt_s)[1]
         self._coef = (a01, a02, a11, a12, a21, a22, b00, b01, b10, b11, b20, b21)
-        self._profile_per_step = RAD_S_PER_PROFILE_UNIT * dt_s
+        self._profile_per_step = RAD_S_PER_VELOCITY_UNIT * dt_s
         self._gain_per_unit = m.kp_Nm_per_rad / m.p_gain_register
         self._stall = m.stall_torque_Nm
         self._ambient = m.ambient_C

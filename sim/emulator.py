@@ -28,42 +28,36 @@ from pathlib import Path
 from typing import Protocol
 
 from sim import protocol2 as p2
-from sim.dynamixel import (
+from sim.dynamixel import MX28, MX64, ControlTableError, SimDynamixel
+from stabilizer.dynamixel_table import (
+    ADDR_FIRMWARE_VERSION,
+    ADDR_GOAL_POSITION,
+    ADDR_MODEL_NUMBER,
+    ADDR_RETURN_DELAY_TIME,
+    ADDR_TORQUE_ENABLE,
     ADDRESS,
+    BAUD_RATES,
     CONTROL_TABLE,
-    MX28,
-    MX64,
+    EEPROM_END,
+    ERR_ALERT,
+    ERR_OVERLOAD,
+    FIRMWARE_ITEMS,
+    POSITION_MODE_TICKS,
     RAD_PER_TICK,
-    ControlTableError,
-    SimDynamixel,
+    RETURN_DELAY_UNIT_S,
+    TABLE_SIZE,
 )
 
-# Control table addresses used here and by tests (docs/reference.md §6).
-MODEL_NUMBER = 0
-FIRMWARE_VERSION = 6
-RETURN_DELAY_TIME = 9
-MAX_POSITION_LIMIT = 48
-MIN_POSITION_LIMIT = 52
-TORQUE_ENABLE = 64
-HARDWARE_ERROR_STATUS = 70
-PROFILE_VELOCITY = 112
-GOAL_POSITION = 116
-PRESENT_POSITION = 132
-TABLE_SIZE = 147
-
 MODELS = {"mx64": MX64, "mx28": MX28}
-BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
-              6: 4_000_000, 7: 4_500_000}
-"""Baud rate register value -> bits per second."""
 
-HW_OVERLOAD = 32
-"""Overload bit of the hardware error status (the fault the emulator injects)."""
-
-_EXTRA_ITEMS = {6: (1, 41, False), 11: (1, 3, True), 63: (1, 52, True), 65: (1, 0, True),
-                68: (1, 2, True), 144: (2, 120, False)}
-"""Items the physics model does not keep: address -> (size, value, writable): firmware
-version, operating mode (position), shutdown mask (overheating, shock, overload), LED,
-status return level (reply to all), present input voltage (12.0 V)."""
+_FIRMWARE_VALUES = {"firmware_version": 41, "operating_mode": 3, "shutdown": 52, "led": 0,
+                    "status_return_level": 2, "present_input_voltage": 120}
+"""Values served for the items the physics model does not keep: firmware version, operating
+mode (position), shutdown mask (overheating, shock, overload), LED, status return level
+(reply to all), present input voltage (12.0 V)."""
+_EXTRA_ITEMS = {a: (size, _FIRMWARE_VALUES[name], writable)
+                for name, (a, size, writable) in FIRMWARE_ITEMS.items()}
+"""address -> (size, value, writable) of those items."""
 
 
 class BusDevice(Protocol):
@@ -150,17 +144,17 @@ class ServoOnBus:
         for a, _size, kind in items:  # check everything first: a write is all or nothing
             writable = (CONTROL_TABLE[ADDRESS[a][0]][2] if kind == "sim" else
                         _EXTRA_ITEMS[a][2] if kind == "extra" else False)
-            if not writable or (a < TORQUE_ENABLE and torque_on):
+            if not writable or (a < EEPROM_END and torque_on):
                 return p2.ERR_ACCESS
         values = {a: int.from_bytes(data[a - address:a - address + size], "little",
                                     signed=size == 4) for a, size, _ in items}
-        if GOAL_POSITION in values:
-            goal = values[GOAL_POSITION]
+        if ADDR_GOAL_POSITION in values:
+            goal = values[ADDR_GOAL_POSITION]
             self.goal_writes.append(goal)
             if not self.servo["min_position_limit"] <= goal <= self.servo["max_position_limit"]:
                 self.rejected_goals += 1
                 return p2.ERR_DATA_LIMIT
-        if values.get(TORQUE_ENABLE) and self.hardware_error():
+        if values.get(ADDR_TORQUE_ENABLE) and self.hardware_error():
             return p2.ERR_RESULT_FAIL  # a servo in shutdown needs a reboot first
         for a, size, kind in items:
             if kind == "extra":
@@ -261,8 +255,8 @@ class Bus:
             if dev is None:
                 continue
             if inst == p2.PING:
-                data, err = dev.read(MODEL_NUMBER, 2)
-                fw, _ = dev.read(FIRMWARE_VERSION, 1)
+                data, err = dev.read(ADDR_MODEL_NUMBER, 2)
+                fw, _ = dev.read(ADDR_FIRMWARE_VERSION, 1)
                 out.append(self._status(acc.dxl_id, err, data + fw))
             elif inst in (p2.READ, p2.SYNC_READ, p2.BULK_READ):
                 data, err = dev.read(acc.address, acc.length)
@@ -276,8 +270,8 @@ class Bus:
     def _status(self, dxl_id: int, error: int, params: bytes = b"") -> tuple[float, bytes]:
         dev = self.devices[dxl_id]
         if dev.hardware_error():
-            error |= p2.ERR_ALERT
-        delay_s = dev.read(RETURN_DELAY_TIME, 1)[0][0] * 2e-6
+            error |= ERR_ALERT
+        delay_s = dev.read(ADDR_RETURN_DELAY_TIME, 1)[0][0] * RETURN_DELAY_UNIT_S
         return delay_s, p2.encode_status(dxl_id, error, params)
 
     def step(self, dt_s: float) -> None:
@@ -434,7 +428,7 @@ class PtyEmulator:
         elif fault.kind == "crc":
             self.bus.faults.corrupt_replies += fault.count
         else:
-            self.bus.devices[fault.dxl_id].raise_hardware_error(HW_OVERLOAD)
+            self.bus.devices[fault.dxl_id].raise_hardware_error(ERR_OVERLOAD)
 
     def host_baud(self) -> int | None:
         """The baud rate the client set on its side of the pty (None if not a standard one)."""
@@ -498,7 +492,7 @@ def make_bus(ids: list[int], models: list[str], baud: int = 57600,
         servo = SimDynamixel(MODELS[m], i, theta0_rad=tick * RAD_PER_TICK)
         servo["baud_rate"] = next(k for k, v in BAUD_RATES.items() if v == baud)
         # Position mode, as shipped: goals outside one turn are refused.
-        servo["min_position_limit"], servo["max_position_limit"] = 0, 4095
+        servo["min_position_limit"], servo["max_position_limit"] = POSITION_MODE_TICKS
         servo.step(physics_dt_s)  # torque off: state unchanged, discretisation cached now
         devices[i] = ServoOnBus(servo)
     return Bus(devices, baud)

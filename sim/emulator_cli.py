@@ -12,15 +12,9 @@ from pathlib import Path
 
 import click
 
-from sim.emulator import (
-    BAUD_RATES,
-    MODELS,
-    TORQUE_ENABLE,
-    PtyEmulator,
-    ScheduledFault,
-    make_bus,
-)
-from stabilizer.dynamixel_backend import EXT_MAP, PAN_MAP
+from sim.emulator import MODELS, PtyEmulator, ScheduledFault, make_bus
+from stabilizer.dynamixel_table import ADDR_TORQUE_ENABLE as TORQUE_ENABLE
+from stabilizer.dynamixel_table import BAUD_RATES, EXT_MAP, PAN_MAP
 from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
 
 

@@ -24,10 +24,9 @@ from sim.backend import SimCamera, SimConfig, make_sim
 from sim.emulator import Bus, ServoOnBus
 from sim.motion import motion_from_spec
 from stabilizer.camera_stream import encode_message
+from stabilizer.dynamixel_table import PROFILE_VELOCITY_LIMITS
 
 MOTION_ALIASES = {"ar11": "ar"}
-PROFILE_VELOCITY = (46, 125)
-"""As `stabilize --backend sim` starts its servos (the paper's 1.1 / 3.0 rad/s)."""
 
 
 class WorldSession:
@@ -41,7 +40,8 @@ class WorldSession:
                  duration_s: float = 60.0, camera_link: Path | None = None, baud: int = 57600):
         trajectory = motion_from_spec(MOTION_ALIASES.get(motion, motion), duration_s, seed)
         self.sim = make_sim(SimConfig(motion=trajectory, camera=camera, seed=seed,
-                                      duration_s=duration_s, profile_velocity=PROFILE_VELOCITY))
+                                      duration_s=duration_s,
+                                      profile_velocity=PROFILE_VELOCITY_LIMITS))
         self.bus = Bus({1: ServoOnBus(self.sim.pan), 2: ServoOnBus(self.sim.ext)}, baud)
         self.camera = camera
         self.link = Path(camera_link) if camera_link else None

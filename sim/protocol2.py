@@ -26,7 +26,8 @@ SYNC_WRITE = 0x83
 BULK_READ = 0x92
 BULK_WRITE = 0x93
 
-# Error byte of a status packet: low 7 bits a result code, bit 7 the hardware alert.
+# Error byte of a status packet: low 7 bits a result code, bit 7 the hardware alert
+# (stabilizer.dynamixel_table.ERR_ALERT).
 ERR_RESULT_FAIL = 1
 ERR_INSTRUCTION = 2
 ERR_CRC = 3
@@ -34,7 +35,6 @@ ERR_DATA_RANGE = 4
 ERR_DATA_LENGTH = 5
 ERR_DATA_LIMIT = 6
 ERR_ACCESS = 7
-ERR_ALERT = 0x80
 
 
 def _crc_table() -> tuple[int, ...]:

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.backend import SimBackend, SimConfig, make_sim, ticks_to_ext, ticks_to_pan
+from sim.backend import SimBackend, SimConfig, make_sim
+from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP
 from stabilizer.kinematics import (
     EXT_MOTOR_RANGE_RAD,
     START_EXT_MOTOR_RAD,
@@ -108,7 +109,7 @@ def run_step(joint: str, amplitude: float, sensor: str, duration_s: float, seed:
             y = np.empty(len(t))
             shaft = np.empty(len(t))
             servo = sim.pan if joint == "pan" else sim.ext
-            conv, ref = (ticks_to_pan, pan0) if joint == "pan" else (ticks_to_ext, ext0)
+            conv, ref = (PAN_MAP.to_rad, pan0) if joint == "pan" else (EXT_MAP.to_rad, ext0)
             for i, ti in enumerate(t):
                 sim.advance_to(ti)
                 y[i] = conv(servo["present_position"]) - ref

@@ -13,15 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
+from stabilizer.dynamixel_table import PROFILE_VELOCITY_LIMITS
 from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
 from stabilizer.session import SessionMeta, SessionWriter
 from stabilizer.tracker import AprilTagTracker, HomographyPlane
 
 TRAINING_SAMPLES = 3604
 """Paper: the AR model was fitted on N = 3604 camera samples of motion with motors held."""
-PROFILE_VELOCITY = (46, 125)
-"""Dynamixel profile velocity registers for the paper's 1.1 / 3.0 rad/s speed limits
-(docs/reference.md §6): the servo shapes its goal, the stabilizer never exceeds them."""
 MOTION_ALIASES = {"ar11": "ar"}
 """CLI names of the sim's motion specs (`ar11`: paper Table 3 AR(11) models)."""
 FOV_HALF_M = 0.075
@@ -133,7 +131,8 @@ def _sim_backend(options: BackendOptions) -> Backend:
     except (MotionError, OSError) as exc:
         raise BackendError(str(exc)) from None
     sim = make_sim(SimConfig(motion=motion, camera=options.camera, seed=options.seed,
-                             duration_s=options.duration_s, profile_velocity=PROFILE_VELOCITY))
+                             duration_s=options.duration_s,
+                             profile_velocity=PROFILE_VELOCITY_LIMITS))
     meta = sim.session_metadata()
     meta = meta if isinstance(meta, SessionMeta) else SessionMeta.from_dict(meta)
     if options.camera == "ideal":

@@ -27,85 +27,38 @@ from dataclasses import dataclass
 import dynamixel_sdk as sdk
 import numpy as np
 
+from stabilizer.dynamixel_table import (
+    ADDR_GOAL_POSITION,
+    ADDR_HARDWARE_ERROR,
+    ADDR_MAX_POSITION_LIMIT,
+    ADDR_MIN_POSITION_LIMIT,
+    ADDR_PRESENT_POSITION,
+    ADDR_PROFILE_VELOCITY,
+    ADDR_TORQUE_ENABLE,
+    ERR_ALERT,
+    EXT_MAP,
+    MODEL_NUMBERS,
+    PAN_MAP,
+    PROTOCOL1_MODEL_NUMBERS,
+    JointMap,
+    decode_hardware_error,
+    profile_velocity_units,
+)
 from stabilizer.interfaces import JointState
 from stabilizer.kinematics import (
-    EXT_MOTOR_RANGE_RAD,
     EXT_SPEED_LIMIT_RAD_S,
-    PAN_RANGE_RAD,
     PAN_SPEED_LIMIT_RAD_S,
     JointGoal,
     clamp_goal,
 )
 
-# Control table addresses (docs/reference.md §6).
-ADDR_MAX_POSITION_LIMIT = 48
-ADDR_MIN_POSITION_LIMIT = 52
-ADDR_TORQUE_ENABLE = 64
-ADDR_HARDWARE_ERROR = 70
-ADDR_PROFILE_VELOCITY = 112
-ADDR_GOAL_POSITION = 116
-ADDR_PRESENT_POSITION = 132
-
-MODEL_NUMBERS = {"mx64": 311, "mx28": 30}
-PROTOCOL1_MODEL_NUMBERS = {310: "mx64", 29: "mx28"}
-TICKS_PER_REV = 4096
-PROFILE_VELOCITY_RPM_PER_UNIT = 0.229
-ALERT_BIT = 0x80
 DRAIN_S = 0.02
 """Wait before a retry for a late reply to arrive and be flushed (longer than any servo's
 return delay plus a USB latency-timer period)."""
 
-HARDWARE_ERRORS = {1: "input voltage", 4: "overheating", 8: "motor encoder",
-                   16: "electrical shock", 32: "overload"}
-"""Hardware error status bits (address 70) -> names."""
-
 
 class BusFault(RuntimeError):
     """The bus or a servo failed past its retries; the message is the one-line reason."""
-
-
-def decode_hardware_error(status: int) -> list[str]:
-    """Names of the bits set in a hardware error status byte (unknown bits as 'bit N')."""
-    names = [name for bit, name in HARDWARE_ERRORS.items() if status & bit]
-    names += [f"bit {b}" for b in range(8) if status & (1 << b) and (1 << b) not in HARDWARE_ERRORS]
-    return names
-
-
-def profile_velocity_units(speed_rad_s: float) -> int:
-    """Profile velocity register value for a speed limit: rad/s -> rpm / 0.229."""
-    return int(round(speed_rad_s * 60.0 / (2 * np.pi) / PROFILE_VELOCITY_RPM_PER_UNIT))
-
-
-@dataclass(frozen=True)
-class JointMap:
-    """Joint angle (rad) <-> servo ticks: tick = zero_tick + sign * rad * 4096 / 2 pi, with the
-    joint limits (rad) turned into tick limits inside the servo's 0..4095."""
-
-    zero_tick: int
-    range_rad: tuple[float, float]
-    sign: int = 1
-
-    def tick_limits(self) -> tuple[int, int]:
-        """Inclusive tick range that corresponds to the joint limits (and fits 0..4095)."""
-        a, b = (self.zero_tick + self.sign * r * TICKS_PER_REV / (2 * np.pi)
-                for r in self.range_rad)
-        lo, hi = int(np.ceil(min(a, b))), int(np.floor(max(a, b)))
-        return max(lo, 0), min(hi, TICKS_PER_REV - 1)
-
-    def to_tick(self, angle_rad: float) -> int:
-        """Nearest tick inside the tick limits."""
-        lo, hi = self.tick_limits()
-        tick = self.zero_tick + self.sign * angle_rad * TICKS_PER_REV / (2 * np.pi)
-        return int(np.clip(round(tick), lo, hi))
-
-    def to_rad(self, tick: int) -> float:
-        return self.sign * (tick - self.zero_tick) * 2 * np.pi / TICKS_PER_REV
-
-
-PAN_MAP = JointMap(zero_tick=2048, range_rad=PAN_RANGE_RAD)
-"""Pan: tick 2048 = Theta1 0 (arm along +x); the start pose Theta1 = pi/2 is tick 3072."""
-EXT_MAP = JointMap(zero_tick=1024, range_rad=EXT_MOTOR_RANGE_RAD)
-"""Extension motor: tick 1024 = d3 at 0.33 m; the 12 cm of travel spans about 1118 ticks."""
 
 
 def encode_goal(goal: JointGoal, maps: tuple[JointMap, JointMap] = (PAN_MAP, EXT_MAP)
@@ -351,7 +304,7 @@ class DynamixelActuators:
                     if result != sdk.COMM_SUCCESS:
                         failed = s
                         break
-                    alerts |= bool(error & ALERT_BIT)
+                    alerts |= bool(error & ERR_ALERT)
                     values.append(int.from_bytes(bytes(data), "little", signed=True))
             if failed is None and result == sdk.COMM_SUCCESS:
                 return values, alerts

@@ -28,14 +28,14 @@ from scipy.linalg import expm
 from scipy.optimize import lsq_linear
 
 from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD, PAN_RANGE_RAD, JointGoal, goal_for
-from stabilizer.preview import ServoModel
+from stabilizer.preview import ClosedLoopModel
 
 LEAD_S = 0.0835
 """Capture to servo acting, simulator budget (sim.backend): camera 72.5 ms, mean 50 Hz bus
 wait 10 ms, transfer 1 ms."""
 
 
-def state_space(model: ServoModel) -> tuple[np.ndarray, np.ndarray]:
+def state_space(model: ClosedLoopModel) -> tuple[np.ndarray, np.ndarray]:
     """Controllable canonical form of B0 / (s^3 + A2 s^2 + A1 s + A0): x = (y, y', y'')."""
     a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-model.a0, -model.a1, -model.a2]])
     b = np.array([0.0, 0.0, model.b0])
@@ -51,7 +51,7 @@ def zoh(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarr
     return e[:n, :n], e[:n, n]
 
 
-def prediction_matrices(model: ServoModel, frame_period_s: float, lead_s: float,
+def prediction_matrices(model: ClosedLoopModel, frame_period_s: float, lead_s: float,
                         n_out: int, n_moves: int) -> tuple[int, np.ndarray, np.ndarray]:
     """(k0, F, G): the response at capture times t + k T, k = k0 .. k0 + n_out - 1, is
     F x + G u for the state x when the next goal acts (t + lead_s) and goals u_0..u_{M-1}
@@ -80,7 +80,7 @@ def prediction_matrices(model: ServoModel, frame_period_s: float, lead_s: float,
 class JointMPC:
     """Receding-horizon goals for one joint over its internal servo model (eq. MPC)."""
 
-    model: ServoModel
+    model: ClosedLoopModel
     frame_period_s: float
     bounds_rad: tuple[float, float]
     lead_s: float = LEAD_S
@@ -124,7 +124,8 @@ class MPCShaper:
     """--mpc: both joints by JointMPC over the predicted base trajectory (the
     GoalShaper of stabilizer.loop). Keeps the internal servo models between frames."""
 
-    def __init__(self, pan_model: ServoModel, ext_model: ServoModel, frame_period_s: float,
+    def __init__(self, pan_model: ClosedLoopModel, ext_model: ClosedLoopModel,
+                 frame_period_s: float,
                  lead_s: float = LEAD_S, n_out: int = 14, n_moves: int = 5,
                  move_weight: float = 0.5):
         kw = dict(lead_s=lead_s, n_out=n_out, n_moves=n_moves, move_weight=move_weight)

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from stabilizer.kinematics import JointGoal, goal_for
+from sysid.paper import TABLE2, TAU_D_S
 
 
 class ModelFileError(ValueError):
@@ -25,7 +26,7 @@ class ModelFileError(ValueError):
 
 
 @dataclass(frozen=True)
-class ServoModel:
+class ClosedLoopModel:
     """Closed-loop servo model B0 / (s^3 + A2 s^2 + A1 s + A0) and camera delay tau_d (s)."""
 
     b0: float
@@ -40,13 +41,20 @@ class ServoModel:
         return self.a1 / self.a0
 
 
-PAN_MODEL = ServoModel(4407.3459, 4407.3459, 513.2657, 31.9163)
-EXT_MODEL = ServoModel(1273.4729, 1273.4729, 296.6156, 27.1120, delay_s=0.07648)
-"""docs/reference.md §2: fits reproducing paper Table 2 (DoF-1, DoF-3) and tau_d."""
+def table2_model(servo: str, delay_s: float = 0.0) -> ClosedLoopModel:
+    """The paper's Table 2 closed loop of one servo (unit DC gain: B0 = A0)."""
+    a2, a1, a0 = TABLE2[servo]
+    return ClosedLoopModel(a0, a0, a1, a2, delay_s)
 
 
-def model_from_dict(d: dict) -> ServoModel:
-    """ServoModel from a sysid model file: den = [1, A2, A1, A0] (degree 1..3), num = [B0]."""
+PAN_MODEL = table2_model("MX-64")
+EXT_MODEL = table2_model("MX-28", delay_s=TAU_D_S)
+"""The models used when no sysid file is given: Table 2 (DoF-1, DoF-3) and tau_d."""
+
+
+def model_from_dict(d: dict) -> ClosedLoopModel:
+    """ClosedLoopModel from a sysid model file: den = [1, A2, A1, A0] (degree 1..3),
+    num = [B0]."""
     try:
         num = np.trim_zeros(np.atleast_1d(np.asarray(d["num"], float)), "f")
         den = np.trim_zeros(np.atleast_1d(np.asarray(d["den"], float)), "f")
@@ -59,11 +67,11 @@ def model_from_dict(d: dict) -> ServoModel:
         raise ModelFileError(f"model num must be a single gain B0 (no zeros), got {num.tolist()}")
     asc = (den / den[0])[::-1]                     # c0, c1, ... with the leading c_n = 1
     a2 = asc[2] if asc.size > 2 else 0.0
-    return ServoModel(b0=float(num[0] / den[0]), a0=float(asc[0]), a1=float(asc[1]),
+    return ClosedLoopModel(b0=float(num[0] / den[0]), a0=float(asc[0]), a1=float(asc[1]),
                       a2=float(a2), delay_s=delay)
 
 
-def read_model_file(path: Path) -> tuple[ServoModel, dict]:
+def read_model_file(path: Path) -> tuple[ClosedLoopModel, dict]:
     """A sysid model file: the servo model and the raw dict (for horizon_steps etc.)."""
     try:
         d = json.loads(Path(path).read_text())
@@ -79,7 +87,7 @@ def read_model_file(path: Path) -> tuple[ServoModel, dict]:
         raise ModelFileError(f"{path}: {exc}") from None
 
 
-def inverse_goal(q: np.ndarray, dt_s: float, model: ServoModel) -> float:
+def inverse_goal(q: np.ndarray, dt_s: float, model: ClosedLoopModel) -> float:
     """Goal from three predicted joint values q[k-1], q[k], q[k+1] (dt apart): the closed loop
     inverted to second order, u = (A0 q + A1 q' + A2 q'') / B0."""
     qd = (q[2] - q[0]) / (2 * dt_s)
@@ -92,8 +100,8 @@ class LagAwareShaper:
     """--preview: per joint, invert its servo model over the predicted trajectory at its
     horizon (the GoalShaper of stabilizer.loop)."""
 
-    pan_model: ServoModel
-    ext_model: ServoModel
+    pan_model: ClosedLoopModel
+    ext_model: ClosedLoopModel
     horizon_pan: int
     horizon_ext: int
     frame_period_s: float

@@ -11,11 +11,6 @@ from __future__ import annotations
 import numpy as np
 import scipy.signal
 
-# Paper Table 2 closed loops (docs/reference.md §2): unit DC gain, no zeros.
-DOF1_DEN = np.array([1.0, 31.9163, 513.2657, 4407.3459])
-DOF3_DEN = np.array([1.0, 27.1120, 296.6156, 1273.4729])
-TAU_D_S = 0.07648
-
 RAO_GARNIER_NUM = np.array([-6400.0, 1600.0])
 RAO_GARNIER_DEN = np.array([1.0, 5.0, 408.0, 416.0, 1600.0])
 

@@ -13,15 +13,14 @@ import time
 import numpy as np
 import pytest
 
-from sim import emulator as em
+import stabilizer.dynamixel_table as dxt
 from sim.emulator import PtyEmulator, ScheduledFault, make_bus
-from stabilizer.dynamixel_backend import (
+from stabilizer.dynamixel_backend import BusFault, DynamixelActuators, default_servos
+from stabilizer.dynamixel_table import (
     EXT_MAP,
     PAN_MAP,
-    BusFault,
-    DynamixelActuators,
+    PROFILE_VELOCITY_LIMITS,
     decode_hardware_error,
-    default_servos,
     profile_velocity_units,
 )
 from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, JointGoal
@@ -40,7 +39,7 @@ def emu():
 
 def _torque(e) -> list[int]:
     with e.lock:
-        return [d.register(em.TORQUE_ENABLE, 1) for d in e.bus.devices.values()]
+        return [d.register(dxt.ADDR_TORQUE_ENABLE, 1) for d in e.bus.devices.values()]
 
 
 def _reg(e, dxl_id, address, size=4) -> int:
@@ -54,14 +53,50 @@ def test_register_values_and_decoding():
     assert decode_hardware_error(0x25) == ["input voltage", "overheating", "overload"]
     assert PAN_MAP.to_tick(START_PAN_RAD) == 3072
     assert PAN_MAP.tick_limits() == (0, 4095) and EXT_MAP.tick_limits() == (1024, 2141)
+    assert PROFILE_VELOCITY_LIMITS == (46, 125)
+
+
+def test_control_table_matches_the_reference():
+    """docs/reference.md §6, typed here independently of stabilizer.dynamixel_table."""
+    items = {"model_number": (0, 2), "baud_rate": (8, 1), "return_delay_time": (9, 1),
+             "torque_enable": (64, 1), "hardware_error_status": (70, 1),
+             "position_p_gain": (84, 2), "position_i_gain": (82, 2), "position_d_gain": (80, 2),
+             "profile_velocity": (112, 4), "goal_position": (116, 4),
+             "present_current": (126, 2), "present_position": (132, 4),
+             "present_temperature": (146, 1)}
+    for name, (addr, size) in items.items():
+        assert dxt.CONTROL_TABLE[name][:2] == (addr, size), name
+        assert dxt.ADDRESS[addr][:2] == (name, size)
+    assert (dxt.ADDR_GOAL_POSITION, dxt.ADDR_PRESENT_POSITION, dxt.ADDR_TORQUE_ENABLE,
+            dxt.ADDR_HARDWARE_ERROR) == (116, 132, 64, 70)
+    assert dxt.EEPROM_END == 64 and dxt.TABLE_SIZE == 147
+    assert all(e == (a < 64) for a, _, _, e in dxt.CONTROL_TABLE.values())
+    assert dxt.MODEL_NUMBERS == {"mx64": 311, "mx28": 30}
+    assert dxt.PROTOCOL1_MODEL_NUMBERS == {310: "mx64", 29: "mx28"}
+    assert (dxt.ERR_OVERLOAD, dxt.ERR_OVERHEATING, dxt.ERR_ALERT) == (0x20, 0x04, 0x80)
+    assert dxt.BAUD_RATES[1] == 57600 and dxt.BAUD_RATES[3] == 1_000_000
+    assert dxt.RAD_PER_TICK * 4096 == pytest.approx(2 * np.pi, rel=1e-15)
+    assert dxt.RAD_S_PER_VELOCITY_UNIT == pytest.approx(0.229 * 2 * np.pi / 60, rel=1e-15)
+
+
+def test_joint_maps_round_trip():
+    """Both maps: tick = zero + rad * 4096 / 2 pi, inverse exact on ticks, clamped in to_tick."""
+    for m, zero in ((PAN_MAP, 2048), (EXT_MAP, 1024)):
+        for tick in (0, 17, 1024, 2048, 3071, 4095):
+            assert m.nearest_tick(m.to_rad(tick)) == tick
+            assert m.to_rad(tick) == pytest.approx((tick - zero) * 2 * np.pi / 4096, abs=1e-15)
+        assert m.zero_shaft_rad == pytest.approx(zero * 2 * np.pi / 4096, rel=1e-15)
+    assert PAN_MAP.nearest_tick(np.pi) == 4096 and PAN_MAP.to_tick(np.pi) == 4095
+    assert EXT_MAP.nearest_tick(-0.1) < 1024 and EXT_MAP.to_tick(-0.1) == 1024
 
 
 def test_setup_and_closed_loop_over_the_bus(emu):
     with DynamixelActuators(emu.port, baud=BAUD) as act:
         assert _torque(emu) == [1, 1]
-        assert _reg(emu, 1, em.PROFILE_VELOCITY) == 46 and _reg(emu, 2, em.PROFILE_VELOCITY) == 125
-        assert (_reg(emu, 2, em.MIN_POSITION_LIMIT), _reg(emu, 2, em.MAX_POSITION_LIMIT)) == (
-            1024, 2141)
+        pv = dxt.ADDR_PROFILE_VELOCITY
+        assert _reg(emu, 1, pv) == 46 and _reg(emu, 2, pv) == 125
+        assert (_reg(emu, 2, dxt.ADDR_MIN_POSITION_LIMIT),
+                _reg(emu, 2, dxt.ADDR_MAX_POSITION_LIMIT)) == (1024, 2141)
         goal = JointGoal(START_PAN_RAD + 0.2, START_EXT_MOTOR_RAD - 0.5)
         t_end = time.monotonic() + 1.2
         while time.monotonic() < t_end:
@@ -188,4 +223,4 @@ def test_cli_scheduled_overload_ends_with_torque_off(tmp_path):
     out, _ = proc.communicate(timeout=10)
     servos = json.loads(out)["servos"]
     assert [servos[i]["torque"] for i in ("1", "2")] == [0, 0]
-    assert servos["1"]["hardware_error"] == em.HW_OVERLOAD
+    assert servos["1"]["hardware_error"] == dxt.ERR_OVERLOAD

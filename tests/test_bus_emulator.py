@@ -10,6 +10,7 @@ import dynamixel_sdk as sdk
 import numpy as np
 import pytest
 
+import stabilizer.dynamixel_table as dxt
 from sim import emulator as em
 from sim.emulator import PtyEmulator, ScheduledFault, make_bus, wire_time_s
 from stabilizer.dynamixel_backend import DynamixelActuators, WaitingPortHandler
@@ -36,16 +37,16 @@ def test_ping_read_write_round_trips(bus_and_port):
     t0 = time.monotonic()
     assert ph.ping(port, 9)[1] == sdk.COMM_RX_TIMEOUT  # a missing id times out
     assert 0.02 < time.monotonic() - t0 < 0.5
-    assert ph.read4ByteTxRx(port, 1, em.PRESENT_POSITION) == (3072, sdk.COMM_SUCCESS, 0)
-    assert ph.write4ByteTxRx(port, 2, em.PROFILE_VELOCITY, 125) == (sdk.COMM_SUCCESS, 0)
+    assert ph.read4ByteTxRx(port, 1, dxt.ADDR_PRESENT_POSITION) == (3072, sdk.COMM_SUCCESS, 0)
+    assert ph.write4ByteTxRx(port, 2, dxt.ADDR_PROFILE_VELOCITY, 125) == (sdk.COMM_SUCCESS, 0)
     with emu.lock:
-        assert bus.devices[2].register(em.PROFILE_VELOCITY, 4) == 125
+        assert bus.devices[2].register(dxt.ADDR_PROFILE_VELOCITY, 4) == 125
     # Control-table rules of the real servo: EEPROM locked under torque, read-only registers.
-    assert ph.write1ByteTxRx(port, 1, em.TORQUE_ENABLE, 1) == (sdk.COMM_SUCCESS, 0)
-    assert ph.write4ByteTxRx(port, 1, em.MAX_POSITION_LIMIT, 3000)[1] == em.p2.ERR_ACCESS
-    assert ph.write4ByteTxRx(port, 1, em.PRESENT_POSITION, 5)[1] == em.p2.ERR_ACCESS
-    assert ph.write2ByteTxRx(port, 1, em.GOAL_POSITION, 5)[1] == em.p2.ERR_DATA_LENGTH
-    assert ph.write4ByteTxRx(port, 1, em.GOAL_POSITION, 5000)[1] == em.p2.ERR_DATA_LIMIT
+    assert ph.write1ByteTxRx(port, 1, dxt.ADDR_TORQUE_ENABLE, 1) == (sdk.COMM_SUCCESS, 0)
+    assert ph.write4ByteTxRx(port, 1, dxt.ADDR_MAX_POSITION_LIMIT, 3000)[1] == em.p2.ERR_ACCESS
+    assert ph.write4ByteTxRx(port, 1, dxt.ADDR_PRESENT_POSITION, 5)[1] == em.p2.ERR_ACCESS
+    assert ph.write2ByteTxRx(port, 1, dxt.ADDR_GOAL_POSITION, 5)[1] == em.p2.ERR_DATA_LENGTH
+    assert ph.write4ByteTxRx(port, 1, dxt.ADDR_GOAL_POSITION, 5000)[1] == em.p2.ERR_DATA_LIMIT
     with emu.lock:
         assert bus.devices[1].rejected_goals == 1
 
@@ -53,23 +54,24 @@ def test_ping_read_write_round_trips(bus_and_port):
 def test_sync_and_bulk_round_trips_move_the_servos(bus_and_port):
     bus, emu, port, ph = bus_and_port
     for i in (1, 2):
-        ph.write1ByteTxRx(port, i, em.TORQUE_ENABLE, 1)
-    sw = sdk.GroupSyncWrite(port, ph, em.GOAL_POSITION, 4)
+        ph.write1ByteTxRx(port, i, dxt.ADDR_TORQUE_ENABLE, 1)
+    sw = sdk.GroupSyncWrite(port, ph, dxt.ADDR_GOAL_POSITION, 4)
     sw.addParam(1, list((3172).to_bytes(4, "little")))
     sw.addParam(2, list((1400).to_bytes(4, "little")))
     assert sw.txPacket() == sdk.COMM_SUCCESS
     time.sleep(0.6)  # P loop Kp = 850/128 1/s: 98 % there after 0.6 s
-    sr = sdk.GroupSyncRead(port, ph, em.PRESENT_POSITION, 4)
+    sr = sdk.GroupSyncRead(port, ph, dxt.ADDR_PRESENT_POSITION, 4)
     sr.addParam(1)
     sr.addParam(2)
     assert sr.txRxPacket() == sdk.COMM_SUCCESS
-    got = [sr.getData(i, em.PRESENT_POSITION, 4) for i in (1, 2)]
+    got = [sr.getData(i, dxt.ADDR_PRESENT_POSITION, 4) for i in (1, 2)]
     assert abs(got[0] - 3172) <= 3 and abs(got[1] - 1400) <= 3
     br = sdk.GroupBulkRead(port, ph)
-    br.addParam(1, em.MODEL_NUMBER, 2)
-    br.addParam(2, em.GOAL_POSITION, 4)
+    br.addParam(1, dxt.ADDR_MODEL_NUMBER, 2)
+    br.addParam(2, dxt.ADDR_GOAL_POSITION, 4)
     assert br.txRxPacket() == sdk.COMM_SUCCESS
-    assert br.getData(1, em.MODEL_NUMBER, 2) == 311 and br.getData(2, em.GOAL_POSITION, 4) == 1400
+    assert br.getData(1, dxt.ADDR_MODEL_NUMBER, 2) == 311
+    assert br.getData(2, dxt.ADDR_GOAL_POSITION, 4) == 1400
 
 
 def test_tick_timing_follows_baud_and_return_delay():
@@ -101,12 +103,12 @@ def test_faults_drop_corrupt_overload(bus_and_port):
     emu.inject(ScheduledFault("crc", 0, count=1))
     assert ph.ping(port, 1)[1] == sdk.COMM_RX_CORRUPT
     assert bus.faults.dropped == 1 and bus.faults.corrupted == 1
-    ph.write1ByteTxRx(port, 2, em.TORQUE_ENABLE, 1)
+    ph.write1ByteTxRx(port, 2, dxt.ADDR_TORQUE_ENABLE, 1)
     emu.inject(ScheduledFault("overload", 0, dxl_id=2))
-    value, result, error = ph.read1ByteTxRx(port, 2, em.HARDWARE_ERROR_STATUS)
-    assert (value, result, error) == (em.HW_OVERLOAD, sdk.COMM_SUCCESS, em.p2.ERR_ALERT)
-    assert ph.read1ByteTxRx(port, 2, em.TORQUE_ENABLE)[0] == 0  # shutdown turned torque off
-    assert ph.write1ByteTxRx(port, 2, em.TORQUE_ENABLE, 1)[1] & 0x7F == em.p2.ERR_RESULT_FAIL
+    value, result, error = ph.read1ByteTxRx(port, 2, dxt.ADDR_HARDWARE_ERROR)
+    assert (value, result, error) == (dxt.ERR_OVERLOAD, sdk.COMM_SUCCESS, dxt.ERR_ALERT)
+    assert ph.read1ByteTxRx(port, 2, dxt.ADDR_TORQUE_ENABLE)[0] == 0  # shutdown turned torque off
+    assert ph.write1ByteTxRx(port, 2, dxt.ADDR_TORQUE_ENABLE, 1)[1] & 0x7F == em.p2.ERR_RESULT_FAIL
 
 
 def test_scheduled_fault_parsing():
@@ -125,7 +127,7 @@ def test_emulate_cli_serves_and_reports(tmp_path):
     assert port.openPort() and port.setBaudRate(1_000_000)
     ph = sdk.PacketHandler(2.0)
     assert ph.ping(port, 1)[:2] == (311, sdk.COMM_SUCCESS)
-    assert ph.write1ByteTxRx(port, 1, em.TORQUE_ENABLE, 1) == (sdk.COMM_SUCCESS, 0)
+    assert ph.write1ByteTxRx(port, 1, dxt.ADDR_TORQUE_ENABLE, 1) == (sdk.COMM_SUCCESS, 0)
     port.closePort()
     out, err = proc.communicate(timeout=10)
     assert proc.returncode == 0, err

@@ -9,6 +9,7 @@ import time
 import dynamixel_sdk as sdk
 import pytest
 
+import stabilizer.dynamixel_table as dxt
 from sim import protocol2 as p2
 
 
@@ -119,9 +120,9 @@ def test_status_packets_are_accepted_by_the_sdk(sdk_port):
     os.write(master, p2.encode_status(3, 0, value.to_bytes(4, "little")))
     ph.readTx(port, 3, 132, 4)
     _drain(master)
-    os.write(master, p2.encode_status(3, p2.ERR_ALERT, value.to_bytes(4, "little")))
+    os.write(master, p2.encode_status(3, dxt.ERR_ALERT, value.to_bytes(4, "little")))
     got, result, error = ph.read4ByteRx(port, 3)
-    assert (got, result, error) == (value, sdk.COMM_SUCCESS, p2.ERR_ALERT)
+    assert (got, result, error) == (value, sdk.COMM_SUCCESS, dxt.ERR_ALERT)
 
 
 def test_stream_decoder_skips_garbage_and_flags_bad_crc():

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from sim.emulator import LoopbackPort, make_bus
-from stabilizer.dynamixel_backend import EXT_MAP, PAN_MAP, DynamixelActuators, encode_goal
+from stabilizer.dynamixel_backend import DynamixelActuators, encode_goal
+from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP
 from stabilizer.kinematics import (
     EXT_MOTOR_RANGE_RAD,
     PAN_RANGE_RAD,

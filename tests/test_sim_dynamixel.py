@@ -6,15 +6,9 @@ import control
 import numpy as np
 import pytest
 
-from sim.dynamixel import (
-    ERR_OVERHEATING,
-    ERR_OVERLOAD,
-    MX28,
-    MX64,
-    RAD_PER_TICK,
-    ControlTableError,
-    SimDynamixel,
-)
+from sim.dynamixel import MX28, MX64, ControlTableError, SimDynamixel
+from stabilizer.dynamixel_table import ERR_OVERHEATING, ERR_OVERLOAD, RAD_PER_TICK
+from sysid import paper
 
 TABLE2 = {"MX-64": (0.133, 0.539, 10.79, 0.293), "MX-28": (0.294, 0.489, 0.487, 0.650)}
 
@@ -57,9 +51,7 @@ def test_goal_clamped_to_position_limits_and_encoder_quantised():
 def test_calibrated_closed_loop_is_table2(model):
     """The linear part equals docs/reference.md's fitted polynomial, and the simulated shaft
     (P loop on the quantised encoder, exact discretisation at 1 ms) reproduces Table 2."""
-    from sim.dynamixel import TABLE2_DEN
-
-    np.testing.assert_allclose(model.closed_loop_den()[1:], TABLE2_DEN[model.name], rtol=1e-9)
+    np.testing.assert_allclose(model.closed_loop_den()[1:], paper.TABLE2[model.name], rtol=1e-9)
     amp_ticks = 130 if model is MX64 else 652
     s = SimDynamixel(model, theta0_rad=2048 * RAD_PER_TICK)
     s["torque_enable"] = 1

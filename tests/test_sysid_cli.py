@@ -11,7 +11,8 @@ from click.testing import CliRunner
 
 from sysid.cli import main
 from sysid.model_file import Model
-from sysid.synth import DOF3_DEN, TAU_D_S, step_record
+from sysid.paper import DOF3_DEN, TAU_D_S
+from sysid.synth import step_record
 
 JSON_KEYS = {"num", "den", "poles", "zeros", "delay_s", "delay_ci_s", "fit_nrmse",
              "sample_rate_hz", "horizon_steps", "iterations", "converged", "step_info"}

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from sysid import IdentificationFailed, identify
+from sysid.paper import DOF1_DEN, DOF3_DEN, TAU_D_S
 from sysid.stepinfo import horizon_steps
-from sysid.synth import DOF1_DEN, DOF3_DEN, TAU_D_S, prbs, step_record, zoh_response
+from sysid.synth import prbs, step_record, zoh_response
 
 CAMERA_HZ = 26.0
 

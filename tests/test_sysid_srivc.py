@@ -6,18 +6,10 @@ import scipy.signal
 
 from sysid import identify
 from sysid.filters import bank_foh, bank_zoh
+from sysid.paper import DOF1_DEN, DOF3_DEN, TAU_D_S
 from sysid.srivc import srivc, stabilise
 from sysid.stepinfo import step_info
-from sysid.synth import (
-    DOF1_DEN,
-    DOF3_DEN,
-    RAO_GARNIER_DEN,
-    RAO_GARNIER_NUM,
-    TAU_D_S,
-    prbs,
-    step_record,
-    zoh_response,
-)
+from sysid.synth import RAO_GARNIER_DEN, RAO_GARNIER_NUM, prbs, step_record, zoh_response
 
 TABLE2 = {  # paper Table 2: rise, settling, overshoot, peak, bandwidth
     "dof1": (DOF1_DEN, 0.2, (0.133, 0.539, 10.79, 0.293, 2.726)),

@@ -1,0 +1,19 @@
+"""Paper Table 2: the closed-loop servo models and the camera delay tau_d (docs/reference.md §2).
+
+The closed loop of each joint under P-only position control is
+B0 / (s^3 + A2 s^2 + A1 s + A0), third order, no zeros, unit DC gain (B0 = A0). The
+coefficients are the fits that reproduce every row of Table 2; `TAU_D_S` is the delay the
+camera-observed DoF-3 step adds. Everything that needs these numbers imports them from here.
+"""
+
+from __future__ import annotations
+
+TABLE2 = {"MX-64": (31.9163, 513.2657, 4407.3459), "MX-28": (27.1120, 296.6156, 1273.4729)}
+"""(A2, A1, A0) per servo: the DoF-1 pan on an MX-64, the DoF-3 extension on an MX-28."""
+
+DOF1_DEN = (1.0, *TABLE2["MX-64"])
+DOF3_DEN = (1.0, *TABLE2["MX-28"])
+"""Denominators [1, A2, A1, A0] in descending powers of s; the numerator is [A0]."""
+
+TAU_D_S = 0.07648
+"""Camera-observed DoF-3 step: delay of e^(-tau_d s) in front of the model (s)."""
