@@ -8,9 +8,9 @@ position at any time, future included, for the `oracle` predictor), `.ee_true_m(
 `.session_metadata()` and a truth log.
 
 Delay budget (defaults). A camera-observed DoF-3 step identified by sysid against the
-encoder dynamics measures tau_d = 71.9-75.3 ms over seeds 0-9 (median 74.4 ms; paper
-76.48 ms). The paper's figure sits 0.44 ms under the k = 2 boundary (2 frames = 76.92 ms),
-so the budget is centred ~2 ms lower to keep the horizon at 2 frames:
+encoder dynamics measures tau_d = 71.9-75.3 ms over seeds 0-9 (median 74.4 ms). The
+paper's figure (`sysid.paper.TAU_D_S`) sits 0.44 ms under the k = 2 boundary of 2 frames at
+26 Hz, so the budget is centred ~2 ms lower to keep the horizon at 2 frames:
   - camera, capture (mid-exposure) to delivery, 72.5 ms: the rest of the 12 ms exposure
     (6 ms); sensor readout, USB transport and driver buffering (49.5 ms: an Astra-class
     UVC camera reads out in ~33 ms, plus driver/ROS queueing); tag detection (17 ms,

@@ -46,6 +46,7 @@ from stabilizer.dynamixel_table import (
     RAD_PER_TICK,
     RETURN_DELAY_UNIT_S,
     TABLE_SIZE,
+    TICKS_PER_REV,
 )
 
 MODELS = {"mx64": MX64, "mx28": MX28}
@@ -484,7 +485,7 @@ def make_bus(ids: list[int], models: list[str], baud: int = 57600,
         raise ValueError(f"ids must be distinct and in 0..{p2.MAX_ID}: {ids}")
     if baud not in BAUD_RATES.values():
         raise ValueError(f"baud {baud} is not a Dynamixel rate ({sorted(BAUD_RATES.values())})")
-    start_ticks = start_ticks or [2048] * len(ids)
+    start_ticks = start_ticks or [TICKS_PER_REV // 2] * len(ids)
     devices: dict[int, BusDevice] = {}
     for i, m, tick in zip(ids, models, start_ticks, strict=True):
         if m not in MODELS:

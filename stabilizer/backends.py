@@ -13,13 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from predict.paper import N_TRAIN
 from stabilizer.dynamixel_table import PROFILE_VELOCITY_LIMITS
 from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
 from stabilizer.session import SessionMeta, SessionWriter
 from stabilizer.tracker import AprilTagTracker, HomographyPlane
 
-TRAINING_SAMPLES = 3604
-"""Paper: the AR model was fitted on N = 3604 camera samples of motion with motors held."""
 MOTION_ALIASES = {"ar11": "ar"}
 """CLI names of the sim's motion specs (`ar11`: paper Table 3 AR(11) models)."""
 FOV_HALF_M = 0.075
@@ -172,14 +171,14 @@ def make_backend(options: BackendOptions) -> Backend:
 def training_series(options: BackendOptions, fit_s: float | None):
     """The predictor's training data, its rate, the run's options and the time from which
     the run is scored: a separate seeded realisation of a synthetic disturbance
-    (paper-size, N = 3604; scored throughout), or the first fit_s seconds of a recorded one
-    (see recorded_split)."""
+    (paper-size, N_TRAIN samples; scored throughout), or the first fit_s seconds of a
+    recorded one (see recorded_split)."""
     from sim.motion import AR_RATE_HZ, MotionError, motion_from_spec
 
     rate = AR_RATE_HZ
     try:
         if options.motion == "ar11":
-            n = TRAINING_SAMPLES
+            n = N_TRAIN
             motion = motion_from_spec("ar", n / rate, options.seed + TRAINING_SEED_OFFSET)
             t = np.arange(n) / rate
             return np.array([motion.position(ti) for ti in t]), rate, options, 0.0

@@ -113,7 +113,7 @@ def decode_hardware_error(status: int) -> list[str]:
 
 
 def profile_velocity_units(speed_rad_s: float) -> int:
-    """Profile velocity register value for a speed limit: rad/s -> rpm / 0.229."""
+    """Profile velocity register value for a speed limit: rad/s -> rpm / RPM_PER_VELOCITY_UNIT."""
     return int(round(speed_rad_s * 60.0 / (2 * np.pi) / RPM_PER_VELOCITY_UNIT))
 
 
@@ -156,8 +156,9 @@ class JointMap:
         return self.sign * (tick - self.zero_tick) * 2 * np.pi / TICKS_PER_REV
 
 
-PAN_MAP = JointMap(zero_tick=2048, range_rad=PAN_RANGE_RAD)
-"""Pan: tick 2048 = Theta1 0 (arm along +x); the start pose Theta1 = pi/2 is tick 3072, and
-the joint range (-pi, pi) is one turn, ticks 0..4096."""
-EXT_MAP = JointMap(zero_tick=1024, range_rad=EXT_MOTOR_RANGE_RAD)
-"""Extension motor: tick 1024 = d3 at 0.33 m; the 12 cm of travel spans about 1118 ticks."""
+PAN_MAP = JointMap(zero_tick=TICKS_PER_REV // 2, range_rad=PAN_RANGE_RAD)
+"""Pan: the mid tick = Theta1 0 (arm along +x), the start pose Theta1 = pi/2 a quarter turn
+on; the joint range (-pi, pi) is one full turn."""
+EXT_MAP = JointMap(zero_tick=TICKS_PER_REV // 4, range_rad=EXT_MOTOR_RANGE_RAD)
+"""Extension motor: a quarter turn = d3 at its minimum, 0.33 m; the 12 cm of travel spans about
+1118 ticks."""
