@@ -15,7 +15,7 @@ T_stall / (Kemf + b)) fixes J, tau, Kemf and Kp (`calibrate`). The lag tau is th
 third pole; docs/reference.md notes that no realistic inductance gives it, so it stands for the
 firmware's command and sensing lag.
 
-Where the speed limit acts: like the real firmware, a non-zero profile velocity (item 112)
+Where the speed limit acts: like the real firmware, a non-zero profile velocity register
 shapes the goal into a constant-velocity reference; it does not clamp the shaft. Table 2 was
 measured with profile velocity 0 (unlimited), which `sim step` uses by default; the
 stabilizer writes 46 / 125 (1.1 / 3.0 rad/s) for closed-loop runs.
