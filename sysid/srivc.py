@@ -90,45 +90,45 @@ def split_theta(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 def _time_scaled(num, den, t):
     """B/A and t rescaled by the root radius w of A (time unit 1/w s, for conditioning).
 
-    Returns (num_s, den_s, ts, S, w) with theta = S theta_scaled.
+    Returns (num_scaled, den_scaled, t_scaled, S, w) with theta = S theta_scaled.
     """
     num = np.asarray(num, float)
     den = np.asarray(den, float)
     n, m = den.size - 1, num.size - 1
     w = root_radius(den)
-    ts = (np.asarray(t, float) - t[0]) * w
+    t_scaled = (np.asarray(t, float) - t[0]) * w
     S = scale_factors(n, m, w)
-    num_s, den_s = split_theta(np.concatenate([den[1:], num]) / S, n)
-    return num_s, den_s, ts, S, w
+    num_scaled, den_scaled = split_theta(np.concatenate([den[1:], num]) / S, n)
+    return num_scaled, den_scaled, t_scaled, S, w
 
 
 def simulate(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Noise-free output x_hat = B/A u(t - delay) and its time derivative at t (ZOH input)."""
-    num_s, den_s, ts, _, w = _time_scaled(num, den, t)
-    m = num_s.size - 1
-    ub = bank_zoh(den_s, ts, u, delay * w)
-    x = num_s @ ub[m::-1]
-    dx = (num_s @ ub[m + 1 :: -1][: m + 1]) * w
+    num_scaled, den_scaled, t_scaled, _, w = _time_scaled(num, den, t)
+    m = num_scaled.size - 1
+    ub = bank_zoh(den_scaled, t_scaled, u, delay * w)
+    x = num_scaled @ ub[m::-1]
+    dx = (num_scaled @ ub[m + 1 :: -1][: m + 1]) * w
     return x, dx
 
 
 def output_jacobian(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """x_hat and d x_hat / d[a_1..a_n, b_0..b_m, tau] (columns), exact sensitivities."""
-    num_s, den_s, ts, S, w = _time_scaled(num, den, t)
-    n, m = den_s.size - 1, num_s.size - 1
-    ub = bank_zoh(den_s, ts, u, delay * w)
-    x = num_s @ ub[m::-1]
-    xb = bank_foh(den_s, ts, x)
+    num_scaled, den_scaled, t_scaled, S, w = _time_scaled(num, den, t)
+    n, m = den_scaled.size - 1, num_scaled.size - 1
+    ub = bank_zoh(den_scaled, t_scaled, u, delay * w)
+    x = num_scaled @ ub[m::-1]
+    xb = bank_foh(den_scaled, t_scaled, x)
     J = np.column_stack([-xb[n - 1 :: -1].T, ub[m::-1].T]) / S[None, :]
-    dtau = -(num_s @ ub[m + 1 :: -1][: m + 1]) * w
+    dtau = -(num_scaled @ ub[m + 1 :: -1][: m + 1]) * w
     return x, np.column_stack([J, dtau])
 
 
-def _regressors(den_f, ts, u, y, num_s, n, m, delay_s):
+def _regressors(den_f, t_scaled, u, y, num_scaled, n, m, delay_scaled):
     """Prefiltered regressor phi, instrument zeta, target y_f^(n), and x_hat (scaled time)."""
-    ub = bank_zoh(den_f, ts, u, delay_s)
-    x = num_s @ ub[m::-1]
-    yb, xb = bank_foh(den_f, ts, np.vstack([y, x]))
+    ub = bank_zoh(den_f, t_scaled, u, delay_scaled)
+    x = num_scaled @ ub[m::-1]
+    yb, xb = bank_foh(den_f, t_scaled, np.vstack([y, x]))
     uf = ub[m::-1].T
     phi = np.column_stack([-yb[n - 1 :: -1].T, uf])
     zeta = np.column_stack([-xb[n - 1 :: -1].T, uf])
@@ -143,23 +143,23 @@ def _solve_equilibrated(zeta: np.ndarray, phi: np.ndarray, target: np.ndarray) -
     return np.linalg.solve(M, r) * d
 
 
-def _lssvf(ts, u, y, n, m, delay_s):
+def _lssvf(t_scaled, u, y, n, m, delay_scaled):
     """Least-squares state-variable-filter estimate with filter 1/(s+1)^n in scaled time."""
     den_f = np.real(np.poly(-np.ones(n)))
-    ub = bank_zoh(den_f, ts, u, delay_s)
-    yb = bank_foh(den_f, ts, y)
+    ub = bank_zoh(den_f, t_scaled, u, delay_scaled)
+    yb = bank_foh(den_f, t_scaled, y)
     phi = np.column_stack([-yb[n - 1 :: -1].T, ub[m::-1].T])
     d = 1.0 / np.maximum(np.linalg.norm(phi, axis=0), 1e-300)
     theta, *_ = np.linalg.lstsq(phi * d, yb[n], rcond=None)
     return theta * d
 
 
-def _output_loss(theta_s, ts, u, y, n, m, delay_s) -> tuple[float, np.ndarray]:
+def _output_loss(theta_scaled, t_scaled, u, y, n, m, delay_scaled) -> tuple[float, np.ndarray]:
     """Mean squared output error of a scaled-time model (stabilised for simulation)."""
-    num_s, den_s = split_theta(theta_s, n)
-    den_s = stabilise(den_s)
-    ub = bank_zoh(den_s, ts, u, delay_s)
-    x = num_s @ ub[m::-1]
+    num_scaled, den_scaled = split_theta(theta_scaled, n)
+    den_scaled = stabilise(den_scaled)
+    ub = bank_zoh(den_scaled, t_scaled, u, delay_scaled)
+    x = num_scaled @ ub[m::-1]
     return float(np.mean((y - x) ** 2)), x
 
 
@@ -170,16 +170,16 @@ def initial_estimate(t, u, y, n: int, m: int, delay: float = 0.0, n_lambda: int 
     h = np.median(np.diff(t))
     best = None
     for lam in np.geomspace(6.0 / span, 0.5 / h, n_lambda):
-        ts = t * lam
+        t_scaled = t * lam
         try:
-            theta_s = _lssvf(ts, u, y, n, m, delay * lam)
+            theta_scaled = _lssvf(t_scaled, u, y, n, m, delay * lam)
         except np.linalg.LinAlgError:
             continue
-        if not np.all(np.isfinite(theta_s)):
+        if not np.all(np.isfinite(theta_scaled)):
             continue
-        loss, _ = _output_loss(theta_s, ts, u, y, n, m, delay * lam)
+        loss, _ = _output_loss(theta_scaled, t_scaled, u, y, n, m, delay * lam)
         if best is None or loss < best[0]:
-            best = (loss, theta_s * scale_factors(n, m, lam))
+            best = (loss, theta_scaled * scale_factors(n, m, lam))
     if best is None:
         raise np.linalg.LinAlgError("least-squares start failed for every filter bandwidth")
     return split_theta(best[1], n)
@@ -208,16 +208,16 @@ def srivc(
     if not np.isfinite(w) or w <= 0:
         w = 1.0 / np.median(np.diff(t))
     S = scale_factors(n, m, w)
-    ts = t * w
-    dly = delay * w
+    t_scaled = t * w
+    delay_scaled = delay * w
     theta = np.concatenate([np.asarray(den0, float)[1:], np.asarray(num0, float)]) / S
     converged = False
     iterations = 0
     for it in range(1, max_iter + 1):
         iterations = it
-        num_s, den_s = split_theta(theta, n)
-        den_f = stabilise(den_s)
-        phi, zeta, target, _ = _regressors(den_f, ts, u, y, num_s, n, m, dly)
+        num_scaled, den_scaled = split_theta(theta, n)
+        den_f = stabilise(den_scaled)
+        phi, zeta, target, _ = _regressors(den_f, t_scaled, u, y, num_scaled, n, m, delay_scaled)
         new = _solve_equilibrated(zeta, phi, target)
         change = np.linalg.norm(new - theta) / max(np.linalg.norm(new), 1e-300)
         theta = new
@@ -226,13 +226,15 @@ def srivc(
         if change < tol:
             converged = True
             break
-    loss, x = _output_loss(theta, ts, u, y, n, m, dly) if np.all(np.isfinite(theta)) else (
+    finite = np.all(np.isfinite(theta))
+    loss, x = _output_loss(theta, t_scaled, u, y, n, m, delay_scaled) if finite else (
         np.inf,
         np.full_like(y, np.nan),
     )
-    num_s, den_s = split_theta(theta, n)
-    if np.all(np.isfinite(theta)):
-        _, zeta, _, _ = _regressors(stabilise(den_s), ts, u, y, num_s, n, m, dly)
+    num_scaled, den_scaled = split_theta(theta, n)
+    if finite:
+        _, zeta, _, _ = _regressors(stabilise(den_scaled), t_scaled, u, y, num_scaled, n, m,
+                                    delay_scaled)
         P = loss * np.linalg.pinv(zeta.T @ zeta)
     else:
         P = np.full((n + m + 1, n + m + 1), np.nan)
