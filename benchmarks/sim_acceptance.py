@@ -27,7 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sim.backend import SimConfig  # noqa: E402
 from sim.runs import record_session, run_step  # noqa: E402
-from stabilizer.session import px_to_plane, read_session  # noqa: E402
+from stabilizer.homography import apply_homography  # noqa: E402
+from stabilizer.session_reader import read_session  # noqa: E402
 
 TABLE2 = {"pan": dict(rise=0.133, settling=0.539, overshoot=10.79, peak=0.293, bw=2.726),
           "extension": dict(rise=0.294, settling=0.489, overshoot=0.487, peak=0.650,
@@ -85,7 +86,7 @@ def detection(duration_s: float, seed: int) -> dict:
         both, errs = 0, []
         ids = (s.meta.base_tag_id, s.meta.ee_tag_id)
         for f in s.frames():
-            found = {d.tag_id: px_to_plane(h, d.center - 0.5)[0] for d in det.detect(f.image)}
+            found = {d.tag_id: apply_homography(h, d.center - 0.5)[0] for d in det.detect(f.image)}
             both += all(i in found for i in ids)
             truth = [(s.truth["base_x"][f.index], s.truth["base_y"][f.index]),
                      (s.truth["ee_x"][f.index], s.truth["ee_y"][f.index])]

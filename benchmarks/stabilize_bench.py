@@ -305,7 +305,7 @@ def replay(args):
 
     from predict.base import make_predictor
     from stabilizer.replay import fill_gaps, track_session
-    from stabilizer.session import read_session
+    from stabilizer.session_reader import read_session
     tracked = track_session(read_session(args.fit_on))
     base = fill_gaps(tracked.t_s, tracked.base_xy_m)
     pfile = Path(tempfile.mkdtemp()) / "ar.json"

@@ -1,5 +1,6 @@
 """The one predictor interface every method implements, and the registry that builds them by
-name or from a saved file (`predict --save`). The closed loop (`stabilizer`) uses only this."""
+name or from a saved file (`predict --save`). The closed loop (`stabilizer`) uses only its
+streaming part (`StreamingPredictor`)."""
 
 from __future__ import annotations
 
@@ -13,14 +14,9 @@ from predict.rls import RLSPredictor
 
 
 @runtime_checkable
-class Predictor(Protocol):
-    """Streams absolute plane positions (m) and predicts k camera frames ahead."""
-
-    name: str
-
-    def fit(self, series_xy_m: np.ndarray, rate_hz: float) -> Predictor:
-        """Fit on an (N, 2) series in plane metres at rate_hz; NaN rows = missing frames."""
-        ...
+class StreamingPredictor(Protocol):
+    """Streams absolute plane positions (m) and predicts k camera frames ahead: the part of
+    `Predictor` the closed loop uses (the simulator's oracle has only this part)."""
 
     def reset(self) -> None:
         """Forget streaming state, keep fitted parameters."""
@@ -32,6 +28,17 @@ class Predictor(Protocol):
 
     def predict(self, k: int) -> np.ndarray:
         """(2,) absolute plane position k frames ahead of the last update."""
+        ...
+
+
+@runtime_checkable
+class Predictor(StreamingPredictor, Protocol):
+    """A streaming predictor fitted on a series and saved as a file (`predict --save`)."""
+
+    name: str
+
+    def fit(self, series_xy_m: np.ndarray, rate_hz: float) -> Predictor:
+        """Fit on an (N, 2) series in plane metres at rate_hz; NaN rows = missing frames."""
         ...
 
     def to_dict(self) -> dict:

@@ -26,6 +26,24 @@ FORMAT = "predict/1"
 AXES = ("x", "y")
 
 
+def anchored_deviations(series_xy_m: np.ndarray, demean: bool
+                        ) -> tuple[tuple[float, float], dict[str, np.ndarray]]:
+    """The fit prologue shared by the AR-family predictors: the anchor (m; the mean of the
+    complete rows, or the first complete row) and each axis's deviation from it, NaN on
+    every row that misses a coordinate."""
+    xy = np.asarray(series_xy_m, float)
+    valid = ~np.isnan(xy).any(axis=1)
+    if not valid.any():
+        raise ValueError("no valid samples to fit")
+    anchor = np.nanmean(xy[valid], axis=0) if demean else xy[valid][0]
+    deviations = {}
+    for i, ax in enumerate(AXES):
+        dev = xy[:, i] - anchor[i]
+        dev[~valid] = np.nan
+        deviations[ax] = dev
+    return (float(anchor[0]), float(anchor[1])), deviations
+
+
 def arfit_to_dict(f: ARFit) -> dict:
     """An ARFit as JSON-serialisable values (the `fits` entries of a predictor file)."""
     return {
@@ -117,16 +135,9 @@ class LinearPredictor(Coasting):
 
     # --- fitting ---------------------------------------------------------------------------
     def fit(self, series_xy_m: np.ndarray, rate_hz: float) -> LinearPredictor:
-        xy = np.asarray(series_xy_m, float)
         self.rate_hz = float(rate_hz)
-        valid = ~np.isnan(xy).any(axis=1)
-        if not valid.any():
-            raise ValueError("no valid samples to fit")
-        anchor = np.nanmean(xy[valid], axis=0) if self.demean else xy[valid][0]
-        self.mean = (float(anchor[0]), float(anchor[1]))
-        for i, ax in enumerate(AXES):
-            dev = xy[:, i] - anchor[i]
-            dev[~valid] = np.nan
+        self.mean, deviations = anchored_deviations(series_xy_m, self.demean)
+        for ax, dev in deviations.items():
             if self.name == "direct":
                 w1, f1 = direct_fit(dev, 1, self.max_order, self.order)
                 wh, f = direct_fit(dev, self.horizon, self.max_order, self.order)

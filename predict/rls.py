@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from predict.ar import ARFit, fit_ar, lag_matrix
-from predict.predictors import AXES, FORMAT, arfit_from_dict, arfit_to_dict
+from predict.predictors import AXES, FORMAT, anchored_deviations, arfit_from_dict, arfit_to_dict
 from predict.stream import Coasting, dot
 
 LAMBDAS = (0.95, 0.98, 0.99, 0.995, 0.999, 1.0)
@@ -41,12 +41,8 @@ class RLSPredictor(Coasting):
     def fit(self, series_xy_m: np.ndarray, rate_hz: float) -> RLSPredictor:
         xy = np.asarray(series_xy_m, float)
         self.rate_hz = float(rate_hz)
-        valid = ~np.isnan(xy).any(axis=1)
-        anchor = np.nanmean(xy[valid], axis=0) if self.demean else xy[valid][0]
-        self.mean = (float(anchor[0]), float(anchor[1]))
-        for i, ax in enumerate(AXES):
-            dev = xy[:, i] - anchor[i]
-            dev[~valid] = np.nan
+        self.mean, deviations = anchored_deviations(xy, self.demean)
+        for ax, dev in deviations.items():
             f = fit_ar(dev, self.max_order, "ols", self.order)
             self.fits[ax] = f
             self.theta0[ax] = f.coefs.copy()

@@ -51,7 +51,7 @@ from stabilizer.kinematics import (
     JointGoal,
     fk_planar,
 )
-from stabilizer.session import SessionMeta
+from stabilizer.session_meta import SessionMeta
 
 BASE_NOMINAL_XY_M = (0.0, 0.0)
 """Plane origin at the base's start; the start pose puts the end-effector at (0, 0.57)."""

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from stabilizer.homography import plane_to_pixel_homography
+
 FRAME_SIZE_WH = (640, 480)
 FOCAL_PX = 570.0
 HEIGHT_M = 1.5
@@ -57,8 +59,7 @@ class PinholeCamera:
 
     def plane_to_px(self) -> np.ndarray:
         """Homography plane metres (z = 0) -> image pixels: K [r1 r2 t]."""
-        rot, _ = cv2.Rodrigues(self.rvec)
-        return self.camera_matrix @ np.column_stack([rot[:, 0], rot[:, 1], self.tvec])
+        return plane_to_pixel_homography(self.camera_matrix, self.rvec, self.tvec)
 
     def px_to_plane(self) -> np.ndarray:
         """Homography image pixels -> plane metres."""

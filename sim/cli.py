@@ -56,7 +56,7 @@ def cli() -> None:
 def step(joint, amplitude, sensor, duration, seed, rate, camera_mode, profile_velocity, output,
          force, as_json):
     from sim.runs import run_step
-    from stabilizer.session import format_csv
+    from stabilizer.csv_table import format_csv
 
     amplitude = amplitude if amplitude is not None else (0.2 if joint == "pan" else 1.0)
     if not np.isfinite(amplitude) or amplitude == 0:
@@ -119,7 +119,7 @@ def record(output, duration, motion, hold_motors, step_spec, seed, no_blur, nois
     from sim.backend import SimConfig
     from sim.motion import MotionError
     from sim.runs import JOINTS, record_session
-    from stabilizer.session import SessionError
+    from stabilizer.session_meta import SessionError
 
     if not 0 < duration <= 3600:
         raise BadInput(f"duration must be in (0, 3600] s, got {duration}")

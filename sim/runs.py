@@ -20,7 +20,7 @@ from stabilizer.kinematics import (
     reach_to_motor,
     wrap_angle,
 )
-from stabilizer.session import SessionWriter
+from stabilizer.session_writer import SessionWriter, record_frames
 
 STEP_TIME_S = 0.5
 """Step tests command the step at 0.5 s (camera sensor: at the first frame delivery after it),
@@ -28,6 +28,12 @@ on a bus tick, as a step script writing in its bus cycle would: the bus adds onl
 transfer latency. A closed loop pays a further 0-20 ms waiting for the next tick."""
 
 JOINTS = ("pan", "extension")
+
+STEP_TRACKER_SETTINGS = dict(quad_decimate=2.0, quad_sigma=0.0, decode_sharpening=0.0,
+                             max_hamming=2)
+"""The stabilizer's tracker as the rendered-camera step tests were made with: the detector
+pupil-apriltags builds by default (its binding truncates decode_sharpening 0.25 to 0; it
+accepts up to 2 corrected bits), not the tracker's own defaults."""
 
 
 @dataclass
@@ -118,7 +124,7 @@ def run_step(joint: str, amplitude: float, sensor: str, duration_s: float, seed:
         return StepRun(t, u_of(t), y, joint, sensor, amplitude)
     if sensor != "camera":
         raise ValueError(f"sensor must be encoder or camera, got {sensor!r}")
-    tracker = None if camera == "ideal" else _PlaneTracker(sim)
+    tracker = None if camera == "ideal" else step_tracker(sim)
     rows = []
     for frame in sim.camera.frames():
         obs = frame.observation if tracker is None else tracker.observe(frame)
@@ -133,24 +139,12 @@ def run_step(joint: str, amplitude: float, sensor: str, duration_s: float, seed:
     return StepRun(t, u_of(t), y, joint, sensor, amplitude)
 
 
-class _PlaneTracker:
-    """Minimal tag tracker for step tests on rendered frames: pupil-apriltags centres through
-    the camera's image->plane homography (the stabilizer has the full tracker)."""
+def step_tracker(sim: SimBackend):
+    """The stabilizer's AprilTag tracker over the simulator camera's image->plane homography."""
+    from stabilizer.tracker import AprilTagTracker, HomographyPlane
 
-    def __init__(self, sim: SimBackend):
-        import pupil_apriltags
-
-        self.detector = pupil_apriltags.Detector(families="tag36h11")
-        self.h = sim.camera.model.px_to_plane()
-        self.ids = (sim.cfg.base_tag_id, sim.cfg.ee_tag_id)
-
-    def observe(self, frame):
-        from stabilizer.interfaces import Observation
-        from stabilizer.session import px_to_plane
-
-        found = {d.tag_id: px_to_plane(self.h, d.center - 0.5)[0]
-                 for d in self.detector.detect(frame.image)}
-        return Observation(frame.t_s, found.get(self.ids[0]), found.get(self.ids[1]))
+    return AprilTagTracker(HomographyPlane(sim.camera.model.px_to_plane()), sim.cfg.base_tag_id,
+                           sim.cfg.ee_tag_id, **STEP_TRACKER_SETTINGS)
 
 
 def record_session(out: Path, cfg: SimConfig, hold_motors: bool, step: tuple[str, float] | None,
@@ -168,16 +162,14 @@ def record_session(out: Path, cfg: SimConfig, hold_motors: bool, step: tuple[str
                                       f"seed {cfg.seed}.")
     with SessionWriter(out, meta, force=force) as writer:
         sent = False
-        for frame in sim.camera.frames():
+        for frame in record_frames(sim.camera.frames(), writer,
+                                   truth_at=lambda t_s: sim.truth.at(t_s)[:2]):
             if step is not None and not sent and sim.t_s >= STEP_TIME_S:
                 joint, amp = step
                 sim.arm.send(JointGoal(cfg.start_pan_rad + (amp if joint == "pan" else 0.0),
                                        cfg.start_ext_motor_rad
                                        + (amp if joint == "extension" else 0.0)))
                 sent = True
-            writer.add_frame(frame.t_s, frame.image)
-            base, ee, _ = sim.truth.at(frame.t_s)
-            writer.add_truth(frame.t_s, base, ee)
             if progress is not None:
                 progress(frame.t_s)
         for s in sim.bus_log[1:]:

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
-from stabilizer.session import SessionMeta, SessionWriter
+from stabilizer.session_meta import SessionMeta
+from stabilizer.session_writer import SessionWriter, record_frames
 from stabilizer.tracker import AprilTagTracker, HomographyPlane
 
 TRAINING_SAMPLES = 3604
@@ -104,19 +105,17 @@ class Backend:
         return self._record(frames, SessionWriter(target, self.metadata, force=force), tap)
 
     def _record(self, frames, writer: SessionWriter, tap: _GoalTap) -> Iterator[Frame]:
+        def motors_after(frame: Frame):
+            state, goal = self.arm.read(), tap.last_goal
+            return None if goal is None else (goal.pan_rad, state.pan_rad, goal.ext_motor_rad,
+                                              state.ext_motor_rad)
+
+        truth_at = None
+        if self.base_true_m is not None and self.ee_true_m is not None:
+            def truth_at(t_s: float):
+                return self.base_true_m(t_s), self.ee_true_m()
         with writer:
-            for frame in frames:
-                if frame.image is None:
-                    raise BackendError("--record needs image frames (--camera render)")
-                writer.add_frame(frame.t_s, frame.image)
-                yield frame
-                state = self.arm.read()
-                goal = tap.last_goal
-                if goal is not None:
-                    writer.add_motors(frame.t_s, goal.pan_rad, state.pan_rad, goal.ext_motor_rad,
-                                      state.ext_motor_rad)
-                if self.base_true_m is not None and self.ee_true_m is not None:
-                    writer.add_truth(frame.t_s, self.base_true_m(frame.t_s), self.ee_true_m())
+            yield from record_frames(frames, writer, truth_at, motors_after)
 
 
 def _sim_backend(options: BackendOptions) -> Backend:

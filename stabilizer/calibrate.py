@@ -19,8 +19,9 @@ import numpy as np
 
 from stabilizer.camera_live import CameraError, CameraFrames
 from stabilizer.entry import run_command
-from stabilizer.session import SessionError, SessionMeta
-from stabilizer.tracker import TrackerConfigError, apply_homography, detect_tags, make_detector
+from stabilizer.homography import apply_homography
+from stabilizer.session_meta import SessionError, SessionMeta
+from stabilizer.tracker import TrackerConfigError, detect_tags, make_detector
 
 MAX_RESIDUAL_M = 0.003
 """A calibration whose worst tag misses its measured position by more than 3 mm is refused."""

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from stabilizer.interfaces import Frame, Observation
-from stabilizer.session import SessionMeta
+from stabilizer.session_meta import SessionMeta
 
 PREFIX = "stream:"
 

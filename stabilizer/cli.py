@@ -28,6 +28,7 @@ from stabilizer.backends import (
     recorded_split,
     training_series,
 )
+from stabilizer.csv_table import format_csv
 from stabilizer.dynamixel_backend import BusFault
 from stabilizer.entry import run_command
 from stabilizer.faults import DroppingTracker
@@ -42,7 +43,8 @@ from stabilizer.mpc import MPCShaper
 from stabilizer.predictors import LOOP_PREDICTORS, PredictorChoiceError, build_predictor
 from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper, ModelFileError, read_model_file
 from stabilizer.replay import ReplayError, fill_gaps, recorded_errors, track_session
-from stabilizer.session import SessionError, format_csv, read_session
+from stabilizer.session_meta import SessionError
+from stabilizer.session_reader import read_session
 from stabilizer.tracker import TrackerConfigError
 
 PAPER = {"reduction_x_pct": 19.4, "reduction_y_pct": 20.1}

@@ -15,7 +15,7 @@ from stabilizer.camera_live import CameraError, CameraFrames
 from stabilizer.camera_stream import PREFIX, StreamCamera, StreamError
 from stabilizer.dynamixel_backend import DynamixelActuators, default_servos
 from stabilizer.interfaces import Frame, Tracker
-from stabilizer.session import SessionError, SessionMeta
+from stabilizer.session_meta import SessionError, SessionMeta
 from stabilizer.tracker import AprilTagTracker, HomographyPlane, TrackerConfigError
 
 

@@ -16,6 +16,7 @@ from typing import Protocol, TextIO
 
 import numpy as np
 
+from predict.base import StreamingPredictor
 from stabilizer.interfaces import Actuators, Frame, Tracker
 from stabilizer.kinematics import START_PAN_RAD, JointGoal, clamp_goal, goal_for, start_end_effector
 
@@ -26,16 +27,6 @@ LOG_COLUMNS = (
 )
 """One row per tick: s, plane m (measured base/ee, predictions used by each joint), rad
 (goals sent, joint states read), flags (0/1), end-effector error from the target (m)."""
-
-
-class BasePredictor(Protocol):
-    """The part of the `predict` Predictor protocol the loop uses (absolute positions, m)."""
-
-    def reset(self) -> None: ...
-
-    def update(self, t_s: float, xy_m) -> None: ...
-
-    def predict(self, k: int) -> np.ndarray: ...
 
 
 class GoalShaper(Protocol):
@@ -86,7 +77,7 @@ class _Predicted:
     its first measurement, or NaN) falls back to the last measured base (feedback only), so
     no NaN ever becomes a goal."""
 
-    def __init__(self, predictor: BasePredictor, last_base_xy_m: np.ndarray):
+    def __init__(self, predictor: StreamingPredictor, last_base_xy_m: np.ndarray):
         self.predictor, self.last = predictor, last_base_xy_m
 
     def __call__(self, k: int) -> np.ndarray:
@@ -99,7 +90,7 @@ class _Predicted:
         return p if _finite(p) and p.shape == (2,) else self.last
 
 
-def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: BasePredictor,
+def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPredictor,
              actuators: Actuators, config: LoopConfig = LoopConfig(),
              say: TextIO | None = sys.stderr) -> LoopLog:
     """Run the stabilizer over `frames` until they end; return the per-tick log."""

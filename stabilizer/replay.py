@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stabilizer.interfaces import Frame, Observation
-from stabilizer.session import Session
+from stabilizer.session_reader import Session
 from stabilizer.tracker import AprilTagTracker, HomographyPlane
 
 

@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 import pupil_apriltags
 
+from stabilizer.homography import apply_homography
 from stabilizer.interfaces import Frame, Observation
 
 LIBRARY_TO_OPENCV_PX = -0.5
@@ -114,12 +115,6 @@ class PlaneCalibration(Protocol):
     """Maps a detected tag to its position on the table plane (m)."""
 
     def tag_plane_xy_m(self, detection: TagDetection) -> np.ndarray: ...
-
-
-def apply_homography(h: np.ndarray, points_px: np.ndarray) -> np.ndarray:
-    """Projective map of (n, 2) pixels through the 3x3 homography h (x' ~ h [x, 1])."""
-    p = np.c_[points_px, np.ones(len(points_px))] @ np.asarray(h, float).T
-    return p[:, :2] / p[:, 2:3]
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,8 @@ from sim.backend import SimConfig, make_sim
 from sim.cli import main
 from sim.motion import motion_from_spec
 from sim.runs import record_session, run_step
-from stabilizer.session import px_to_plane, read_session
+from stabilizer.homography import apply_homography
+from stabilizer.session_reader import read_session
 
 RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"
 
@@ -74,7 +75,7 @@ def test_rendered_session_tags_found_within_a_millimetre(tmp_path):
     det = pupil_apriltags.Detector(families="tag36h11")
     errs = []
     for f in s.frames():
-        found = {d.tag_id: px_to_plane(h, d.center - 0.5)[0] for d in det.detect(f.image)}
+        found = {d.tag_id: apply_homography(h, d.center - 0.5)[0] for d in det.detect(f.image)}
         assert set(found) == {0, 1}, f"frame {f.index}"
         errs.append(np.hypot(*(found[0] - [s.truth["base_x"][f.index],
                                            s.truth["base_y"][f.index]])))

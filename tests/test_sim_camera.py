@@ -6,7 +6,7 @@ import pupil_apriltags
 import pytest
 
 from sim.camera import PinholeCamera, TagRenderer, canonical_tag36h11
-from stabilizer.session import px_to_plane
+from stabilizer.homography import apply_homography
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +42,7 @@ def test_rendered_positions_within_a_millimetre(detector):
         b = rng.uniform(-0.25, 0.25, 2)
         e = np.array([0, 0.57]) + rng.uniform(-0.25, 0.25, 2)
         img = r.render([[(0, *b, 0.0), (1, *e, rng.uniform(-1, 1))]])
-        found = {d.tag_id: px_to_plane(cam.px_to_plane(), d.center - 0.5)[0]
+        found = {d.tag_id: apply_homography(cam.px_to_plane(), d.center - 0.5)[0]
                  for d in detector.detect(img)}
         assert set(found) == {0, 1}
         errs += [np.hypot(*(found[0] - b)), np.hypot(*(found[1] - e))]
@@ -63,4 +63,4 @@ def test_homography_matches_projection():
     cam = PinholeCamera.overhead((0.1, 0.2))
     pts = np.array([[0.0, 0.0, 0.0], [0.3, -0.1, 0.0], [-0.2, 0.6, 0.0]])
     px, _ = cv2.projectPoints(pts, cam.rvec, cam.tvec, cam.camera_matrix, None)
-    np.testing.assert_allclose(px_to_plane(cam.px_to_plane(), px[:, 0]), pts[:, :2], atol=1e-9)
+    np.testing.assert_allclose(apply_homography(cam.px_to_plane(), px[:, 0]), pts[:, :2], atol=1e-9)

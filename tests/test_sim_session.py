@@ -6,14 +6,11 @@ import cv2
 import numpy as np
 import pytest
 
-from stabilizer.session import (
-    SessionError,
-    SessionMeta,
-    SessionWriter,
-    format_csv,
-    px_to_plane,
-    read_session,
-)
+from stabilizer.csv_table import format_csv
+from stabilizer.homography import apply_homography
+from stabilizer.session_meta import SessionError, SessionMeta
+from stabilizer.session_reader import read_session
+from stabilizer.session_writer import SessionWriter
 
 
 def _meta(**kw) -> SessionMeta:
@@ -103,7 +100,7 @@ def test_homography_from_camera_pose_matches_projection():
                  camera_matrix=k.tolist()).validate()
     plane = np.array([[0.0, 0.0, 0.0], [0.1, 0.4, 0.0], [-0.07, 0.2, 0.0]])
     px, _ = cv2.projectPoints(plane, rvec, tvec, k, None)
-    np.testing.assert_allclose(px_to_plane(meta.homography(), px[:, 0]), plane[:, :2],
+    np.testing.assert_allclose(apply_homography(meta.homography(), px[:, 0]), plane[:, :2],
                                atol=1e-9)
 
 

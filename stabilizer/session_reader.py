@@ -1,0 +1,82 @@
+"""Reading a recorded session (layout in `stabilizer.session_meta`): everything is validated,
+and every problem is a `SessionError` with a one-line message."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stabilizer.csv_table import read_csv
+from stabilizer.interfaces import Frame
+from stabilizer.session_meta import (
+    FRAMES_COLUMNS,
+    FRAMES_CSV,
+    MOTORS_COLUMNS,
+    MOTORS_CSV,
+    SESSION_JSON,
+    TRUTH_COLUMNS,
+    TRUTH_CSV,
+    SessionError,
+    SessionMeta,
+)
+from stabilizer.session_video import read_video
+
+
+@dataclass
+class Session:
+    """A validated recorded session. Implements FrameSource (`frames()` yields grey images)."""
+
+    path: Path
+    meta: SessionMeta
+    frame_t_s: np.ndarray
+    motors: dict[str, np.ndarray] | None
+    truth: dict[str, np.ndarray] | None
+
+    @property
+    def video_path(self) -> Path:
+        return self.path / self.meta.video
+
+    def frames(self) -> Iterator[Frame]:
+        """Frames in capture order; SessionError if the video and frames.csv disagree."""
+        n = 0
+        for n, image in enumerate(read_video(self.video_path), start=1):
+            if n > len(self.frame_t_s):
+                raise SessionError(f"{self.video_path}: more frames than {FRAMES_CSV} rows "
+                                   f"({len(self.frame_t_s)})")
+            if image.shape != (self.meta.frame_height, self.meta.frame_width):
+                raise SessionError(f"{self.video_path}: frame shape {image.shape} differs from "
+                                   f"session.json")
+            yield Frame(index=n - 1, t_s=float(self.frame_t_s[n - 1]), image=image)
+        if n != len(self.frame_t_s):
+            raise SessionError(f"{self.video_path}: {n} frames but {FRAMES_CSV} has "
+                               f"{len(self.frame_t_s)} rows")
+
+
+def read_session(path: Path) -> Session:
+    """Open and validate a session directory (metadata, CSVs, video presence)."""
+    path = Path(path)
+    if not path.is_dir():
+        raise SessionError(f"{path}: not a session directory")
+    js = path / SESSION_JSON
+    if not js.is_file():
+        raise SessionError(f"{path}: no {SESSION_JSON}")
+    try:
+        data = json.loads(js.read_text())
+    except json.JSONDecodeError as exc:
+        raise SessionError(f"{js}: invalid JSON ({exc.msg} at line {exc.lineno})") from None
+    meta = SessionMeta.from_dict(data)
+    if not (path / meta.video).is_file():
+        raise SessionError(f"{path}: video file {meta.video} missing")
+    frames = read_csv(path / FRAMES_CSV, FRAMES_COLUMNS)
+    idx, t = frames["frame"], frames["t"]
+    if not np.array_equal(idx, np.arange(len(idx))):
+        raise SessionError(f"{path / FRAMES_CSV}: frame column must count 0, 1, 2, ...")
+    if len(t) > 1 and not np.all(np.diff(t) > 0):
+        raise SessionError(f"{path / FRAMES_CSV}: capture times must strictly increase")
+    motors = read_csv(path / MOTORS_CSV, MOTORS_COLUMNS) if (path / MOTORS_CSV).exists() else None
+    truth = read_csv(path / TRUTH_CSV, TRUTH_COLUMNS) if (path / TRUTH_CSV).exists() else None
+    return Session(path=path, meta=meta, frame_t_s=t, motors=motors, truth=truth)
