@@ -19,14 +19,20 @@ from stabilizer.homography import plane_to_pixel_homography
 
 FORMAT_VERSION = 1
 SESSION_JSON = "session.json"
-FRAMES_CSV = "frames.csv"
-MOTORS_CSV = "motors.csv"
-TRUTH_CSV = "truth.csv"
 VIDEO_NAMES = ("video.mkv", "video.avi")
 
-FRAMES_COLUMNS = ("frame", "t")
-MOTORS_COLUMNS = ("t", "goal_pan", "present_pan", "goal_ext", "present_ext")
-TRUTH_COLUMNS = ("t", "base_x", "base_y", "ee_x", "ee_y")
+
+@dataclass(frozen=True)
+class CsvFile:
+    """One CSV file of a session: its name in the directory and its columns."""
+
+    name: str
+    columns: tuple[str, ...]
+
+
+FRAMES = CsvFile("frames.csv", ("frame", "t"))
+MOTORS = CsvFile("motors.csv", ("t", "goal_pan", "present_pan", "goal_ext", "present_ext"))
+TRUTH = CsvFile("truth.csv", ("t", "base_x", "base_y", "ee_x", "ee_y"))
 
 SOURCES = ("sim", "camera")
 

@@ -13,13 +13,11 @@ import numpy as np
 from stabilizer.csv_table import read_csv
 from stabilizer.interfaces import Frame
 from stabilizer.session_meta import (
-    FRAMES_COLUMNS,
-    FRAMES_CSV,
-    MOTORS_COLUMNS,
-    MOTORS_CSV,
+    FRAMES,
+    MOTORS,
     SESSION_JSON,
-    TRUTH_COLUMNS,
-    TRUTH_CSV,
+    TRUTH,
+    CsvFile,
     SessionError,
     SessionMeta,
 )
@@ -45,14 +43,14 @@ class Session:
         n = 0
         for n, image in enumerate(read_video(self.video_path), start=1):
             if n > len(self.frame_t_s):
-                raise SessionError(f"{self.video_path}: more frames than {FRAMES_CSV} rows "
+                raise SessionError(f"{self.video_path}: more frames than {FRAMES.name} rows "
                                    f"({len(self.frame_t_s)})")
             if image.shape != (self.meta.frame_height, self.meta.frame_width):
                 raise SessionError(f"{self.video_path}: frame shape {image.shape} differs from "
                                    f"session.json")
             yield Frame(index=n - 1, t_s=float(self.frame_t_s[n - 1]), image=image)
         if n != len(self.frame_t_s):
-            raise SessionError(f"{self.video_path}: {n} frames but {FRAMES_CSV} has "
+            raise SessionError(f"{self.video_path}: {n} frames but {FRAMES.name} has "
                                f"{len(self.frame_t_s)} rows")
 
 
@@ -71,12 +69,17 @@ def read_session(path: Path) -> Session:
     meta = SessionMeta.from_dict(data)
     if not (path / meta.video).is_file():
         raise SessionError(f"{path}: video file {meta.video} missing")
-    frames = read_csv(path / FRAMES_CSV, FRAMES_COLUMNS)
+    frames = read_csv(path / FRAMES.name, FRAMES.columns)
     idx, t = frames["frame"], frames["t"]
     if not np.array_equal(idx, np.arange(len(idx))):
-        raise SessionError(f"{path / FRAMES_CSV}: frame column must count 0, 1, 2, ...")
+        raise SessionError(f"{path / FRAMES.name}: frame column must count 0, 1, 2, ...")
     if len(t) > 1 and not np.all(np.diff(t) > 0):
-        raise SessionError(f"{path / FRAMES_CSV}: capture times must strictly increase")
-    motors = read_csv(path / MOTORS_CSV, MOTORS_COLUMNS) if (path / MOTORS_CSV).exists() else None
-    truth = read_csv(path / TRUTH_CSV, TRUTH_COLUMNS) if (path / TRUTH_CSV).exists() else None
-    return Session(path=path, meta=meta, frame_t_s=t, motors=motors, truth=truth)
+        raise SessionError(f"{path / FRAMES.name}: capture times must strictly increase")
+    return Session(path=path, meta=meta, frame_t_s=t, motors=_optional_csv(path, MOTORS),
+                   truth=_optional_csv(path, TRUTH))
+
+
+def _optional_csv(path: Path, csv_file: CsvFile) -> dict[str, np.ndarray] | None:
+    """The columns of an optional session CSV, or None when the session has no such file."""
+    file = path / csv_file.name
+    return read_csv(file, csv_file.columns) if file.exists() else None

@@ -16,17 +16,7 @@ import numpy as np
 
 from stabilizer.csv_table import write_csv
 from stabilizer.interfaces import Frame
-from stabilizer.session_meta import (
-    FRAMES_COLUMNS,
-    FRAMES_CSV,
-    MOTORS_COLUMNS,
-    MOTORS_CSV,
-    SESSION_JSON,
-    TRUTH_COLUMNS,
-    TRUTH_CSV,
-    SessionError,
-    SessionMeta,
-)
+from stabilizer.session_meta import FRAMES, MOTORS, SESSION_JSON, TRUTH, SessionError, SessionMeta
 from stabilizer.session_video import open_video_writer
 
 
@@ -76,11 +66,11 @@ class SessionWriter:
         self._video.release()
         frames = np.column_stack([np.arange(len(self._frame_t)), self._frame_t]) \
             if self._frame_t else np.zeros((0, 2))
-        (self._tmp / FRAMES_CSV).write_text(_frames_csv(frames))
+        (self._tmp / FRAMES.name).write_text(_frames_csv(frames))
         if self._motors:
-            write_csv(self._tmp / MOTORS_CSV, MOTORS_COLUMNS, np.array(self._motors))
+            write_csv(self._tmp / MOTORS.name, MOTORS.columns, np.array(self._motors))
         if self._truth:
-            write_csv(self._tmp / TRUTH_CSV, TRUTH_COLUMNS, np.array(self._truth))
+            write_csv(self._tmp / TRUTH.name, TRUTH.columns, np.array(self._truth))
         (self._tmp / SESSION_JSON).write_text(self.meta.to_json())
         if self.target.exists():
             if not self.force:
@@ -111,7 +101,7 @@ class SessionWriter:
 
 def _frames_csv(frames: np.ndarray) -> str:
     """frames.csv text: integer frame index, capture time with microsecond-exact digits."""
-    lines = [",".join(FRAMES_COLUMNS)]
+    lines = [",".join(FRAMES.columns)]
     lines += [f"{int(i)},{t:.9f}" for i, t in frames]
     return "\n".join(lines) + "\n"
 
