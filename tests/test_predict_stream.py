@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from statsmodels.tsa.statespace.mlemodel import MLEModel
 
-from predict import PREDICTORS, Predictor, load_predictor, make_predictor
+from predict import PREDICTORS, Predictor, StreamingPredictor, load_predictor, make_predictor
 from predict.analysis import stream_predictions
 from predict.kalman import kinematic_F
 from predict.paper import PAPER_RATE_HZ, TABLE3, simulate_table3
-from predict.predictors import LinearPredictor
+from predict.predictors import LinearPredictor, anchored_deviations
 
 RATE = PAPER_RATE_HZ
 
@@ -140,3 +140,20 @@ def test_fit_accepts_missing_rows(data):
         d = p.describe()
         if d["stationary"]:
             assert all(d["stationary"].values())
+
+
+def test_fit_prologue_anchor_and_missing_rows():
+    xy = np.array([[np.nan, 1.0], [2.0, 3.0], [4.0, np.nan], [6.0, 7.0]])
+    first, dev = anchored_deviations(xy, demean=False)
+    assert first == (2.0, 3.0)
+    np.testing.assert_array_equal(dev["x"], [np.nan, 0.0, np.nan, 4.0])
+    np.testing.assert_array_equal(dev["y"], [np.nan, 0.0, np.nan, 4.0])
+    mean, dev = anchored_deviations(xy, demean=True)
+    assert mean == (4.0, 5.0)  # the mean of the complete rows only
+    np.testing.assert_array_equal(dev["x"], [np.nan, -2.0, np.nan, 2.0])
+    with pytest.raises(ValueError, match="no valid samples"):
+        anchored_deviations(np.full((3, 2), np.nan), demean=False)
+
+
+def test_streaming_part_is_the_loop_interface(fitted):
+    assert all(isinstance(p, StreamingPredictor) for p in fitted.values())
