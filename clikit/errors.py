@@ -1,0 +1,39 @@
+"""Exit codes and the two error types every command raises for its user's mistakes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+EXIT_OK = 0
+EXIT_INTERNAL = 1
+"""A bug: an exception the command did not expect (one line, never a traceback). Python's own
+code for an uncaught exception, so that 3 keeps meaning "the computation failed its checks"."""
+EXIT_BAD_INPUT = 2
+"""Bad input or usage: an option value, a file, an output path (also click's usage errors)."""
+EXIT_FAILED_CHECK = 3
+"""The computation ran but its result failed its own checks (or the hardware faulted)."""
+EXIT_INTERRUPTED = 130
+"""Ctrl-C (SIGINT) or SIGTERM: 128 + SIGINT, the shell's convention, for both signals."""
+
+EXIT_CODES_HELP = ("Exit codes: 0 ok, 2 bad input or usage, 3 the computation failed its own "
+                   "checks, 130 interrupted (Ctrl-C or SIGTERM), 1 internal error.")
+"""The epilog every command's --help shows."""
+
+
+class BadInput(ValueError):
+    """The user's input is unusable (exit 2); the message is the one line printed."""
+
+
+class InputFileError(BadInput):
+    """An input file is unusable; the message reads ``FILE:LINE: reason`` (or ``FILE: reason``)."""
+
+    def __init__(self, path: str | Path, reason: str, line: int | None = None) -> None:
+        self.path = str(path)
+        self.line = line
+        self.reason = reason
+        where = self.path if line is None else f"{self.path}:{line}"
+        super().__init__(f"{where}: {reason}")
+
+
+class FailedCheck(Exception):
+    """The computation ran but its result failed its own checks (exit 3)."""

@@ -1,0 +1,68 @@
+"""Output files: checked before any work starts, never overwritten without --force, written
+atomically (a temporary file in the same directory, fsync, rename; nothing left behind on
+any failure, Ctrl-C included) with the permissions the umask gives, as ``open()`` would."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from clikit.errors import BadInput
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def check_output(path: str | Path | None, force: bool, option: str) -> Path | None:
+    """The output path, or BadInput (exit 2) before any work if it cannot be written: parent
+    missing, not a directory or not writable, a directory where a file is expected, or an
+    existing file without ``force``. None passes through (option not given)."""
+    if path is None:
+        return None
+    p = Path(path)
+    parent = p.parent
+    if p.is_dir():
+        raise BadInput(f"{option} {p}: is a directory, expected a file")
+    if not parent.exists():
+        raise BadInput(f"{option} {p}: directory {parent} does not exist")
+    if not parent.is_dir():
+        raise BadInput(f"{option} {p}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise BadInput(f"{option} {p}: directory {parent} is not writable")
+    if (p.exists() or p.is_symlink()) and not force:
+        raise BadInput(f"{option} {p}: exists; use --force to overwrite")
+    return p
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` to write to (e.g. ``fig.savefig(tmp, format="png")``);
+    renamed onto ``path`` when the block ends normally, removed on any exception."""
+    target = Path(path)
+    fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp made it 0600
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_atomic(path: str | Path, data: str | bytes, encoding: str = "utf-8") -> None:
+    """Write text or bytes to ``path`` atomically (see `atomic_path`)."""
+    with atomic_path(path) as tmp:
+        if isinstance(data, bytes):
+            tmp.write_bytes(data)
+        else:
+            tmp.write_text(data, encoding=encoding)
