@@ -14,7 +14,7 @@ One small layer, importing nothing of the project, so that the pure-numerics pac
 - one CSV column reader with one input error carrying FILE:LINE (`clikit.csvread`).
 """
 
-from clikit.csvread import Table, read_columns
+from clikit.csvread import MISSING_CELLS, Table, read_columns
 from clikit.errors import (
     EXIT_BAD_INPUT,
     EXIT_CODES_HELP,
@@ -39,13 +39,14 @@ from clikit.options import (
     json_option,
     seed_option,
 )
-from clikit.output import atomic_path, check_output, write_atomic
+from clikit.output import atomic_path, check_output, save_png, write_atomic
 from clikit.runner import run
 
 __all__ = [
     "BadInput", "CONTEXT_SETTINGS", "EXIT_BAD_INPUT", "EXIT_CODES_HELP", "EXIT_FAILED_CHECK",
-    "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK", "FailedCheck", "FiniteFloat", "InputFileError",
-    "IntList", "NON_NEGATIVE_FLOAT", "NON_NEGATIVE_INT", "POSITIVE_FLOAT", "POSITIVE_INT", "Table",
-    "atomic_path", "check_output", "duration_option", "force_option", "json_option",
-    "read_columns", "run", "seed_option", "write_atomic",
+    "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK", "FailedCheck", "FiniteFloat",
+    "InputFileError", "IntList", "MISSING_CELLS", "NON_NEGATIVE_FLOAT", "NON_NEGATIVE_INT",
+    "POSITIVE_FLOAT", "POSITIVE_INT", "Table", "atomic_path", "check_output", "duration_option",
+    "force_option", "json_option", "read_columns", "run", "save_png", "seed_option",
+    "write_atomic",
 ]

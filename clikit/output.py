@@ -66,3 +66,9 @@ def write_atomic(path: str | Path, data: str | bytes, encoding: str = "utf-8") -
             tmp.write_bytes(data)
         else:
             tmp.write_text(data, encoding=encoding)
+
+
+def save_png(fig, path: str | Path, dpi: int) -> None:
+    """Write a matplotlib figure as PNG atomically, whatever the file name's extension."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")

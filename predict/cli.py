@@ -1,22 +1,22 @@
 """`predict`: fit and validate predictors of the wearer's motion (the paper's AR(p) by
 Yule-Walker + BIC, and stronger methods), print Table-3-style results, save a predictor file.
 
-Exit codes: 0 ok, 2 bad input or usage (one line on stderr), 3 a computation ran but failed
-its own checks (no usable AR model, non-finite predictions).
+Exit codes (`clikit.errors`): 0 ok, 2 bad input or usage (one line on stderr), 3 a
+computation ran but failed its own checks (no usable AR model, non-finite predictions),
+130 interrupted.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import sys
-import tempfile
 import warnings
 from pathlib import Path
 
 import click
 import numpy as np
 
+import clikit
+from clikit import POSITIVE_FLOAT, POSITIVE_INT, BadInput, FailedCheck, FiniteFloat
 from predict.analysis import (
     acf_pacf,
     adf,
@@ -26,21 +26,13 @@ from predict.analysis import (
 )
 from predict.ar import ARFitError
 from predict.base import PREDICTORS, make_predictor
-from predict.io import InputError, Motion, gap_report, read_motion, resample
+from predict.io import Motion, gap_report, read_motion, resample
 
 MIN_TRAIN = 20  # samples
 PER_ORDER = 5  # training samples per AR order at least
 
 
-class Failed(Exception):
-    """The computation ran but failed its own checks (exit 3)."""
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+PROG = "predict"
 
 
 def method_entry(name: str, train: np.ndarray, rate: float, k: int, jobs, opts: dict):
@@ -48,18 +40,18 @@ def method_entry(name: str, train: np.ndarray, rate: float, k: int, jobs, opts: 
     try:
         p = make_predictor(name, horizon=k, **opts).fit(train, rate)
     except ARFitError as e:
-        raise Failed(f"{name}: {e}") from None
+        raise FailedCheck(f"{name}: {e}") from None
     d = p.describe()
     for ax, reason in (d.get("fallback") or {}).items():
         if reason:
-            click.echo(f"warning: {name} {ax}: {reason}; used {d['estimator'][ax]} instead",
-                       err=True)
+            click.echo(f"{PROG}: warning: {name} {ax}: {reason}; used {d['estimator'][ax]} "
+                       "instead", err=True)
     for key in ("stationary", "filter_stable"):
         if d.get(key) and not all(d[key].values()):
-            raise Failed(f"{name}: unstable model ({key} {d[key]})")
+            raise FailedCheck(f"{name}: unstable model ({key} {d[key]})")
     v, preds = validate_jobs(p, jobs, k)
     if not v["finite"]:
-        raise Failed(f"{name}: non-finite prediction")
+        raise FailedCheck(f"{name}: non-finite prediction")
     entry = {"method": name, "horizon": k, **d,
              "bic": None if d.get("bic") is None else
              {"orders": list(range(1, len(d["bic"]["x"]) + 1)), **d["bic"]},
@@ -135,27 +127,19 @@ def _clean(o):
 
 
 def run(files, marker, horizon, method, max_order, order, rate, validate_files, split,
-        demean, adjusted, as_json, plot, acf_plot, save, force) -> int:
-    if horizon < 1:
-        raise InputError(f"--horizon must be >= 1 (got {horizon})")
-    if not 0 < split < 1:
-        raise InputError(f"--split must be between 0 and 1 (got {split})")
-    if rate <= 0:
-        raise InputError(f"--rate must be positive (got {rate})")
-    if max_order < 1:
-        raise InputError(f"--max-order must be >= 1 (got {max_order})")
-    if method not in (*PREDICTORS, "all", "best"):
-        raise InputError(f"unknown --method {method!r}; choose from "
-                         f"{', '.join(PREDICTORS)}, best, all")
-    if save and Path(save).exists() and not force:
-        raise InputError(f"{save} exists; use --force to overwrite")
+        demean, adjusted, as_json, plot, acf_plot, save, force) -> None:
+    """Fit, validate and report; BadInput for unusable input, FailedCheck after the report
+    when a method failed its checks."""
+    save = clikit.check_output(save, force, "--save")
+    plot = clikit.check_output(plot, force, "--plot")
+    acf_plot = clikit.check_output(acf_plot, force, "--acf-plot")
     if demean and len(files) > 1:
-        raise InputError("--demean needs a single training recording")
+        raise BadInput("--demean needs a single training recording")
 
     def load(f) -> Motion:
         m = resample(read_motion(f, marker), rate)
         for w in m.warnings:
-            click.echo(f"warning: {f}: {w}", err=True)
+            click.echo(f"{PROG}: warning: {f}: {w}", err=True)
         return m
 
     train_m = [load(f) for f in files]
@@ -165,7 +149,7 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
             "longest_frames": max(g["longest_frames"] for g in gaps),
             "longest_s": max(g["longest_s"] for g in gaps)}
     if gsum["missing"]:
-        click.echo(f"warning: {gsum['missing']} missing samples in {gsum['gaps']} gap(s) "
+        click.echo(f"{PROG}: warning: {gsum['missing']} missing samples in {gsum['gaps']} gap(s) "
                    f"(longest {gsum['longest_s']:.2f} s): coasted by the model", err=True)
     if val_m:
         train = concat_recordings([m.xy_m for m in train_m])
@@ -177,20 +161,20 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
     n_train = int((~np.isnan(train).any(axis=1)).sum())
     n_val = sum(int((~np.isnan(xy[s:]).any(axis=1)).sum()) for _, xy, s in jobs)
     if n_train < MIN_TRAIN:
-        raise InputError(f"{n_train} training samples; need at least {MIN_TRAIN}")
+        raise BadInput(f"{n_train} training samples; need at least {MIN_TRAIN}")
     if n_val <= horizon:
-        raise InputError(f"{n_val} validation samples; need more than the horizon ({horizon})")
+        raise BadInput(f"{n_val} validation samples; need more than the horizon ({horizon})")
     usable = min(max_order, n_train // PER_ORDER)
     if order is not None and order > n_train // PER_ORDER:
-        raise InputError(f"--order {order} needs at least {order * PER_ORDER} training samples "
+        raise BadInput(f"--order {order} needs at least {order * PER_ORDER} training samples "
                          f"(have {n_train})")
     if usable < max_order:
-        click.echo(f"warning: max order reduced to {usable} ({n_train} training samples)",
+        click.echo(f"{PROG}: warning: max order reduced to {usable} ({n_train} training samples)",
                    err=True)
     for j, ax in enumerate("xy"):
         v = train[:, j][~np.isnan(train[:, j])]
         if np.ptp(v) == 0:
-            raise InputError(f"training part of coordinate {ax} is constant; nothing to model")
+            raise BadInput(f"training part of coordinate {ax} is constant; nothing to model")
     opts = {"max_order": usable, "order": order, "demean": demean, "adjusted": adjusted}
 
     dev = train - train[int(np.argmax(~np.isnan(train).any(axis=1)))]
@@ -209,7 +193,7 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
         try:
             entries[name], p, preds = method_entry(name, train, rate, horizon, jobs, opts)
             fitted[name] = (p, preds)
-        except Failed as e:
+        except FailedCheck as e:
             failures.append(str(e))
             entries[name] = {"method": name, "error": str(e)}
     if method == "all":
@@ -226,76 +210,63 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
         sl = slice(max(start, horizon), len(t))
         # a prediction made at i is drawn at its target time i + k
         plot_prediction(t[sl], xy[sl], pr[sl.start - horizon: len(t) - horizon],
-                        ho[sl.start - horizon: len(t) - horizon], horizon, primary, Path(plot))
+                        ho[sl.start - horizon: len(t) - horizon], horizon, primary, plot)
     if acf_plot:
         from predict.plots import plot_acf_pacf
 
         plot_acf_pacf({ax: acf_pacf(dev[:, j], usable + 10) for j, ax in enumerate("xy")},
-                      Path(acf_plot))
+                      acf_plot)
     if save and primary in fitted:
-        _atomic_write(Path(save), json.dumps(_clean(fitted[primary][0].to_dict()), indent=1))
+        clikit.write_atomic(save, json.dumps(_clean(fitted[primary][0].to_dict()), indent=1))
     out = _clean(out)
     if as_json:
         click.echo(json.dumps(out))
     elif not (failures and len(entries) == 1):
         click.echo(_human(out))
-    for f in failures:
-        click.echo(f"error: {f}", err=True)
-    return 3 if failures else 0
+    if failures:
+        raise FailedCheck("; ".join(failures))
 
 
-@click.command(context_settings={"help_option_names": ["-h", "--help"]},
-               epilog="Exit codes: 0 ok, 2 bad input or usage, 3 a computation failed its own "
-                      "checks (no usable AR model, non-finite predictions).")
+@click.command(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.EXIT_CODES_HELP)
 @click.argument("files", nargs=-1, required=True, type=click.Path())
 @click.option("--marker", default=None, help="Marker name in a .trc file (e.g. centelbow).")
-@click.option("--horizon", "-k", default=2, show_default=True, help="Prediction horizon (frames).")
-@click.option("--method", default="ar", show_default=True,
-              help=f"One of {', '.join(PREDICTORS)}; 'best' (chosen by inner validation on "
-                   "the training data) or 'all' (compare every method).")
-@click.option("--max-order", default=20, show_default=True, help="Largest AR order for BIC.")
-@click.option("--order", type=int, default=None, help="Fix the AR order instead of BIC.")
-@click.option("--rate", default=26.0, show_default=True, help="Resample to this rate (Hz).")
+@click.option("--horizon", "-k", type=POSITIVE_INT, default=2, show_default=True,
+              help="Prediction horizon (frames).")
+@click.option("--method", type=click.Choice([*PREDICTORS, "best", "all"]), default="ar",
+              show_default=True,
+              help="A predictor; 'best' (chosen by inner validation on the training data) or "
+                   "'all' (compare every method).")
+@click.option("--max-order", type=POSITIVE_INT, default=20, show_default=True,
+              help="Largest AR order for BIC.")
+@click.option("--order", type=POSITIVE_INT, default=None, help="Fix the AR order instead of BIC.")
+@click.option("--rate", type=POSITIVE_FLOAT, default=26.0, show_default=True,
+              help="Resample to this rate (Hz).")
 @click.option("--validate", "validate_files", multiple=True, type=click.Path(),
               help="Validation recording(s); otherwise a chronological --split of FILES.")
-@click.option("--split", default=0.77, show_default=True,
+@click.option("--split", type=FiniteFloat(0.0, 1.0, min_open=True, max_open=True), default=0.77,
+              show_default=True,
               help="Training fraction of each FILE (chronological) without --validate.")
 @click.option("--demean", is_flag=True, help="Deviations from the mean, not the first sample.")
 @click.option("--adjusted", is_flag=True,
               help="Yule-Walker with the unbiased (N-k) autocovariance (may go unstable).")
-@click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
-@click.option("--plot", type=click.Path(), help="Fig. 14: prediction vs truth (PNG).")
-@click.option("--acf-plot", type=click.Path(), help="Fig. 13: ACF and PACF (PNG).")
-@click.option("--save", type=click.Path(), help="Write the fitted predictor (JSON).")
-@click.option("--force", is_flag=True, help="Overwrite an existing --save file.")
+@clikit.json_option
+@click.option("--plot", type=click.Path(path_type=Path), help="Fig. 14: prediction vs truth (PNG).")
+@click.option("--acf-plot", type=click.Path(path_type=Path), help="Fig. 13: ACF and PACF (PNG).")
+@click.option("--save", type=click.Path(path_type=Path), help="Write the fitted predictor (JSON).")
+@clikit.force_option
 def cli(**kw):
     """Fit and validate predictors of the base motion in FILES (motion CSV t,x,y in metres,
     OpenSim .trc with --marker, or a session directory with truth.csv). Several FILES are
     pooled for training, each as deviations from its own first sample."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # statsmodels optimiser chatter; our checks decide
-        try:
-            code = run(**kw)
-        except InputError as e:
-            click.echo(f"error: {e}", err=True)
-            code = 2
-        except Failed as e:
-            click.echo(f"error: {e}", err=True)
-            code = 3
-    return code
+        run(**kw)
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Console-script entry point; usage errors become one line on stderr and exit 2."""
-    try:
-        code = cli.main(args=argv, standalone_mode=False)
-    except click.exceptions.Abort:
-        code = 130
-    except click.exceptions.ClickException as e:
-        click.echo(f"error: {e.format_message()}", err=True)
-        code = 2
-    sys.exit(code or 0)
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point (`predict`): the exit code under the CLI contract (clikit)."""
+    return clikit.run(cli, argv, PROG)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

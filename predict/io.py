@@ -1,25 +1,21 @@
 """Reading motion recordings into plane metres at the camera rate: motion CSV (`t,x,y`, m),
 OpenSim/Vicon `.trc` marker files (mm or m; Y is vertical so the overhead plane is X-Z),
 recorded session directories with `truth.csv`; resampling, gap report and the bad-input
-checks (InputError carries the one-line message the CLI prints with exit code 2)."""
+checks (`clikit.BadInput` carries the one-line message the CLI prints with exit code 2)."""
 
 from __future__ import annotations
 
-import csv
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from clikit import MISSING_CELLS, BadInput, InputFileError, read_columns, write_atomic
 from predict.base import Predictor, load_predictor
 
 IRREGULAR_REL = 0.05  # timestamp spread (max-min of dt, relative to the median) that warns
 GAP_FACTOR = 1.5  # a time step this many median periods long is a gap, not interpolated
-
-
-class InputError(ValueError):
-    """Bad input: unreadable file, missing columns, too few samples, constant series."""
 
 
 @dataclass
@@ -37,62 +33,44 @@ class Motion:
 
 
 def _float(s: str) -> float:
+    """A .trc cell: empty or nan-like = missing (NaN); ValueError unless a finite number."""
     s = s.strip()
-    if s == "" or s.lower() in ("nan", "na", "null"):
+    if s.lower() in MISSING_CELLS:
         return float("nan")
-    return float(s)
+    v = float(s)
+    if not np.isfinite(v):
+        raise ValueError(s)
+    return v
 
 
 def read_motion_csv(path: Path, cols: tuple[str, str, str] = ("t", "x", "y")) -> Motion:
     """Motion CSV: header row with `t,x,y` (metres), `#` comment lines; empty cell = missing."""
-    try:
-        with open(path, newline="") as fh:
-            rows = [r for r in csv.reader(line for line in fh if not line.lstrip().startswith("#"))
-                    if r and any(c.strip() for c in r)]
-    except UnicodeDecodeError as e:
-        raise InputError(f"cannot read {path}: not a text file (byte {e.start} is not UTF-8)"
-                         ) from None
-    except OSError as e:
-        raise InputError(f"cannot read {path}: {e.strerror or e}") from None
-    if not rows:
-        raise InputError(f"{path}: empty file (expected a header row {','.join(cols)})")
-    header = [h.strip() for h in rows[0]]
-    missing = [c for c in cols if c not in header]
-    if missing:
-        raise InputError(f"{path}: missing column(s) {', '.join(missing)} "
-                         f"(found: {', '.join(header) or 'none'})")
-    idx = [header.index(c) for c in cols]
-    data = np.full((len(rows) - 1, 3), np.nan)
-    for i, r in enumerate(rows[1:]):
-        try:
-            data[i] = [_float(r[j]) if j < len(r) else np.nan for j in idx]
-        except ValueError:
-            raise InputError(f"{path}: line {i + 2}: not a number in {r!r}") from None
-    return Motion(data[:, 0], data[:, 1:], str(path))
+    table = read_columns(path, cols, allow_missing=True, min_rows=0)
+    return Motion(table[cols[0]], np.column_stack([table[cols[1]], table[cols[2]]]),
+                  str(path))
 
 
 def read_trc(path: Path, marker: str) -> Motion:
     """OpenSim .trc marker file: marker's X and Z (overhead plane; Y is vertical) in metres."""
     try:
-        lines = Path(path).read_text().splitlines()
+        lines = Path(path).read_text(encoding="utf-8-sig").splitlines()
     except UnicodeDecodeError as e:
-        raise InputError(f"cannot read {path}: not a text file (byte {e.start} is not UTF-8)"
-                         ) from None
+        raise InputFileError(path, f"not a UTF-8 text file (byte {e.start})") from None
     except OSError as e:
-        raise InputError(f"cannot read {path}: {e.strerror or e}") from None
+        raise InputFileError(path, f"cannot read ({e.strerror or e})") from None
     if len(lines) < 6 or not lines[0].startswith("PathFileType"):
-        raise InputError(f"{path}: not a .trc marker file (no PathFileType header)")
+        raise BadInput(f"{path}: not a .trc marker file (no PathFileType header)")
     keys = lines[1].split("\t")
     vals = lines[2].split("\t")
     meta = dict(zip(keys, vals, strict=False))
     units = meta.get("Units", "mm").strip().lower()
     scale = {"mm": 1e-3, "m": 1.0, "cm": 1e-2}.get(units)
     if scale is None:
-        raise InputError(f"{path}: unknown units {units!r} (mm, cm or m)")
+        raise BadInput(f"{path}: unknown units {units!r} (mm, cm or m)")
     names = [n.strip() for n in lines[3].split("\t")]
     markers = [n for n in names[2:] if n]
     if marker not in markers:
-        raise InputError(f"{path}: no marker {marker!r} (markers: {', '.join(markers)})")
+        raise BadInput(f"{path}: no marker {marker!r} (markers: {', '.join(markers)})")
     col = 2 + 3 * markers.index(marker)  # Frame#, Time, then X/Y/Z per marker
     rows = []
     for line in lines[4:]:
@@ -105,9 +83,9 @@ def read_trc(path: Path, marker: str) -> Motion:
             rows.append([_float(f[1]), *(_float(f[c]) if c < len(f) else np.nan
                                           for c in (col, col + 2))])
         except ValueError:
-            raise InputError(f"{path}: not a number in frame {f[0]}") from None
+            raise BadInput(f"{path}: not a finite number in frame {f[0]}") from None
     if not rows:
-        raise InputError(f"{path}: no data rows")
+        raise BadInput(f"{path}: no data rows")
     d = np.asarray(rows)
     return Motion(d[:, 0], d[:, 1:] * scale, f"{path}:{marker}")
 
@@ -116,16 +94,16 @@ def read_motion(path: str | Path, marker: str | None = None) -> Motion:
     """Any supported recording: .trc (needs marker), session directory (truth.csv), CSV."""
     p = Path(path)
     if not p.exists():
-        raise InputError(f"cannot read {p}: no such file or directory")
+        raise InputFileError(p, "no such file or directory")
     if p.is_dir():
         truth = p / "truth.csv"
         if not truth.exists():
-            raise InputError(f"{p}: session directory without truth.csv "
+            raise BadInput(f"{p}: session directory without truth.csv "
                              "(camera sessions need the tracker: use `stabilize`)")
         m = read_motion_csv(truth, ("t", "base_x", "base_y"))
     elif p.suffix.lower() == ".trc":
         if not marker:
-            raise InputError(f"{p}: a .trc file needs --marker NAME")
+            raise BadInput(f"{p}: a .trc file needs --marker NAME")
         m = read_trc(p, marker)
     else:
         m = read_motion_csv(p)
@@ -136,19 +114,19 @@ def read_motion(path: str | Path, marker: str | None = None) -> Motion:
 def check_motion(m: Motion) -> None:
     """Times finite and strictly increasing; each coordinate present and not constant."""
     if len(m.t_s) < 2:
-        raise InputError(f"{m.source}: {len(m.t_s)} sample(s); need a series")
+        raise BadInput(f"{m.source}: {len(m.t_s)} sample(s); need a series")
     if not np.all(np.isfinite(m.t_s)):
-        raise InputError(f"{m.source}: missing or non-numeric time stamps")
+        raise BadInput(f"{m.source}: missing or non-numeric time stamps")
     if np.any(np.diff(m.t_s) <= 0):
         i = int(np.flatnonzero(np.diff(m.t_s) <= 0)[0])
-        raise InputError(f"{m.source}: time stamps not increasing at sample {i + 1} "
+        raise BadInput(f"{m.source}: time stamps not increasing at sample {i + 1} "
                          f"({m.t_s[i]:g} then {m.t_s[i + 1]:g} s)")
     for j, ax in enumerate("xy"):
         v = m.xy_m[:, j][~np.isnan(m.xy_m[:, j])]
         if len(v) == 0:
-            raise InputError(f"{m.source}: coordinate {ax} has no values")
+            raise BadInput(f"{m.source}: coordinate {ax} has no values")
         if np.ptp(v) == 0:
-            raise InputError(f"{m.source}: coordinate {ax} is constant ({v[0]:g} m); "
+            raise BadInput(f"{m.source}: coordinate {ax} is constant ({v[0]:g} m); "
                              "nothing to model")
 
 
@@ -190,23 +168,22 @@ def gap_report(m: Motion) -> dict:
 
 
 def write_motion_csv(path: Path, t_s: np.ndarray, xy_m: np.ndarray, comment: str = "") -> None:
-    """Motion CSV `t,x,y` (metres); NaN written as an empty cell."""
-    with open(path, "w", newline="") as fh:
-        if comment:
-            fh.write(f"# {comment}\n")
-        fh.write("t,x,y\n")
-        for t, (x, y) in zip(t_s, xy_m, strict=True):
-            fh.write(f"{t:.6f},{'' if np.isnan(x) else f'{x:.9g}'},"
+    """Motion CSV `t,x,y` (metres), written atomically; NaN written as an empty cell."""
+    lines = [f"# {comment}\n"] if comment else []
+    lines.append("t,x,y\n")
+    for t, (x, y) in zip(t_s, xy_m, strict=True):
+        lines.append(f"{t:.6f},{'' if np.isnan(x) else f'{x:.9g}'},"
                      f"{'' if np.isnan(y) else f'{y:.9g}'}\n")
+    write_atomic(path, "".join(lines))
 
 
 def read_predictor(path: str | Path) -> Predictor:
-    """A fitted predictor from a `predict --save` file (InputError if it is not one)."""
+    """A fitted predictor from a `predict --save` file (BadInput if it is not one)."""
     try:
         d = json.loads(Path(path).read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise InputError(f"cannot read predictor file {path}: {e}") from None
+        raise BadInput(f"cannot read predictor file {path}: {e}") from None
     try:
         return load_predictor(d)
     except (ValueError, KeyError, TypeError) as e:
-        raise InputError(f"{path}: {e}") from None
+        raise BadInput(f"{path}: {e}") from None

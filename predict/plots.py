@@ -11,6 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from clikit import save_png  # noqa: E402
+
 
 def plot_acf_pacf(stats: dict[str, dict], path: Path) -> None:
     """Fig. 13: ACF (Bartlett band) and PACF (+-2/sqrt(N)) for x and y."""
@@ -33,7 +35,7 @@ def plot_acf_pacf(stats: dict[str, dict], path: Path) -> None:
                 a.set_xlabel("lag (frames)")
     axes[0, 0].legend(loc="upper right")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_png(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -50,5 +52,5 @@ def plot_prediction(t_s: np.ndarray, truth_m: np.ndarray, pred_m: np.ndarray,
     axes[0].legend(loc="upper right")
     axes[1].set_xlabel("time (s)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_png(fig, path, dpi=120)
     plt.close(fig)

@@ -98,11 +98,12 @@ def series_motion(t_s, xy_m, source: str = "series") -> Trajectory:
 
 def recorded_motion(path, marker: str | None = None) -> Trajectory:
     """A motion CSV, .trc marker file or session directory, read with predict.io."""
-    from predict.io import InputError, read_motion
+    from clikit import BadInput
+    from predict.io import read_motion
 
     try:
         m = read_motion(path, marker)
-    except InputError as exc:
+    except BadInput as exc:
         raise MotionError(str(exc)) from None
     return series_motion(m.t_s, m.xy_m, m.source)
 

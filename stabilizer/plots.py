@@ -4,7 +4,6 @@ motion, its prediction and the error over time."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import matplotlib
@@ -15,6 +14,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Ellipse  # noqa: E402
 from scipy.stats import chi2, gaussian_kde  # noqa: E402
 
+from clikit import save_png  # noqa: E402
 from stabilizer.loop import LOG_COLUMNS  # noqa: E402
 
 CONFIDENCE = 0.95
@@ -94,8 +94,6 @@ def plot_runs(runs: dict[str, np.ndarray], path: Path, title: str = "") -> Path:
     if title:
         fig.suptitle(title)
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    fig.savefig(tmp, dpi=110, format="png")
+    save_png(fig, path, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
     return path

@@ -1,83 +1,62 @@
 """``sysid FILE.csv``: continuous-time model and delay of a step response (CLI wiring only).
 
-Exit codes: 0 ok; 2 bad input or usage (one line on stderr); 3 the identification ran but
-its result failed its own checks (unstable, runaway, unconverged, poor fit, delay on the
-bound).  ``--json`` prints exactly one JSON object on stdout; warnings go to stderr.
+Exit codes (`clikit.errors`): 0 ok; 2 bad input or usage (one line on stderr); 3 the
+identification ran but its result failed its own checks (unstable, runaway, unconverged, poor
+fit, delay on the bound); 130 interrupted.  ``--json`` prints exactly one JSON object on
+stdout; warnings go to stderr.
 """
 
 from __future__ import annotations
 
 import json
-import math
-import os
-import sys
-import tempfile
 from pathlib import Path
 
 import click
 import numpy as np
 
+import clikit
+from clikit import POSITIVE_FLOAT, BadInput, FailedCheck, FiniteFloat
 from sysid.delay import IdentificationFailed
 from sysid.identify import identify
-from sysid.io import InputError, read_step_csv, to_rest
+from sysid.io import read_step_csv, to_rest
 from sysid.model_file import Model, dynamics_from_dict
 from sysid.srivc import simulate
 
 PROG = "sysid"
 
 
-class _OneLineErrors(click.Command):
-    """click command whose usage errors and crashes are one line on stderr, never a traceback."""
+class DelayType(click.ParamType):
+    """``auto`` (estimate), ``none`` (no delay) or a fixed delay in seconds >= 0."""
 
-    def main(self, args=None, prog_name=None, **extra):  # noqa: D401 - click override
+    name = "auto|none|SECONDS"
+
+    def convert(self, value, param, ctx):
+        if value is None or not isinstance(value, str):
+            return value
+        low = value.strip().lower()
+        if low in ("auto", "none"):
+            return "auto" if low == "auto" else None
         try:
-            rv = super().main(args=args, prog_name=prog_name, standalone_mode=False, **extra)
-        except click.exceptions.Abort:
-            click.echo(f"{PROG}: aborted", err=True)
-            sys.exit(2)
-        except click.ClickException as exc:
-            click.echo(f"{PROG}: error: {exc.format_message()}", err=True)
-            sys.exit(2)
-        except Exception as exc:  # noqa: BLE001 - the contract is "never a traceback"
-            click.echo(f"{PROG}: internal error: {exc.__class__.__name__}: {exc}", err=True)
-            sys.exit(3)
-        sys.exit(rv if isinstance(rv, int) else 0)
-
-
-def _fail(code: int, message: str) -> int:
-    click.echo(f"{PROG}: {'error' if code == 2 else 'failed'}: {message}", err=True)
-    return code
-
-
-def _parse_delay(text: str):
-    """'auto' | 'none' | seconds >= 0."""
-    low = text.strip().lower()
-    if low in ("auto", "none"):
-        return "auto" if low == "auto" else None
-    try:
-        v = float(text)
-    except ValueError:
-        raise InputError(f"--delay must be auto, none or seconds, not {text!r}") from None
-    if not math.isfinite(v) or v < 0:
-        raise InputError(f"--delay must be >= 0 seconds, not {text!r}")
-    return v
+            return FiniteFloat(min=0.0).convert(value, param, ctx)
+        except click.BadParameter:
+            self.fail(f"must be auto, none or seconds >= 0, not {value!r}", param, ctx)
 
 
 def _load_dynamics(path: str):
     try:
         d = json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise InputError(f"--dynamics {path}: no such file") from None
+        raise BadInput(f"--dynamics {path}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"--dynamics {path}: cannot read ({exc})") from None
+        raise BadInput(f"--dynamics {path}: cannot read ({exc})") from None
     except json.JSONDecodeError as exc:
-        raise InputError(f"--dynamics {path}: not JSON ({exc.msg} at line {exc.lineno})") from None
+        raise BadInput(f"--dynamics {path}: not JSON ({exc.msg} at line {exc.lineno})") from None
     try:
         poles, zeros = dynamics_from_dict(d)
     except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"--dynamics {path}: not a model file (missing or bad {exc})") from None
+        raise BadInput(f"--dynamics {path}: not a model file (missing or bad {exc})") from None
     if np.any(poles.real >= 0):
-        raise InputError(f"--dynamics {path}: model has unstable poles")
+        raise BadInput(f"--dynamics {path}: model has unstable poles")
     return poles, zeros
 
 
@@ -153,89 +132,65 @@ def _human(model: Model, name: str, n_samples: int) -> str:
     return "\n".join(lines)
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
-
-
-def _check_target(path: str | None, force: bool, flag: str) -> Path | None:
-    if path is None:
-        return None
-    p = Path(path)
-    if p.exists() and not force:
-        raise InputError(f"{flag} {path}: file exists; refusing to overwrite without --force")
-    if not p.parent.exists():
-        raise InputError(f"{flag} {path}: directory {p.parent} does not exist")
-    return p
-
-
-@click.command(cls=_OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
+@click.command("sysid", context_settings=clikit.CONTEXT_SETTINGS,
+               epilog=clikit.EXIT_CODES_HELP)
 @click.argument("file", metavar="FILE.csv")
 @click.option("--poles", type=click.IntRange(1, 8), default=3, show_default=True,
               help="Number of poles n of A(s).")
 @click.option("--zeros", type=click.IntRange(0, 7), default=0, show_default=True,
               help="Number of zeros m of B(s) (m < n).")
-@click.option("--delay", "delay_text", default="auto", show_default=True,
-              metavar="auto|none|SECONDS",
+@click.option("--delay", type=DelayType(), default="auto", show_default=True,
               help="Estimate the delay, assume none, or fix it.")
-@click.option("--max-delay", type=float, default=0.3, show_default=True, metavar="SECONDS",
-              help="Upper bound of the delay search.")
-@click.option("--camera-rate", type=float, default=None, metavar="HZ",
+@click.option("--max-delay", type=POSITIVE_FLOAT, default=0.3, show_default=True,
+              metavar="SECONDS", help="Upper bound of the delay search.")
+@click.option("--camera-rate", type=POSITIVE_FLOAT, default=None, metavar="HZ",
               help="Camera rate for the horizon k (default: the data's own rate).")
 @click.option("--dynamics", type=str, default=None, metavar="MODEL.json",
               help="Hold poles and zeros of an earlier fit; estimate only delay and gain.")
-@click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
-@click.option("--plot", type=str, default=None, metavar="PNG", help="Write data, model, residuals.")
-@click.option("--save", type=str, default=None, metavar="MODEL.json", help="Write the model file.")
-@click.option("--force", is_flag=True, help="Allow --save/--plot to overwrite existing files.")
+@clikit.json_option
+@click.option("--plot", type=click.Path(path_type=Path), default=None, metavar="PNG",
+              help="Write data, model, residuals.")
+@click.option("--save", type=click.Path(path_type=Path), default=None, metavar="MODEL.json",
+              help="Write the model file.")
+@clikit.force_option
 @click.option("--t-col", default="t", show_default=True, help="Name of the time column (s).")
 @click.option("--u-col", default="u", show_default=True, help="Name of the command column.")
 @click.option("--y-col", default="y", show_default=True, help="Name of the measured column.")
-@click.option("--min-fit", type=float, default=0.5, show_default=True,
+@click.option("--min-fit", type=FiniteFloat(max=1.0), default=0.5, show_default=True,
               help="Sanity limit on the NRMSE fit (exit 3 below it).")
-def main(file, poles, zeros, delay_text, max_delay, camera_rate, dynamics, as_json, plot, save,
-         force, t_col, u_col, y_col, min_fit):
+def command(file, poles, zeros, delay, max_delay, camera_rate, dynamics, as_json, plot, save,
+            force, t_col, u_col, y_col, min_fit):
     """Identify e^(-tau_d s) B(s)/A(s) from a step response FILE.csv (columns t,u,y) by SRIVC.
 
     Prints the transfer function, tau_d with its 95 % interval, the NRMSE fit, the
     step characteristics of the delay-free model (paper Table 2) and the prediction
-    horizon k = ceil(tau_d / camera period).  Exit 0 ok, 2 bad input, 3 failed checks.
+    horizon k = ceil(tau_d / camera period).
     """
-    try:
-        if zeros >= poles:
-            raise InputError(f"--zeros {zeros} must be smaller than --poles {poles}")
-        if not (math.isfinite(max_delay) and max_delay > 0):
-            raise InputError("--max-delay must be > 0 seconds")
-        if camera_rate is not None and not (math.isfinite(camera_rate) and camera_rate > 0):
-            raise InputError("--camera-rate must be > 0 Hz")
-        delay = _parse_delay(delay_text)
-        save_path = _check_target(save, force, "--save")
-        plot_path = _check_target(plot, force, "--plot")
-        dyn = _load_dynamics(dynamics) if dynamics else None
-        rec = read_step_csv(file, t_col, u_col, y_col)
-        rec, warning = to_rest(rec)
-        if warning:
-            click.echo(f"{PROG}: warning: {warning}", err=True)
-        if delay == "auto" and max_delay >= rec.t[-1] - rec.t[0]:
-            raise InputError("--max-delay is not shorter than the record")
-    except InputError as exc:
-        return _fail(2, str(exc))
+    if zeros >= poles:
+        raise BadInput(f"--zeros {zeros} must be smaller than --poles {poles}")
+    save_path = clikit.check_output(save, force, "--save")
+    plot_path = clikit.check_output(plot, force, "--plot")
+    dyn = _load_dynamics(dynamics) if dynamics else None
+    rec = read_step_csv(file, t_col, u_col, y_col)
+    rec, warning = to_rest(rec)
+    if warning:
+        click.echo(f"{PROG}: warning: {warning}", err=True)
+    if delay == "auto" and max_delay >= rec.t[-1] - rec.t[0]:
+        raise BadInput("--max-delay is not shorter than the record")
     try:
         model = identify(rec.t, rec.u, rec.y, n_poles=poles, n_zeros=zeros, delay=delay,
                          max_delay_s=max_delay, dynamics=dyn, camera_rate_hz=camera_rate,
                          min_fit=min_fit)
     except IdentificationFailed as exc:
-        return _fail(3, str(exc))
+        raise FailedCheck(str(exc)) from None
     except (ValueError, np.linalg.LinAlgError) as exc:
-        return _fail(3, f"identification failed: {exc}")
+        raise FailedCheck(f"identification failed: {exc}") from None
     if as_json:
         click.echo(json.dumps(model.to_dict()))
     else:
         click.echo(_human(model, Path(file).name, rec.t.size))
     if save_path is not None:
-        _write_atomic(save_path, model.to_json() + "\n")
+        clikit.write_atomic(save_path, model.to_json() + "\n")
         click.echo(f"{PROG}: model saved to {save_path}", err=True)
     if plot_path is not None:
         from sysid.plot import plot_fit
@@ -244,8 +199,12 @@ def main(file, poles, zeros, delay_text, max_delay, camera_rate, dynamics, as_js
         title = f"{Path(file).name}: fit {model.fit_nrmse:.4f}, tau_d {1e3 * model.delay_s:.2f} ms"
         plot_fit(plot_path, rec.t, rec.u, rec.y, y_hat, title)
         click.echo(f"{PROG}: plot written to {plot_path}", err=True)
-    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point (`sysid`): the exit code under the CLI contract (clikit)."""
+    return clikit.run(command, argv, PROG)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -8,6 +8,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from clikit import save_png  # noqa: E402
+
 
 def plot_fit(path, t, u, y, y_hat, title: str) -> None:
     """Write data, command, model output and residuals to ``path`` (PNG)."""
@@ -23,5 +25,5 @@ def plot_fit(path, t, u, y, y_hat, title: str) -> None:
     ax2.set_xlabel("time (s)")
     ax2.set_ylabel("residual")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_png(fig, path, dpi=110)
     plt.close(fig)

@@ -17,10 +17,9 @@ VKEYS = {"mae_x_cm", "mae_y_cm", "std_x_cm", "std_y_cm", "hold_mae_x_cm", "hold_
 
 
 def run(args, capsys):
-    with pytest.raises(SystemExit) as e:
-        main([str(a) for a in args])
+    code = main([str(a) for a in args])
     out = capsys.readouterr()
-    return e.value.code, out.out, out.err
+    return code, out.out, out.err
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +135,7 @@ def test_every_bad_input_is_one_line_exit_2(tmp_path, capsys):
         assert code == 2, (what, code, err)
         assert out == "", what
         lines = err.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("error: "), (what, err)
+        assert len(lines) == 1 and lines[0].startswith("predict: error: "), (what, err)
         assert "Traceback" not in err
         messages[what] = lines[0]
     assert "column(s) y" in messages["missing columns"]
@@ -188,7 +187,8 @@ def test_failed_checks_exit_3(tmp_path, capsys, monkeypatch):
 
 
 def test_read_predictor_file(tmp_path, capsys):
-    from predict.io import InputError, read_predictor
+    from clikit import BadInput
+    from predict.io import read_predictor
 
     save = tmp_path / "p.json"
     code, _, err = run([small_csv(tmp_path), "--save", save], capsys)
@@ -196,7 +196,7 @@ def test_read_predictor_file(tmp_path, capsys):
     p = read_predictor(save)
     assert p.name == "ar"
     (tmp_path / "bad.json").write_text('{"format": "other"}')
-    with pytest.raises(InputError, match="not a predictor file"):
+    with pytest.raises(BadInput, match="not a predictor file"):
         read_predictor(tmp_path / "bad.json")
 
 

@@ -1,13 +1,15 @@
 """The sysid CLI contract: exit codes, one-line errors, --json keys, --save, --force."""
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from sysid.cli import main
 from sysid.model_file import Model
@@ -33,7 +35,10 @@ def record(tmp_path_factory):
 
 
 def run(args):
-    return CliRunner().invoke(main, [str(a) for a in args])
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main([str(a) for a in args])
+    return SimpleNamespace(exit_code=code, stdout=out.getvalue(), stderr=err.getvalue())
 
 
 def _one_line_error(res, code=2):
