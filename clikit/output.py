@@ -19,15 +19,23 @@ def _umask() -> int:
     return mask
 
 
-def check_output(path: str | Path | None, force: bool, option: str) -> Path | None:
+def check_output(path: str | Path | None, force: bool, option: str,
+                 directory: bool = False) -> Path | None:
     """The output path, or BadInput (exit 2) before any work if it cannot be written: parent
-    missing, not a directory or not writable, a directory where a file is expected, or an
-    existing file without ``force``. None passes through (option not given)."""
+    missing, not a directory or not writable, a directory where a file is expected (a file
+    where a directory is expected, with ``directory``), or an existing output without
+    ``force``. None passes through (option not given).
+
+    With ``directory`` and ``force`` an existing directory passes: the caller must make sure
+    it is one the tool wrote itself before replacing it.
+    """
     if path is None:
         return None
     p = Path(path)
     parent = p.parent
-    if p.is_dir():
+    if directory and (p.is_file() or (p.exists() and not p.is_dir())):
+        raise BadInput(f"{option} {p}: is a file, expected a directory")
+    if not directory and p.is_dir():
         raise BadInput(f"{option} {p}: is a directory, expected a file")
     if not parent.exists():
         raise BadInput(f"{option} {p}: directory {parent} does not exist")

@@ -1,17 +1,19 @@
 """`sim emulate`: serve an emulated Dynamixel bus on a pty until Ctrl-C (or --duration).
 
 Point any Protocol 2.0 client at the link, e.g.
-`stabilize --backend dynamixel --port /tmp/dxl`.
+`stabilize --backend dynamixel --port /tmp/dxl`. Stopped by Ctrl-C or SIGTERM it still
+prints its summary, then exits as every command does when interrupted (130, `clikit`).
 """
 
 from __future__ import annotations
 
 import json
-import signal
 from pathlib import Path
 
 import click
 
+import clikit
+from clikit import BadInput, IntList
 from sim.emulator import (
     BAUD_RATES,
     MODELS,
@@ -24,22 +26,17 @@ from stabilizer.dynamixel_backend import EXT_MAP, PAN_MAP
 from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
 
 
-def _int_list(text: str, what: str) -> list[int]:
-    try:
-        return [int(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise click.BadParameter(f"{what} must be comma-separated integers, got {text!r}") from None
-
-
-@click.command("emulate")
+@click.command("emulate", context_settings=clikit.CONTEXT_SETTINGS,
+               epilog=clikit.EXIT_CODES_HELP)
 @click.option("--link", required=True, type=click.Path(path_type=Path),
               help="Symlink to create for the pty (the 'serial port' clients open).")
-@click.option("--ids", default="1,2", show_default=True, help="Servo ids, comma-separated.")
+@click.option("--ids", type=IntList(min=0), default="1,2", show_default=True,
+              help="Servo ids, comma-separated.")
 @click.option("--models", default="mx64,mx28", show_default=True,
               help=f"Model per id ({', '.join(MODELS)}).")
 @click.option("--baud", default=57600, show_default=True, type=int,
               help="Bus baud rate; a client at another rate gets no replies, as on hardware.")
-@click.option("--start-ticks", default=None,
+@click.option("--start-ticks", type=IntList(min=0), default=None,
               help="Initial positions (ticks) per id; default: the arm's start pose.")
 @click.option("--fault", "faults", multiple=True, metavar="KIND:T[:N]",
               help="Inject a fault at T s (world clock; without a world, after start): "
@@ -50,27 +47,30 @@ def _int_list(text: str, what: str) -> list[int]:
                    "or serve free-standing servos with any ids.")
 @click.option("--motion", default="ar11", show_default=True,
               help="World: the wearer's motion (as stabilize --motion).")
-@click.option("--seed", type=int, default=0, show_default=True, help="World: motion seed.")
+@clikit.seed_option()
 @click.option("--camera", type=click.Choice(["ideal", "render"]), default="ideal",
               show_default=True, help="World: exact positions + noise, or rendered frames.")
 @click.option("--camera-link", type=click.Path(path_type=Path), default=None,
               help="World: serve the camera on this Unix socket (stabilize --camera-device "
                    "stream:PATH); the world clock starts when the client reads frames.")
-@click.option("--duration", type=float, default=None,
-              help="World: session length (s, default 60; the emulator exits 3 s after it). "
-                   "No world: stop after this many seconds.")
-@click.option("--force", is_flag=True, help="Replace an existing symlink at --link.")
-@click.option("--json", "as_json", is_flag=True, help="Print the final summary as one JSON object.")
+@clikit.duration_option(None)
+@clikit.force_option
+@clikit.json_option
 def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, camera,
-            camera_link, duration, force, as_json):
-    """Serve an emulated Dynamixel Protocol 2.0 bus (MX-64/MX-28 control tables) on a pty."""
-    id_list = _int_list(ids, "--ids")
+            camera_link, duration_s, force, as_json):
+    """Serve an emulated Dynamixel Protocol 2.0 bus (MX-64/MX-28 control tables) on a pty.
+
+    With the world, --duration is the session length (default 60 s; the emulator exits 3 s
+    after it) and --seed the motion's seed; without, it stops after --duration seconds.
+    --force replaces a stale symlink or socket at --link / --camera-link.
+    """
+    id_list = ids
     model_list = [m.strip().lower() for m in models.split(",") if m.strip()]
     if start_ticks is None:
         default = [PAN_MAP.to_tick(START_PAN_RAD), EXT_MAP.to_tick(START_EXT_MOTOR_RAD)]
         ticks = (default + [2048] * len(id_list))[:len(id_list)]
     else:
-        ticks = _int_list(start_ticks, "--start-ticks")
+        ticks = start_ticks
     try:
         if baud not in BAUD_RATES.values():
             raise ValueError(f"--baud {baud} is not a Dynamixel rate "
@@ -85,40 +85,38 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
             raise ValueError("the world has ids 1,2 = mx64,mx28; use --no-world for others")
         if camera_link is not None and not world:
             raise ValueError("--camera-link needs the world")
-        if duration is not None and duration <= 0:
-            raise ValueError(f"--duration must be positive, got {duration}")
         bus = None if world else make_bus(id_list, model_list, baud, ticks)
     except ValueError as exc:
-        raise click.UsageError(str(exc)) from None
+        raise BadInput(str(exc)) from None
     for path in (link, camera_link):
         if path is None:
             continue
         if (path.is_symlink() or path.is_socket()) and force:
             path.unlink()
         elif path.exists() or path.is_symlink():
-            raise click.UsageError(f"{path} exists; use --force to replace a stale link")
+            raise BadInput(f"{path} exists; use --force to replace a stale link")
     session = None
     if world:
         from sim.emulator_world import WorldSession
         from sim.motion import MotionError
 
         try:
-            session = WorldSession(motion, seed, camera, duration or 60.0, camera_link, baud)
+            session = WorldSession(motion, seed, camera, duration_s or 60.0, camera_link, baud)
         except (MotionError, OSError, ValueError) as exc:
-            raise click.UsageError(str(exc)) from None
+            raise BadInput(str(exc)) from None
         bus = session.bus
-        duration = None
+        duration_s = None
     emu = PtyEmulator(bus, link, schedule, world=session)
     names = ", ".join(f"{i} ({m})" for i, m in zip(id_list, model_list, strict=True))
     click.echo(f"emulating ids {names} at {baud} baud on {emu.port} -> {link}; Ctrl-C stops",
                err=True)
-    signal.signal(signal.SIGTERM, _sigterm)  # a plain kill also removes the link
+    interrupted = False
     try:
-        emu.serve(duration)
-    except KeyboardInterrupt:
-        pass
+        emu.serve(duration_s)
+    except KeyboardInterrupt:  # clikit.run turns SIGTERM into this too
+        interrupted = True
     finally:
-        emu.close()
+        emu.close()  # removes the link
     summary = {
         "port": emu.port, "link": str(link), "baud": baud,
         "elapsed_s": round(emu.elapsed_s(), 3),
@@ -136,7 +134,14 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
     }
     if as_json:
         click.echo(json.dumps(summary))
-        return
+    else:
+        _print_summary(summary)
+    if interrupted:
+        raise KeyboardInterrupt  # the summary is out; exit as an interrupted command
+
+
+def _print_summary(summary: dict) -> None:
+    """The summary as a short table on stdout."""
     click.echo(f"{'packets in':<16}{summary['packets_in']}\n{'replies out':<16}"
                f"{summary['replies_out']}\n{'dropped/corrupt':<16}{summary['dropped']}/"
                f"{summary['corrupted']}")
@@ -146,9 +151,5 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
                    f"{s['goal_writes']:>7} {s['rejected_goals']:>9}")
 
 
-def _sigterm(signum, frame):
-    raise KeyboardInterrupt
-
-
 if __name__ == "__main__":
-    emulate()
+    raise SystemExit(clikit.run(emulate, None, "sim emulate"))

@@ -3,22 +3,22 @@ the pixel-to-plane homography that session.json stores (`plane_homography_px_to_
 
 Procedure: lay at least four tags of the tracker's family flat at the height the arm's tags
 move in, measure their centres in the plane frame (x right, y forward, metres), capture one
-frame, run `python -m stabilizer.calibrate FRAME --tag ID:X,Y ...`. With five or more tags
-the fit is over-determined and its residual is checked; a bad residual exits 3.
+frame, run `stabilize-calibrate FRAME --tag ID:X,Y ...`. With five or more tags the fit is
+over-determined and its residual is checked; a bad residual exits 3 (`clikit.errors`).
 """
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import click
 import cv2
 import numpy as np
 
+import clikit
+from clikit import NON_NEGATIVE_INT, POSITIVE_FLOAT, BadInput, FailedCheck
 from stabilizer.camera_live import CameraError, CameraFrames
-from stabilizer.entry import run_command
 from stabilizer.session import SessionError, SessionMeta
 from stabilizer.tracker import TrackerConfigError, apply_homography, detect_tags, make_detector
 
@@ -26,8 +26,11 @@ MAX_RESIDUAL_M = 0.003
 """A calibration whose worst tag misses its measured position by more than 3 mm is refused."""
 
 
-class CalibrationError(ValueError):
-    """Too few known tags seen (bad input) - one line."""
+PROG = "stabilize-calibrate"
+
+
+class CalibrationError(BadInput):
+    """Too few known tags seen, or an unreadable frame (bad input) - one line."""
 
 
 def fit_plane_homography(centres_px: np.ndarray, plane_xy_m: np.ndarray
@@ -67,9 +70,12 @@ def _parse_tag(text: str) -> tuple[int, tuple[float, float]]:
     try:
         tag, xy = text.split(":")
         x, y = (float(v) for v in xy.split(","))
-        return int(tag), (x, y)
+        tag_id = int(tag)
     except ValueError:
-        raise click.BadParameter(f"--tag wants ID:X,Y (metres), got {text!r}") from None
+        raise BadInput(f"--tag wants ID:X,Y (metres), got {text!r}") from None
+    if tag_id < 0 or not (np.isfinite(x) and np.isfinite(y)):
+        raise BadInput(f"--tag wants an id >= 0 and finite X,Y (metres), got {text!r}")
+    return tag_id, (x, y)
 
 
 def _first_frame(source: str) -> np.ndarray:
@@ -86,26 +92,27 @@ def _first_frame(source: str) -> np.ndarray:
     return frame.image
 
 
-@click.command("calibrate")
+@click.command(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.EXIT_CODES_HELP)
 @click.argument("source")
 @click.option("--tag", "tags", multiple=True, required=True, metavar="ID:X,Y",
               help="A tag of known centre position in the plane (m); at least 4, 5+ checks.")
 @click.option("--family", default="tag36h11", show_default=True)
-@click.option("--base-id", type=int, default=0, show_default=True)
-@click.option("--ee-id", type=int, default=1, show_default=True)
-@click.option("--tag-size", "tag_size_m", type=float, default=0.04, show_default=True,
+@click.option("--base-id", type=NON_NEGATIVE_INT, default=0, show_default=True,
+              help="Tag id on the wearer's base.")
+@click.option("--ee-id", type=NON_NEGATIVE_INT, default=1, show_default=True,
+              help="Tag id on the end effector.")
+@click.option("--tag-size", "tag_size_m", type=POSITIVE_FLOAT, default=0.04, show_default=True,
               help="Black-square side of the arm's tags (m).")
-@click.option("--rate", "rate_hz", type=float, default=26.0, show_default=True,
+@click.option("--rate", "rate_hz", type=POSITIVE_FLOAT, default=26.0, show_default=True,
               help="Nominal camera rate (Hz) written to the calibration.")
 @click.option("--out", "out_path", type=click.Path(path_type=Path), required=True,
               help="Calibration JSON (session.json fields) for stabilize --calibration.")
-@click.option("--force", is_flag=True, help="Overwrite --out.")
-@click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
+@clikit.force_option
+@clikit.json_option
 def command(source, tags, family, base_id, ee_id, tag_size_m, rate_hz, out_path, force,
             as_json):
     """Fit the plane homography from a frame (SOURCE: image, video file or camera index)."""
-    if out_path.exists() and not force:
-        raise CalibrationError(f"{out_path} exists (use --force to overwrite)")
+    clikit.check_output(out_path, force, "--out")
     known = dict(_parse_tag(t) for t in tags)
     try:
         image = _first_frame(source)
@@ -125,13 +132,11 @@ def command(source, tags, family, base_id, ee_id, tag_size_m, rate_hz, out_path,
            "tags_missing": report["missing"], "max_residual_mm": worst * 1e3,
            "checked": report["checked"]}
     if report["checked"] and worst > MAX_RESIDUAL_M:
-        raise _FailedCalibration(f"worst tag misses its measured position by {worst * 1e3:.1f} "
+        raise FailedCheck(f"worst tag misses its measured position by {worst * 1e3:.1f} "
                                  f"mm (> {MAX_RESIDUAL_M * 1e3:.0f} mm): re-measure the tags")
-    tmp = out_path.with_name(f".{out_path.name}.tmp")
-    tmp.write_text(meta.to_json())
-    tmp.replace(out_path)
+    clikit.write_atomic(out_path, meta.to_json())
     if not report["checked"]:
-        click.echo("calibrate: warning: only 4 tags, the fit is exact and unchecked; "
+        click.echo(f"{PROG}: warning: only 4 tags, the fit is exact and unchecked; "
                    "use 5 or more", err=True)
     if as_json:
         click.echo(json.dumps(out))
@@ -141,15 +146,10 @@ def command(source, tags, family, base_id, ee_id, tag_size_m, rate_hz, out_path,
                    (f", not seen: {report['missing']}" if report["missing"] else ""))
 
 
-class _FailedCalibration(Exception):
-    """The fit ran but failed its residual check (exit 3)."""
-
-
-def main(argv=None) -> int:
-    """Console entry point: exit 2 on bad input, 3 when the fit fails its residual check."""
-    return run_command(command, argv, "stabilize-calibrate", "calibrate",
-                       ((CalibrationError, "error", 2), (_FailedCalibration, "check failed", 3)))
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point (`stabilize-calibrate`): the exit code under the CLI contract."""
+    return clikit.run(command, argv, PROG)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -27,7 +27,8 @@ def _emulator(tmp_path, *args):
 def _stop(proc) -> dict:
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=20)
-    assert proc.returncode == 0, err
+    # the summary is printed, then the emulator exits as an interrupted command
+    assert proc.returncode == 130 and err.splitlines()[-1] == "sim emulate: interrupted", err
     return json.loads(out)
 
 

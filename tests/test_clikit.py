@@ -176,6 +176,18 @@ def test_check_output(tmp_path):
         check_output(f / "p.json", False, "--plot")
 
 
+def test_check_output_directory(tmp_path):
+    (tmp_path / "file").write_text("thesis")
+    with pytest.raises(BadInput, match="is a file, expected a directory"):
+        check_output(tmp_path / "file", True, "-o", directory=True)
+    (tmp_path / "sess").mkdir()
+    with pytest.raises(BadInput, match="exists; use --force"):
+        check_output(tmp_path / "sess", False, "-o", directory=True)
+    assert check_output(tmp_path / "sess", True, "-o", directory=True) == tmp_path / "sess"
+    assert check_output(tmp_path / "new", False, "-o", directory=True) == tmp_path / "new"
+    assert (tmp_path / "file").read_text() == "thesis"
+
+
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only directories")
 def test_check_output_read_only_directory(tmp_path):
     ro = tmp_path / "ro"

@@ -23,10 +23,7 @@ RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"
 ])
 def test_shipped_step_csvs_regenerate_byte_identical(tmp_path, name, args):
     out = tmp_path / name
-    with pytest.raises(SystemExit) as exc:
-        main(["step", *args, "-o", str(out)])
-        raise SystemExit(0)
-    assert (exc.value.code or 0) == 0
+    assert main(["step", *args, "-o", str(out)]) == 0
     assert out.read_bytes() == (RECORDINGS / name).read_bytes()
 
 

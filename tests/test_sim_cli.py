@@ -10,11 +10,9 @@ from stabilizer.session import read_csv, read_session
 
 
 def run(capsys, *args):
-    with pytest.raises(SystemExit) as exc:
-        main(list(args))
-        raise SystemExit(0)
+    code = main(list(args))
     out, err = capsys.readouterr()
-    return exc.value.code or 0, out, err
+    return code, out, err
 
 
 def test_step_csv_and_refusal(tmp_path, capsys):
