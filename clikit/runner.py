@@ -2,8 +2,10 @@
 
 ``PROG: error: MESSAGE`` (2) for usage errors and `BadInput`, ``PROG: failed: MESSAGE`` (3)
 for `FailedCheck`, ``PROG: interrupted`` (130) for Ctrl-C and SIGTERM, ``PROG: internal
-error: Type: message`` (1) for anything else. SIGTERM is turned into KeyboardInterrupt while
-the command runs, so ``finally`` blocks and context managers clean up on a plain ``kill`` too.
+error: Type: message`` (1) for anything else; a closed stdout pipe (``| head``) ends quietly
+with 130 as well, the reader having interrupted the command. SIGTERM is turned into
+KeyboardInterrupt while the command runs, so ``finally`` blocks and context managers clean up
+on a plain ``kill`` too.
 """
 
 from __future__ import annotations
