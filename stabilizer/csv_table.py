@@ -1,5 +1,6 @@
 """Numeric CSV tables with a header row: written with a fixed float format (equal data gives
-equal bytes), read back into named columns with one-line `SessionError`s on bad input."""
+equal bytes), read back into named columns (`clikit.read_columns`) with one-line
+`SessionError`s on bad input."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from clikit import InputFileError, read_columns
 from stabilizer.session_meta import SessionError
 
 
@@ -29,30 +31,11 @@ def write_csv(path: Path, columns: Iterable[str], rows: np.ndarray, fmt: str = "
 
 
 def read_csv(path: Path, required: Iterable[str]) -> dict[str, np.ndarray]:
-    """Read a numeric CSV with a header ('#' comment lines allowed) into column arrays;
-    SessionError when the file, a required column or a number is missing or bad."""
-    path = Path(path)
-    if not path.is_file():
-        raise SessionError(f"{path}: file not found")
-    lines = [ln.strip() for ln in path.read_text().splitlines()]
-    lines = [ln for ln in lines if ln and not ln.startswith("#")]
-    if not lines:
-        raise SessionError(f"{path}: empty (no header row)")
-    header = [h.strip() for h in lines[0].split(",")]
-    missing = [c for c in required if c not in header]
-    if missing:
-        raise SessionError(f"{path}: missing column(s) {', '.join(missing)} "
-                           f"(header is {','.join(header)})")
-    data = np.zeros((len(lines) - 1, len(header)))
-    for i, ln in enumerate(lines[1:]):
-        cells = ln.split(",")
-        if len(cells) != len(header):
-            raise SessionError(f"{path}: line {i + 2} has {len(cells)} fields, "
-                               f"expected {len(header)}")
-        try:
-            data[i] = [float(c) for c in cells]
-        except ValueError:
-            raise SessionError(f"{path}: line {i + 2} is not numeric: {ln[:60]!r}") from None
-    if not np.all(np.isfinite(data)):
-        raise SessionError(f"{path}: contains NaN or infinite values")
-    return {name: data[:, j] for j, name in enumerate(header)}
+    """Every column of a numeric CSV with a header ('#' comment lines allowed), read by the
+    shared column reader (`clikit.read_columns`); SessionError when the file, a required
+    column or a number is missing or bad."""
+    try:
+        table = read_columns(path, tuple(required), all_columns=True, min_rows=0)
+    except InputFileError as exc:
+        raise SessionError(str(exc)) from None
+    return dict(table.columns)
