@@ -29,6 +29,7 @@ from sim.backend import SimConfig  # noqa: E402
 from sim.runs import record_session, run_step  # noqa: E402
 from stabilizer.homography import apply_homography  # noqa: E402
 from stabilizer.session_reader import read_session  # noqa: E402
+from stabilizer.tracker import SafeDetector  # noqa: E402
 
 TABLE2 = {"pan": dict(rise=0.133, settling=0.539, overshoot=10.79, peak=0.293, bw=2.726),
           "extension": dict(rise=0.294, settling=0.489, overshoot=0.487, peak=0.650,
@@ -74,7 +75,6 @@ def delays(seeds: int, models: dict) -> list[dict]:
 
 
 def detection(duration_s: float, seed: int) -> dict:
-    import pupil_apriltags
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "s"
@@ -82,7 +82,7 @@ def detection(duration_s: float, seed: int) -> dict:
                        hold_motors=True, step=None, force=False)
         s = read_session(out)
         h = s.meta.homography()
-        det = pupil_apriltags.Detector(families="tag36h11")
+        det = SafeDetector(families="tag36h11")
         both, errs = 0, []
         ids = (s.meta.base_tag_id, s.meta.ee_tag_id)
         for f in s.frames():

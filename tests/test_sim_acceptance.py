@@ -4,7 +4,6 @@ the shipped recordings, and replay of a recorded motion."""
 from pathlib import Path
 
 import numpy as np
-import pupil_apriltags
 import pytest
 
 from sim.backend import SimConfig, make_sim
@@ -13,6 +12,7 @@ from sim.motion import motion_from_spec
 from sim.runs import record_session, run_step
 from stabilizer.homography import apply_homography
 from stabilizer.session_reader import read_session
+from stabilizer.tracker import SafeDetector
 
 RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"
 
@@ -69,7 +69,7 @@ def test_rendered_session_tags_found_within_a_millimetre(tmp_path):
                    step=None, force=False)
     s = read_session(out)
     h = s.meta.homography()
-    det = pupil_apriltags.Detector(families="tag36h11")
+    det = SafeDetector(families="tag36h11")
     errs = []
     for f in s.frames():
         found = {d.tag_id: apply_homography(h, d.center - 0.5)[0] for d in det.detect(f.image)}

@@ -2,16 +2,16 @@
 
 import cv2
 import numpy as np
-import pupil_apriltags
 import pytest
 
 from sim.camera import PinholeCamera, TagRenderer, canonical_tag36h11
 from stabilizer.homography import apply_homography
+from stabilizer.tracker import SafeDetector
 
 
 @pytest.fixture(scope="module")
 def detector():
-    return pupil_apriltags.Detector(families="tag36h11")
+    return SafeDetector(families="tag36h11")
 
 
 def test_canonical_bitmap_is_cv2_rotated_180():
