@@ -10,6 +10,7 @@ import numpy as np
 from statsmodels.tsa.stattools import acf, adfuller, pacf
 
 from predict.base import Predictor, make_predictor
+from predict.stream import pause_frames
 
 CM = 100.0
 SEPARATOR = 64  # NaN rows between concatenated recordings (longer than any lag or coast)
@@ -104,38 +105,55 @@ def validate(p: Predictor, t_s: np.ndarray, xy_m: np.ndarray, k: int, start: int
 
 
 def choose_method(xy_m: np.ndarray, rate_hz: float, k: int, candidates: list[str],
-                  inner_split: float = 0.7, **kwargs) -> tuple[str, dict[str, float]]:
-    """Pick the method with the lowest inner-validation MAE (x + y) on the training series.
+                  inner_split: float = 0.7, recordings: list[np.ndarray] | None = None,
+                  **kwargs) -> tuple[str, dict[str, float]]:
+    """Pick the method with the lowest validation MAE (x + y, cm) on the training data alone.
 
-    Each candidate is fitted on the first inner_split of the training data and scored on the
-    rest (chronological); hold is always a candidate, so a method that does not pay against
-    hold is not chosen. The test data take no part. Returns (name, score by method, cm).
+    With several training recordings: leave one recording out (each fitted on the others and
+    streamed whole, errors pooled over the folds), so every recording counts and no single
+    slice decides. With one: fitted on its first inner_split and scored on the rest
+    (chronological). hold is always a candidate, so a method that does not pay against hold
+    is not chosen. kwargs go to make_predictor (e.g. gate=True scores the gated predictors).
+    Returns (name, score by method).
     """
-    n = len(xy_m)
-    cut = int(round(inner_split * n))
-    t = np.arange(n) / rate_hz
     names = list(dict.fromkeys(["hold", *candidates]))
+    if recordings is not None and len(recordings) >= 2:
+        folds = []
+        for i, held in enumerate(recordings):
+            train = concat_recordings([r for j, r in enumerate(recordings) if j != i], rate_hz)
+            folds.append((train, [(np.arange(len(held)) / rate_hz, held, 0)]))
+    else:
+        n = len(xy_m)
+        cut = int(round(inner_split * n))
+        folds = [(xy_m[:cut], [(np.arange(n) / rate_hz, xy_m, cut)])]
     scores: dict[str, float] = {}
     for name in names:
         try:
-            p = make_predictor(name, horizon=k, **kwargs).fit(xy_m[:cut], rate_hz)
-            v = validate(p, t, xy_m, k, cut)
+            e = []
+            for train, jobs in folds:
+                p = make_predictor(name, horizon=k, **kwargs).fit(train, rate_hz)
+                v, _ = validate_jobs(p, jobs, k)
+                if not v["finite"]:
+                    raise ValueError("non-finite prediction")
+                e.append((v["mae_x_cm"] * v["n"], v["mae_y_cm"] * v["n"], v["n"]))
         except (ValueError, np.linalg.LinAlgError):
             continue
-        if v["finite"]:
-            scores[name] = v["mae_x_cm"] + v["mae_y_cm"]
+        e = np.asarray(e)
+        scores[name] = float((e[:, 0].sum() + e[:, 1].sum()) / max(e[:, 2].sum(), 1))
     return min(scores, key=scores.get), scores
 
 
-def concat_recordings(xys: list[np.ndarray]) -> np.ndarray:
+def concat_recordings(xys: list[np.ndarray], rate_hz: float | None = None) -> np.ndarray:
     """One training series from several recordings, each as deviations from its first sample,
-    separated by NaN rows (missing frames) so no lag spans two recordings."""
+    separated by NaN rows (missing frames) so no lag spans two recordings and each is a
+    piece of its own (a separator is a pause, `stream.pause_frames`, at rate_hz)."""
     if len(xys) == 1:
         return xys[0]
+    sep = max(SEPARATOR, pause_frames(rate_hz) + 1) if rate_hz else SEPARATOR
     parts = []
     for xy in xys:
         first = xy[int(np.argmax(~np.isnan(xy).any(axis=1)))]
-        parts += [xy - first, np.full((SEPARATOR, 2), np.nan)]
+        parts += [xy - first, np.full((sep, 2), np.nan)]
     return np.vstack(parts[:-1])
 
 
@@ -148,8 +166,9 @@ def leave_one_out(recs: dict[str, tuple[np.ndarray, np.ndarray]], rate_hz: float
     chosen: dict[str, str] = {}
     finite = {m: True for m in errors}
     for test, (t, xy) in recs.items():
-        train = concat_recordings([v[1] for n, v in recs.items() if n != test])
-        chosen[test], _ = choose_method(train, rate_hz, k, methods, **kwargs)
+        others = [v[1] for n, v in recs.items() if n != test]
+        train = concat_recordings(others, rate_hz)
+        chosen[test], _ = choose_method(train, rate_hz, k, methods, recordings=others, **kwargs)
         fitted = {}
         for m in dict.fromkeys(["hold", *methods, chosen[test]]):
             fitted[m] = make_predictor(m, horizon=k, **kwargs).fit(train, rate_hz)

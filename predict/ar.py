@@ -2,7 +2,11 @@
 Burg and OLS, BIC order selection (paper eq. 9), stationarity by roots, and the fallback rule
 that never uses an unstable or negative-variance Yule-Walker fit silently.
 
-Pure functions over numpy arrays. Series are deviations (from an anchor); NaN = missing sample.
+Pure functions over numpy arrays; NaN = missing sample. By default the mean is estimated and
+removed (the fitted model is then x_t - mu = sum_i A_i (x_{t-i} - mu) + e_t, what statsmodels
+calls trend="c"); demean=False is the paper's literal convention (constant 0, the series taken as
+deviations from its first sample). Short contiguous runs (real tracking data with dropouts) cap
+the usable order: an order needs PER_ORDER lag rows per coefficient.
 Convention: x_t = sum_i A_i x_{t-i} + e_t, coefficients ordered A_1..A_p.
 """
 
@@ -13,10 +17,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 METHODS = ("yw", "burg", "ols")
+PER_ORDER = 5  # lag rows (t with x_t..x_{t-p} all present) per AR coefficient at least
 
 
 class ARFitError(ValueError):
     """No stationary, positive-variance AR model could be fitted."""
+
+
+class TooLittleData(ARFitError):
+    """Not enough contiguous samples for even an AR(1): the input, not the estimator, is short."""
 
 
 @dataclass
@@ -84,6 +93,19 @@ def segments(x: np.ndarray) -> list[np.ndarray]:
     return [x[s:e] for s, e in zip(edges[::2], edges[1::2], strict=True)]
 
 
+def pieces(valid: np.ndarray, min_gap: int) -> list[slice]:
+    """Slices of a series split at runs of at least min_gap missing rows (pauses, recording
+    boundaries): within a piece the level is one; across pieces it may differ."""
+    valid = np.asarray(valid, bool)
+    idx = np.flatnonzero(valid)
+    if len(idx) == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(idx) > min_gap)
+    starts = np.concatenate([[idx[0]], idx[cuts + 1]])
+    stops = np.concatenate([idx[cuts] + 1, [idx[-1] + 1]])
+    return [slice(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
+
+
 def burg(x: np.ndarray, p_max: int) -> tuple[list[np.ndarray], np.ndarray]:
     """Burg's method (multi-segment: NaN splits the series), all orders 1..p_max in one pass.
 
@@ -114,6 +136,19 @@ def burg(x: np.ndarray, p_max: int) -> tuple[list[np.ndarray], np.ndarray]:
     return coefs, sigma2
 
 
+def lag_rows(x: np.ndarray, p: int) -> int:
+    """Number of t with x_t, x_{t-1}, ..., x_{t-p} all present (rows of an AR(p) regression)."""
+    return int(sum(max(0, len(s) - p) for s in segments(np.asarray(x, float))))
+
+
+def usable_order(x: np.ndarray, p_max: int) -> int:
+    """Largest p <= p_max with at least PER_ORDER lag rows per coefficient (0: none)."""
+    for p in range(p_max, 0, -1):
+        if lag_rows(x, p) >= PER_ORDER * p:
+            return p
+    return 0
+
+
 def lag_matrix(x: np.ndarray, p: int, start: int) -> tuple[np.ndarray, np.ndarray]:
     """Rows (x_t, [x_{t-1}..x_{t-p}]) for t >= start with no NaN in the row."""
     n = len(x)
@@ -139,6 +174,8 @@ def nested_lstsq(y: np.ndarray, X: np.ndarray) -> tuple[list[np.ndarray], np.nda
     Returns (b by q, sigma2[0..ncols] = RSS_q / N), sigma2[0] the RSS of the empty model.
     """
     n_eff = len(y)
+    if n_eff == 0:
+        raise TooLittleData("no regression rows (no run of consecutive samples long enough)")
     sigma2 = np.empty(X.shape[1] + 1)
     sigma2[0] = float(y @ y) / n_eff
     coefs = []
@@ -209,21 +246,35 @@ def fit_ar(
     method: str = "yw",
     order: int | None = None,
     adjusted: bool = False,
+    demean: bool = True,
 ) -> ARFit:
-    """Fit AR(p) to deviations x (NaN = missing), p by BIC over 1..p_max unless `order` is given.
+    """Fit AR(p) to x (NaN = missing), p by BIC over 1..p_max unless `order` is given.
 
+    demean: remove the sample mean first (default); False: the paper's constant-0 model on x
+    as given. Orders beyond usable_order() (too few lag rows) are not considered (BIC NaN).
     An unstable or negative-variance fit of the requested method is replaced by the next of
-    yw -> burg -> ols, with the reason in `fallback_reason`; ARFitError if none is usable.
+    yw -> burg -> ols, with the reason in `fallback_reason`; TooLittleData if the data do
+    not support an AR(1) (or the fixed `order`), ARFitError if no estimator is usable.
     """
     if method not in METHODS:
         raise ValueError(f"unknown AR method {method!r}; choose from {', '.join(METHODS)}")
     x = np.asarray(x, float)
+    if demean and (~np.isnan(x)).any():
+        x = x - np.nanmean(x)
+    p_cap = usable_order(x, p_max)
+    if p_cap == 0:
+        longest = max((len(s) for s in segments(x)), default=0)
+        raise TooLittleData(f"too little contiguous data for an AR model ({lag_rows(x, 1)} "
+                            f"usable samples, longest run {longest})")
+    if order is not None and order > p_cap:
+        raise TooLittleData(f"AR({order}) needs {PER_ORDER * order} lag rows; the data have "
+                            f"{lag_rows(x, order)} (largest usable order {p_cap})")
     chain = list(METHODS[METHODS.index(method) :]) + [m for m in METHODS if m != method]
     chain = list(dict.fromkeys(chain))
     reasons: list[str] = []
     for m in chain:
-        coefs, s2, n = _estimate(x, p_max, m, adjusted and m == "yw")
-        table = bic(s2, n)
+        coefs, s2, n = _estimate(x, p_cap, m, adjusted and m == "yw")
+        table = np.concatenate([bic(s2, n), np.full(p_max - p_cap, np.nan)])
         if order is not None:
             p = order
         elif np.all(np.isnan(table)):

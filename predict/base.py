@@ -8,6 +8,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from predict.gate import GatedPredictor
 from predict.kalman import KalmanPredictor
 from predict.predictors import FORMAT, HoldPredictor, LinearPredictor
 from predict.rls import RLSPredictor
@@ -50,9 +51,15 @@ PREDICTORS = ("hold", "ar", "ar-burg", "ar-ols", "ar-diff", "direct",
               "kalman-cv", "kalman-ca", "ar-rls")
 
 
-def make_predictor(name: str, **kwargs) -> Predictor:
-    """Build an unfitted predictor by name. kwargs (only those that apply are used):
+def make_predictor(name: str, gate: bool = False, **kwargs) -> Predictor:
+    """Build an unfitted predictor by name, wrapped in the online skill gate if gate (hold is
+    never gated: it is what the gate falls back to). kwargs (only those that apply are used):
     max_order, order, demean, horizon, adjusted (AR family); horizon (direct, ar-rls)."""
+    p = _make(name, **kwargs)
+    return GatedPredictor(p) if gate and name != "hold" else p
+
+
+def _make(name: str, **kwargs) -> Predictor:
     if name == "hold":
         return HoldPredictor()
     if name in LinearPredictor.KINDS:
@@ -67,9 +74,13 @@ def make_predictor(name: str, **kwargs) -> Predictor:
 
 
 def load_predictor(d: dict) -> Predictor:
-    """Rebuild a fitted predictor from its to_dict() (e.g. a `predict --save` file)."""
+    """Rebuild a fitted predictor from its to_dict() (e.g. a `predict --save` file); a file
+    with a "gate" entry comes back wrapped in its online skill gate (`predict.gate`)."""
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise ValueError(f"not a predictor file (expected format {FORMAT!r})")
+    if isinstance(d.get("gate"), dict):
+        inner = load_predictor({k: v for k, v in d.items() if k != "gate"})
+        return GatedPredictor(inner, **d["gate"])
     name = d.get("name")
     if name == "hold":
         return HoldPredictor.from_dict(d)

@@ -24,9 +24,9 @@ from predict.analysis import (
     concat_recordings,
     validate_jobs,
 )
-from predict.ar import ARFitError
+from predict.ar import ARFitError, TooLittleData
 from predict.base import PREDICTORS, make_predictor
-from predict.io import Motion, gap_report, read_motion, resample
+from predict.io import MAX_GAP_FRAMES, Motion, gap_report, read_motion, resample
 
 MIN_TRAIN = 20  # samples
 PER_ORDER = 5  # training samples per AR order at least
@@ -37,10 +37,7 @@ PROG = "predict"
 
 def method_entry(name: str, train: np.ndarray, rate: float, k: int, jobs, opts: dict):
     """Fit one method, check it, validate it: (JSON entry, predictor, predictions)."""
-    try:
-        p = make_predictor(name, horizon=k, **opts).fit(train, rate)
-    except ARFitError as e:
-        raise FailedCheck(f"{name}: {e}") from None
+    p = fit_method(name, train, rate, k, opts)
     d = p.describe()
     for ax, reason in (d.get("fallback") or {}).items():
         if reason:
@@ -59,6 +56,17 @@ def method_entry(name: str, train: np.ndarray, rate: float, k: int, jobs, opts: 
     return entry, p, preds
 
 
+def fit_method(name: str, train: np.ndarray, rate: float, k: int, opts: dict):
+    """make_predictor(name).fit(train): BadInput when the data are too short for any model,
+    FailedCheck when the estimator fails its checks (never a traceback)."""
+    try:
+        return make_predictor(name, horizon=k, **opts).fit(train, rate)
+    except TooLittleData as e:
+        raise BadInput(f"{name}: no usable training data: {e}") from None
+    except (ARFitError, ValueError, np.linalg.LinAlgError) as e:
+        raise FailedCheck(f"{name}: {e}") from None
+
+
 def _fmt_table3(entry: dict) -> list[str]:
     lines = []
     coefs = entry.get("coefficients")
@@ -70,16 +78,32 @@ def _fmt_table3(entry: dict) -> list[str]:
     for ax in "xy":
         a = coefs[ax]
         fb = (entry.get("fallback") or {}).get(ax)
-        est = (entry.get("estimator") or {}).get(ax, "")
-        root = f", largest root {entry['max_root'][ax]:.4f}" if "max_root" in entry else ""
-        lines.append(f"  {ax}: p = {entry['order'][ax]}  ({est}{root})"
+        notes = [(entry.get("estimator") or {}).get(ax)]
+        if entry.get("max_root"):
+            notes.append(f"largest root {entry['max_root'][ax]:.4f}")
+        if entry.get("model_of"):
+            notes.append(entry["model_of"])
+        note = "; ".join(n for n in notes if n)
+        lines.append(f"  {ax}: p = {entry['order'][ax]}" + (f"  ({note})" if note else "") +
                      f"  sigma^2 = {entry['sigma2'][ax]:.4e}")
         for i in range(0, len(a), 6):
             lines.append("     " + "  ".join(f"A{j + 1:<2d} {a[j]:+.4f}"
                                              for j in range(i, min(i + 6, len(a)))))
         if fb:
             lines.append(f"     fallback: {fb}")
+    if entry.get("forgetting") is not None:
+        lines.append(f"  RLS forgetting factor lambda = {entry['forgetting']:g}")
+    if entry.get("mean"):
+        lines.append(f"  mean: {entry['mean']}")
     return lines
+
+
+def _fmt_gate(entry: dict) -> list[str]:
+    g = entry.get("gate")
+    if not g:
+        return []
+    return [f"  online gate: {g['mode']} per axis (skill against hold over tau = "
+            f"{g['tau_s']:g} s; --no-gate for the bare model)"]
 
 
 def _human(out: dict) -> str:
@@ -90,7 +114,8 @@ def _human(out: dict) -> str:
     g = out["gaps"]
     if g["missing"]:
         L.append(f"gaps: {g['missing']} missing samples in {g['gaps']} gap(s), "
-                 f"longest {g['longest_frames']} frames ({g['longest_s']:.2f} s)")
+                 f"longest {g['longest_frames']} frames ({g['longest_s']:.2f} s); "
+                 f"{g['segments']} segment(s) between pauses")
     for ax in "xy":
         a = out["adf"][ax]
         verdict = "stationary" if a["stationary_5pct"] else "unit root not rejected"
@@ -99,7 +124,7 @@ def _human(out: dict) -> str:
     entries = out["methods"] if "methods" in out else {out["method"]: out}
     for name, e in entries.items():
         L.append(f"\n[{name}]")
-        L += _fmt_table3(e)
+        L += _fmt_table3(e) + _fmt_gate(e)
     L.append(f"\n{out['horizon']}-step validation (cm)     MAE x  MAE y  std x  std y   "
              "hold x hold y   reduction x/y")
     for name, e in entries.items():
@@ -108,7 +133,9 @@ def _human(out: dict) -> str:
                  f"{v['std_y_cm']:6.3f}   {v['hold_mae_x_cm']:6.3f} {v['hold_mae_y_cm']:6.3f}   "
                  f"{v['reduction_x_pct']:+5.1f}% {v['reduction_y_pct']:+5.1f}%")
     if "chosen" in out:
-        L.append(f"\nchosen by inner validation on the training data: {out['chosen']}")
+        L.append(f"\nchosen on the training data alone ({out['selection']}): {out['chosen']}")
+    if "saved" in out:
+        L.append(f"saved {out['saved']['path']}: {out['saved']['fitted_on']}")
     return "\n".join(L)
 
 
@@ -127,17 +154,17 @@ def _clean(o):
 
 
 def run(files, marker, horizon, method, max_order, order, rate, validate_files, split,
-        demean, adjusted, as_json, plot, acf_plot, save, force) -> None:
+        demean, gate, paper, max_gap, adjusted, as_json, plot, acf_plot, save, force) -> None:
     """Fit, validate and report; BadInput for unusable input, FailedCheck after the report
     when a method failed its checks."""
     save = clikit.check_output(save, force, "--save")
     plot = clikit.check_output(plot, force, "--plot")
     acf_plot = clikit.check_output(acf_plot, force, "--acf-plot")
-    if demean and len(files) > 1:
-        raise BadInput("--demean needs a single training recording")
+    if paper:  # the paper's literal convention: deviations from the first sample, no gate
+        demean, gate = False, False
 
     def load(f) -> Motion:
-        m = resample(read_motion(f, marker), rate)
+        m = resample(read_motion(f, marker), rate, max_gap)
         for w in m.warnings:
             click.echo(f"{PROG}: warning: {f}: {w}", err=True)
         return m
@@ -148,16 +175,22 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
     gsum = {"missing": sum(g["missing"] for g in gaps), "gaps": sum(g["gaps"] for g in gaps),
             "longest_frames": max(g["longest_frames"] for g in gaps),
             "longest_s": max(g["longest_s"] for g in gaps)}
+    gsum["pauses"] = sum(g["pauses"] for g in gaps)
+    gsum["segments"] = sum(g["segments"] for g in gaps)
     if gsum["missing"]:
+        pauses = (f"; {gsum['pauses']} pause(s) split the data into {gsum['segments']} "
+                  "segments, fitted together, never bridged") if gsum["pauses"] else ""
         click.echo(f"{PROG}: warning: {gsum['missing']} missing samples in {gsum['gaps']} gap(s) "
-                   f"(longest {gsum['longest_s']:.2f} s): coasted by the model", err=True)
+                   f"(longest {gsum['longest_s']:.2f} s): dropouts coasted by the model{pauses}",
+                   err=True)
     if val_m:
-        train = concat_recordings([m.xy_m for m in train_m])
+        train_recs = [m.xy_m for m in train_m]
         jobs = [(m.t_s, m.xy_m, 0) for m in val_m]
     else:
         cuts = [int(round(split * len(m.t_s))) for m in train_m]
-        train = concat_recordings([m.xy_m[:c] for m, c in zip(train_m, cuts, strict=True)])
+        train_recs = [m.xy_m[:c] for m, c in zip(train_m, cuts, strict=True)]
         jobs = [(m.t_s, m.xy_m, c) for m, c in zip(train_m, cuts, strict=True)]
+    train = concat_recordings(train_recs, rate)
     n_train = int((~np.isnan(train).any(axis=1)).sum())
     n_val = sum(int((~np.isnan(xy[s:]).any(axis=1)).sum()) for _, xy, s in jobs)
     if n_train < MIN_TRAIN:
@@ -175,7 +208,8 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
         v = train[:, j][~np.isnan(train[:, j])]
         if np.ptp(v) == 0:
             raise BadInput(f"training part of coordinate {ax} is constant; nothing to model")
-    opts = {"max_order": usable, "order": order, "demean": demean, "adjusted": adjusted}
+    opts = {"max_order": usable, "order": order, "demean": demean, "adjusted": adjusted,
+            "gate": gate}
 
     dev = train - train[int(np.argmax(~np.isnan(train).any(axis=1)))]
     out: dict = {"inputs": [str(f) for f in files], "validate": [str(f) for f in validate_files],
@@ -185,7 +219,10 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
     failures = []
     chosen = None
     if method in ("all", "best"):
-        chosen, scores = choose_method(train, rate, horizon, list(PREDICTORS), **opts)
+        chosen, scores = choose_method(train, rate, horizon, list(PREDICTORS),
+                                       recordings=train_recs, **opts)
+        out["selection"] = (f"leave one of {len(train_recs)} training recordings out"
+                            if len(train_recs) > 1 else "inner chronological split 70/30")
         out["selection_mae_cm"] = scores
     names = list(PREDICTORS) if method == "all" else [chosen if method == "best" else method]
     entries, fitted = {}, {}
@@ -217,7 +254,17 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
         plot_acf_pacf({ax: acf_pacf(dev[:, j], usable + 10) for j, ax in enumerate("xy")},
                       acf_plot)
     if save and primary in fitted:
-        clikit.write_atomic(save, json.dumps(_clean(fitted[primary][0].to_dict()), indent=1))
+        p = fitted[primary][0]
+        if val_m:
+            what = f"fitted on all of {', '.join(map(str, files))} ({n_train} samples)"
+        else:  # validated on the split; the file is fitted on all the data given
+            whole = concat_recordings([m.xy_m for m in train_m], rate)
+            p = fit_method(primary, whole, rate, horizon, opts)
+            n_all = int((~np.isnan(whole).any(axis=1)).sum())
+            what = (f"fitted on all of {', '.join(map(str, files))} ({n_all} samples; the "
+                    f"validation above used the first {split:g} of each)")
+        clikit.write_atomic(save, json.dumps(_clean(p.to_dict()), indent=1))
+        out["saved"] = {"path": str(save), "fitted_on": what}
     out = _clean(out)
     if as_json:
         click.echo(json.dumps(out))
@@ -246,7 +293,17 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
 @click.option("--split", type=FiniteFloat(0.0, 1.0, min_open=True, max_open=True), default=0.77,
               show_default=True,
               help="Training fraction of each FILE (chronological) without --validate.")
-@click.option("--demean", is_flag=True, help="Deviations from the mean, not the first sample.")
+@click.option("--demean/--no-demean", default=True, show_default=True,
+              help="Estimate and remove the mean (per segment; streamed as a running mean); "
+                   "--no-demean: the paper's deviations from the first sample, constant 0.")
+@click.option("--gate/--no-gate", default=True, show_default=True,
+              help="Online skill gate: per axis, shrink the prediction toward hold when its "
+                   "recent k-step skill against hold does not pay (predict.gate).")
+@click.option("--paper", is_flag=True,
+              help="The paper's literal convention (Table 3): --no-demean --no-gate.")
+@click.option("--max-gap", type=POSITIVE_FLOAT, default=MAX_GAP_FRAMES, show_default=True,
+              help="A time step longer than this many frame periods (at --rate) is a dropout "
+                   "(missing samples), not jitter to interpolate.")
 @click.option("--adjusted", is_flag=True,
               help="Yule-Walker with the unbiased (N-k) autocovariance (may go unstable).")
 @clikit.json_option

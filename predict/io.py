@@ -12,10 +12,15 @@ from pathlib import Path
 import numpy as np
 
 from clikit import MISSING_CELLS, BadInput, InputFileError, read_columns, write_atomic
+from predict.ar import pieces
 from predict.base import Predictor, load_predictor
+from predict.stream import pause_frames
 
 IRREGULAR_REL = 0.05  # timestamp spread (max-min of dt, relative to the median) that warns
-GAP_FACTOR = 1.5  # a time step this many median periods long is a gap, not interpolated
+# a time step longer than this many output frame periods is a dropout (missing samples that
+# the predictors coast), not jitter to interpolate over: a tracker at 30 Hz that drops one
+# frame leaves a 67 ms step, inside 2 periods of a 26 Hz camera; three dropped frames do not
+MAX_GAP_FRAMES = 2.0
 
 
 @dataclass
@@ -130,8 +135,9 @@ def check_motion(m: Motion) -> None:
                              "nothing to model")
 
 
-def resample(m: Motion, rate_hz: float) -> Motion:
-    """Linear interpolation onto a uniform grid at rate_hz; never across NaN or time gaps.
+def resample(m: Motion, rate_hz: float, max_gap: float = MAX_GAP_FRAMES) -> Motion:
+    """Linear interpolation onto a uniform grid at rate_hz; never across NaN or a time step
+    longer than max_gap frame periods (1 / rate_hz): those grid points are missing (NaN).
 
     Warns for irregular timestamps; a regular series already at rate_hz is kept as is.
     """
@@ -151,20 +157,24 @@ def resample(m: Motion, rate_hz: float) -> Motion:
     xy = (1 - w) * m.xy_m[i] + w * m.xy_m[i + 1]
     exact = np.isclose(w[:, 0], 0.0)
     xy[exact] = m.xy_m[i[exact]]  # on a source sample: no need for the next one
-    gap = (t1 - t0) > GAP_FACTOR * med
+    gap = (t1 - t0) > max_gap / rate_hz
     xy[gap & ~exact] = np.nan
     return Motion(t, xy, m.source, warnings)
 
 
 def gap_report(m: Motion) -> dict:
-    """Missing samples (NaN rows): count, number of runs, longest run (frames and s)."""
+    """Missing samples (NaN rows): count, number of runs, longest run (frames and s), and the
+    segments between pauses (runs of at least `stream.pause_frames`), which are fitted
+    together but never coasted or interpolated across."""
     bad = np.isnan(m.xy_m).any(axis=1)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], bad.astype(int), [0]])))
     runs = edges[1::2] - edges[::2]
     longest = int(runs.max()) if len(runs) else 0
     period = 1.0 / m.rate_hz if m.rate_hz else 0.0
+    long_run = pause_frames(m.rate_hz) if m.rate_hz else len(bad) + 1
     return {"missing": int(bad.sum()), "gaps": int(len(runs)), "longest_frames": longest,
-            "longest_s": longest * period}
+            "longest_s": longest * period, "pauses": int((runs >= long_run).sum()),
+            "segments": len(pieces(~bad, long_run))}
 
 
 def write_motion_csv(path: Path, t_s: np.ndarray, xy_m: np.ndarray, comment: str = "") -> None:

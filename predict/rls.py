@@ -12,25 +12,36 @@ from __future__ import annotations
 import numpy as np
 
 from predict.ar import ARFit, fit_ar, lag_matrix
-from predict.predictors import AXES, FORMAT, anchored_deviations, arfit_from_dict, arfit_to_dict
-from predict.stream import Coasting, dot
+from predict.predictors import (
+    AXES,
+    FORMAT,
+    anchored_deviations,
+    arfit_from_dict,
+    arfit_to_dict,
+    level_window,
+)
+from predict.stream import Coasting, Level, dot
 
 LAMBDAS = (0.95, 0.98, 0.99, 0.995, 0.999, 1.0)
 P_TRACE_MAX = 1e12  # bound covariance wind-up when the signal stops exciting the model
 
 
 class RLSPredictor(Coasting):
-    """AR(p) on deviations from the anchor with coefficients adapted online by RLS."""
+    """AR(p) on deviations from the level (`stream.Level`: the running mean, or the paper's
+    first sample) with coefficients adapted online by RLS. The history holds absolute
+    positions; deviations are taken from the current level when used."""
 
     name = "ar-rls"
 
     def __init__(self, max_order: int = 20, order: int | None = None, horizon: int = 2,
-                 demean: bool = False, lam: float | None = None) -> None:
+                 demean: bool = True, lam: float | None = None,
+                 level_window: int = 1000) -> None:
         self.max_order = int(max_order)
         self.order = order
         self.horizon = int(horizon)
         self.demean = bool(demean)
         self.lam = lam
+        self.level_window = int(level_window)
         self.rate_hz = 0.0
         self.mean = (0.0, 0.0)
         self.fits: dict[str, ARFit] = {}
@@ -41,9 +52,10 @@ class RLSPredictor(Coasting):
     def fit(self, series_xy_m: np.ndarray, rate_hz: float) -> RLSPredictor:
         xy = np.asarray(series_xy_m, float)
         self.rate_hz = float(rate_hz)
-        self.mean, deviations = anchored_deviations(xy, self.demean)
+        self.mean, deviations = anchored_deviations(xy, self.demean, self.rate_hz)
+        self.level_window = level_window(xy, self.rate_hz)
         for ax, dev in deviations.items():
-            f = fit_ar(dev, self.max_order, "ols", self.order)
+            f = fit_ar(dev, self.max_order, "ols", self.order, demean=False)
             self.fits[ax] = f
             self.theta0[ax] = f.coefs.copy()
             _, X = lag_matrix(dev, f.order, f.order)
@@ -81,17 +93,19 @@ class RLSPredictor(Coasting):
         self._theta0t = {ax: tuple(map(float, self.theta0[ax])) for ax in self.theta0}
         self._P = {ax: self._P0(ax) for ax in self.theta0} if self.lam is not None else {}
         self._h: dict[str, list[float]] = {ax: [] for ax in AXES}
-        self._anchor = self.mean if self.demean else None
+        self._level = Level(self.demean, self.level_window)
         self._t_last: float | None = None
         self._gap = 0
 
     def _coast(self) -> None:
         # coast on the offline (stationary-checked) model: adapted coefficients are not
         # root-checked per tick, and a long recursion must not run on an unchecked model
-        for ax in AXES:
+        for i, ax in enumerate(AXES):
             h = self._h[ax]
             if h:
-                h.insert(0, dot(self._theta0t[ax], h))
+                lv = self._level.value[i]
+                th = self._theta0t[ax]
+                h.insert(0, lv + dot(th, h) - lv * sum(th))
                 h.pop()
         self._gap += 1
 
@@ -100,14 +114,15 @@ class RLSPredictor(Coasting):
         if s is None:
             return
         for i, ax in enumerate(AXES):
-            d = s[i] - self._anchor[i]
+            lv = self._level.value[i]
+            d = s[i] - lv
             h = self._h[ax]
             p = len(self._theta[ax])
             if not h or self._gap >= p:
-                self._h[ax] = [d] * p
+                self._h[ax] = [s[i]] * p
                 continue
             if self._gap == 0:  # adapt only on a regressor made of real measurements
-                phi = np.asarray(h)
+                phi = np.asarray(h) - lv
                 P, th = self._P[ax], self._theta[ax]
                 Pphi = P @ phi
                 g = Pphi / (self.lam + phi @ Pphi)
@@ -116,7 +131,7 @@ class RLSPredictor(Coasting):
                 P /= self.lam
                 if np.trace(P) > P_TRACE_MAX:
                     self._P[ax] = self._P0(ax)
-            h.insert(0, d)
+            h.insert(0, s[i])
             h.pop()
         self._gap = 0
 
@@ -126,11 +141,12 @@ class RLSPredictor(Coasting):
         out = []
         for i, ax in enumerate(AXES):
             th = self._theta[ax].tolist()
-            h = list(self._h[ax])
+            lv = self._level.value[i]
+            h = [v - lv for v in self._h[ax]]
             for _ in range(k):
                 h.insert(0, dot(th, h))
                 h.pop()
-            out.append(self._anchor[i] + h[0])
+            out.append(lv + h[0])
         return np.array(out)
 
     def describe(self) -> dict:
@@ -141,14 +157,18 @@ class RLSPredictor(Coasting):
             "sigma2": {ax: f[ax].sigma2 for ax in AXES},
             "bic": {ax: [None if np.isnan(b) else float(b) for b in f[ax].bic] for ax in AXES},
             "stationary": {ax: f[ax].stationary for ax in AXES},
+            "estimator": {ax: f"{f[ax].method} start, RLS" for ax in AXES},
+            "max_root": {ax: f[ax].max_root for ax in AXES},
             "forgetting": self.lam,
+            "mean": "estimated (running mean)" if self.demean else "paper (first sample, 0)",
         }
 
     def to_dict(self) -> dict:
         return {
             "format": FORMAT, "name": self.name, "rate_hz": self.rate_hz,
             "config": {"max_order": self.max_order, "order": self.order,
-                       "horizon": self.horizon, "demean": self.demean, "lam": self.lam},
+                       "horizon": self.horizon, "demean": self.demean, "lam": self.lam,
+                       "level_window": self.level_window},
             "mean": list(self.mean),
             "fits": {ax: arfit_to_dict(self.fits[ax]) for ax in AXES},
             "R": {ax: self.R[ax].tolist() for ax in AXES},

@@ -35,14 +35,48 @@ def dot(w: tuple[float, ...], h: list[float]) -> float:
     return s
 
 
+def pause_frames(rate_hz: float) -> int:
+    """A run of missing frames this long is a pause, not a dropout: the series splits into
+    segments there (fitted together, never interpolated or coasted across; the level is
+    re-estimated after it)."""
+    return max(1, int(MAX_COAST_S * rate_hz))
+
+
+class Level:
+    """The level the AR deviations are taken from, streamed: the running mean of the
+    measurements since reset (exponential once more than `window` samples are in, the
+    length the training means were taken over), or with demean=False the paper's anchor,
+    the first measurement."""
+
+    def __init__(self, demean: bool, window: int) -> None:
+        self.demean = demean
+        self.window = max(1, int(window))
+        self.reset()
+
+    def reset(self) -> None:
+        self.value: tuple[float, float] | None = None
+        self._n = 0
+
+    def update(self, s: tuple[float, float]) -> None:
+        if self.value is None:
+            self.value, self._n = s, 1
+        elif self.demean:
+            self._n = min(self._n + 1, self.window)
+            a = 1.0 / self._n
+            self.value = (self.value[0] + a * (s[0] - self.value[0]),
+                          self.value[1] + a * (s[1] - self.value[1]))
+
+
 class Coasting:
     """The update() prologue of the history-based predictors (AR family, RLS): coast over
-    dropped frames and anchor the deviations at the first measurement. Subclasses define
-    _coast() (one frame on the model) and keep rate_hz, _t_last and _anchor."""
+    dropped frames and track the level (`Level`) the deviations are taken from; after a pause
+    (`pause_frames`) the level starts afresh. Subclasses define _coast() (one frame on the
+    model) and keep rate_hz, _t_last, _gap and _level."""
 
     rate_hz: float
     _t_last: float | None
-    _anchor: tuple[float, float] | None
+    _gap: int
+    _level: Level
 
     def _coast(self) -> None:
         raise NotImplementedError
@@ -57,6 +91,7 @@ class Coasting:
         if s is None:
             self._coast()
             return None
-        if self._anchor is None:
-            self._anchor = s
+        if self._gap >= pause_frames(self.rate_hz):
+            self._level.reset()
+        self._level.update(s)
         return s

@@ -83,11 +83,11 @@ def test_unstable_adjusted_yule_walker_falls_back_with_reason():
     x = 0.1 * (1 - np.cos(2 * np.pi * t / 200)) + rng.normal(0, 1e-4, 200)
     rho, sigma = yule_walker(x, 8, method="adjusted", demean=False, result_object=False)
     assert max_root_modulus(rho) > 1 and np.isnan(sigma)
-    f = fit_ar(x, 8, "yw", adjusted=True)
+    f = fit_ar(x, 8, "yw", adjusted=True, demean=False)
     assert f.method in ("burg", "ols")
     assert "yw" in f.fallback_reason and "unstable" in f.fallback_reason
     assert "variance" in f.fallback_reason
     assert f.stationary and f.sigma2 > 0
     # the default (biased) Yule-Walker is positive definite: stationary, no fallback
-    g = fit_ar(x, 8, "yw")
+    g = fit_ar(x, 8, "yw", demean=False)
     assert g.method == "yw" and g.fallback_reason is None and g.stationary

@@ -39,7 +39,8 @@ def small_csv(tmp_path, n=300, seed=1, name="m.csv"):
 
 def test_json_reproduces_table3(sim_csv, capsys):
     split = N_TRAIN / (N_TRAIN + N_VALIDATION)
-    code, out, err = run([sim_csv, "--json", "--order", "11", "--split", split], capsys)
+    code, out, err = run([sim_csv, "--json", "--order", "11", "--split", split, "--paper"],
+                         capsys)
     assert code == 0, err
     d = json.loads(out)
     assert KEYS <= d.keys() and VKEYS <= d["validation"].keys()

@@ -1,5 +1,6 @@
 """Simulated Table-3 AR(11) data (3604 train / 1050 validation): BIC order, 2-step MAE
-against the true model, coefficient recovery."""
+against the true model, coefficient recovery, all in the paper's convention (demean=False:
+constant 0, deviations from the first sample), which reproduces Table 3."""
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ def test_bic_selects_order_9_to_13_in_90pct_of_seeds():
     for seed in range(seeds):
         train = simulate_table3(N_TRAIN, seed)
         for i, ax in enumerate("xy"):
-            p = fit_ar(train[:, i], 20, "yw").order
+            p = fit_ar(train[:, i], 20, "yw", demean=False).order
             hits[ax] += 9 <= p <= 13
     assert hits["x"] >= 0.9 * seeds and hits["y"] >= 0.9 * seeds, hits
 
@@ -30,7 +31,7 @@ def test_ar_two_step_mae_within_2pct_of_true_model():
     ratios = []
     for seed in range(30):
         xy = simulate_table3(N, 1000 + seed)
-        p = LinearPredictor("ar").fit(xy[:N_TRAIN], PAPER_RATE_HZ)
+        p = LinearPredictor("ar", demean=False).fit(xy[:N_TRAIN], PAPER_RATE_HZ)
         v, vt = validate(p, t, xy, 2, N_TRAIN), validate(true, t, xy, 2, N_TRAIN)
         assert v["finite"]
         ratios.append((v["mae_x_cm"] / vt["mae_x_cm"], v["mae_y_cm"] / vt["mae_y_cm"]))
@@ -58,7 +59,8 @@ def test_yule_walker_recovers_table3_coefficients():
     0.05' holds in only ~60 % of single fits; we assert what the estimator guarantees:
     bias under 0.015 and >= 90 % of the coefficient errors within 0.05."""
     a = np.asarray(TABLE3["x"]["coefs"])
-    errs = np.array([fit_ar(simulate_table3(N_TRAIN, s)[:, 0], 11, "yw", order=11).coefs - a
+    errs = np.array([fit_ar(simulate_table3(N_TRAIN, s)[:, 0], 11, "yw", order=11,
+                           demean=False).coefs - a
                      for s in range(100)])
     assert np.abs(errs.mean(axis=0)).max() < 0.015  # bias (Monte Carlo SE of mean 0.003)
     assert np.mean(np.abs(errs) < 0.05) >= 0.9

@@ -1,0 +1,144 @@
+"""Online skill gating: a StreamingPredictor wrapper that, per axis and per horizon k, learns
+from the frames as they arrive how much of the wrapped prediction to trust, and shrinks it
+toward hold (the last measurement) when prediction stops paying.
+
+Design (docs/design.md, issue 10 item 5): a *mix*, not a switch. The output is
+
+    x_hat = h + g (p - h),   0 <= g <= 1,
+
+h the last measurement (hold), p the wrapped predictor's k-step prediction. g is the
+least-squares blend of the two (Bates-Granger forecast combination): the regression slope of
+the realised hold error z - h on the predicted increment p - h, over the scored frames with
+exponential forgetting (time constant tau_s), shrunk toward g = 1 (the offline model) by
+`prior_frames` pseudo-frames so that a new stream starts as the fitted model does. Why a mix:
+g = 1 is the model, g = 0 is hold, and every g in between is the MSE-optimal compromise for
+the recent past; a switch chatters between the two when they are close (costly in a closed
+loop) and cannot express "the model's increment is right in direction but too large" (noise
+amplified), which is exactly the shrug case. g is clipped to [0, 1]: never extrapolate past
+the model, never reverse it. Pure numerics; O(number of horizons) per tick.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from predict.stream import frames_skipped, sample_xy
+
+GATE_TAU_S = 3.0  # memory of the skill estimate: recent enough to follow a change of activity
+GATE_PRIOR_S = 0.5  # strength of the g = 1 prior (pseudo-frames = rate * this)
+GATE_PRIOR_GAIN = 1.0  # the prior: the fitted model as it is
+
+
+class GatedPredictor:
+    """Wraps a fitted StreamingPredictor; predict(k) = hold + g_k (inner.predict(k) - hold) with
+    g_k per axis learnt online from the k-step errors of the stream (see module doc)."""
+
+    def __init__(self, inner, rate_hz: float | None = None, tau_s: float = GATE_TAU_S,
+                 prior_s: float = GATE_PRIOR_S, prior_gain: float = GATE_PRIOR_GAIN) -> None:
+        self.inner = inner
+        self.name = getattr(inner, "name", "predictor")
+        self.rate_hz = float(rate_hz if rate_hz is not None else getattr(inner, "rate_hz", 0.0))
+        self.tau_s = float(tau_s)
+        self.prior_s = float(prior_s)
+        self.prior_gain = float(prior_gain)
+        self._ks: set[int] = set()
+        self.reset()
+
+    # --- Predictor (fit / persistence delegate to the wrapped predictor) -------------------
+    def fit(self, series_xy_m: np.ndarray, rate_hz: float) -> GatedPredictor:
+        self.inner.fit(series_xy_m, rate_hz)
+        self.rate_hz = float(rate_hz)
+        self.reset()
+        return self
+
+    def describe(self) -> dict:
+        d = dict(self.inner.describe()) if hasattr(self.inner, "describe") else {}
+        d["gate"] = self.gate_config()
+        return d
+
+    def gate_config(self) -> dict:
+        return {"mode": "mix toward hold", "tau_s": self.tau_s, "prior_s": self.prior_s,
+                "prior_gain": self.prior_gain}
+
+    def to_dict(self) -> dict:
+        d = dict(self.inner.to_dict())
+        d["gate"] = {"tau_s": self.tau_s, "prior_s": self.prior_s,
+                     "prior_gain": self.prior_gain}
+        return d
+
+    # --- streaming -------------------------------------------------------------------------
+    @property
+    def _lam(self) -> float:
+        return math.exp(-1.0 / (self.tau_s * self.rate_hz)) if self.rate_hz else 0.0
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._frame = -1
+        self._t_last: float | None = None
+        self._hold: tuple[float, float] | None = None
+        self._state = {k: self._new_state() for k in self._ks}
+
+    @staticmethod
+    def _new_state() -> dict:
+        # pending: (frame made, hold, prediction); s_zp, s_pp per axis; w = effective count
+        return {"pending": deque(), "p": None, "s_zp": [0.0, 0.0], "s_pp": [0.0, 0.0],
+                "w": 0.0}
+
+    def _track(self, k: int) -> dict:
+        if k not in self._state:
+            self._ks.add(k)
+            st = self._state[k] = self._new_state()
+            if self._hold is not None:
+                st["p"] = tuple(map(float, self.inner.predict(k)))
+                st["pending"].append((self._frame, self._hold, st["p"]))
+        return self._state[k]
+
+    def update(self, t_s: float, xy_m) -> None:
+        self.inner.update(t_s, xy_m)
+        self._frame += 1 + frames_skipped(self._t_last, t_s, self.rate_hz)
+        self._t_last = t_s
+        s = sample_xy(xy_m)
+        lam = self._lam
+        for k, st in self._state.items():
+            pend = st["pending"]
+            while pend and pend[0][0] < self._frame - k:
+                pend.popleft()  # its target frame was dropped
+            if s is not None and pend and pend[0][0] == self._frame - k:
+                _, h, p = pend.popleft()
+                for i in range(2):
+                    dp = p[i] - h[i]
+                    st["s_zp"][i] = lam * st["s_zp"][i] + (s[i] - h[i]) * dp
+                    st["s_pp"][i] = lam * st["s_pp"][i] + dp * dp
+                st["w"] = lam * st["w"] + 1.0
+        if s is not None:
+            self._hold = s
+        if self._hold is None:
+            return
+        for k, st in self._state.items():
+            st["p"] = tuple(map(float, self.inner.predict(k)))
+            st["pending"].append((self._frame, self._hold, st["p"]))
+
+    def gains(self, k: int) -> tuple[float, float]:
+        """The current blend g per axis for horizon k (1 = the model, 0 = hold)."""
+        st = self._track(k)
+        n0 = self.prior_s * self.rate_hz
+        out = []
+        for i in range(2):
+            if st["s_pp"][i] > 0:
+                r = st["s_zp"][i] / st["s_pp"][i]
+                g = (st["w"] * r + n0 * self.prior_gain) / (st["w"] + n0)
+            else:
+                g = self.prior_gain
+            out.append(min(1.0, max(0.0, g)))
+        return out[0], out[1]
+
+    def predict(self, k: int) -> np.ndarray:
+        if self._hold is None:
+            raise RuntimeError(f"{self.name}: predict() before any measurement")
+        st = self._track(k)
+        g = self.gains(k)
+        h, p = self._hold, st["p"]
+        return np.array((h[0] + g[0] * (p[0] - h[0]), h[1] + g[1] * (p[1] - h[1])))
