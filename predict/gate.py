@@ -27,9 +27,9 @@ import numpy as np
 
 from predict.stream import frames_skipped, sample_xy
 
-GATE_TAU_S = 3.0  # memory of the skill estimate: recent enough to follow a change of activity
-GATE_PRIOR_S = 0.5  # strength of the g = 1 prior (pseudo-frames = rate * this)
-GATE_PRIOR_GAIN = 1.0  # the prior: the fitted model as it is
+GATE_TAU_S = 2.0  # memory of the skill estimate: recent enough to follow a change of activity
+GATE_PRIOR_S = 1.0  # strength of the prior (pseudo-frames = rate * this)
+GATE_PRIOR_GAIN = 0.5  # the prior: half the predicted increment (nothing known yet)
 
 
 class GatedPredictor:

@@ -13,7 +13,7 @@ from scipy.linalg import block_diag, solve_discrete_are
 from statsmodels.tsa.statespace.mlemodel import MLEModel
 
 from predict.predictors import AXES, FORMAT
-from predict.stream import frames_skipped, sample_xy
+from predict.stream import frames_skipped, pause_frames, sample_xy
 
 DIMS = {"cv": 2, "ca": 3}
 
@@ -136,22 +136,26 @@ class KalmanPredictor:
         s = sample_xy(xy_m)
         kf = self._kf
         if self._started:
-            skipped = frames_skipped(self._t_last, t_s, self.rate_hz)
-            for _ in range(skipped):
-                kf.predict()
-            self._gap += skipped
+            for _ in range(frames_skipped(self._t_last, t_s, self.rate_hz)):
+                self._coast()
         self._t_last = t_s
         if s is None:
             if self._started:
-                kf.predict()
-                self._gap += 1
+                self._coast()
             return
-        if not self._started or self._gap >= int(2.0 * self.rate_hz):
+        if not self._started or self._gap >= pause_frames(self.rate_hz):
             self._start(s)  # first frame, or a gap too long to trust the coasted state
             return
         kf.predict()
         kf.update(np.array([[s[0]], [s[1]]]))
         self._gap = 0
+
+    def _coast(self) -> None:
+        """One dropped frame on the model; beyond a pause the state is held (a kinematic model
+        coasted for seconds diverges: the position goes as t^2 or t^3)."""
+        if self._gap < pause_frames(self.rate_hz):
+            self._kf.predict()
+        self._gap += 1
 
     def predict(self, k: int) -> np.ndarray:
         if not self._started:

@@ -210,7 +210,7 @@ def test_unstable_yule_walker_is_reported_not_used(tmp_path, capsys):
     xy = np.column_stack([bump, 0.5 * bump]) + rng.normal(0, 1e-4, (n, 2))
     path = tmp_path / "raise.csv"
     write_motion_csv(path, t, xy)
-    code, out, err = run([path, "--json", "--adjusted"], capsys)
+    code, out, err = run([path, "--json", "--adjusted", "--no-demean"], capsys)
     assert code == 0
     d = json.loads(out)
     for ax in "xy":
