@@ -67,16 +67,17 @@ def mean_section(seeds: int) -> None:
         true_p = {"default": 0, "paper": 0}
         for seed in range(seeds):
             x = simulate_ar(a, s2, N_TRAIN, np.random.default_rng(5000 + seed)) + OFFSET_M
-            sm = ar_select_order(x, MAX_ORDER, ic="bic", trend="c", old_names=False)
+            sm = ar_select_order(x, MAX_ORDER, ic="bic", trend="c")
             p_sm = max(sm.ar_lags) if sm.ar_lags else 0
             for conv, dm in (("default", True), ("paper", False)):
                 xy = np.column_stack([x, x])
                 p = make_predictor("ar", demean=dm).fit(xy, PAPER_RATE_HZ).fits["x"].order
                 agree[conv] += p == p_sm
                 true_p[conv] += p == len(a)
-        print(f"  {title:20s} default `ar` = statsmodels in {100 * agree['default'] / seeds:5.1f}% "
-              f"(target >= 90 %), true order {100 * true_p['default'] / seeds:5.1f}%;  paper "
-              f"convention {100 * agree['paper'] / seeds:5.1f}% / {100 * true_p['paper'] / seeds:5.1f}%")
+        pct = {c: (100 * agree[c] / seeds, 100 * true_p[c] / seeds) for c in agree}
+        print(f"  {title:20s} default `ar` = statsmodels in {pct['default'][0]:5.1f}% "
+              f"(target >= 90 %), true order {pct['default'][1]:5.1f}%;  paper "
+              f"convention {pct['paper'][0]:5.1f}% / {pct['paper'][1]:5.1f}%")
     errs, in_band = [], 0
     for seed in range(seeds):
         x = simulate_ar(TABLE3["x"]["coefs"], TABLE3["x"]["sigma2"], N_TRAIN,
@@ -84,13 +85,15 @@ def mean_section(seeds: int) -> None:
         errs.append(fit_ar(x, 11, "yw", order=11, demean=False).coefs - TABLE3["x"]["coefs"])
         in_band += 9 <= fit_ar(x, MAX_ORDER, "yw", demean=False).order <= 13
     e = np.abs(np.asarray(errs))
-    print(f"  paper convention on Table 3 x (no offset): |bias| max {np.abs(np.mean(errs, 0)).max():.4f}"
-          f" (test bound 0.015), coefficient errors within 0.05: {100 * np.mean(e < 0.05):.1f}% "
+    bias = np.abs(np.mean(errs, 0)).max()
+    print(f"  paper convention on Table 3 x (no offset): |bias| max {bias:.4f} (test bound 0.015)"
+          f", coefficient errors within 0.05: {100 * np.mean(e < 0.05):.1f}% "
           f"(test bound 90 %), BIC order in 9..13: {100 * in_band / seeds:.0f}% (bound 90 %)")
 
 
 def kinect_section(pairs: int, tmp: Path) -> None:
-    print(f"== 2. Kinect-like tracks, `predict TRAIN --validate VAL --method M`, {pairs} seed pairs")
+    print(f"== 2. Kinect-like tracks, `predict TRAIN --validate VAL --method M`, {pairs} seed "
+          "pairs")
     worst_best = [0.0, 0.0]
     for s in range(pairs):
         paths = []
@@ -112,9 +115,10 @@ def kinect_section(pairs: int, tmp: Path) -> None:
             if m == "best":
                 worst_best = [max(worst_best[0], rx), max(worst_best[1], ry)]
             tb = any("Traceback" in ln for ln in lines)
+            chosen = f"  chosen {json.loads(out)['chosen']}" if m == "best" else ""
             print(f"  pair {s} {m:10s} exit {code}  {len(lines)} warning line(s)"
                   f"{' TRACEBACK' if tb else ''}  NaN {nan}  /hold {rx:.3f} {ry:.3f}  "
-                  f"({time.time() - t0:.1f} s){'  chosen ' + json.loads(out)['chosen'] if m == 'best' else ''}")
+                  f"({time.time() - t0:.1f} s){chosen}")
         if s == 0:
             print("    warnings (pair 0, ar): " + " | ".join(
                 _cli([paths[0], "--validate", paths[1]])[2].strip().splitlines()))

@@ -9,8 +9,9 @@ Design (docs/design.md, issue 10 item 5): a *mix*, not a switch. The output is
 h the last measurement (hold), p the wrapped predictor's k-step prediction. g is the
 least-squares blend of the two (Bates-Granger forecast combination): the regression slope of
 the realised hold error z - h on the predicted increment p - h, over the scored frames with
-exponential forgetting (time constant tau_s), shrunk toward g = 1 (the offline model) by
-`prior_frames` pseudo-frames so that a new stream starts as the fitted model does. Why a mix:
+exponential forgetting (time constant tau_s), shrunk toward prior_gain = 0.5 (halfway between
+model and hold: nothing is known of this stream yet) by prior_s seconds of pseudo-frames that
+fade with the same forgetting, so the stream itself decides after a few seconds. Why a mix:
 g = 1 is the model, g = 0 is hold, and every g in between is the MSE-optimal compromise for
 the recent past; a switch chatters between the two when they are close (costly in a closed
 loop) and cannot express "the model's increment is right in direction but too large" (noise
@@ -27,8 +28,12 @@ import numpy as np
 
 from predict.stream import frames_skipped, sample_xy
 
-GATE_TAU_S = 2.0  # memory of the skill estimate: recent enough to follow a change of activity
-GATE_PRIOR_S = 1.0  # strength of the prior (pseudo-frames = rate * this)
+# Chosen on the six shared Vicon recordings (each gated model fitted on the other five) and on
+# simulated Table-3 AR(11) streams (benchmarks/predict_real_bench.py): tau 4 s, a 2 s prior
+# at g = 0.5 keeps the true Table-3 model within 0.3 % of its MAE, held-out shrugs within
+# 2.2 % of hold, and the held-out arm raises' reduction unchanged.
+GATE_TAU_S = 4.0  # memory of the skill estimate: recent enough to follow a change of activity
+GATE_PRIOR_S = 2.0  # strength of the prior (pseudo-frames = rate * this), fading as tau
 GATE_PRIOR_GAIN = 0.5  # the prior: half the predicted increment (nothing known yet)
 
 
@@ -85,7 +90,7 @@ class GatedPredictor:
     def _new_state() -> dict:
         # pending: (frame made, hold, prediction); s_zp, s_pp per axis; w = effective count
         return {"pending": deque(), "p": None, "s_zp": [0.0, 0.0], "s_pp": [0.0, 0.0],
-                "w": 0.0}
+                "w": 0.0, "decay": 1.0}
 
     def _track(self, k: int) -> dict:
         if k not in self._state:
@@ -113,6 +118,7 @@ class GatedPredictor:
                     st["s_zp"][i] = lam * st["s_zp"][i] + (s[i] - h[i]) * dp
                     st["s_pp"][i] = lam * st["s_pp"][i] + dp * dp
                 st["w"] = lam * st["w"] + 1.0
+                st["decay"] *= lam
         if s is not None:
             self._hold = s
         if self._hold is None:
@@ -129,7 +135,8 @@ class GatedPredictor:
         for i in range(2):
             if st["s_pp"][i] > 0:
                 r = st["s_zp"][i] / st["s_pp"][i]
-                g = (st["w"] * r + n0 * self.prior_gain) / (st["w"] + n0)
+                n0k = n0 * st["decay"]
+                g = (st["w"] * r + n0k * self.prior_gain) / (st["w"] + n0k)
             else:
                 g = self.prior_gain
             out.append(min(1.0, max(0.0, g)))
