@@ -2,7 +2,7 @@
 from the frames as they arrive how much of the wrapped prediction to trust, and shrinks it
 toward hold (the last measurement) when prediction stops paying.
 
-Design (docs/design.md, issue 10 item 5): a *mix*, not a switch. The output is
+Design (issue 10 item 5): a *mix*, not a switch. The output is
 
     x_hat = h + g (p - h),   0 <= g <= 1,
 

@@ -186,7 +186,7 @@ def test_best_is_chosen_leave_one_recording_out_not_on_the_tail():
     rng = np.random.default_rng(5)
     smooth = [np.cumsum(np.cumsum(rng.normal(0, 1e-4, (400, 2)), axis=0), axis=0)
               for _ in range(2)]  # integrated random walks: prediction pays a lot
-    noise = 0.3 + rng.normal(0, 5e-3, (400, 2))  # white noise: hold-like at best
+    noise = 0.3 + rng.normal(0, 5e-4, (400, 2))  # white noise: hold-like at best
     recs = [*smooth, noise]
     from predict.analysis import concat_recordings
 
