@@ -168,6 +168,17 @@ def ols(x: np.ndarray, p_max: int) -> tuple[list[np.ndarray], np.ndarray, int]:
     return coefs, sigma2, len(y)
 
 
+def ls_order_bic(x: np.ndarray, p_max: int) -> tuple[np.ndarray, int]:
+    """BIC (eq. 9) of orders 1..p_max from least squares with an intercept on the common
+    sample t >= p_max (regressand and lags centred on those rows: Frisch-Waugh), the order
+    selection of statsmodels' ar_select_order(trend="c", ic="bic"). Returns (table, N)."""
+    y, X = lag_matrix(np.asarray(x, float), p_max, p_max)
+    if len(y) < 2:
+        raise TooLittleData("no regression rows (no run of consecutive samples long enough)")
+    _, s2 = nested_lstsq(y - y.mean(), X - X.mean(axis=0))
+    return bic(s2, len(y)), len(y)
+
+
 def nested_lstsq(y: np.ndarray, X: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
     """Least squares y ~ X[:, :q] b for every q = 1..ncols on one sample.
 
@@ -247,11 +258,16 @@ def fit_ar(
     order: int | None = None,
     adjusted: bool = False,
     demean: bool = True,
+    ls_select: bool | None = None,
 ) -> ARFit:
     """Fit AR(p) to x (NaN = missing), p by BIC over 1..p_max unless `order` is given.
 
     demean: remove the sample mean first (default); False: the paper's constant-0 model on x
-    as given. Orders beyond usable_order() (too few lag rows) are not considered (BIC NaN).
+    as given. ls_select (default: as demean): choose p by ls_order_bic, the least-squares BIC
+    with a constant on a common sample (= statsmodels' ar_select_order(trend="c")), then fit
+    the requested estimator at p; otherwise each estimator's own BIC table (the paper's
+    Yule-Walker + BIC; its sigma^2 is biased up for near-unit-root models, which moves p).
+    Orders beyond usable_order() (too few lag rows) are not considered (BIC NaN).
     An unstable or negative-variance fit of the requested method is replaced by the next of
     yw -> burg -> ols, with the reason in `fallback_reason`; TooLittleData if the data do
     not support an AR(1) (or the fixed `order`), ARFitError if no estimator is usable.
@@ -269,12 +285,19 @@ def fit_ar(
     if order is not None and order > p_cap:
         raise TooLittleData(f"AR({order}) needs {PER_ORDER * order} lag rows; the data have "
                             f"{lag_rows(x, order)} (largest usable order {p_cap})")
+    sel_table = None
+    if (demean if ls_select is None else ls_select) and order is None:
+        t, _ = ls_order_bic(x, p_cap)
+        if not np.all(np.isnan(t)):
+            sel_table = np.concatenate([t, np.full(p_max - p_cap, np.nan)])
+            order = int(np.nanargmin(sel_table)) + 1
     chain = list(METHODS[METHODS.index(method) :]) + [m for m in METHODS if m != method]
     chain = list(dict.fromkeys(chain))
     reasons: list[str] = []
     for m in chain:
         coefs, s2, n = _estimate(x, p_cap, m, adjusted and m == "yw")
-        table = np.concatenate([bic(s2, n), np.full(p_max - p_cap, np.nan)])
+        table = (sel_table if sel_table is not None else
+                 np.concatenate([bic(s2, n), np.full(p_max - p_cap, np.nan)]))
         if order is not None:
             p = order
         elif np.all(np.isnan(table)):

@@ -167,13 +167,14 @@ class LinearPredictor(Coasting):
                 self.fits[ax] = f
                 self.levels[ax] = w1
             elif self.name == "ar-diff":
-                f = fit_ar(np.diff(dev), self.max_order, "burg", self.order, demean=False)
+                f = fit_ar(np.diff(dev), self.max_order, "burg", self.order, demean=False,
+                           ls_select=self.demean)
                 self.fits[ax] = f
                 self.levels[ax] = diff_to_levels(f.coefs)
             else:
                 # deviations are already demeaned per piece (or paper: from the first sample)
                 f = fit_ar(dev, self.max_order, self.KINDS[self.name], self.order, self.adjusted,
-                           demean=False)
+                           demean=False, ls_select=self.demean)
                 self.fits[ax] = f
                 self.levels[ax] = f.coefs.copy()
         self._w = {}

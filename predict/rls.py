@@ -55,7 +55,8 @@ class RLSPredictor(Coasting):
         self.mean, deviations = anchored_deviations(xy, self.demean, self.rate_hz)
         self.level_window = level_window(xy, self.rate_hz)
         for ax, dev in deviations.items():
-            f = fit_ar(dev, self.max_order, "ols", self.order, demean=False)
+            f = fit_ar(dev, self.max_order, "ols", self.order, demean=False,
+                       ls_select=self.demean)
             self.fits[ax] = f
             self.theta0[ax] = f.coefs.copy()
             _, X = lag_matrix(dev, f.order, f.order)
