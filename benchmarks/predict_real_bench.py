@@ -159,7 +159,7 @@ def shrug_section() -> None:
 def raise_section() -> None:
     recs = _recordings()
     print("== 4. Arm raises, `predict OTHERS --marker centelbow --validate F --method best`")
-    for extra, label in (([], "default"), (["--no-gate"], "--no-gate")):
+    for extra, label in (([], "default"),):
         rows = []
         for f in (r for r in recs if r.stem.startswith(("ABD", "FLX"))):
             others = [r for r in recs if r != f]
