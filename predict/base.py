@@ -41,6 +41,20 @@ class Predictor(Protocol):
 
 PREDICTORS = ("hold", "ar", "ar-burg", "ar-ols", "ar-diff", "direct",
               "kalman-cv", "kalman-ca", "ar-rls")
+LEARNED = ("transformer", "mlp")
+"""Learned predictors (predict.learned_predictor; need torch, the `learned` extra)."""
+
+
+def learned_available() -> bool:
+    """Whether torch can be imported (without importing it when it is absent)."""
+    import importlib.util
+
+    return importlib.util.find_spec("torch") is not None
+
+
+def available_predictors() -> tuple[str, ...]:
+    """PREDICTORS plus the learned ones when torch is installed (`--method all` / `best`)."""
+    return PREDICTORS + (LEARNED if learned_available() else ())
 
 
 def make_predictor(name: str, **kwargs) -> Predictor:
@@ -56,7 +70,15 @@ def make_predictor(name: str, **kwargs) -> Predictor:
     if name == "ar-rls":
         keys = ("max_order", "order", "horizon", "demean")
         return RLSPredictor(**{k: v for k, v in kwargs.items() if k in keys})
-    raise ValueError(f"unknown predictor {name!r}; choose from {', '.join(PREDICTORS)}")
+    if name in LEARNED:
+        from predict.learned_predictor import LearnedPredictor
+        from predict.window import require_torch
+
+        require_torch()
+        keys = ("horizon", "seed")
+        return LearnedPredictor(name, **{k: v for k, v in kwargs.items() if k in keys})
+    raise ValueError(f"unknown predictor {name!r}; choose from "
+                     f"{', '.join(PREDICTORS + LEARNED)}")
 
 
 def load_predictor(d: dict) -> Predictor:
@@ -72,4 +94,10 @@ def load_predictor(d: dict) -> Predictor:
         return KalmanPredictor.from_dict(d)
     if name == "ar-rls":
         return RLSPredictor.from_dict(d)
+    if name in LEARNED:
+        from predict.learned_predictor import LearnedPredictor
+        from predict.window import require_torch
+
+        require_torch()
+        return LearnedPredictor.from_dict(d)
     raise ValueError(f"unknown predictor {name!r} in file")

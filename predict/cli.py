@@ -25,8 +25,9 @@ from predict.analysis import (
     validate_jobs,
 )
 from predict.ar import ARFitError
-from predict.base import PREDICTORS, make_predictor
+from predict.base import LEARNED, PREDICTORS, available_predictors, make_predictor
 from predict.io import InputError, Motion, gap_report, read_motion, resample
+from predict.window import EXTRA_HINT
 
 MIN_TRAIN = 20  # samples
 PER_ORDER = 5  # training samples per AR order at least
@@ -144,9 +145,14 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
         raise InputError(f"--rate must be positive (got {rate})")
     if max_order < 1:
         raise InputError(f"--max-order must be >= 1 (got {max_order})")
-    if method not in (*PREDICTORS, "all", "best"):
+    if method not in (*PREDICTORS, *LEARNED, "all", "best"):
         raise InputError(f"unknown --method {method!r}; choose from "
-                         f"{', '.join(PREDICTORS)}, best, all")
+                         f"{', '.join(PREDICTORS + LEARNED)}, best, all")
+    methods = available_predictors()
+    if method in LEARNED and method not in methods:
+        raise InputError(EXTRA_HINT)
+    if method in ("all", "best") and len(methods) < len(PREDICTORS) + len(LEARNED):
+        click.echo(f"warning: {', '.join(LEARNED)} skipped: {EXTRA_HINT}", err=True)
     if save and Path(save).exists() and not force:
         raise InputError(f"{save} exists; use --force to overwrite")
     if demean and len(files) > 1:
@@ -201,9 +207,9 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
     failures = []
     chosen = None
     if method in ("all", "best"):
-        chosen, scores = choose_method(train, rate, horizon, list(PREDICTORS), **opts)
+        chosen, scores = choose_method(train, rate, horizon, list(methods), **opts)
         out["selection_mae_cm"] = scores
-    names = list(PREDICTORS) if method == "all" else [chosen if method == "best" else method]
+    names = list(methods) if method == "all" else [chosen if method == "best" else method]
     entries, fitted = {}, {}
     for name in names:
         try:
@@ -251,8 +257,9 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
 @click.option("--marker", default=None, help="Marker name in a .trc file (e.g. centelbow).")
 @click.option("--horizon", "-k", default=2, show_default=True, help="Prediction horizon (frames).")
 @click.option("--method", default="ar", show_default=True,
-              help=f"One of {', '.join(PREDICTORS)}; 'best' (chosen by inner validation on "
-                   "the training data) or 'all' (compare every method).")
+              help=f"One of {', '.join(PREDICTORS + LEARNED)}; 'best' (chosen by inner "
+                   "validation on the training data) or 'all' (compare every method; the "
+                   "learned ones when torch is installed).")
 @click.option("--max-order", default=20, show_default=True, help="Largest AR order for BIC.")
 @click.option("--order", type=int, default=None, help="Fix the AR order instead of BIC.")
 @click.option("--rate", default=26.0, show_default=True, help="Resample to this rate (Hz).")
