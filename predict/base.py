@@ -46,10 +46,16 @@ LEARNED = ("transformer", "mlp")
 
 
 def learned_available() -> bool:
-    """Whether torch can be imported (without importing it when it is absent)."""
+    """Whether torch can be imported (checked without importing it)."""
     import importlib.util
+    import sys
 
-    return importlib.util.find_spec("torch") is not None
+    if "torch" in sys.modules:  # imported already, or blocked (None)
+        return sys.modules["torch"] is not None
+    try:
+        return importlib.util.find_spec("torch") is not None
+    except (ImportError, ValueError):
+        return False
 
 
 def available_predictors() -> tuple[str, ...]:

@@ -21,7 +21,7 @@ KINDS = ("linear", "mlp", "transformer")
 LEARNED_KINDS = ("mlp", "transformer")
 SPLIT = (0.70, 0.15, 0.15)
 """Seed 000's chronological train / validation / test fractions (no shuffling across them)."""
-LINEAR_RIDGE = 1e-3
+LINEAR_RIDGE = 1e-6
 """Ridge on the standardised flattened window (relative to the mean eigenvalue): only keeps
 the normal equations well posed when features are collinear (goal and present joints)."""
 MIN_STD = 1e-12
