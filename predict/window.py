@@ -289,3 +289,27 @@ def fit_window_model(kind: str, X: np.ndarray, Y: np.ndarray, features, targets,
 
     return train(kind, X, Y, features, targets, horizon, TrainConfig.from_dict(config), seed,
                  progress, meta)
+
+
+def backlash_lag_problem(n: int, seed: int, joints: int = 2, backlash: float = 0.3,
+                         tau_steps: float = 2.0, noise: float = 0.1
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A synthetic window problem with a known nonlinear answer: random joint motion q
+    (integrated AR(1) velocity), its output through a backlash (play +-backlash) and a
+    first-order lag of tau_steps; the error = output - q plus white noise of `noise` times
+    its std. Returns features (n, 2 * joints) = [q, dq/step], noisy and noise-free errors."""
+    rng = np.random.default_rng(seed)
+    v = np.zeros((n, joints))
+    for i in range(1, n):
+        v[i] = 0.9 * v[i - 1] + 0.03 * rng.standard_normal(joints)
+    q = np.cumsum(v, axis=0)
+    q -= q.mean(axis=0)
+    out = np.empty_like(q)
+    play, y = q[0].copy(), q[0].copy()
+    for i in range(n):
+        play = np.clip(play, q[i] - backlash, q[i] + backlash)
+        y = y + (play - y) / tau_steps
+        out[i] = y
+    clean = out - q
+    noisy = clean + noise * clean.std(axis=0) * rng.standard_normal(clean.shape)
+    return np.hstack([q, np.gradient(q, axis=0)]), noisy, clean

@@ -32,8 +32,8 @@ JOINT_FEATURES = ("goal", "goal_vel", "goal_acc", "present", "present_vel", "lag
 FEATURES = (*(f"{j}_{f}" for j in ("pan", "ext") for f in JOINT_FEATURES),
             "base_vx", "base_vy")
 TARGETS = ("dx", "dy")
-WIDTH = 32
-"""Frames of history (1.2 s at 26 Hz; the seed's 100 steps are 0.8 s at 125 Hz)."""
+WIDTH = 21
+"""Frames of history: 0.8 s at 26 Hz, the span of the seed's 100 steps at 125 Hz."""
 PURPOSE = "session-error"
 
 
