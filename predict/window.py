@@ -21,9 +21,9 @@ KINDS = ("linear", "mlp", "transformer")
 LEARNED_KINDS = ("mlp", "transformer")
 SPLIT = (0.70, 0.15, 0.15)
 """Seed 000's chronological train / validation / test fractions (no shuffling across them)."""
-LINEAR_RIDGE = 1e-6
-"""Ridge on the standardised flattened window (relative to the mean eigenvalue): only keeps
-the normal equations well posed when features are collinear (goal and present joints)."""
+LINEAR_RCOND = 1e-8
+"""Least squares cut-off (relative singular value): exactly collinear features (goal,
+present and their difference) get the minimum-norm weights, which survive float32 storage."""
 MIN_STD = 1e-12
 
 
@@ -221,23 +221,20 @@ def _plain(o):
 def fit_linear(X: np.ndarray, Y: np.ndarray, features, targets, horizon: int,
                fractions: tuple[float, float, float] = SPLIT, meta: dict | None = None
                ) -> WindowModel:
-    """Linear window regression (the floor): ridge least squares of the standardised targets
-    on the whole standardised, flattened window, fitted on the chronological training part
-    (the validation part is scored for the record, like the learned models)."""
+    """Linear window regression (the floor): minimum-norm least squares of the standardised
+    targets on the whole standardised, flattened window, fitted on the chronological
+    training part (validation and test parts are scored for the record)."""
     tr, va, te = chrono_split(len(X), fractions)
     if tr.stop - tr.start < 2:
         raise ValueError(f"{len(X)} windows: too few to fit")
     sc = Scaling.fit(X[tr], Y[tr])
     Z = sc.x(X).reshape(len(X), -1)
     T = (Y - sc.y_mean) / sc.y_std
-    A = Z[tr]
-    G = A.T @ A
-    lam = LINEAR_RIDGE * np.trace(G) / len(G)
-    w = np.linalg.solve(G + lam * np.eye(len(G)), A.T @ T[tr])
+    w = np.linalg.lstsq(Z[tr], T[tr], rcond=LINEAR_RCOND)[0]
     b = np.zeros(Y.shape[1])
     model = WindowModel("linear", tuple(features), tuple(targets), X.shape[1], horizon, sc,
                         {"w": w.astype(np.float32), "b": b.astype(np.float32)},
-                        {"ridge": LINEAR_RIDGE, "split": list(fractions)}, {}, meta or {})
+                        {"rcond": LINEAR_RCOND, "split": list(fractions)}, {}, meta or {})
     mse = {}
     for name, s in (("train", tr), ("validation", va), ("test", te)):
         if s.stop > s.start:

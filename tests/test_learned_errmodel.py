@@ -1,0 +1,138 @@
+"""Error-compensation data and CLI (stabilizer.error_model, `errmodel`): the session error is
+ee - FK(base, goal) at the frame times, the feed-forward API, the CLI's exit codes; and the
+learned motion predictors behind the Predictor interface and the predictor file."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from stabilizer.error_model import FEATURES, ErrorFeedforward, ErrorModel, session_arrays
+from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, fk_planar, motor_to_reach
+from stabilizer.session import SessionMeta, SessionWriter, read_session
+
+RATE = 26.0
+
+
+def make_session(path, seed, n=300, motors=True):
+    """Frames at 26 Hz, bus samples at 50 Hz; present joints lag the goals (first order), the
+    end-effector sits at FK(base, present): a history-dependent error with a known value."""
+    rng = np.random.default_rng(seed)
+    meta = SessionMeta(frame_width=32, frame_height=24, camera_matrix=np.eye(3).tolist(),
+                       tag_size_m=0.05, base_tag_id=0, ee_tag_id=1, nominal_rate_hz=RATE,
+                       source="sim", plane_homography_px_to_m=np.eye(3).tolist())
+    tb = np.arange(0, n / RATE, 0.02)
+    f_hz, ph = rng.uniform(0.2, 1.0, (3, 2)), rng.uniform(0, 2 * np.pi, (3, 2))
+    wave = np.sin(2 * np.pi * f_hz[None] * tb[:, None, None] + ph[None]).sum(axis=1) / 3
+    goal = np.array([START_PAN_RAD, START_EXT_MOTOR_RAD]) + wave * [0.2, 0.5]
+    present = goal.copy()
+    for i in range(1, len(tb)):
+        present[i] = present[i - 1] + 0.3 * (goal[i - 1] - present[i - 1])
+    tf = np.arange(n) / RATE + 0.005
+    truth = []
+    with SessionWriter(path, meta) as w:
+        for t in tf:
+            k = int(np.searchsorted(tb, t, side="right") - 1)
+            base = (0.01 * np.sin(t), 0.005 * np.cos(2 * t))
+            ee = fk_planar(base, present[k, 0], motor_to_reach(present[k, 1]))
+            want = ee - fk_planar(base, goal[k, 0], motor_to_reach(goal[k, 1]))
+            w.add_frame(float(t), np.zeros((24, 32), np.uint8))
+            w.add_truth(float(t), base, ee)
+            truth.append(want)
+        if motors:
+            for t, g, p in zip(tb, goal, present):
+                w.add_motors(float(t), g[0], p[0], g[1], p[1])
+    return np.asarray(truth)
+
+
+@pytest.fixture(scope="module")
+def sessions(tmp_path_factory):
+    d = tmp_path_factory.mktemp("sessions")
+    errs = {s: make_session(d / f"s{s}", s) for s in (1, 2, 3)}
+    make_session(d / "nomotors", 4, n=60, motors=False)
+    return d, errs
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "stabilizer.errmodel_cli", *map(str, args)],
+                          capture_output=True, text=True)
+
+
+def test_session_error_is_ee_minus_fk_of_goal(sessions):
+    d, errs = sessions
+    t, f, e = session_arrays(read_session(d / "s1"))
+    assert f.shape == (300, len(FEATURES))
+    ok = np.isfinite(e).all(axis=1)
+    assert ok[1:].all()
+    np.testing.assert_allclose(e[ok], errs[1][ok], atol=2e-8)
+    assert np.abs(errs[1]).max() > 1e-3  # a real, mm-size error
+
+
+def test_errmodel_train_eval_and_refusals(sessions, tmp_path):
+    d, _ = sessions
+    out = tmp_path / "m.json"
+    r = _cli("train", d / "s1", d / "s2", "--model", "linear", "--save", out, "--json")
+    assert r.returncode == 0, r.stderr
+    js = json.loads(r.stdout)
+    tab = js["models"]["linear"]["table"]
+    assert set(tab) == {"dx", "dy", "mean"}
+    assert tab["mean"]["improvement_pct"] > 50, tab
+    r = _cli("eval", out, d / "s3", "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["models"]["linear"]["table"]["mean"]["improvement_pct"] > 50
+    # refusals: one line, exit 2
+    for args in (("train", d / "s1", "--model", "linear", "--save", out),  # exists
+                 ("eval", out, d / "nomotors"),  # no motors.csv
+                 ("train", d / "s1", "--model", "all", "--save", tmp_path / "x.json")):
+        r = _cli(*args)
+        assert r.returncode == 2 and r.stderr.count("\n") == 1, (args, r.stderr)
+    m = json.loads(out.read_text())
+    m["features"] = m["features"][::-1]
+    (tmp_path / "bad.json").write_text(json.dumps(m))
+    r = _cli("eval", tmp_path / "bad.json", d / "s3")
+    assert r.returncode == 2 and "features" in r.stderr and r.stderr.count("\n") == 1
+
+
+def test_feedforward_is_minus_the_predicted_error(sessions, tmp_path):
+    d, _ = sessions
+    out = tmp_path / "m.json"
+    assert _cli("train", d / "s1", "--model", "linear", "--save", out).returncode == 0
+    em = ErrorModel.read(out)
+    s = read_session(d / "s2")
+    _, f, _ = session_arrays(s)
+    ff = ErrorFeedforward(em)
+    m, tr = s.motors, s.truth
+    rows = []
+    for i, t in enumerate(tr["t"]):
+        k = int(np.searchsorted(m["t"], t, side="right") - 1)
+        c = ff.update(float(t), (m["goal_pan"][k], m["goal_ext"][k]),
+                      (m["present_pan"][k], m["present_ext"][k]),
+                      (tr["base_x"][i], tr["base_y"][i]))
+        rows.append(f[i])
+        if i < em.width - 1:
+            assert np.array_equal(c, np.zeros(2))
+    np.testing.assert_allclose(c, -em.predict_error(np.asarray(rows[-em.width:])), atol=1e-12)
+
+
+def test_learned_motion_predictor_file_round_trip(tmp_path):
+    pytest.importorskip("torch")
+    from predict import load_predictor, make_predictor
+    from predict.analysis import stream_predictions
+    from stabilizer.predictors import read_predictor_file
+
+    t = np.arange(400) / RATE
+    xy = np.column_stack([0.05 * np.sin(1.3 * t), 0.03 * np.sin(0.7 * t + 1)])
+    p = make_predictor("mlp", horizon=2)
+    p.config.update({"epochs": 5, "mlp_hidden": (16,)})
+    p.fit(xy, RATE)
+    pr = stream_predictions(p, t, xy, 2)
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(p.to_dict()))
+    q = read_predictor_file(path)
+    assert q.name == "mlp"
+    np.testing.assert_array_equal(stream_predictions(q, t, xy, 2), pr)
+    assert np.isnan(q.predict(q.max_horizon + 1)).all()
+    with pytest.raises(ValueError, match="no fitted model"):
+        load_predictor({**p.to_dict(), "model": None})
