@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from predict.base import PREDICTORS, load_predictor, make_predictor
+from predict.base import LEARNED, PREDICTORS, load_predictor, make_predictor
 
-LOOP_PREDICTORS = ("none", "oracle", *(p for p in PREDICTORS if p != "hold"))
+LOOP_PREDICTORS = ("none", "oracle", *(p for p in PREDICTORS + LEARNED if p != "hold"))
 
 
 class PredictorChoiceError(ValueError):
