@@ -128,7 +128,8 @@ class LearnedPredictor(Coasting):
 
     def describe(self) -> dict:
         t = self.model.training if self.model else {}
-        return {"order": {"x": self.width, "y": self.width}, "sigma2": None, "bic": None,
+        return {"order": {"x": self.width, "y": self.width}, "coefficients": None,
+                "sigma2": None, "bic": None,
                 "stationary": None, "window_frames": self.width,
                 "max_horizon": self.max_horizon, "epochs_run": t.get("epochs_run"),
                 "best_epoch": t.get("best_epoch")}

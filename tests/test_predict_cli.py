@@ -6,7 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from predict import PREDICTORS, load_predictor
+from predict import load_predictor
+from predict.base import available_predictors
 from predict.cli import main
 from predict.io import write_motion_csv
 from predict.paper import N_TRAIN, N_VALIDATION, PAPER_RATE_HZ, TABLE3, simulate_table3
@@ -73,10 +74,10 @@ def test_method_all_and_save(tmp_path, capsys):
                          capsys)
     assert code == 0, err
     d = json.loads(out)
-    assert set(d["methods"]) == set(PREDICTORS)
+    assert set(d["methods"]) == set(available_predictors())  # learned ones with torch
     for e in d["methods"].values():
         assert KEYS <= e.keys() and VKEYS <= e["validation"].keys()
-    assert d["chosen"] in PREDICTORS
+    assert d["chosen"] in available_predictors()
     p = load_predictor(json.loads(save.read_text()))
     assert p.name == d["chosen"]
     assert (tmp_path / "f14.png").stat().st_size > 10000
