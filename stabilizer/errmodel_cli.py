@@ -241,7 +241,7 @@ def cli():
     """Train and evaluate window models of the arm's end-effector error (seed 000)."""
 
 
-@cli.command("train")
+@cli.command("train", epilog=clikit.EXIT_CODES_HELP)
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--horizon", "-k", type=clikit.NON_NEGATIVE_INT, default=2, show_default=True,
               help="Predict the error this many camera frames ahead.")
@@ -263,7 +263,7 @@ def train_cmd(sessions, horizon, width, model, epochs, threads, seed, save, plot
                       as_json, "m", {"inputs": [str(s) for s in sessions]})
 
 
-@cli.command("eval")
+@cli.command("eval", epilog=clikit.EXIT_CODES_HELP)
 @click.argument("model_file", type=click.Path(path_type=Path))
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--plot", type=click.Path(path_type=Path), help="PNG: before and after.")
@@ -297,7 +297,7 @@ def _nist_windows(logs, width: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
     return np.concatenate(Xs), np.concatenate(Ys), notes
 
 
-@cli.command("nist")
+@cli.command("nist", epilog=clikit.EXIT_CODES_HELP)
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--width", type=clikit.POSITIVE_INT, default=SEED_WIDTH, show_default=True,
               help="Window length (time steps; seed 000: 100).")
@@ -315,7 +315,7 @@ def nist_cmd(logs, width, model, epochs, threads, seed, save, plot, as_json, for
                       {"inputs": [str(f) for f in logs]})
 
 
-@cli.command("nist-eval")
+@cli.command("nist-eval", epilog=clikit.EXIT_CODES_HELP)
 @click.argument("model_file", type=click.Path(path_type=Path))
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--plot", type=click.Path(path_type=Path), help="PNG: before and after.")

@@ -26,10 +26,11 @@ def _commands() -> dict[str, click.Command]:
     from sim.cli import cli as sim
     from stabilizer.calibrate import command as calibrate
     from stabilizer.cli import command as stabilize
+    from stabilizer.errmodel_cli import cli as errmodel
     from sysid.cli import command as sysid
 
     return {"sysid": sysid, "predict": predict, "sim": sim, "stabilize": stabilize,
-            "stabilize-calibrate": calibrate}
+            "stabilize-calibrate": calibrate, "errmodel": errmodel}
 
 
 def _walk(name: str, cmd: click.Command, help_names=("--help",)):
@@ -77,6 +78,9 @@ BAD_VALUES = [
     ["stabilize", "--duration", "nan"],
     ["stabilize-calibrate", "f.png", "--out", "c.json", "--tag", "1:0,0", "--base-id", "-1"],
     ["stabilize-calibrate", "f.png", "--out", "c.json", "--tag", "1:0,0", "--rate", "nan"],
+    ["errmodel", "train", "s", "--epochs", "0"],
+    ["errmodel", "nist", "x.csv", "--seed", "-1"],
+    ["errmodel", "train", "s", "--model", "lstm"],
 ]
 
 
@@ -92,7 +96,8 @@ def test_bad_option_value_is_one_line_exit_2(cmdline, tmp_path):
 
 @pytest.mark.parametrize("cmdline", [["sysid", "-h"], ["predict", "-h"], ["sim", "-h"],
                                      ["sim", "step", "-h"], ["sim", "emulate", "-h"],
-                                     ["stabilize", "-h"], ["stabilize-calibrate", "-h"]],
+                                     ["stabilize", "-h"], ["stabilize-calibrate", "-h"],
+                                     ["errmodel", "-h"], ["errmodel", "train", "-h"]],
                          ids=" ".join)
 def test_dash_h_is_help(cmdline, tmp_path):
     proc = _run(cmdline, tmp_path)
