@@ -126,7 +126,8 @@ def compensation(folder: Path, threads: int) -> None:
         if kind != "linear":
             print(f"    {'':11s} epochs run {m.training['epochs_run']}, best "
                   f"{m.training['best_epoch']}")
-    print("  seed 000 Table 2 (Transformer, UR5): mean MAE -39.93 %; Table 1 (MLP): -16.71 %")
+    print("  seed 000 (UR5 logs): mean MAE improvement Transformer 39.93 % (Table 2), "
+          "MLP 16.71 % (Table 1)")
     print("  closed loop `stabilize --error-model`: NOT measured (flag not wired in this branch)")
 
     one = read_session(session(folder, 1, TRAIN[1]))

@@ -217,7 +217,7 @@ _common = [
                  show_default=True, help="Window model; 'all' compares linear, mlp, transformer."),
     click.option("--epochs", type=clikit.POSITIVE_INT, default=100, show_default=True,
                  help="Largest number of epochs (mlp, transformer; seed 000: 100)."),
-    click.option("--threads", type=clikit.POSITIVE_INT, default=2, show_default=True,
+    click.option("--threads", type=clikit.POSITIVE_INT, default=1, show_default=True,
                  help="torch threads (results are reproducible for a fixed count)."),
     clikit.seed_option(0),
     click.option("--save", type=click.Path(path_type=Path), help="Write the model file."),
