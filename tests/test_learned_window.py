@@ -161,3 +161,21 @@ def test_learned_method_without_torch_is_one_line_exit_2(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "transformer, mlp skipped" in r.stderr
+
+
+def test_errmodel_nist_one_command_on_the_fixture(tmp_path):
+    _fixture(tmp_path / "a.csv", n=400, degrees=True)
+    r = subprocess.run([sys.executable, "-m", "stabilizer.errmodel_cli", "nist",
+                        str(tmp_path / "a.csv"), "--model", "linear", "--width", "10", "--json",
+                        "--save", str(tmp_path / "m.json")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    import json
+
+    d = json.loads(r.stdout)
+    assert d["features"][0] == "q_target_1" and len(d["features"]) == 36
+    assert set(d["models"]["linear"]["table"]) == {"dx", "dy", "dz", "drx", "dry", "drz", "mean"}
+    assert "joint angles in deg" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "stabilizer.errmodel_cli", "nist-eval",
+                        str(tmp_path / "m.json"), str(tmp_path / "a.csv")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "drz" in r.stdout, r.stderr
