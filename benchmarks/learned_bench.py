@@ -52,7 +52,7 @@ from stabilizer.error_model import (  # noqa: E402
     ErrorModel,
     session_windows,
 )
-from stabilizer.session import read_session  # noqa: E402
+from stabilizer.session_reader import read_session  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MOTION = ROOT.parent / "shared" / "data" / "motion" / "vicon_arm"

@@ -49,7 +49,8 @@ from stabilizer.error_model import (
     SessionDataError,
     session_windows,
 )
-from stabilizer.session import SessionError, read_session
+from stabilizer.session_meta import SessionError
+from stabilizer.session_reader import read_session
 
 PROG = "errmodel"
 NIST_PURPOSE = "nist-pose-error"

@@ -11,7 +11,9 @@ import pytest
 
 from stabilizer.error_model import FEATURES, ErrorFeedforward, ErrorModel, session_arrays
 from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, fk_planar, motor_to_reach
-from stabilizer.session import SessionMeta, SessionWriter, read_session
+from stabilizer.session_meta import SessionMeta
+from stabilizer.session_reader import read_session
+from stabilizer.session_writer import SessionWriter
 
 RATE = 26.0
 
