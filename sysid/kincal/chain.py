@@ -1,0 +1,292 @@
+"""Serial kinematic chains as sequences of elementary transforms: vectorised forward kinematics
+and the analytic Jacobian of the tool point with respect to every parameter and every joint.
+
+A chain is ``base0 . E_1(v_1) . E_2(v_2) ... E_m(v_m)`` where each ``E_k`` is a translation
+along or a rotation about one local axis (tx, ty, tz, rx, ry, rz) and its value is
+``v_k = params[param_k] + q[joint_k] + params[gravity_k] * tau_k(q)``. Standard DH
+(``Rz(theta) Tz(d) Tx(a) Rx(alpha)``), modified DH (``Rx(alpha) Tx(a) Rz(theta) Tz(d)``, seed
+002 §3), Hayati's beta about y for parallel axes (seed 002 eq. for Delta x: beta_2, beta_3),
+base and tool are all such sequences, so one Jacobian formula covers them:
+``dp/dv_k = axis_k x (p - o_k)`` for a rotation, ``axis_k`` for a translation, with ``axis_k`` and
+``o_k`` the world axis and origin of the frame of element k. Lengths in mm, angles in rad.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+KINDS = ("tx", "ty", "tz", "rx", "ry", "rz")
+GROUPS = ("length", "offset", "twist", "zero", "beta", "base", "tool", "gravity")
+"""Parameter groups of seed 002 Table 1 (link length a, joint offset d, twist alpha, zero
+position theta) plus the parallel-joint beta, the base and tool transforms and the
+gravity-deflection coefficients."""
+
+
+@dataclass(frozen=True)
+class Elem:
+    """One elementary transform: kind, parameter index, joint index (-1: none), gravity index."""
+
+    kind: str
+    param: int
+    joint: int = -1
+    gravity: int = -1
+
+
+@dataclass(frozen=True)
+class Param:
+    """Name, group and unit ('mm', 'rad' or 'rad/m') of one chain parameter."""
+
+    name: str
+    group: str
+    unit: str
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A kinematic chain: elementary transforms, parameter table and nominal values."""
+
+    elems: tuple[Elem, ...]
+    params: tuple[Param, ...]
+    nominal: np.ndarray
+    n_joints: int
+    base0: np.ndarray
+    gravity_joints: tuple[int, ...] = ()
+    """Elem index of the joint element each gravity coefficient acts on (same order as the
+    gravity parameters)."""
+
+    @property
+    def names(self) -> list[str]:
+        """Parameter names in vector order."""
+        return [p.name for p in self.params]
+
+    def with_base0(self, base0: np.ndarray) -> Chain:
+        """The same chain with another fixed base pre-transform (e.g. a tracker registration)."""
+        return Chain(self.elems, self.params, self.nominal, self.n_joints,
+                     np.asarray(base0, float), self.gravity_joints)
+
+    def unit_scale(self) -> np.ndarray:
+        """Scale of each parameter so that 1 mrad counts as 1 mm (docs/reference.md §9)."""
+        return np.array([1.0 if p.unit == "mm" else 1e-3 for p in self.params])
+
+
+_AXIS = {"x": 0, "y": 1, "z": 2}
+
+
+def _apply(T: np.ndarray, kind: str, v: np.ndarray) -> None:
+    """Right-multiply the (N,4,4) frames T in place by the elementary transform kind(v)."""
+    ax = _AXIS[kind[1]]
+    if kind[0] == "t":
+        T[:, :3, 3] += T[:, :3, ax] * v[:, None]
+        return
+    i, j = [(1, 2), (2, 0), (0, 1)][ax]
+    c, s = np.cos(v)[:, None], np.sin(v)[:, None]
+    ci, cj = T[:, :3, i].copy(), T[:, :3, j]
+    T[:, :3, i] = c * ci + s * cj
+    T[:, :3, j] = c * cj - s * ci
+
+
+def _values(chain: Chain, params: np.ndarray, q: np.ndarray, tau: np.ndarray | None):
+    """Value of every element for every pose, shape (m, N)."""
+    n = q.shape[0]
+    vals = np.empty((len(chain.elems), n))
+    for k, e in enumerate(chain.elems):
+        v = np.full(n, params[e.param])
+        if e.joint >= 0:
+            v = v + q[:, e.joint]
+        if e.gravity >= 0 and tau is not None:
+            v = v + params[e.gravity] * tau[:, chain.gravity_joints.index(k)]
+        vals[k] = v
+    return vals
+
+
+def _frames(chain: Chain, vals: np.ndarray, keep: bool):
+    """Cumulative frames; with keep, also the world axis and origin of every element."""
+    n = vals.shape[1]
+    T = np.broadcast_to(chain.base0, (n, 4, 4)).copy()
+    axes = np.empty((len(chain.elems), n, 3)) if keep else None
+    origins = np.empty((len(chain.elems), n, 3)) if keep else None
+    for k, e in enumerate(chain.elems):
+        _apply(T, e.kind, vals[k])
+        if keep:
+            axes[k] = T[:, :3, _AXIS[e.kind[1]]]
+            origins[k] = T[:, :3, 3]
+    return T, axes, origins
+
+
+def gravity_torques(chain: Chain, q: np.ndarray) -> np.ndarray | None:
+    """Gravity moment (m) of a unit load at the tool about each gravity joint, nominal geometry.
+
+    tau_j = axis_j . ((p_tool - o_j) x g) with g = -z of the robot base; a joint deflects by
+    c_j * tau_j (c_j in rad/m), the usual linear joint-compliance model.
+    """
+    if not chain.gravity_joints:
+        return None
+    q = np.atleast_2d(np.asarray(q, float))
+    nominal = chain.nominal.copy()
+    vals = _values(chain, nominal, q, None)
+    T, axes, origins = _frames(chain.with_base0(np.eye(4)), vals, keep=True)
+    g = np.array([0.0, 0.0, -1.0])
+    p = T[:, :3, 3]
+    tau = [np.einsum("ij,ij->i", axes[k], np.cross(p - origins[k], g)) * 1e-3
+           for k in chain.gravity_joints]
+    return np.stack(tau, axis=1)
+
+
+def fk(chain: Chain, params: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Tool-point positions (N,3) in the base0 frame for joint vectors q (N, n_joints)."""
+    q = np.atleast_2d(np.asarray(q, float))
+    vals = _values(chain, np.asarray(params, float), q, gravity_torques(chain, q))
+    return _frames(chain, vals, keep=False)[0][:, :3, 3]
+
+
+def fk_frames(chain: Chain, params: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Full tool frames (N,4,4) in the base0 frame."""
+    q = np.atleast_2d(np.asarray(q, float))
+    vals = _values(chain, np.asarray(params, float), q, gravity_torques(chain, q))
+    return _frames(chain, vals, keep=False)[0]
+
+
+def jacobians(chain: Chain, params: np.ndarray, q: np.ndarray):
+    """Positions (N,3), d p / d params (N,3,P) and d p / d q (N,3,n_joints), all analytic."""
+    q = np.atleast_2d(np.asarray(q, float))
+    params = np.asarray(params, float)
+    tau = gravity_torques(chain, q)
+    vals = _values(chain, params, q, tau)
+    T, axes, origins = _frames(chain, vals, keep=True)
+    p = T[:, :3, 3]
+    n = q.shape[0]
+    jp = np.zeros((n, 3, len(chain.params)))
+    jq = np.zeros((n, 3, chain.n_joints))
+    for k, e in enumerate(chain.elems):
+        col = axes[k] if e.kind[0] == "t" else np.cross(axes[k], p - origins[k])
+        jp[:, :, e.param] += col
+        if e.joint >= 0:
+            jq[:, :, e.joint] += col
+        if e.gravity >= 0:
+            jp[:, :, e.gravity] += col * tau[:, chain.gravity_joints.index(k)][:, None]
+    return p, jp, jq
+
+
+@dataclass(frozen=True)
+class Link:
+    """One row of a DH table: a, d in mm; alpha, theta (offset) in rad; joint 'R', 'P' or 'F'."""
+
+    a_mm: float
+    alpha_rad: float
+    d_mm: float
+    theta_rad: float
+    joint: str = "R"
+    beta: bool | None = None
+    """Add Hayati's beta (rotation about y); None: automatic for parallel consecutive axes."""
+
+
+@dataclass(frozen=True)
+class RobotTable:
+    """A nominal robot: DH convention ('std' or 'mdh'), links, nominal tool point (mm), source."""
+
+    name: str
+    convention: str
+    links: tuple[Link, ...]
+    tool_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    source: str = ""
+    base_rz_rad: float = 0.0
+    """Nominal rotation of the robot's reference frame about the first axis (e.g. pi for the
+    ROS base_link of a UR, whose x and y are those of ur_kin.cpp negated)."""
+
+    @property
+    def n_joints(self) -> int:
+        """Number of moving joints (revolute or prismatic)."""
+        return sum(link.joint in "RP" for link in self.links)
+
+
+def _parallel(alpha_rad: float) -> bool:
+    """Whether a twist makes two consecutive joint axes parallel (alpha = 0 or pi)."""
+    return abs(np.sin(alpha_rad)) < 1e-9
+
+
+def build_chain(table: RobotTable, *, base: bool = True, tool: bool = True,
+                gravity: bool = False) -> Chain:
+    """The parameterised chain of a DH table: every geometric parameter, beta terms where
+    consecutive axes are parallel, a 6-parameter base and a 3-parameter tool point."""
+    if table.convention not in ("std", "mdh"):
+        raise ValueError(f"unknown DH convention {table.convention!r} (std or mdh)")
+    elems: list[Elem] = []
+    params: list[Param] = []
+    nominal: list[float] = []
+
+    def add(name, group, unit, value, kind, joint=-1):
+        params.append(Param(name, group, unit))
+        nominal.append(float(value))
+        elems.append(Elem(kind, len(params) - 1, joint))
+
+    if base:
+        for ax in "xyz":
+            add(f"base_{ax}", "base", "mm", 0.0, f"t{ax}")
+        for ax in "zyx":
+            add(f"base_r{ax}", "base", "rad", table.base_rz_rad if ax == "z" else 0.0, f"r{ax}")
+    joint = 0
+    joint_elems: list[int] = []
+    n = len(table.links)
+    for i, link in enumerate(table.links, start=1):
+        jr = joint if link.joint == "R" else -1
+        jp = joint if link.joint == "P" else -1
+        if link.joint not in "RPF":
+            raise ValueError(f"link {i}: joint must be R, P or F, not {link.joint!r}")
+        if table.convention == "std":
+            beta = link.beta if link.beta is not None else (_parallel(link.alpha_rad) and i < n
+                                                            and link.joint != "F")
+            add(f"theta{i}", "zero", "rad", link.theta_rad, "rz", jr)
+            if jr >= 0:
+                joint_elems.append(len(elems) - 1)
+            add(f"d{i}", "offset", "mm", link.d_mm, "tz", jp)
+            add(f"a{i}", "length", "mm", link.a_mm, "tx")
+            add(f"alpha{i}", "twist", "rad", link.alpha_rad, "rx")
+            if beta:
+                add(f"beta{i}", "beta", "rad", 0.0, "ry")
+        else:
+            beta = link.beta if link.beta is not None else (_parallel(link.alpha_rad) and i > 1)
+            add(f"alpha{i - 1}", "twist", "rad", link.alpha_rad, "rx")
+            add(f"a{i - 1}", "length", "mm", link.a_mm, "tx")
+            if beta:
+                add(f"beta{i}", "beta", "rad", 0.0, "ry")
+            add(f"theta{i}", "zero", "rad", link.theta_rad, "rz", jr)
+            if jr >= 0:
+                joint_elems.append(len(elems) - 1)
+            add(f"d{i}", "offset", "mm", link.d_mm, "tz", jp)
+        if link.joint in "RP":
+            joint += 1
+    if tool:
+        for ax, v in zip("xyz", table.tool_mm):
+            add(f"tool_{ax}", "tool", "mm", v, f"t{ax}")
+    gravity_joints: tuple[int, ...] = ()
+    if gravity:
+        gravity_joints = tuple(_gravity_candidates(table, elems, params, nominal, joint_elems))
+        for k in gravity_joints:
+            params.append(Param(f"g_{params[elems[k].param].name}", "gravity", "rad/m"))
+            nominal.append(0.0)
+            elems[k] = Elem(elems[k].kind, elems[k].param, elems[k].joint, len(params) - 1)
+    base0 = np.eye(4)
+    if not base:
+        c, s = np.cos(table.base_rz_rad), np.sin(table.base_rz_rad)
+        base0[:2, :2] = [[c, -s], [s, c]]
+    return Chain(tuple(elems), tuple(params), np.array(nominal), table.n_joints, base0,
+                 gravity_joints)
+
+
+GRAVITY_SHARE = 0.25
+"""A joint gets a compliance term when its gravity moment varies by at least this share of the
+largest one: the shoulder and elbow, which carry the arm, not the wrist joints, which carry
+only the wrist and tool and whose terms would only absorb noise."""
+
+
+def _gravity_candidates(table, elems, params, nominal, joint_elems) -> list[int]:
+    """Revolute joint elements whose gravity moment varies strongly over the joint space
+    (horizontal axes that carry the arm): the joints a compliance term acts on."""
+    probe = Chain(tuple(elems), tuple(params), np.array(nominal), table.n_joints, np.eye(4),
+                  tuple(joint_elems))
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-np.pi, np.pi, (64, table.n_joints))
+    spread = gravity_torques(probe, q).std(axis=0)
+    return [k for k, s in zip(joint_elems, spread) if s > GRAVITY_SHARE * spread.max()]
