@@ -15,6 +15,7 @@ from scipy.linalg import qr
 from scipy.optimize import least_squares
 from scipy.stats import chi2
 
+from clikit import FailedCheck
 from sysid.kincal.chain import Chain, RobotTable, build_chain, fk, jacobians
 from sysid.kincal.data import DataError, PoseSet
 
@@ -34,7 +35,7 @@ threshold is the chi(3) quantile at 1 - rate / N: Bonferroni)."""
 STRONG_CORRELATION = 0.95
 
 
-class CalibrationFailed(RuntimeError):
+class CalibrationFailed(FailedCheck):
     """A fit that failed its own checks (ill-conditioned, not converged): no model."""
 
 

@@ -74,45 +74,57 @@ class Chain:
 _AXIS = {"x": 0, "y": 1, "z": 2}
 
 
-def _apply(T: np.ndarray, kind: str, v: np.ndarray) -> None:
-    """Right-multiply the (N,4,4) frames T in place by the elementary transform kind(v)."""
+def _apply(F: np.ndarray, kind: str, v: np.ndarray) -> None:
+    """Right-multiply the frames F (4 columns, 3 rows, N poses) in place by kind(v)."""
     ax = _AXIS[kind[1]]
     if kind[0] == "t":
-        T[:, :3, 3] += T[:, :3, ax] * v[:, None]
+        F[3] += F[ax] * v
         return
     i, j = [(1, 2), (2, 0), (0, 1)][ax]
-    c, s = np.cos(v)[:, None], np.sin(v)[:, None]
-    ci, cj = T[:, :3, i].copy(), T[:, :3, j]
-    T[:, :3, i] = c * ci + s * cj
-    T[:, :3, j] = c * cj - s * ci
+    c, s = np.cos(v), np.sin(v)
+    ci = F[i].copy()
+    F[i] = c * ci + s * F[j]
+    F[j] = c * F[j] - s * ci
 
 
 def _values(chain: Chain, params: np.ndarray, q: np.ndarray, tau: np.ndarray | None):
     """Value of every element for every pose, shape (m, N)."""
     n = q.shape[0]
     vals = np.empty((len(chain.elems), n))
+    by_param = params.T if params.ndim == 2 else params  # rows of parameters, contiguous
+    if params.ndim == 2:
+        by_param = np.ascontiguousarray(by_param)
+    qt = np.ascontiguousarray(q.T)
     for k, e in enumerate(chain.elems):
-        v = np.full(n, params[e.param])
+        vals[k] = by_param[e.param]
         if e.joint >= 0:
-            v = v + q[:, e.joint]
+            vals[k] += qt[e.joint]
         if e.gravity >= 0 and tau is not None:
-            v = v + params[e.gravity] * tau[:, chain.gravity_joints.index(k)]
-        vals[k] = v
+            vals[k] += by_param[e.gravity] * tau[:, chain.gravity_joints.index(k)]
     return vals
 
 
 def _frames(chain: Chain, vals: np.ndarray, keep: bool):
-    """Cumulative frames; with keep, also the world axis and origin of every element."""
+    """Cumulative frames as (4 columns, 3 rows, N); with keep, also the world axis and origin
+    (3, N) of every element."""
     n = vals.shape[1]
-    T = np.broadcast_to(chain.base0, (n, 4, 4)).copy()
-    axes = np.empty((len(chain.elems), n, 3)) if keep else None
-    origins = np.empty((len(chain.elems), n, 3)) if keep else None
+    F = np.repeat(np.asarray(chain.base0, float)[:3].T[:, :, None], n, axis=2)
+    axes = np.empty((len(chain.elems), 3, n)) if keep else None
+    origins = np.empty((len(chain.elems), 3, n)) if keep else None
     for k, e in enumerate(chain.elems):
-        _apply(T, e.kind, vals[k])
+        _apply(F, e.kind, vals[k])
         if keep:
-            axes[k] = T[:, :3, _AXIS[e.kind[1]]]
-            origins[k] = T[:, :3, 3]
-    return T, axes, origins
+            axes[k] = F[_AXIS[e.kind[1]]]
+            origins[k] = F[3]
+    return F, axes, origins
+
+
+def _homogeneous(F: np.ndarray) -> np.ndarray:
+    """(N,4,4) homogeneous matrices of frames in the (4, 3, N) layout."""
+    out = np.zeros((F.shape[2], 4, 4))
+    out[:, :3, :] = np.moveaxis(F, 2, 0).transpose(0, 2, 1)
+    out[:, 3, 3] = 1.0
+    return out
 
 
 def gravity_torques(chain: Chain, q: np.ndarray) -> np.ndarray | None:
@@ -126,26 +138,39 @@ def gravity_torques(chain: Chain, q: np.ndarray) -> np.ndarray | None:
     q = np.atleast_2d(np.asarray(q, float))
     nominal = chain.nominal.copy()
     vals = _values(chain, nominal, q, None)
-    T, axes, origins = _frames(chain.with_base0(np.eye(4)), vals, keep=True)
+    F, axes, origins = _frames(chain.with_base0(np.eye(4)), vals, keep=True)
     g = np.array([0.0, 0.0, -1.0])
-    p = T[:, :3, 3]
-    tau = [np.einsum("ij,ij->i", axes[k], np.cross(p - origins[k], g)) * 1e-3
+    tau = [np.einsum("in,ni->n", axes[k], np.cross((F[3] - origins[k]).T, g)) * 1e-3
            for k in chain.gravity_joints]
     return np.stack(tau, axis=1)
 
 
-def fk(chain: Chain, params: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Tool-point positions (N,3) in the base0 frame for joint vectors q (N, n_joints)."""
+def fk(chain: Chain, params: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None
+       ) -> np.ndarray:
+    """Tool-point positions (N,3) in the base0 frame for joint vectors q (N, n_joints); params
+    is one vector (P,) or one per pose (N, P); tau: precomputed gravity_torques(chain, q)."""
     q = np.atleast_2d(np.asarray(q, float))
-    vals = _values(chain, np.asarray(params, float), q, gravity_torques(chain, q))
-    return _frames(chain, vals, keep=False)[0][:, :3, 3]
+    if tau is None:
+        tau = gravity_torques(chain, q)
+    vals = _values(chain, np.asarray(params, float), q, tau)
+    return _frames(chain, vals, keep=False)[0][3].T.copy()
+
+
+def base_frame(chain: Chain, params: np.ndarray) -> np.ndarray:
+    """The robot's reference frame in the base0 (measurement) frame: base0 and the base
+    parameters only (4x4)."""
+    base = [k for k, e in enumerate(chain.elems) if chain.params[e.param].group == "base"]
+    sub = Chain(tuple(chain.elems[k] for k in base), chain.params, chain.nominal, 0,
+                chain.base0)
+    vals = _values(sub, np.asarray(params, float), np.zeros((1, 0)), None)
+    return _homogeneous(_frames(sub, vals, keep=False)[0])[0]
 
 
 def fk_frames(chain: Chain, params: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Full tool frames (N,4,4) in the base0 frame."""
     q = np.atleast_2d(np.asarray(q, float))
     vals = _values(chain, np.asarray(params, float), q, gravity_torques(chain, q))
-    return _frames(chain, vals, keep=False)[0]
+    return _homogeneous(_frames(chain, vals, keep=False)[0])
 
 
 def jacobians(chain: Chain, params: np.ndarray, q: np.ndarray):
@@ -154,13 +179,13 @@ def jacobians(chain: Chain, params: np.ndarray, q: np.ndarray):
     params = np.asarray(params, float)
     tau = gravity_torques(chain, q)
     vals = _values(chain, params, q, tau)
-    T, axes, origins = _frames(chain, vals, keep=True)
-    p = T[:, :3, 3]
+    F, axes, origins = _frames(chain, vals, keep=True)
+    p = F[3].T.copy()
     n = q.shape[0]
     jp = np.zeros((n, 3, len(chain.params)))
     jq = np.zeros((n, 3, chain.n_joints))
     for k, e in enumerate(chain.elems):
-        col = axes[k] if e.kind[0] == "t" else np.cross(axes[k], p - origins[k])
+        col = axes[k].T if e.kind[0] == "t" else np.cross(axes[k].T, p - origins[k].T)
         jp[:, :, e.param] += col
         if e.joint >= 0:
             jq[:, :, e.joint] += col

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from clikit import BadInput, read_columns
+
 IPA_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
               "wrist_2_joint", "wrist_3_joint")
 GRID_ROUND_MM = 1.0
@@ -20,7 +22,7 @@ GRID_ROUND_MM = 1.0
 with about 19 orientations each, docs/reference.md §9)."""
 
 
-class DataError(ValueError):
+class DataError(BadInput):
     """Measurement input that cannot be used (format, columns, NaN, units, too few poses)."""
 
 
@@ -114,12 +116,12 @@ def load_ipa(path: str | Path) -> PoseSet:
 
 
 def load_csv(path: str | Path, n_joints: int) -> PoseSet:
-    """A ``q1..qn,x,y,z`` CSV (rad or mm for prismatic joints; points in mm)."""
-    path = Path(path)
-    header, rows = _rows(path, ",")
+    """A ``q1..qn,x,y,z`` CSV (rad or mm for prismatic joints; points in mm), read by the
+    shared CSV reader (FILE:LINE messages, every value finite)."""
     names = [f"q{i}" for i in range(1, n_joints + 1)] + ["x", "y", "z"]
-    data = _columns(path, header, rows, names)
-    q, xyz = data[:, :n_joints], data[:, n_joints:]
+    table = read_columns(path, names)
+    q = np.column_stack([table[n] for n in names[:n_joints]])
+    xyz = np.column_stack([table[n] for n in names[n_joints:]])
     return PoseSet(q, xyz, grid_groups(np.hstack([q * 1e3, xyz])), str(path))
 
 

@@ -11,6 +11,7 @@ import json
 import math
 from pathlib import Path
 
+from clikit import BadInput
 from sysid.kincal.chain import Link, RobotTable
 
 _PI2 = math.pi / 2
@@ -79,7 +80,7 @@ WEARABLE_PAN_EXT = _wearable(planar=True)
 ROBOTS = {t.name: t for t in (UR10, UR5, KR4_R600, WEARABLE, WEARABLE_PAN_EXT)}
 
 
-class RobotFileError(ValueError):
+class RobotFileError(BadInput):
     """A robot JSON file that cannot be read as a DH table."""
 
 

@@ -1,0 +1,371 @@
+"""``kincal``: kinematic calibration of a robot arm from measured tool positions (seeds 002 and
+001, docs/reference.md §9): ``fit``, ``mc``, ``compensate``, ``report``."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+import click
+import numpy as np
+
+from clikit import (
+    CONTEXT_SETTINGS,
+    EXIT_CODES_HELP,
+    POSITIVE_FLOAT,
+    POSITIVE_INT,
+    BadInput,
+    check_output,
+    force_option,
+    json_option,
+    run,
+    seed_option,
+    write_atomic,
+)
+from sysid.kincal import model_file, propagate
+from sysid.kincal.calibrate import FitOptions, calibrate, errors_mm, registered_chain
+from sysid.kincal.chain import fk
+from sysid.kincal.compensate import compensate
+from sysid.kincal.data import (
+    DataError,
+    PoseSet,
+    check_units,
+    concat,
+    leak_fraction,
+    load_csv,
+    load_ipa,
+    repeated_fraction,
+    split,
+)
+from sysid.kincal.robots import load_robot
+
+TRAIN_Q_KEPT = 50
+"""Training joint vectors kept in cal.json for the default Monte Carlo and the report's
+sensitivity (seed 002 calibrates and propagates over 50 poses)."""
+
+
+def _load(paths, fmt: str, n_joints: int) -> PoseSet:
+    """Measured poses from one or more files of one format."""
+    sets = []
+    for path in paths:
+        if fmt == "ipa":
+            sets.append(load_ipa(path))
+        else:
+            sets.append(load_csv(path, n_joints))
+    return concat(sets)
+
+
+def _auto_format(path: str) -> str:
+    """ipa when the file's header has the ipa measurement columns, else csv."""
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            head = fh.readline()
+    except OSError as exc:
+        raise BadInput(f"{path}: cannot read ({exc.strerror or exc})") from None
+    return "ipa" if "measurement_x" in head and ";" in head else "csv"
+
+
+def _checked(poses: PoseSet, table, label: str) -> None:
+    """Unit checks of one pose set against the nominal model."""
+    chain = registered_chain(table, poses) if len(poses) >= 3 else None
+    revolute = np.array([lk.joint == "R" for lk in table.links if lk.joint in "RP"])
+    nominal = fk(chain, chain.nominal, poses.q) if chain is not None else poses.xyz_mm
+    try:
+        check_units(poses, nominal, revolute)
+    except DataError as exc:
+        raise DataError(f"{label}: {exc}") from None
+
+
+def _warn(message: str) -> None:
+    click.echo(f"kincal: warning: {message}", err=True)
+
+
+def _dump(obj) -> str:
+    return json.dumps(obj, indent=2, default=float)
+
+
+@click.group(context_settings=CONTEXT_SETTINGS, epilog=EXIT_CODES_HELP)
+def cli():
+    """Kinematic calibration from measured tool positions (seeds 002 and 001)."""
+
+
+@cli.command(epilog=EXIT_CODES_HELP)
+@click.argument("data", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("--format", "fmt", type=click.Choice(["ipa", "csv"]), default="ipa",
+              show_default=True, help="ipa laser-tracker file or q1..qn,x,y,z CSV (rad, mm).")
+@click.option("--robot", default="ur10", show_default=True,
+              help="ur10, ur5, kr4, wearable, wearable-pan-ext or a robot JSON file.")
+@click.option("--model", type=click.Choice(["geometric", "geometric+gravity"]),
+              default="geometric", show_default=True, help="Gravity-deflection terms or not.")
+@click.option("--residual", type=click.Choice(["none", "forest"]), default="none",
+              show_default=True, help="Random forest on the calibration residual (hybrid).")
+@click.option("--split", "split_spec", default=None,
+              help="random:F, grouped:F (by pose) or chrono:F: train share F of DATA.")
+@click.option("--test", "test_files", multiple=True, type=click.Path(dir_okay=False),
+              help="Score every pose of these files; everything in DATA trains.")
+@click.option("--prior", "prior_sigma", type=POSITIVE_FLOAT, default=None,
+              help="Ridge prior: parameter deviations ~ N(0, SIGMA^2), mm / mrad.")
+@seed_option()
+@click.option("--save", type=click.Path(dir_okay=False), default=None,
+              help="Write the calibration (cal.json).")
+@force_option
+@json_option
+def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, seed, save,
+        force, as_json):
+    """Calibrate the robot's kinematic parameters from DATA."""
+    save_path = check_output(save, force, "--save")
+    if split_spec and test_files:
+        raise BadInput("give --split or --test, not both")
+    table = load_robot(robot)
+    poses = _load(data, fmt, table.n_joints)
+    _checked(poses, table, "DATA")
+    if test_files:
+        train_set = poses
+        test_set = _load(test_files, fmt, table.n_joints)
+        _checked(test_set, table, "--test")
+    elif split_spec:
+        tr, te = split(poses, split_spec, seed)
+        if len(te) == 0 or len(tr) == 0:
+            raise BadInput(f"--split {split_spec}: leaves an empty train or test set")
+        leak = leak_fraction(poses, tr, te)
+        if leak > 0:
+            _warn(f"{100 * leak:.0f} % of the test poses share their commanded point with a "
+                  "training pose: the test leaks; use --split grouped:F")
+        train_set, test_set = poses.take(tr), poses.take(te)
+    else:
+        train_set, test_set = poses, None
+        if repeated_fraction(poses) > 0:
+            _warn("DATA repeats poses; scores below are on the training poses")
+    options = FitOptions(gravity=model == "geometric+gravity", prior_sigma=prior_sigma)
+    t0 = time.perf_counter()
+    cal = calibrate(table, train_set, options)
+    scored = test_set if test_set is not None else train_set
+    nominal_chain = registered_chain(table, train_set)
+    pred_nom = fk(nominal_chain, nominal_chain.nominal, scored.q)
+    pred_cal = cal.predict(scored.q)
+    keep = np.setdiff1d(np.arange(len(train_set)), cal.outliers)
+    res_data = None
+    pred_comp = None
+    if residual == "forest":
+        res = train_set.xyz_mm[keep] - cal.predict(train_set.q[keep])
+        res_data = model_file.ResidualData(train_set.q[keep], res, seed)
+    out = model_file.CalFile(cal, res_data)
+    if res_data is not None:
+        pred_comp = pred_cal + out.forest().predict(scored.q)
+    elapsed = time.perf_counter() - t0
+    std = cal.std
+    report = {
+        "robot": table.name, "model": model, "residual": residual,
+        "n_train": cal.n_train, "n_test": 0 if test_set is None else len(test_set),
+        "scored_on": "train" if test_set is None else "test",
+        "nominal": errors_mm(pred_nom, scored.xyz_mm),
+        "calibrated": errors_mm(pred_cal, scored.xyz_mm),
+        "parameters": [{"name": n, "value": float(v), "nominal": float(v0), "std": float(s),
+                        "unit": p.unit}
+                       for n, v, v0, s, p in zip(cal.chain.names, cal.params, cal.chain.nominal,
+                                                 std, cal.chain.params)],
+        "identifiable": list(cal.identifiable), "unidentifiable": list(cal.unidentifiable),
+        "condition_number": cal.condition_number, "converged": cal.converged,
+        "correlations": [{"a": a, "b": b, "r": r} for a, b, r in cal.correlations()],
+        "outliers": {"count": len(cal.outliers), "rows": list(cal.outliers),
+                     "threshold_mm": cal.outlier_threshold_mm
+                     if math.isfinite(cal.outlier_threshold_mm) else None},
+        "prior_sigma": prior_sigma, "seconds": elapsed,
+        "per_pose_mm": {"nominal": np.linalg.norm(pred_nom - scored.xyz_mm, axis=1).tolist(),
+                        "calibrated": np.linalg.norm(pred_cal - scored.xyz_mm, axis=1).tolist()},
+    }
+    if pred_comp is not None:
+        report["compensated"] = errors_mm(pred_comp, scored.xyz_mm)
+        report["per_pose_mm"]["compensated"] = np.linalg.norm(pred_comp - scored.xyz_mm,
+                                                              axis=1).tolist()
+    out.report = report
+    rng = np.random.default_rng(seed)
+    kept = train_set.q if len(train_set) <= TRAIN_Q_KEPT else train_set.q[
+        np.sort(rng.choice(len(train_set), TRAIN_Q_KEPT, replace=False))]
+    out.train_q = kept
+    if save_path is not None:
+        write_atomic(save_path, model_file.dumps(out))
+    if as_json:
+        click.echo(_dump({k: v for k, v in report.items() if k != "per_pose_mm"}))
+    else:
+        click.echo(_human_fit(report))
+    return 0
+
+
+def _human_fit(r: dict) -> str:
+    """The fit report as text."""
+    lines = [f"{r['robot']} {r['model']}: {r['n_train']} training poses, {r['n_test']} test "
+             f"poses (scored on {r['scored_on']})",
+             f"identifiable {len(r['identifiable'])} of {len(r['parameters'])}; fixed: "
+             f"{', '.join(r['unidentifiable']) or 'none'}; condition number "
+             f"{r['condition_number']:.0f}; outliers {r['outliers']['count']}"]
+    for key in ("nominal", "calibrated", "compensated"):
+        if key in r:
+            e = r[key]
+            lines.append(f"{key:<11} mean {e['mean_mm']:.3f}  rms {e['rms_mm']:.3f}  "
+                         f"p95 {e['p95_mm']:.3f}  max {e['max_mm']:.3f} mm")
+    for c in r["correlations"]:
+        lines.append(f"strong correlation {c['a']} ~ {c['b']}: r = {c['r']:+.3f}")
+    return "\n".join(lines)
+
+
+@cli.command(epilog=EXIT_CODES_HELP)
+@click.argument("cal_file", type=click.Path(dir_okay=False))
+@click.option("--poses", "poses_file", type=click.Path(dir_okay=False), default=None,
+              help="Poses to propagate to (ipa or CSV); measured ones are checked for coverage.")
+@click.option("--draws", type=POSITIVE_INT, default=propagate.MC_DRAWS, show_default=True,
+              help="Monte Carlo parameter draws.")
+@seed_option()
+@json_option
+def mc(cal_file, poses_file, draws, seed, as_json):
+    """Monte Carlo and linearised uncertainty of the calibrated tool position (seed 002)."""
+    if draws < 2:
+        raise BadInput("--draws must be at least 2")
+    f = model_file.load(cal_file)
+    cal = f.cal
+    measured = None
+    if poses_file is not None:
+        fmt = _auto_format(poses_file)
+        poses = _load([poses_file], fmt, cal.table.n_joints)
+        _checked(poses, cal.table, "--poses")
+        q, measured = poses.q, poses.xyz_mm
+    elif f.train_q is not None:
+        q = f.train_q
+    else:
+        raise BadInput(f"{cal_file}: holds no poses; give --poses FILE")
+    frame = propagate.robot_frame(cal)
+    mean, cov_mc, interval = propagate.monte_carlo(cal, q, draws, seed, frame)
+    cov_lin = propagate.linearised_cov(cal, q, frame)
+    res_cov = frame[:3, :3].T @ cal.residual_cov_mm2 @ frame[:3, :3]
+    u_mc = np.sqrt(np.diagonal(cov_mc, axis1=1, axis2=2))
+    u_lin = np.sqrt(np.diagonal(cov_lin, axis1=1, axis2=2))
+    k = (interval[:, :, 1] - interval[:, :, 0]) / (2 * np.where(u_mc > 0, u_mc, np.inf))
+    u_res = np.sqrt(np.diag(res_cov))
+    rms = lambda a: np.sqrt(np.mean(a ** 2, axis=0))  # noqa: E731
+    out = {
+        "n_poses": len(q), "draws": draws, "seed": seed,
+        "u_mm": rms(u_mc).tolist(), "U_mm": (k.mean(axis=0) * rms(u_mc)).tolist(),
+        "k": k.mean(axis=0).tolist(), "u_linearised_mm": rms(u_lin).tolist(),
+        "u_residual_mm": u_res.tolist(),
+        "u_total_mm": np.sqrt(rms(u_mc) ** 2 + u_res ** 2).tolist(),
+        "table3": propagate.table3(mean[0], u_mc[0], interval[0]),
+        "sensitivity": propagate.sensitivity(cal, q),
+    }
+    out["ranking"] = propagate.ranking_per_axis(out["sensitivity"])
+    if measured is not None:
+        pred = f.predict(q) if f.residual is not None else cal.predict(q)
+        out["coverage"] = propagate.coverage(cov_mc, res_cov, propagate.to_frame(frame, pred),
+                                             propagate.to_frame(frame, measured))
+    if as_json:
+        click.echo(_dump(out))
+        return 0
+    click.echo(f"{len(q)} poses, {draws} draws (seed {seed}); robot base frame, per axis "
+               "x / y / z (RMS over poses):")
+    click.echo("u Monte Carlo  " + " / ".join(f"{v:.4f}" for v in out["u_mm"]) + " mm")
+    click.echo("u linearised   " + " / ".join(f"{v:.4f}" for v in out["u_linearised_mm"])
+               + " mm")
+    click.echo("U = k u        " + " / ".join(f"{v:.4f}" for v in out["U_mm"]) + " mm, k "
+               + " / ".join(f"{v:.3f}" for v in out["k"]))
+    click.echo("u residual     " + " / ".join(f"{v:.4f}" for v in u_res) + " mm")
+    click.echo("Table 3 (seed 002 layout), first pose:")
+    click.echo(propagate.format_table3(out["table3"]))
+    click.echo("Sensitivity by parameter group (ranked):")
+    click.echo(propagate.format_sensitivity(out["sensitivity"]))
+    if "coverage" in out:
+        c = out["coverage"]
+        click.echo(f"coverage at 95 %: {100 * c['with_residual']['ellipsoid']:.1f} % with the "
+                   f"residual variance, {100 * c['parameters']['ellipsoid']:.1f} % with the "
+                   "parameter covariance alone")
+    return 0
+
+
+@cli.command(name="compensate", epilog=EXIT_CODES_HELP)
+@click.argument("cal_file", type=click.Path(dir_okay=False))
+@click.argument("targets", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Corrected joints CSV (q1..qn, miss_mm).")
+@click.option("--frame", type=click.Choice(["robot", "measurement"]), default="robot",
+              show_default=True,
+              help="Frame of the target points: the nominal robot frame or the measurement "
+                   "frame of the calibration.")
+@force_option
+@json_option
+def compensate_cmd(cal_file, targets, output, frame, force, as_json):
+    """Corrected joint targets: the calibrated model (plus the learned residual) lands on each
+    commanded point. TARGETS is q1..qn,x,y,z: nominal joints and the commanded point (mm)."""
+    out_path = check_output(output, force, "-o")
+    f = model_file.load(cal_file)
+    cal = f.cal
+    n = cal.table.n_joints
+    poses = load_csv(targets, n)
+    goal = poses.xyz_mm
+    if frame == "robot":
+        base = cal.chain.base0
+        goal = goal @ base[:3, :3].T + base[:3, 3]
+    flat = f.flat_forest()
+    residual = None if flat is None else flat.predict
+    t0 = time.perf_counter()
+    result = compensate(cal.chain, cal.params, poses.q, goal, residual)
+    us = 1e6 * (time.perf_counter() - t0) / len(poses)
+    t1 = time.perf_counter()
+    compensate(cal.chain, cal.params, poses.q[:1], goal[:1], residual)
+    single_us = 1e6 * (time.perf_counter() - t1)
+    header = ",".join([f"q{i}" for i in range(1, n + 1)] + ["miss_mm"])
+    body = "\n".join(",".join(f"{v:.9g}" for v in row)
+                     for row in np.column_stack([result.q, result.miss_mm]))
+    write_atomic(out_path, header + "\n" + body + "\n")
+    summary = {"n_targets": len(poses), "iterations": result.iterations,
+               "max_miss_mm": float(result.miss_mm.max()), "us_per_target": us,
+               "us_single_target": single_us,
+               "max_joint_change": float(np.abs(result.q - poses.q).max()),
+               "residual_model": f.residual is not None}
+    if as_json:
+        click.echo(_dump(summary))
+    else:
+        click.echo(f"{len(poses)} targets -> {output}: {result.iterations} iterations, model "
+                   f"miss max {summary['max_miss_mm']:.2e} mm, {us:.0f} us per target "
+                   f"(batch), {single_us:.0f} us for one target")
+    return 0
+
+
+@cli.command(epilog=EXIT_CODES_HELP)
+@click.argument("cal_file", type=click.Path(dir_okay=False))
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
+              help="PNG: error before/after per pose, parameter table, sensitivity bars.")
+@force_option
+@json_option
+def report(cal_file, plot_path, force, as_json):
+    """The calibration's report: parameters with std, identifiability, errors, sensitivity."""
+    png = check_output(plot_path, force, "--plot")
+    f = model_file.load(cal_file)
+    cal = f.cal
+    sens = propagate.sensitivity(cal, f.train_q) if f.train_q is not None else []
+    r = dict(f.report)
+    if as_json:
+        click.echo(_dump({**{k: v for k, v in r.items() if k != "per_pose_mm"},
+                          "sensitivity": sens}))
+    else:
+        lines = [_human_fit(r), "name            nominal        value      std  unit"]
+        for p in r["parameters"]:
+            s = "fixed" if p["name"] in cal.unidentifiable else f"{p['std']:.3g}"
+            lines.append(f"{p['name']:<12} {p['nominal']:10.4f} {p['value']:12.5f} {s:>8}  "
+                         f"{p['unit']}")
+        if sens:
+            lines.append(propagate.format_sensitivity(sens))
+        click.echo("\n".join(lines))
+    if png is not None:
+        from sysid.kincal.plot import plot_report
+        plot_report(png, f, sens)
+    return 0
+
+
+def main(argv=None) -> int:
+    """Console entry point: exit 0 ok, 2 bad input, 3 failed checks, 130 interrupted."""
+    return run(cli, argv, prog="kincal")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+

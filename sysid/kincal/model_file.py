@@ -1,0 +1,134 @@
+"""The calibration file (cal.json): the robot table, the calibrated parameters with their
+covariance and identifiability, the fit's report and, for the hybrid, the residual forest's
+training set (the forest is rebuilt from it with its seed: scikit-learn forests are
+deterministic for a given random_state, and a JSON file stays portable across versions)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from clikit import InputFileError
+from sysid.kincal.calibrate import Calibration, FitOptions
+from sysid.kincal.chain import build_chain
+from sysid.kincal.forest import FlatForest, fit_forest
+from sysid.kincal.robots import RobotFileError, table_from_dict, table_to_dict
+
+FORMAT = "kincal-calibration/1"
+
+
+@dataclass(frozen=True)
+class ResidualData:
+    """What rebuilds the residual forest: training joints, residuals (mm) and the seed."""
+
+    q: np.ndarray
+    residual_mm: np.ndarray
+    seed: int
+
+
+@dataclass
+class CalFile:
+    """A calibration with its optional residual model and report."""
+
+    cal: Calibration
+    residual: ResidualData | None = None
+    report: dict = field(default_factory=dict)
+    train_q: np.ndarray | None = None
+    _flat: FlatForest | None = None
+    _forest: object = None
+
+    def forest(self):
+        """The residual forest (rebuilt once), or None."""
+        if self.residual is None:
+            return None
+        if self._forest is None:
+            self._forest = fit_forest(self.residual.q, self.residual.residual_mm,
+                                      self.residual.seed)
+        return self._forest
+
+    def flat_forest(self) -> FlatForest | None:
+        """The residual forest in flat arrays (fast single-target prediction), or None."""
+        if self._flat is None and self.forest() is not None:
+            self._flat = FlatForest.from_sklearn(self.forest())
+        return self._flat
+
+    def predict(self, q: np.ndarray) -> np.ndarray:
+        """Calibrated position plus the learned residual where there is one (mm)."""
+        p = self.cal.predict(q)
+        return p if self.residual is None else p + self.forest().predict(np.atleast_2d(q))
+
+
+def to_dict(f: CalFile) -> dict:
+    """The JSON form of a calibration file."""
+    c = f.cal
+    out = {
+        "format": FORMAT,
+        "robot": table_to_dict(c.table),
+        "model": "geometric+gravity" if c.options.gravity else "geometric",
+        "prior_sigma": c.options.prior_sigma,
+        "base0": c.chain.base0.tolist(),
+        "names": c.chain.names,
+        "units": [p.unit for p in c.chain.params],
+        "groups": [p.group for p in c.chain.params],
+        "nominal": c.chain.nominal.tolist(),
+        "params": c.params.tolist(),
+        "cov": c.cov.tolist(),
+        "identifiable": list(c.identifiable),
+        "unidentifiable": list(c.unidentifiable),
+        "condition_number": c.condition_number,
+        "converged": c.converged,
+        "residual_cov_mm2": c.residual_cov_mm2.tolist(),
+        "n_train": c.n_train,
+        "outliers": list(c.outliers),
+        "outlier_threshold_mm": c.outlier_threshold_mm if np.isfinite(c.outlier_threshold_mm)
+        else None,
+        "train_q": None if f.train_q is None else f.train_q.tolist(),
+        "report": f.report,
+        "residual": None if f.residual is None else {
+            "kind": "forest", "seed": f.residual.seed, "q": f.residual.q.tolist(),
+            "residual_mm": f.residual.residual_mm.tolist()},
+    }
+    return out
+
+
+def dumps(f: CalFile) -> str:
+    """The JSON text of a calibration file (the caller writes it atomically)."""
+    return json.dumps(to_dict(f), separators=(",", ":"))
+
+
+def load(path: str | Path) -> CalFile:
+    """Read a calibration file; a file that is not one is an input error (exit 2)."""
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputFileError(path, f"not a kincal calibration file ({exc})") from exc
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise InputFileError(path, f"not a kincal calibration file (format is not {FORMAT})")
+    try:
+        table = table_from_dict(d["robot"])
+        options = FitOptions(gravity=d["model"] == "geometric+gravity",
+                             prior_sigma=d["prior_sigma"])
+        chain = build_chain(table, gravity=options.gravity).with_base0(np.array(d["base0"]))
+        if chain.names != d["names"]:
+            raise InputFileError(path, "parameter names do not match the robot table")
+        thr = d["outlier_threshold_mm"]
+        cal = Calibration(table, chain, np.array(d["params"], float), np.array(d["cov"], float),
+                          tuple(d["identifiable"]), tuple(d["unidentifiable"]),
+                          float(d["condition_number"]), bool(d["converged"]),
+                          np.array(d["residual_cov_mm2"], float), int(d["n_train"]),
+                          tuple(d["outliers"]), float("inf") if thr is None else float(thr),
+                          options)
+        r = d.get("residual")
+        residual = None if r is None else ResidualData(np.array(r["q"], float),
+                                                       np.array(r["residual_mm"], float),
+                                                       int(r["seed"]))
+        train_q = None if d.get("train_q") is None else np.array(d["train_q"], float)
+    except (KeyError, TypeError, ValueError, RobotFileError) as exc:
+        if isinstance(exc, InputFileError):
+            raise
+        raise InputFileError(path, f"bad calibration file ({exc})") from exc
+    return CalFile(cal, residual, d.get("report", {}), train_q)

@@ -1,0 +1,163 @@
+"""Error propagation of a calibration (seed 002 §3.2 and §4.3): per-group sensitivity ranking,
+the combined standard uncertainty u and the expanded U per axis by Monte Carlo and by
+linearisation (J Sigma J^T), seed 002's Table-3 layout, and the coverage of held-out
+measured poses with the unmodelled residual variance included."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import chi2
+
+from sysid.kincal.calibrate import Calibration
+from sysid.kincal.chain import GROUPS, base_frame, fk, gravity_torques, jacobians
+
+MC_DRAWS = 10_000
+"""Seed 002 §4.2: 10,000 Monte Carlo parameter sets."""
+LEVEL = 0.95
+AXES = ("x", "y", "z")
+_CHUNK_ROWS = 100_000
+"""Poses x draws evaluated per batch (bounds the memory of the Monte Carlo)."""
+
+
+def robot_frame(cal: Calibration) -> np.ndarray:
+    """The calibrated robot base frame in the measurement frame (4x4): seed 002 reports the
+    end-effector position in the robot base frame (the table's reference frame: its nominal
+    turn about the first axis, e.g. a UR's ROS base_link, undone)."""
+    c, s = np.cos(cal.table.base_rz_rad), np.sin(cal.table.base_rz_rad)
+    undo = np.eye(4)
+    undo[:2, :2] = [[c, s], [-s, c]]
+    return base_frame(cal.chain, cal.params) @ undo
+
+
+def to_frame(frame: np.ndarray, x_mm: np.ndarray) -> np.ndarray:
+    """Points (..., 3) of the measurement frame expressed in frame."""
+    return (np.asarray(x_mm) - frame[:3, 3]) @ frame[:3, :3]
+
+
+def linearised_cov(cal: Calibration, q: np.ndarray, frame: np.ndarray | None = None
+                   ) -> np.ndarray:
+    """Per-pose position covariance (N,3,3) mm^2 from the parameter covariance: J Sigma J^T
+    (in frame's axes when given)."""
+    _, jp, _ = jacobians(cal.chain, cal.params, q)
+    if frame is not None:
+        jp = np.einsum("ji,njp->nip", frame[:3, :3], jp)
+    return np.einsum("nip,pq,njq->nij", jp, cal.cov, jp)
+
+
+def _factor(cov: np.ndarray) -> np.ndarray:
+    """A matrix L with L L^T = cov for a positive semi-definite covariance (zero rows kept)."""
+    w, v = np.linalg.eigh(cov)
+    return v * np.sqrt(np.clip(w, 0.0, None))
+
+
+def monte_carlo(cal: Calibration, q: np.ndarray, draws: int = MC_DRAWS, seed: int = 0,
+                frame: np.ndarray | None = None):
+    """Monte Carlo over the parameter covariance: per-pose mean (N,3), covariance (N,3,3) and
+    the central LEVEL interval (N,3,2) of the tool position, by nonlinear forward kinematics
+    (in frame's coordinates when given, else the measurement frame's)."""
+    q = np.atleast_2d(q)
+    n, n_par = len(q), len(cal.params)
+    rng = np.random.default_rng(seed)
+    samples = cal.params + rng.standard_normal((draws, n_par)) @ _factor(cal.cov).T
+    per = max(1, _CHUNK_ROWS // max(draws, 1))
+    mean = np.empty((n, 3))
+    cov = np.empty((n, 3, 3))
+    interval = np.empty((n, 3, 2))
+    lo, hi = 50 * (1 - LEVEL), 50 * (1 + LEVEL)
+    tau_all = gravity_torques(cal.chain, q)
+    for start in range(0, n, per):
+        qs = q[start:start + per]
+        m = len(qs)
+        tau = None if tau_all is None else np.tile(tau_all[start:start + m], (draws, 1))
+        x = fk(cal.chain, np.repeat(samples, m, axis=0), np.tile(qs, (draws, 1)), tau)
+        x = x.reshape(draws, m, 3)
+        if frame is not None:
+            x = to_frame(frame, x)
+        mean[start:start + m] = x.mean(axis=0)
+        d = x - x.mean(axis=0)
+        cov[start:start + m] = np.einsum("dni,dnj->nij", d, d) / (draws - 1)
+        interval[start:start + m] = np.moveaxis(np.percentile(x, [lo, hi], axis=0), 0, -1)
+    return mean, cov, interval
+
+
+def table3(mean_mm: np.ndarray, u_mm: np.ndarray, interval_mm: np.ndarray) -> list[dict]:
+    """Seed 002 Table 3 for one pose: mean, interval, u, U = k u, relative U / |mean| (%), with
+    k the half-width of the Monte Carlo interval over u."""
+    rows = []
+    for i, axis in enumerate(AXES):
+        k = float((interval_mm[i, 1] - interval_mm[i, 0]) / (2 * u_mm[i])) if u_mm[i] > 0 else 0.0
+        big_u = k * float(u_mm[i])
+        rel = 100 * big_u / abs(mean_mm[i]) if mean_mm[i] != 0 else float("nan")
+        rows.append({"axis": axis, "mean_mm": float(mean_mm[i]),
+                     "interval_mm": [float(interval_mm[i, 0]), float(interval_mm[i, 1])],
+                     "u_mm": float(u_mm[i]), "U_mm": big_u, "k": k, "relative_pct": rel})
+    return rows
+
+
+def format_table3(rows: list[dict]) -> str:
+    """Seed 002 Table 3 as text."""
+    out = ["Axis | Mean Position (mm) | Uncertainty Interval (mm) | Standard Uncertainty (mm) | "
+           "Expanded Uncertainty (mm) | Relative Uncertainty (%)"]
+    for r in rows:
+        lo, hi = r["interval_mm"]
+        out.append(f"{r['axis']}    | {r['mean_mm']:18.3f} | ({lo:.3f}, {hi:.3f}) | "
+                   f"{r['u_mm']:25.4f} | {r['U_mm']:25.4f} | {r['relative_pct']:.4f}")
+    return "\n".join(out)
+
+
+def coverage(cov_param: np.ndarray, residual_cov: np.ndarray, predicted: np.ndarray,
+             measured: np.ndarray, level: float = LEVEL) -> dict:
+    """Share of held-out poses inside the LEVEL region: 3-D ellipsoid and per axis, with the
+    parameter covariance alone and with the unmodelled residual covariance added."""
+    e = np.asarray(measured) - np.asarray(predicted)
+    out = {}
+    for label, extra in (("parameters", 0.0), ("with_residual", residual_cov)):
+        total = cov_param + extra
+        d2 = np.einsum("ni,nij,nj->n", e, np.linalg.pinv(total), e)
+        z = np.abs(e) / np.sqrt(np.clip(np.diagonal(total, axis1=1, axis2=2), 1e-300, None))
+        half = np.sqrt(chi2.ppf(level, 1))
+        out[label] = {"ellipsoid": float(np.mean(d2 <= chi2.ppf(level, 3))),
+                      "per_axis": [float(np.mean(z[:, i] <= half)) for i in range(3)]}
+    return out
+
+
+def sensitivity(cal: Calibration, q: np.ndarray) -> list[dict]:
+    """Per parameter group and axis over the poses (RMS): the impact of the identified error
+    (J_g dp_g, mm), the uncertainty it contributes (sqrt of J_g Sigma_gg J_g^T, mm) and the
+    raw sensitivity (mm per mm or per mrad); ranked by the impact's norm."""
+    _, jp, _ = jacobians(cal.chain, cal.params, q)
+    dp = cal.params - cal.chain.nominal
+    scale = cal.chain.unit_scale()
+    groups = np.array([p.group for p in cal.chain.params])
+    rows = []
+    for g in GROUPS:
+        idx = np.flatnonzero(groups == g)
+        if not len(idx):
+            continue
+        j = jp[:, :, idx]
+        impact = np.sqrt(np.mean((j @ dp[idx]) ** 2, axis=0))
+        var = np.einsum("nip,pq,niq->ni", j, cal.cov[np.ix_(idx, idx)], j)
+        raw = np.sqrt(np.mean((j * scale[idx]) ** 2, axis=(0, 2)))
+        rows.append({"group": g, "n": int(len(idx)), "impact_mm": impact.tolist(),
+                     "u_mm": np.sqrt(np.mean(var, axis=0)).tolist(),
+                     "sensitivity": raw.tolist()})
+    rows.sort(key=lambda r: -float(np.linalg.norm(r["impact_mm"])))
+    return rows
+
+
+def ranking_per_axis(rows: list[dict], key: str = "impact_mm") -> dict:
+    """Group names ranked per axis by one column of the sensitivity rows."""
+    return {axis: [r["group"] for r in sorted(rows, key=lambda r: -r[key][i])]
+            for i, axis in enumerate(AXES)}
+
+
+def format_sensitivity(rows: list[dict]) -> str:
+    """The sensitivity table as text, ranked, with each axis' ranking below."""
+    out = ["group     n  impact x/y/z (mm)        u x/y/z (mm)             dp/dparam x/y/z"]
+    for r in rows:
+        out.append(f"{r['group']:<8} {r['n']:2d}  " + " ".join(f"{v:7.4f}" for v in r["impact_mm"])
+                   + "  " + " ".join(f"{v:7.4f}" for v in r["u_mm"])
+                   + "  " + " ".join(f"{v:7.3f}" for v in r["sensitivity"]))
+    for axis, names in ranking_per_axis(rows).items():
+        out.append(f"rank {axis}: " + " > ".join(names))
+    return "\n".join(out)
