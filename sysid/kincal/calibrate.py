@@ -50,6 +50,8 @@ class FitOptions:
     max_outlier_rounds: int = 3
     rank_tol: float = RANK_TOL
     cond_limit: float = COND_LIMIT
+    fixed: tuple[str, ...] = ()
+    """Parameters held at their nominal values whatever the data say."""
 
 
 @dataclass(frozen=True)
@@ -136,7 +138,7 @@ def _solve(chain, q, meas, keep, scale, z0, prior_sigma, sigma_mm):
         return r if prior_sigma is None else np.concatenate([r, z / prior_sigma])
 
     def jac(z):
-        _, jp, _ = jacobians(chain, unpack(z), q)
+        _, jp, _ = jacobians(chain, unpack(z), q, joints=False)
         j = jp.reshape(-1, len(nominal))[:, keep] * scale[keep] / sigma_mm
         return j if prior_sigma is None else np.vstack([j, np.eye(len(keep)) / prior_sigma])
 
@@ -144,19 +146,29 @@ def _solve(chain, q, meas, keep, scale, z0, prior_sigma, sigma_mm):
     return res, unpack(res.x)
 
 
-def calibrate(table: RobotTable, poses: PoseSet, options: FitOptions = FitOptions()
-              ) -> Calibration:
-    """Identify the chain's parameters from measured tool positions (mm).
+def calibrate(table: RobotTable, poses: PoseSet, options: FitOptions = FitOptions(),
+              base0: np.ndarray | None = None) -> Calibration:
+    """Identify the chain's parameters from measured tool positions (mm); base0: the
+    measurement frame's pre-transform (default: rigid registration of the nominal model).
 
     Raises CalibrationFailed when the identifiable Jacobian is ill-conditioned and no prior is
     given, or when LM does not converge; DataError when there are too few poses.
     """
-    chain = registered_chain(table, poses, options.gravity)
+    if base0 is None:
+        chain = registered_chain(table, poses, options.gravity)
+    else:
+        chain = build_chain(table, gravity=options.gravity).with_base0(base0)
     n_par = len(chain.params)
+    unknown = [n for n in options.fixed if n not in chain.names]
+    if unknown:
+        raise DataError(f"no parameter(s) {', '.join(unknown)} in this model")
+    free = np.array([i for i, n in enumerate(chain.names) if n not in options.fixed])
     scale = chain.unit_scale()
-    _, jp, _ = jacobians(chain, chain.nominal, poses.q)
+    _, jp, _ = jacobians(chain, chain.nominal, poses.q, joints=False)
     js = jp.reshape(-1, n_par) * scale
-    keep, drop, cond = identifiability(js, options.rank_tol)
+    keep, drop, cond = identifiability(js[:, free], options.rank_tol)
+    keep = free[keep]
+    drop = np.sort(np.setdiff1d(np.arange(n_par), keep))
     if 3 * len(poses) < len(keep) + 3 or len(poses) < 3:
         raise DataError(f"{len(poses)} poses are too few for {len(keep)} identifiable "
                         f"parameters (need at least {int(np.ceil((len(keep) + 3) / 3))})")
@@ -192,7 +204,7 @@ def calibrate(table: RobotTable, poses: PoseSet, options: FitOptions = FitOption
         raise CalibrationFailed(f"Levenberg-Marquardt did not converge: {res.message}")
     dof = max(resid.size - len(keep), 1)
     s2 = float(np.sum(resid ** 2) / dof)
-    _, jp, _ = jacobians(chain, params, q[rows])
+    _, jp, _ = jacobians(chain, params, q[rows], joints=False)
     j = jp.reshape(-1, n_par)[:, keep] * scale[keep]
     info = j.T @ j
     if options.prior_sigma is not None:

@@ -173,8 +173,9 @@ def fk_frames(chain: Chain, params: np.ndarray, q: np.ndarray) -> np.ndarray:
     return _homogeneous(_frames(chain, vals, keep=False)[0])
 
 
-def jacobians(chain: Chain, params: np.ndarray, q: np.ndarray):
-    """Positions (N,3), d p / d params (N,3,P) and d p / d q (N,3,n_joints), all analytic."""
+def jacobians(chain: Chain, params: np.ndarray, q: np.ndarray, joints: bool = True):
+    """Positions (N,3), d p / d params (N,3,P) (analytic) and d p / d q (N,3,n_joints)
+    (analytic; with gravity terms, the deflection's own joint dependence by differences)."""
     q = np.atleast_2d(np.asarray(q, float))
     params = np.asarray(params, float)
     tau = gravity_torques(chain, q)
@@ -184,14 +185,32 @@ def jacobians(chain: Chain, params: np.ndarray, q: np.ndarray):
     n = q.shape[0]
     jp = np.zeros((n, 3, len(chain.params)))
     jq = np.zeros((n, 3, chain.n_joints))
+    dtau = None
     for k, e in enumerate(chain.elems):
         col = axes[k].T if e.kind[0] == "t" else np.cross(axes[k].T, p - origins[k].T)
         jp[:, :, e.param] += col
         if e.joint >= 0:
             jq[:, :, e.joint] += col
         if e.gravity >= 0:
-            jp[:, :, e.gravity] += col * tau[:, chain.gravity_joints.index(k)][:, None]
+            g = chain.gravity_joints.index(k)
+            jp[:, :, e.gravity] += col * tau[:, g][:, None]
+            # the deflection c tau(q) also moves with the joints: chain rule through tau
+            if joints:
+                if dtau is None:
+                    dtau = _dtau_dq(chain, q)
+                jq += col[:, :, None] * params[e.gravity] * dtau[:, None, g, :]
     return p, jp, jq
+
+
+def _dtau_dq(chain: Chain, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """d tau / d q (N, n_gravity, n_joints) by central differences (tau is the nominal
+    geometry's gravity moment, a smooth function of the joints only)."""
+    out = np.empty((len(q), len(chain.gravity_joints), chain.n_joints))
+    for j in range(chain.n_joints):
+        d = np.zeros_like(q)
+        d[:, j] = h
+        out[:, :, j] = (gravity_torques(chain, q + d) - gravity_torques(chain, q - d)) / (2 * h)
+    return out
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ def linearised_cov(cal: Calibration, q: np.ndarray, frame: np.ndarray | None = N
                    ) -> np.ndarray:
     """Per-pose position covariance (N,3,3) mm^2 from the parameter covariance: J Sigma J^T
     (in frame's axes when given)."""
-    _, jp, _ = jacobians(cal.chain, cal.params, q)
+    _, jp, _ = jacobians(cal.chain, cal.params, q, joints=False)
     if frame is not None:
         jp = np.einsum("ji,njp->nip", frame[:3, :3], jp)
     return np.einsum("nip,pq,njq->nij", jp, cal.cov, jp)
@@ -125,7 +125,7 @@ def sensitivity(cal: Calibration, q: np.ndarray) -> list[dict]:
     """Per parameter group and axis over the poses (RMS): the impact of the identified error
     (J_g dp_g, mm), the uncertainty it contributes (sqrt of J_g Sigma_gg J_g^T, mm) and the
     raw sensitivity (mm per mm or per mrad); ranked by the impact's norm."""
-    _, jp, _ = jacobians(cal.chain, cal.params, q)
+    _, jp, _ = jacobians(cal.chain, cal.params, q, joints=False)
     dp = cal.params - cal.chain.nominal
     scale = cal.chain.unit_scale()
     groups = np.array([p.group for p in cal.chain.params])
