@@ -88,14 +88,15 @@ def scores(y_true: np.ndarray, y_pred: np.ndarray) -> dict:
             "mae_mm": float(mean_absolute_error(y_true, y_pred))}
 
 
-def seed001_table(q_train, e_train, q_test, e_test, seed: int, n_jobs: int = 1) -> dict:
+def seed001_table(q_train, e_train, q_test, e_test, seed: int, n_jobs: int = 1,
+                  mlp_max_iter: int = 2000) -> dict:
     """Seed 001 Table 2: the MLP 6-150-75-3 and the GCE-Forest, R^2 / RMSE / MAE on the
     training and the test set, inputs and targets z-scored with the training statistics."""
     xs, ys = StandardScaler().fit(q_train), StandardScaler().fit(e_train)
     xt, yt = xs.transform(q_train), ys.transform(e_train)
     models = {
         "MLP": MLPRegressor(hidden_layer_sizes=MLP_LAYERS, activation="relu", solver="adam",
-                            max_iter=2000, random_state=seed),
+                            max_iter=mlp_max_iter, random_state=seed),
         "GCE-Forest": make_forest(seed, n_jobs),
     }
     table = {}
