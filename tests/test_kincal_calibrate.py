@@ -10,6 +10,8 @@ from sysid.kincal.chain import fk
 from sysid.kincal.data import DataError, load_ipa, split
 from sysid.kincal.synth import as_built, measure, random_joints
 
+SERIES_B = "robot_accuracy/ipa/Series_B/measurements_joint_configurations.csv"
+
 
 def _recover(seed, n=200, noise=0.02):
     robot = as_built(robots.UR10, seed)
@@ -95,7 +97,7 @@ def test_gravity_terms_recover_a_compliant_robot():
 
 
 def test_real_series_b_calibration_beats_nominal(shared_data):
-    poses = load_ipa(shared_data / "robot_accuracy/ipa/Series_B/measurements_joint_configurations.csv")
+    poses = load_ipa(shared_data / SERIES_B)
     train, test = split(poses, "random:0.3", 0)
     cal = calibrate(robots.UR10, poses.take(train))
     from sysid.kincal.calibrate import registered_chain

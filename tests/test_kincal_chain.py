@@ -11,6 +11,8 @@ from sysid.kincal import robots
 from sysid.kincal.chain import Link, RobotTable, build_chain, fk, fk_frames, jacobians
 from sysid.kincal.data import load_ipa
 
+SERIES_B = "robot_accuracy/ipa/Series_B/measurements_joint_configurations.csv"
+
 
 def _fd_jacobians(chain, params, q, h=1e-6):
     """Central finite differences of fk with respect to params and q."""
@@ -101,7 +103,7 @@ def test_robot_json_round_trip(tmp_path):
 def test_nominal_fk_reproduces_the_commanded_positions(shared_data):
     # docs/reference.md §9: FK of the logged joints (ur_kin.cpp table + 109 mm probe) gives the
     # commanded positions of series B to a median of about 0.09 mm
-    poses = load_ipa(shared_data / "robot_accuracy/ipa/Series_B/measurements_joint_configurations.csv")
+    poses = load_ipa(shared_data / SERIES_B)
     chain = build_chain(robots.UR10)
     err = np.linalg.norm(fk(chain, chain.nominal, poses.q) - poses.goal_mm, axis=1)
     assert len(poses) == 1495
