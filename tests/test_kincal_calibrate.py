@@ -82,7 +82,9 @@ def test_gravity_terms_recover_a_compliant_robot():
     robot = as_built(robots.UR10, 4, gravity=True)
     gi = [i for i, p in enumerate(robot.chain.params) if p.group == "gravity"]
     params = robot.params.copy()
-    params[gi] = [2e-3, -1e-3]  # rad per m of gravity moment
+    truth = np.array([2e-3, 1e-3, -1e-3, 5e-4])  # rad per m of gravity moment
+    assert len(gi) == len(truth)
+    params[gi] = truth
     robot = type(robot)(robot.chain, params)
     q = random_joints(200, 6, 21)
     poses = measure(robot, q, 0.02, 22)
@@ -93,7 +95,7 @@ def test_gravity_terms_recover_a_compliant_robot():
     e_grav = errors_mm(compliant.predict(q_test), robot.position(q_test))["mean_mm"]
     assert e_grav < 0.05 < e_geo
     got = compliant.params[[compliant.chain.names.index(robot.chain.names[i]) for i in gi]]
-    assert np.allclose(got, [2e-3, -1e-3], atol=2e-4)
+    assert np.allclose(got, truth, atol=2e-4)
 
 
 def test_real_series_b_calibration_beats_nominal(shared_data):

@@ -3,7 +3,8 @@ and the analytic Jacobian of the tool point with respect to every parameter and 
 
 A chain is ``base0 . E_1(v_1) . E_2(v_2) ... E_m(v_m)`` where each ``E_k`` is a translation
 along or a rotation about one local axis (tx, ty, tz, rx, ry, rz) and its value is
-``v_k = params[param_k] + q[joint_k] + params[gravity_k] * tau_k(q)``. Standard DH
+``v_k = params[param_k] + q[joint_k] + sum_t params[g_t] * tau_t(q)`` (gravity terms t acting
+on joint element k). Standard DH
 (``Rz(theta) Tz(d) Tx(a) Rx(alpha)``), modified DH (``Rx(alpha) Tx(a) Rz(theta) Tz(d)``, seed
 002 §3), Hayati's beta about y for parallel axes (seed 002 eq. for Delta x: beta_2, beta_3),
 base and tool are all such sequences, so one Jacobian formula covers them:
@@ -26,12 +27,11 @@ gravity-deflection coefficients."""
 
 @dataclass(frozen=True)
 class Elem:
-    """One elementary transform: kind, parameter index, joint index (-1: none), gravity index."""
+    """One elementary transform: kind, parameter index, joint index (-1: none)."""
 
     kind: str
     param: int
     joint: int = -1
-    gravity: int = -1
 
 
 @dataclass(frozen=True)
@@ -52,9 +52,11 @@ class Chain:
     nominal: np.ndarray
     n_joints: int
     base0: np.ndarray
-    gravity_joints: tuple[int, ...] = ()
-    """Elem index of the joint element each gravity coefficient acts on (same order as the
-    gravity parameters)."""
+    gravity_terms: tuple[tuple[int, int], ...] = ()
+    """Per gravity coefficient: (joint element it deflects, element whose frame origin carries
+    the unit load, -1 for the tool point)."""
+    gravity_params: tuple[int, ...] = ()
+    """Parameter index of each gravity coefficient."""
 
     @property
     def names(self) -> list[str]:
@@ -64,7 +66,7 @@ class Chain:
     def with_base0(self, base0: np.ndarray) -> Chain:
         """The same chain with another fixed base pre-transform (e.g. a tracker registration)."""
         return Chain(self.elems, self.params, self.nominal, self.n_joints,
-                     np.asarray(base0, float), self.gravity_joints)
+                     np.asarray(base0, float), self.gravity_terms, self.gravity_params)
 
     def unit_scale(self) -> np.ndarray:
         """Scale of each parameter so that 1 mrad counts as 1 mm (docs/reference.md §9)."""
@@ -99,8 +101,9 @@ def _values(chain: Chain, params: np.ndarray, q: np.ndarray, tau: np.ndarray | N
         vals[k] = by_param[e.param]
         if e.joint >= 0:
             vals[k] += qt[e.joint]
-        if e.gravity >= 0 and tau is not None:
-            vals[k] += by_param[e.gravity] * tau[:, chain.gravity_joints.index(k)]
+    if tau is not None:
+        for t, (k, _) in enumerate(chain.gravity_terms):
+            vals[k] += by_param[chain.gravity_params[t]] * tau[:, t]
     return vals
 
 
@@ -128,20 +131,21 @@ def _homogeneous(F: np.ndarray) -> np.ndarray:
 
 
 def gravity_torques(chain: Chain, q: np.ndarray) -> np.ndarray | None:
-    """Gravity moment (m) of a unit load at the tool about each gravity joint, nominal geometry.
+    """Gravity moment (m) of each term's unit load about its joint, nominal geometry (N, T).
 
     tau_j = axis_j . ((p_tool - o_j) x g) with g = -z of the robot base; a joint deflects by
     c_j * tau_j (c_j in rad/m), the usual linear joint-compliance model.
     """
-    if not chain.gravity_joints:
+    if not chain.gravity_terms:
         return None
     q = np.atleast_2d(np.asarray(q, float))
     nominal = chain.nominal.copy()
     vals = _values(chain, nominal, q, None)
     F, axes, origins = _frames(chain.with_base0(np.eye(4)), vals, keep=True)
     g = np.array([0.0, 0.0, -1.0])
-    tau = [np.einsum("in,ni->n", axes[k], np.cross((F[3] - origins[k]).T, g)) * 1e-3
-           for k in chain.gravity_joints]
+    tau = [np.einsum("in,ni->n", axes[k],
+                     np.cross(((F[3] if load < 0 else origins[load]) - origins[k]).T, g)) * 1e-3
+           for k, load in chain.gravity_terms]
     return np.stack(tau, axis=1)
 
 
@@ -191,21 +195,22 @@ def jacobians(chain: Chain, params: np.ndarray, q: np.ndarray, joints: bool = Tr
         jp[:, :, e.param] += col
         if e.joint >= 0:
             jq[:, :, e.joint] += col
-        if e.gravity >= 0:
-            g = chain.gravity_joints.index(k)
-            jp[:, :, e.gravity] += col * tau[:, g][:, None]
-            # the deflection c tau(q) also moves with the joints: chain rule through tau
-            if joints:
-                if dtau is None:
-                    dtau = _dtau_dq(chain, q)
-                jq += col[:, :, None] * params[e.gravity] * dtau[:, None, g, :]
+    for t, (k, _) in enumerate(chain.gravity_terms):
+        col = np.cross(axes[k].T, p - origins[k].T)
+        g = chain.gravity_params[t]
+        jp[:, :, g] += col * tau[:, t][:, None]
+        # the deflection c tau(q) also moves with the joints: chain rule through tau
+        if joints:
+            if dtau is None:
+                dtau = _dtau_dq(chain, q)
+            jq += col[:, :, None] * params[g] * dtau[:, None, t, :]
     return p, jp, jq
 
 
 def _dtau_dq(chain: Chain, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
     """d tau / d q (N, n_gravity, n_joints) by central differences (tau is the nominal
     geometry's gravity moment, a smooth function of the joints only)."""
-    out = np.empty((len(q), len(chain.gravity_joints), chain.n_joints))
+    out = np.empty((len(q), len(chain.gravity_terms), chain.n_joints))
     for j in range(chain.n_joints):
         d = np.zeros_like(q)
         d[:, j] = h
@@ -304,19 +309,25 @@ def build_chain(table: RobotTable, *, base: bool = True, tool: bool = True,
     if tool:
         for ax, v in zip("xyz", table.tool_mm):
             add(f"tool_{ax}", "tool", "mm", v, f"t{ax}")
-    gravity_joints: tuple[int, ...] = ()
+    terms: list[tuple[int, int]] = []
+    gravity_params: list[int] = []
     if gravity:
-        gravity_joints = tuple(_gravity_candidates(table, elems, params, nominal, joint_elems))
-        for k in gravity_joints:
-            params.append(Param(f"g_{params[elems[k].param].name}", "gravity", "rad/m"))
-            nominal.append(0.0)
-            elems[k] = Elem(elems[k].kind, elems[k].param, elems[k].joint, len(params) - 1)
+        for k in _gravity_candidates(table, elems, params, nominal, joint_elems):
+            joint_name = params[elems[k].param].name
+            later = [j for j in joint_elems if j > k]
+            for load in ([later[0]] if later else []) + [-1]:
+                where = "tool" if load < 0 else params[elems[load].param].name.replace(
+                    "theta", "joint")
+                params.append(Param(f"g_{joint_name}_{where}", "gravity", "rad/m"))
+                nominal.append(0.0)
+                terms.append((k, load))
+                gravity_params.append(len(params) - 1)
     base0 = np.eye(4)
     if not base:
         c, s = np.cos(table.base_rz_rad), np.sin(table.base_rz_rad)
         base0[:2, :2] = [[c, -s], [s, c]]
     return Chain(tuple(elems), tuple(params), np.array(nominal), table.n_joints, base0,
-                 gravity_joints)
+                 tuple(terms), tuple(gravity_params))
 
 
 GRAVITY_SHARE = 0.25
@@ -329,7 +340,7 @@ def _gravity_candidates(table, elems, params, nominal, joint_elems) -> list[int]
     """Revolute joint elements whose gravity moment varies strongly over the joint space
     (horizontal axes that carry the arm): the joints a compliance term acts on."""
     probe = Chain(tuple(elems), tuple(params), np.array(nominal), table.n_joints, np.eye(4),
-                  tuple(joint_elems))
+                  tuple((k, -1) for k in joint_elems), tuple(range(len(joint_elems))))
     rng = np.random.default_rng(0)
     q = rng.uniform(-np.pi, np.pi, (64, table.n_joints))
     spread = gravity_torques(probe, q).std(axis=0)
