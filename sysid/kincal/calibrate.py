@@ -67,12 +67,18 @@ class Calibration:
     condition_number: float
     converged: bool
     residual_cov_mm2: np.ndarray
-    """Covariance of the unmodelled residual per pose (3x3, mm^2, degrees-of-freedom corrected)."""
+    """Covariance of the unmodelled residual per pose (3x3, mm^2, degrees-of-freedom corrected,
+    rejected poses included)."""
     n_train: int
     outliers: tuple[int, ...] = ()
     """Rows of the training set rejected as outliers."""
     outlier_threshold_mm: float = float("inf")
     options: FitOptions = field(default_factory=FitOptions)
+
+    @property
+    def dof(self) -> int:
+        """Residual degrees of freedom of the fit: 3 n_train minus the identified parameters."""
+        return max(3 * self.n_train - len(self.identifiable), 1)
 
     @property
     def std(self) -> np.ndarray:
@@ -213,7 +219,10 @@ def calibrate(table: RobotTable, poses: PoseSet, options: FitOptions = FitOption
     cov = np.zeros((n_par, n_par))
     cov[np.ix_(keep, keep)] = cov_z * np.outer(scale[keep], scale[keep])
     n_rows = len(rows)
-    resid_cov = resid.T @ resid / max(n_rows - len(keep) / 3.0, 1.0)
+    # the unmodelled error's covariance counts the rejected poses too: they leave the parameter
+    # estimate, not the error statistics a prediction of a new pose must carry
+    resid_all = fk(chain, params, q) - meas
+    resid_cov = resid_all.T @ resid_all / max(len(q) - len(keep) / 3.0, 1.0)
     names = chain.names
     return Calibration(table, chain, params, cov, tuple(names[i] for i in keep),
                        tuple(names[i] for i in drop), cond, bool(res.success), resid_cov,

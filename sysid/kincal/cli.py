@@ -257,7 +257,7 @@ def mc(cal_file, poses_file, draws, seed, as_json):
     if measured is not None:
         pred = f.predict(q) if f.residual is not None else cal.predict(q)
         out["coverage"] = propagate.coverage(cov_mc, res_cov, propagate.to_frame(frame, pred),
-                                             propagate.to_frame(frame, measured))
+                                             propagate.to_frame(frame, measured), dof=cal.dof)
     if as_json:
         click.echo(_dump(out))
         return 0

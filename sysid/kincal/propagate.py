@@ -6,7 +6,9 @@ measured poses with the unmodelled residual variance included."""
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.stats import chi2, norm
+from scipy.stats import f as f_dist
+from scipy.stats import t as t_dist
 
 from sysid.kincal.calibrate import Calibration
 from sysid.kincal.chain import GROUPS, base_frame, fk, gravity_torques, jacobians
@@ -106,17 +108,23 @@ def format_table3(rows: list[dict]) -> str:
 
 
 def coverage(cov_param: np.ndarray, residual_cov: np.ndarray, predicted: np.ndarray,
-             measured: np.ndarray, level: float = LEVEL) -> dict:
+             measured: np.ndarray, level: float = LEVEL, dof: int | None = None) -> dict:
     """Share of held-out poses inside the LEVEL region: 3-D ellipsoid and per axis, with the
-    parameter covariance alone and with the unmodelled residual covariance added."""
+    parameter covariance alone and with the unmodelled residual covariance added. With dof
+    (the fit's residual degrees of freedom, the variance being estimated) the regions are
+    those of Student's t: 3 F(3, dof) for the ellipsoid, t(dof) per axis; else chi2 and
+    normal."""
     e = np.asarray(measured) - np.asarray(predicted)
+    if dof is None:
+        r2, half = chi2.ppf(level, 3), norm.ppf(0.5 + level / 2)
+    else:
+        r2, half = 3 * f_dist.ppf(level, 3, dof), t_dist.ppf(0.5 + level / 2, dof)
     out = {}
     for label, extra in (("parameters", 0.0), ("with_residual", residual_cov)):
         total = cov_param + extra
         d2 = np.einsum("ni,nij,nj->n", e, np.linalg.pinv(total), e)
         z = np.abs(e) / np.sqrt(np.clip(np.diagonal(total, axis1=1, axis2=2), 1e-300, None))
-        half = np.sqrt(chi2.ppf(level, 1))
-        out[label] = {"ellipsoid": float(np.mean(d2 <= chi2.ppf(level, 3))),
+        out[label] = {"ellipsoid": float(np.mean(d2 <= r2)),
                       "per_axis": [float(np.mean(z[:, i] <= half)) for i in range(3)]}
     return out
 

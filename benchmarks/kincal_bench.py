@@ -1,0 +1,320 @@
+"""kincal benchmark: every acceptance figure of the robot-accuracy issue (seeds 002 and 001) on
+the ipa UR10 laser-tracker data (docs/reference.md §9) and on synthetic as-built robots.
+
+Run from the project root:  python benchmarks/kincal_bench.py [--seeds 5] [--n-jobs 1]
+Needs ../shared/data/robot_accuracy/ipa. CPU heavy (a few minutes on one core).
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sysid.kincal import propagate, robots  # noqa: E402
+from sysid.kincal.calibrate import (  # noqa: E402
+    CalibrationFailed,
+    FitOptions,
+    calibrate,
+    errors_mm,
+    registered_chain,
+)
+from sysid.kincal.chain import build_chain, fk  # noqa: E402
+from sysid.kincal.compensate import compensate  # noqa: E402
+from sysid.kincal.data import load_ipa, split  # noqa: E402
+from sysid.kincal.forest import (  # noqa: E402
+    SEED001_TEST_SHARE,
+    FlatForest,
+    fit_forest,
+    format_seed001_table,
+    seed001_table,
+)
+from sysid.kincal.synth import as_built, measure, random_joints  # noqa: E402
+
+IPA = ROOT.parent / "shared" / "data" / "robot_accuracy" / "ipa"
+FILES = {"A": "Series_A/measurements_grid.csv",
+         "B": "Series_B/measurements_joint_configurations.csv",
+         "D": "Series_D/measurements_iso_cubes.csv"}
+PRIOR_SIGMA = 1.0
+"""The benchmark's ridge prior (mm / mrad), declared before any run: the order of a robot's
+manufacturing tolerances and the 1 mm ~ 1 mrad scale of the identifiability analysis."""
+FIELD_MM = 0.2
+"""Amplitude of the synthetic as-built UR10's smooth unmodelled field (declared a priori)."""
+GRAVITY = FitOptions(gravity=True)
+
+
+def _hdr(text: str) -> None:
+    click.echo(f"\n== {text}")
+
+
+def _mark(ok: bool) -> str:
+    return "reached" if ok else "NOT reached"
+
+
+def fk_vs_commanded(data) -> None:
+    _hdr("FK of the logged joints (ur_kin.cpp UR10 + 109 mm probe) vs commanded positions")
+    chain = build_chain(robots.UR10)
+    for name, poses in data.items():
+        e = np.linalg.norm(fk(chain, chain.nominal, poses.q) - poses.goal_mm, axis=1)
+        extra = f"   target <= 0.1 mm: {_mark(np.median(e) <= 0.1)}" if name == "B" else ""
+        click.echo(f"series {name}: {len(poses)} poses, median {np.median(e):.4f} mm, "
+                   f"max {e.max():.3f} mm{extra}")
+
+
+def synthetic_recovery(seeds: int) -> None:
+    _hdr("Synthetic recovery: UR10 +/-0.5 mm / 0.5 mrad, 200 poses, 0.02 mm noise")
+    z, held = [], []
+    for seed in range(seeds):
+        robot = as_built(robots.UR10, seed)
+        cal = calibrate(robots.UR10, measure(robot, random_joints(200, 6, 100 + seed), 0.02,
+                                             7 + seed))
+        q_test = random_joints(1000, 6, 50 + seed)
+        held.append(errors_mm(cal.predict(q_test), robot.position(q_test))["mean_mm"])
+        big = measure(robot, random_joints(3000, 6, 60 + seed), 0.0, 0)
+        ref = calibrate(robots.UR10, big, FitOptions(reject_outliers=False,
+                                                     fixed=cal.unidentifiable), cal.chain.base0)
+        idx = [cal.chain.names.index(n) for n in cal.identifiable]
+        z.extend((cal.params[idx] - ref.params[idx]) / cal.std[idx])
+    z = np.array(z)
+    click.echo(f"held-out mean error per seed: {', '.join(f'{h:.4f}' for h in held)} mm; "
+               f"worst {max(held):.4f} (target < 0.05: {_mark(max(held) < 0.05)})")
+    click.echo(f"standardised errors of {len(z)} identified parameters ({seeds} seeds): mean "
+               f"{z.mean():+.3f} (target |.| <= 0.2: {_mark(abs(z.mean()) <= 0.2)}), std "
+               f"{z.std():.3f} (target 0.7-1.3: {_mark(0.7 <= z.std() <= 1.3)})")
+
+
+def _one(poses, spec, seed, options, forest=True, n_jobs=1):
+    """Nominal / calibrated / forest test means (mm) of one split; None where the fit fails."""
+    tr, te = split(poses, spec, seed)
+    train = poses.take(tr)
+    nom = registered_chain(robots.UR10, train)
+    e_nom = errors_mm(fk(nom, nom.nominal, poses.q[te]), poses.xyz_mm[te])["mean_mm"]
+    try:
+        cal = calibrate(robots.UR10, train, options)
+    except CalibrationFailed as exc:
+        return e_nom, None, None, str(exc), None
+    pred = cal.predict(poses.q[te])
+    e_cal = errors_mm(pred, poses.xyz_mm[te])
+    e_f = None
+    if forest:
+        keep = np.setdiff1d(np.arange(len(train)), cal.outliers)
+        f = fit_forest(train.q[keep], train.xyz_mm[keep] - cal.predict(train.q[keep]), seed,
+                       n_jobs)
+        e_f = errors_mm(pred + f.predict(poses.q[te]), poses.xyz_mm[te])["mean_mm"]
+    return e_nom, e_cal, e_f, "", cal
+
+
+def real_data(data, seeds: int, n_jobs: int) -> None:
+    _hdr(f"Real data (geometric + gravity; forest of 100 trees on the residual), test means "
+         f"over {seeds} seeds")
+    cases = [("B", "random:0.5", None, 0.36, 0.21), ("D", "random:0.5", None, 0.30, 0.23),
+             ("D", "random:0.5", PRIOR_SIGMA, 0.30, 0.23),
+             ("A", "grouped:0.5", None, 0.37, 0.19),
+             ("D", "chrono:0.5", None, None, None),
+             ("D", "chrono:0.5", PRIOR_SIGMA, 0.75, None)]
+    for name, spec, prior, t_cal, t_f in cases:
+        options = FitOptions(gravity=True, prior_sigma=prior)
+        rows = [_one(data[name], spec, s, options, forest=t_f is not None, n_jobs=n_jobs)
+                for s in range(seeds if not spec.startswith("chrono") else 1)]
+        label = f"{name} {spec:<12} prior {prior if prior else '-':<4}"
+        nominal = np.mean([r[0] for r in rows])
+        failed = [r for r in rows if r[1] is None]
+        if failed:
+            click.echo(f"{label}: nominal {nominal:.3f} mm; fit FAILED (exit 3) in "
+                       f"{len(failed)}/{len(rows)}: {failed[0][3]}")
+            continue
+        cal_mean = np.mean([r[1]["mean_mm"] for r in rows])
+        cal_max = max(r[1]["max_mm"] for r in rows)
+        cond = np.mean([r[4].condition_number for r in rows])
+        text = (f"{label}: nominal {nominal:.3f} -> calibrated {cal_mean:.3f} mm "
+                f"(max {cal_max:.2f}, cond {cond:.0f}, {len(rows[0][4].identifiable)} of "
+                f"{len(rows[0][4].chain.params)} identifiable)")
+        if t_cal is not None:
+            text += f" target <= {t_cal}: {_mark(cal_mean <= t_cal)}"
+        click.echo(text)
+        if t_f is not None:
+            f_mean = np.mean([r[2] for r in rows])
+            click.echo(f"{'':<{len(label)}}  with the forest {f_mean:.3f} mm target <= {t_f}: "
+                       f"{_mark(f_mean <= t_f)}")
+    click.echo("(the D chronological split scores one split: the halves are fixed)")
+
+
+def seed001_protocol(data, seeds: int, n_jobs: int) -> None:
+    _hdr("Seed 001's protocol: RF100 vs MLP 6-150-75-3 on the nominal error, 80/20 random")
+    for name in ("B", "D"):
+        poses = data[name]
+        r2 = []
+        for seed in range(seeds):
+            tr, te = split(poses, f"random:{1 - SEED001_TEST_SHARE}", seed)
+            nom = registered_chain(robots.UR10, poses.take(tr))
+            err = poses.xyz_mm - fk(nom, nom.nominal, poses.q)
+            if seed == 0:
+                table = seed001_table(poses.q[tr], err[tr], poses.q[te], err[te], seed, n_jobs)
+                click.echo(f"series {name}, seed 0 (Table-2 layout):")
+                click.echo(format_seed001_table(table))
+                r2.append(table["GCE-Forest"]["test"]["r2"])
+            else:
+                from sysid.kincal.forest import scores
+                f = fit_forest(poses.q[tr], err[tr], seed, n_jobs)
+                r2.append(scores(err[te], f.predict(poses.q[te]))["r2"])
+        click.echo(f"series {name}: forest test R^2 over {seeds} seeds: mean {np.mean(r2):.4f} "
+                   f"(min {min(r2):.4f}) target >= 0.92: {_mark(np.mean(r2) >= 0.92)}")
+
+
+def monte_carlo(data, seeds: int) -> None:
+    _hdr("Monte Carlo (seed 002): B, 50 calibration poses, the rest held out")
+    cover, cover_p, ratios = [], [], []
+    for seed in range(seeds):
+        poses = data["B"]
+        tr, te = split(poses, f"random:{50 / len(poses)}", seed)
+        cal = calibrate(robots.UR10, poses.take(tr), GRAVITY)
+        frame = propagate.robot_frame(cal)
+        q_cal = poses.q[tr]
+        t0 = time.perf_counter()
+        mean, cov_mc, interval = propagate.monte_carlo(cal, q_cal, 10_000, seed, frame)
+        mc_s = time.perf_counter() - t0
+        cov_lin = propagate.linearised_cov(cal, q_cal, frame)
+        u_mc = np.sqrt(np.diagonal(cov_mc, axis1=1, axis2=2))
+        u_lin = np.sqrt(np.diagonal(cov_lin, axis1=1, axis2=2))
+        ratios.append(np.abs(u_mc / u_lin - 1).max())
+        # held-out coverage: the linearised covariance (equal to the sampled one within the
+        # ratio above) plus the residual covariance, in the robot frame
+        cov_te = propagate.linearised_cov(cal, poses.q[te], frame)
+        res = frame[:3, :3].T @ cal.residual_cov_mm2 @ frame[:3, :3]
+        c = propagate.coverage(cov_te, res, propagate.to_frame(frame, cal.predict(poses.q[te])),
+                               propagate.to_frame(frame, poses.xyz_mm[te]), dof=cal.dof)
+        cover.append(c["with_residual"]["ellipsoid"])
+        cover_p.append(c["parameters"]["ellipsoid"])
+        if seed == 0:
+            click.echo(f"seed 0: 10,000 draws over {len(q_cal)} poses in {mc_s:.2f} s "
+                       "(library call, wall clock)")
+            click.echo("u per axis, RMS over the 50 poses (MC / linearised): " + ", ".join(
+                f"{a} {np.sqrt(np.mean(u_mc[:, i] ** 2)):.4f} / "
+                f"{np.sqrt(np.mean(u_lin[:, i] ** 2)):.4f}" for i, a in enumerate("xyz"))
+                + " mm")
+            click.echo("Table 3 layout (first calibration pose, robot base frame):")
+            click.echo(propagate.format_table3(propagate.table3(mean[0], u_mc[0], interval[0])))
+            click.echo("Sensitivity ranking (RMS over the 50 calibration poses):")
+            click.echo(propagate.format_sensitivity(propagate.sensitivity(cal, q_cal)))
+            click.echo("per-axis coverage with residual: " + ", ".join(
+                f"{a} {100 * v:.1f} %" for a, v in zip("xyz", c["with_residual"]["per_axis"])))
+    worst = max(ratios)
+    click.echo(f"max |u_MC / u_lin - 1| over poses, axes and {seeds} seeds: {100 * worst:.2f} % "
+               f"(target within 5 %: {_mark(worst <= 0.05)})")
+    click.echo(f"95 % coverage of held-out poses, parameter covariance alone: "
+               f"{100 * np.mean(cover_p):.1f} % (per seed "
+               f"{', '.join(f'{100 * v:.1f}' for v in cover_p)})")
+    m = 100 * np.mean(cover)
+    click.echo(f"95 % coverage with the residual variance: {m:.1f} % (per seed "
+               f"{', '.join(f'{100 * v:.1f}' for v in cover)}) target 93-97 %: "
+               f"{_mark(93 <= m <= 97)}")
+
+
+def compensation(n_jobs: int) -> None:
+    _hdr(f"Compensation: synthetic as-built UR10 (+/-0.5 mm / mrad, smooth field "
+         f"{FIELD_MM} mm, 0.02 mm noise, 2000 calibration poses)")
+    robot = as_built(robots.UR10, 11, field_amplitude_mm=FIELD_MM)
+    train = measure(robot, random_joints(2000, 6, 12, span_rad=2.5), 0.02, 13)
+    cal = calibrate(robots.UR10, train)
+    keep = np.setdiff1d(np.arange(len(train)), cal.outliers)
+    forest = fit_forest(train.q[keep], train.xyz_mm[keep] - cal.predict(train.q[keep]), 0,
+                        n_jobs)
+    flat = FlatForest.from_sklearn(forest)
+    q_cmd = random_joints(200, 6, 14, span_rad=2.5)
+    nominal = registered_chain(robots.UR10, train)
+    target = fk(nominal, nominal.nominal, q_cmd)  # where the nominal model says q_cmd goes
+    before = np.linalg.norm(robot.position(q_cmd) - target, axis=1)
+    geo = compensate(cal.chain, cal.params, q_cmd, target)
+    t0 = time.perf_counter()
+    hyb = compensate(cal.chain, cal.params, q_cmd, target, flat.predict)
+    batch_us = 1e6 * (time.perf_counter() - t0) / len(q_cmd)
+    singles = []
+    for i in range(50):
+        t1 = time.perf_counter()
+        compensate(cal.chain, cal.params, q_cmd[i:i + 1], target[i:i + 1], flat.predict)
+        singles.append(time.perf_counter() - t1)
+    for label, res in (("calibrated model only", geo), ("calibrated + forest", hyb)):
+        e = np.linalg.norm(robot.position(res.q) - target, axis=1)
+        click.echo(f"{label:<22}: landed on the truth mean {e.mean():.4f}, p95 "
+                   f"{np.percentile(e, 95):.4f}, max {e.max():.4f} mm "
+                   f"({res.iterations} iterations)")
+    e = np.linalg.norm(robot.position(hyb.q) - target, axis=1)
+    click.echo(f"uncompensated: mean {before.mean():.3f} mm; target: within 0.05 mm "
+               f"(max {e.max():.4f}: {_mark(e.max() <= 0.05)}; mean {e.mean():.4f})")
+    med = 1e6 * float(np.median(singles))
+    click.echo(f"time per target: {batch_us:.0f} us in a batch of 200, {med:.0f} us for one "
+               f"target alone (median of 50; target < 1000 us: {_mark(med < 1000)})")
+
+
+def cli_timings() -> None:
+    _hdr("CLI timings (wall clock on a shared machine; CPU time of the child in brackets)")
+    exe = str(Path(sys.executable).with_name("kincal"))
+    with tempfile.TemporaryDirectory() as tmp:
+        cal = str(Path(tmp) / "cal.json")
+        steps = [
+            ("kincal fit A (6,000 training poses, gravity, forest)",
+             [exe, "fit", str(IPA / FILES["A"]), "--split", "grouped:0.504", "--model",
+              "geometric+gravity", "--residual", "forest", "--save", cal, "--json"], 10.0),
+            ("kincal mc cal.json --draws 10000 (50 poses)",
+             [exe, "mc", cal, "--draws", "10000", "--json"], 5.0),
+        ]
+        for label, cmd, limit in steps:
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            p = subprocess.run(cmd, capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+            extra = ""
+            if p.returncode == 0 and '"n_train"' in p.stdout:
+                r = json.loads(p.stdout)
+                extra = (f"; n_train {r['n_train']}, test calibrated "
+                         f"{r['calibrated']['mean_mm']:.3f}, forest "
+                         f"{r['compensated']['mean_mm']:.3f} mm")
+            click.echo(f"{label}: exit {p.returncode}, {wall:.2f} s [{cpu:.2f} s CPU] "
+                       f"(target < {limit:.0f} s: {_mark(wall < limit)}){extra}")
+        bad = Path(tmp) / "m.csv"
+        poses = load_ipa(IPA / FILES["D"])
+        rows = np.column_stack([poses.q[:100], poses.xyz_mm[:100] / 1000])
+        bad.write_text("q1,q2,q3,q4,q5,q6,x,y,z\n" + "\n".join(
+            ",".join(f"{v:.8g}" for v in r) for r in rows) + "\n")
+        for label, cmd in (("metres for mm", [exe, "fit", str(bad), "--format", "csv"]),
+                           ("ipa file read as csv",
+                            [exe, "fit", str(IPA / FILES["D"]), "--format", "csv"]),
+                           ("D chronological, no prior",
+                            [exe, "fit", str(IPA / FILES["D"]), "--split", "chrono:0.5"])):
+            p = subprocess.run(cmd, capture_output=True, text=True)
+            click.echo(f"{label}: exit {p.returncode}: {p.stderr.strip()}")
+
+
+@click.command()
+@click.option("--seeds", default=5, show_default=True, help="Seeds (splits) per figure.")
+@click.option("--n-jobs", default=1, show_default=True, help="Forest threads.")
+def main(seeds: int, n_jobs: int) -> None:
+    """Print every acceptance figure of the kinematic-calibration issue."""
+    if not IPA.is_dir():
+        raise click.ClickException(f"data set not found at {IPA}")
+    t0 = time.perf_counter()
+    data = {k: load_ipa(IPA / v) for k, v in FILES.items()}
+    fk_vs_commanded(data)
+    synthetic_recovery(seeds)
+    real_data(data, seeds, n_jobs)
+    seed001_protocol(data, seeds, n_jobs)
+    monte_carlo(data, seeds)
+    compensation(n_jobs)
+    cli_timings()
+    click.echo(f"\n(total {time.perf_counter() - t0:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()
