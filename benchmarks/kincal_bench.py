@@ -29,7 +29,7 @@ from sysid.kincal.calibrate import (  # noqa: E402
     errors_mm,
     registered_chain,
 )
-from sysid.kincal.chain import build_chain, fk  # noqa: E402
+from sysid.kincal.chain import build_chain, compile_chain, fk  # noqa: E402
 from sysid.kincal.compensate import compensate  # noqa: E402
 from sysid.kincal.data import load_ipa, split  # noqa: E402
 from sysid.kincal.forest import (  # noqa: E402
@@ -234,14 +234,15 @@ def compensation(n_jobs: int) -> None:
     nominal = registered_chain(robots.UR10, train)
     target = fk(nominal, nominal.nominal, q_cmd)  # where the nominal model says q_cmd goes
     before = np.linalg.norm(robot.position(q_cmd) - target, axis=1)
-    geo = compensate(cal.chain, cal.params, q_cmd, target)
+    fast = compile_chain(cal.chain, cal.params)  # once per calibration, not per target
+    geo = compensate(fast, q_cmd, target)
     t0 = time.perf_counter()
-    hyb = compensate(cal.chain, cal.params, q_cmd, target, flat.predict)
+    hyb = compensate(fast, q_cmd, target, flat.predict)
     batch_us = 1e6 * (time.perf_counter() - t0) / len(q_cmd)
     singles = []
     for i in range(50):
         t1 = time.perf_counter()
-        compensate(cal.chain, cal.params, q_cmd[i:i + 1], target[i:i + 1], flat.predict)
+        compensate(fast, q_cmd[i:i + 1], target[i:i + 1], flat.predict)
         singles.append(time.perf_counter() - t1)
     for label, res in (("calibrated model only", geo), ("calibrated + forest", hyb)):
         e = np.linalg.norm(robot.position(res.q) - target, axis=1)

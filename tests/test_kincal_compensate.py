@@ -5,6 +5,7 @@ import numpy as np
 
 from sysid.kincal import robots
 from sysid.kincal.calibrate import calibrate
+from sysid.kincal.chain import compile_chain
 from sysid.kincal.compensate import compensate
 from sysid.kincal.synth import as_built, measure, random_joints
 
@@ -15,7 +16,7 @@ def test_compensated_joints_land_on_the_commanded_points():
     q_cmd = random_joints(100, 6, 3, span_rad=2.5)
     # commanded points: where the nominal model says q_cmd goes (in the measurement frame)
     target = cal.chain.base0[:3, :3] @ np.zeros(3) + robot.position(q_cmd) + [0.7, -0.4, 0.3]
-    result = compensate(cal.chain, cal.params, q_cmd, target)
+    result = compensate(compile_chain(cal.chain, cal.params), q_cmd, target)
     assert result.miss_mm.max() < 1e-3
     landed = robot.position(result.q)
     assert np.linalg.norm(landed - target, axis=1).max() < 0.05
@@ -32,5 +33,5 @@ def test_compensation_with_a_residual_model_is_a_fixed_point():
     def shift(qq):
         return 0.05 * np.sin(qq[:, :3])
 
-    result = compensate(cal.chain, cal.params, q, target, shift)
+    result = compensate(compile_chain(cal.chain, cal.params), q, target, shift)
     assert np.linalg.norm(cal.predict(result.q) + shift(result.q) - target, axis=1).max() < 1e-3

@@ -26,7 +26,7 @@ from clikit import (
 )
 from sysid.kincal import model_file, propagate
 from sysid.kincal.calibrate import FitOptions, calibrate, errors_mm, registered_chain
-from sysid.kincal.chain import fk
+from sysid.kincal.chain import compile_chain, fk
 from sysid.kincal.compensate import compensate
 from sysid.kincal.data import (
     DataError,
@@ -306,11 +306,12 @@ def compensate_cmd(cal_file, targets, output, frame, force, as_json):
         goal = goal @ base[:3, :3].T + base[:3, 3]
     flat = f.flat_forest()
     residual = None if flat is None else flat.predict
+    fast = compile_chain(cal.chain, cal.params)
     t0 = time.perf_counter()
-    result = compensate(cal.chain, cal.params, poses.q, goal, residual)
+    result = compensate(fast, poses.q, goal, residual)
     us = 1e6 * (time.perf_counter() - t0) / len(poses)
     t1 = time.perf_counter()
-    compensate(cal.chain, cal.params, poses.q[:1], goal[:1], residual)
+    compensate(fast, poses.q[:1], goal[:1], residual)
     single_us = 1e6 * (time.perf_counter() - t1)
     header = ",".join([f"q{i}" for i in range(1, n + 1)] + ["miss_mm"])
     body = "\n".join(",".join(f"{v:.9g}" for v in row)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sysid.kincal.chain import Chain, jacobians
+from sysid.kincal.chain import FastChain
 
 DAMPING_MM2 = 1e-6
 """Damped least squares: lambda^2 added to J J^T (mm^2), negligible against J J^T of an arm
@@ -27,26 +27,36 @@ class Compensation:
     iterations: int
 
 
-def compensate(chain: Chain, params: np.ndarray, q_start: np.ndarray, target_mm: np.ndarray,
+def compensate(chain: FastChain, q_start: np.ndarray, target_mm: np.ndarray,
                residual: Callable[[np.ndarray], np.ndarray] | None = None,
                tol_mm: float = TOL_MM, max_iterations: int = MAX_ITERATIONS) -> Compensation:
-    """Iterate q <- q + J^T (J J^T + lambda^2 I)^-1 (target - fk(q) - residual(q)) from q_start
-    (the nominal joint targets): the minimum-norm joint change, so the orientation moves as
-    little as the position correction needs. The residual model's own gradient is not used
-    (a forest is piecewise constant): the iteration is a fixed point on it."""
+    """Joints q with chain(q) + residual(q) = target, from q_start (the nominal joint targets).
+
+    Inner loop: q <- q + J^T (J J^T + lambda^2 I)^-1 (target - chain(q) - r), the minimum-norm
+    joint change (the orientation moves as little as the position correction needs), with the
+    learned error r held; outer loop: r <- residual(q) until it no longer changes. A forest is
+    piecewise constant, so its own gradient is not used: the outer loop is a fixed point on it
+    and costs one forest evaluation per pass (two, typically).
+    """
     q = np.array(np.atleast_2d(q_start), float)
     target = np.atleast_2d(np.asarray(target_mm, float))
-    def miss_of(q):
-        p, _, jq = jacobians(chain, params, q)
-        if residual is not None:
-            p = p + residual(q)
-        return target - p, jq
-
-    e, jq = miss_of(q)
+    r = np.zeros_like(target) if residual is None else residual(q)
     it = 0
-    while it < max_iterations and np.linalg.norm(e, axis=1).max() >= tol_mm:
-        jjt = jq @ np.swapaxes(jq, 1, 2) + DAMPING_MM2 * np.eye(3)
-        q = q + np.einsum("nji,nj->ni", jq, np.linalg.solve(jjt, e[..., None])[..., 0])
-        e, jq = miss_of(q)
-        it += 1
+    while True:
+        p, jq = chain.position_and_jacobian(q)
+        e = target - p - r
+        while it < max_iterations and np.abs(e).max() >= tol_mm:
+            jjt = jq @ np.swapaxes(jq, 1, 2) + DAMPING_MM2 * np.eye(3)
+            q = q + np.einsum("nji,nj->ni", jq, np.linalg.solve(jjt, e[..., None])[..., 0])
+            p, jq = chain.position_and_jacobian(q)
+            e = target - p - r
+            it += 1
+        if residual is None or it >= max_iterations:
+            break
+        r_new = residual(q)
+        moved = np.abs(r_new - r).max()
+        r = r_new
+        if moved < tol_mm:
+            break
+    e = target - p - r
     return Compensation(q, np.linalg.norm(e, axis=1), it)

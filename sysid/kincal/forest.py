@@ -70,15 +70,18 @@ class FlatForest:
         """Mean over trees of the leaf values for rows x (N, n_features) -> (N, n_out)."""
         # scikit-learn compares float32 features with its thresholds: do the same
         x = np.atleast_2d(x).astype(np.float32).astype(np.float64)
-        n_trees = self.left.shape[0]
-        rows = np.arange(n_trees)[:, None]
-        node = np.zeros((n_trees, x.shape[0]), np.int64)
-        cols = np.arange(x.shape[0])[None, :]
+        n_trees, m = self.left.shape
+        n = x.shape[0]
+        left, right = self.left.ravel(), self.right.ravel()
+        feature, threshold = self.feature.ravel(), self.threshold.ravel()
+        base = (np.arange(n_trees) * m)[:, None]
+        node = np.broadcast_to(base, (n_trees, n)).copy()  # flat indices of the roots
+        xf = x.ravel()
+        cols = (np.arange(n) * x.shape[1])[None, :]
         for _ in range(self.depth):
-            f = self.feature[rows, node]
-            go_left = x[cols, f] <= self.threshold[rows, node]
-            node = np.where(go_left, self.left[rows, node], self.right[rows, node])
-        return self.value[rows, node].mean(axis=0)
+            go_left = xf[cols + feature[node]] <= threshold[node]
+            node = base + np.where(go_left, left[node], right[node])
+        return self.value.reshape(n_trees * m, -1)[node].mean(axis=0)
 
 
 def scores(y_true: np.ndarray, y_pred: np.ndarray) -> dict:
