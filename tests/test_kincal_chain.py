@@ -108,3 +108,17 @@ def test_nominal_fk_reproduces_the_commanded_positions(shared_data):
     err = np.linalg.norm(fk(chain, chain.nominal, poses.q) - poses.goal_mm, axis=1)
     assert len(poses) == 1495
     assert np.median(err) <= 0.1
+
+
+@pytest.mark.parametrize("gravity", [False, True])
+def test_compiled_chain_equals_the_general_one(gravity):
+    from sysid.kincal.chain import compile_chain
+    chain = build_chain(robots.UR10, gravity=gravity).with_base0(np.eye(4))
+    rng = np.random.default_rng(5)
+    params = chain.nominal + rng.normal(0, 1e-2, len(chain.nominal))
+    q = rng.uniform(-2, 2, (6, 6))
+    p, jq = compile_chain(chain, params).position_and_jacobian(q)
+    p0, _, jq0 = jacobians(chain, params, q)
+    assert np.allclose(p, p0, atol=1e-9)
+    if not gravity:  # with gravity the deflections' joint dependence is left out (documented)
+        assert np.allclose(jq, jq0, atol=1e-9)

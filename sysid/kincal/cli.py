@@ -255,7 +255,8 @@ def mc(cal_file, poses_file, draws, seed, as_json):
     }
     out["ranking"] = propagate.ranking_per_axis(out["sensitivity"])
     if measured is not None:
-        pred = f.predict(q) if f.residual is not None else cal.predict(q)
+        # the covariance is the calibrated model's: score its prediction, not the hybrid's
+        pred = cal.predict(q)
         out["coverage"] = propagate.coverage(cov_mc, res_cov, propagate.to_frame(frame, pred),
                                              propagate.to_frame(frame, measured), dof=cal.dof)
     if as_json:
