@@ -171,13 +171,14 @@ def seed001_protocol(data, seeds: int, n_jobs: int) -> None:
                    f"(min {min(r2):.4f}) target >= 0.92: {_mark(np.mean(r2) >= 0.92)}")
 
 
-def monte_carlo(data, seeds: int) -> None:
-    _hdr("Monte Carlo (seed 002): B, 50 calibration poses, the rest held out")
+def monte_carlo(data, seeds: int, options: FitOptions = GRAVITY, detail: bool = True) -> None:
+    model = "geometric+gravity" if options.gravity else "geometric"
+    _hdr(f"Monte Carlo (seed 002): B, 50 calibration poses, the rest held out ({model})")
     cover, cover_p, ratios = [], [], []
     for seed in range(seeds):
         poses = data["B"]
         tr, te = split(poses, f"random:{50 / len(poses)}", seed)
-        cal = calibrate(robots.UR10, poses.take(tr), GRAVITY)
+        cal = calibrate(robots.UR10, poses.take(tr), options)
         frame = propagate.robot_frame(cal)
         q_cal = poses.q[tr]
         t0 = time.perf_counter()
@@ -195,7 +196,7 @@ def monte_carlo(data, seeds: int) -> None:
                                propagate.to_frame(frame, poses.xyz_mm[te]), dof=cal.dof)
         cover.append(c["with_residual"]["ellipsoid"])
         cover_p.append(c["parameters"]["ellipsoid"])
-        if seed == 0:
+        if seed == 0 and detail:
             click.echo(f"seed 0: 10,000 draws over {len(q_cal)} poses in {mc_s:.2f} s "
                        "(library call, wall clock)")
             click.echo("u per axis, RMS over the 50 poses (MC / linearised): " + ", ".join(
@@ -312,6 +313,7 @@ def main(seeds: int, n_jobs: int) -> None:
     real_data(data, seeds, n_jobs)
     seed001_protocol(data, seeds, n_jobs)
     monte_carlo(data, seeds)
+    monte_carlo(data, seeds, FitOptions(), detail=False)
     compensation(n_jobs)
     cli_timings()
     click.echo(f"\n(total {time.perf_counter() - t0:.0f} s)")

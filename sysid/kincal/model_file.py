@@ -14,7 +14,6 @@ import numpy as np
 from clikit import InputFileError
 from sysid.kincal.calibrate import Calibration, FitOptions
 from sysid.kincal.chain import build_chain
-from sysid.kincal.forest import FlatForest, fit_forest
 from sysid.kincal.robots import RobotFileError, table_from_dict, table_to_dict
 
 FORMAT = "kincal-calibration/1"
@@ -37,7 +36,7 @@ class CalFile:
     residual: ResidualData | None = None
     report: dict = field(default_factory=dict)
     train_q: np.ndarray | None = None
-    _flat: FlatForest | None = None
+    _flat: object = None
     _forest: object = None
 
     def forest(self):
@@ -45,13 +44,15 @@ class CalFile:
         if self.residual is None:
             return None
         if self._forest is None:
+            from sysid.kincal.forest import fit_forest  # scikit-learn only when needed
             self._forest = fit_forest(self.residual.q, self.residual.residual_mm,
                                       self.residual.seed)
         return self._forest
 
-    def flat_forest(self) -> FlatForest | None:
+    def flat_forest(self):
         """The residual forest in flat arrays (fast single-target prediction), or None."""
         if self._flat is None and self.forest() is not None:
+            from sysid.kincal.forest import FlatForest
             self._flat = FlatForest.from_sklearn(self.forest())
         return self._flat
 
