@@ -54,7 +54,7 @@ def cli() -> None:
 def step(joint, amplitude, sensor, duration_s, seed, rate, camera_mode, profile_velocity,
          output, force, as_json):
     from sim.runs import run_step
-    from stabilizer.session import format_csv
+    from stabilizer.csv_table import format_csv
 
     amplitude = amplitude if amplitude is not None else (0.2 if joint == "pan" else 1.0)
     if amplitude == 0:
@@ -112,7 +112,7 @@ def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, no
     from sim.backend import SimConfig
     from sim.motion import MotionError
     from sim.runs import JOINTS, record_session
-    from stabilizer.session import SessionError
+    from stabilizer.session_meta import SessionError
 
     step = None
     if step_spec is not None:
