@@ -36,7 +36,6 @@ from sysid.kincal.data import (
     leak_fraction,
     load_csv,
     load_ipa,
-    repeated_fraction,
     split,
 )
 from sysid.kincal.robots import load_robot
@@ -136,8 +135,7 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
         train_set, test_set = poses.take(tr), poses.take(te)
     else:
         train_set, test_set = poses, None
-        if repeated_fraction(poses) > 0:
-            _warn("DATA repeats poses; scores below are on the training poses")
+        _warn("no --split or --test: the scores are on the training poses")
     options = FitOptions(gravity=model == "geometric+gravity", prior_sigma=prior_sigma)
     t0 = time.perf_counter()
     cal = calibrate(table, train_set, options)
