@@ -145,12 +145,6 @@ def check_units(poses: PoseSet, nominal_xyz_mm: np.ndarray, revolute: np.ndarray
                         f"nominal model spreads {spread_nom:.4g} mm: micrometres? expected mm")
 
 
-def repeated_fraction(poses: PoseSet) -> float:
-    """Fraction of rows whose pose group occurs more than once."""
-    _, counts = np.unique(poses.groups, return_counts=True)
-    return float(counts[counts > 1].sum() / max(len(poses), 1))
-
-
 def split(poses: PoseSet, spec: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Train and test row indices for 'random:F', 'grouped:F' or 'chrono:F' (F = train share)."""
     kind, _, frac_text = spec.partition(":")
