@@ -151,7 +151,7 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
         res_data = model_file.ResidualData(train_set.q[keep], res, seed)
     out = model_file.CalFile(cal, res_data)
     if res_data is not None:
-        pred_comp = pred_cal + out.forest().predict(scored.q)
+        pred_comp = out.predict(scored.q)
     elapsed = time.perf_counter() - t0
     std = cal.std
     report = {
