@@ -118,6 +118,7 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     if split_spec and test_files:
         raise BadInput("give --split or --test, not both")
     table = load_robot(robot)
+    warnings = []  # printed once the fit has succeeded: a failure stays one line
     poses = _load(data, fmt, table.n_joints)
     _checked(poses, table, "DATA")
     if test_files:
@@ -130,12 +131,12 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
             raise BadInput(f"--split {split_spec}: leaves an empty train or test set")
         leak = leak_fraction(poses, tr, te)
         if leak > 0:
-            _warn(f"{100 * leak:.0f} % of the test poses share their commanded point with a "
-                  "training pose: the test leaks; use --split grouped:F")
+            warnings.append(f"{100 * leak:.0f} % of the test poses share their commanded point "
+                            "with a training pose: the test leaks; use --split grouped:F")
         train_set, test_set = poses.take(tr), poses.take(te)
     else:
         train_set, test_set = poses, None
-        _warn("no --split or --test: the scores are on the training poses")
+        warnings.append("no --split or --test: the scores are on the training poses")
     options = FitOptions(gravity=model == "geometric+gravity", prior_sigma=prior_sigma)
     t0 = time.perf_counter()
     cal = calibrate(table, train_set, options)
@@ -185,6 +186,8 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     out.train_q = kept
     if save_path is not None:
         write_atomic(save_path, model_file.dumps(out))
+    for message in warnings:
+        _warn(message)
     if as_json:
         click.echo(_dump({k: v for k, v in report.items() if k != "per_pose_mm"}))
     else:
