@@ -201,8 +201,9 @@ def truth_events(truth: dict[str, np.ndarray]) -> list[Event]:
     """Simulator truth: base and end-effector positions, and the end-effector error from its
     first truth position (the quantity --evaluate estimates from the video)."""
     out: list[Event] = []
-    ee = np.c_[truth["ee_x"], truth["ee_y"]]
-    for t_s, bx, by, xy in zip(truth["t"], truth["base_x"], truth["base_y"], ee):
+    t, base_x, base_y, ee_x, ee_y = (truth[c] for c in TRUTH_COLUMNS)
+    ee = np.c_[ee_x, ee_y]
+    for t_s, bx, by, xy in zip(t, base_x, base_y, ee):
         t_ns = L.time_ns(t_s)
         out.append((t_ns, L.TRUTH_BASE_TOPIC, _point(t_ns, (bx, by))))
         out.append((t_ns, L.TRUTH_EE_TOPIC, _point(t_ns, xy)))
@@ -266,6 +267,14 @@ def _check_times(session: Session) -> None:
                                f"of nanoseconds >= 0 (MCAP log times are)")
 
 
+def encode_png(image: np.ndarray) -> bytes:
+    """A grey frame as PNG bytes (lossless)."""
+    ok, png = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION])
+    if not ok:
+        raise FailedCheck(f"OpenCV could not PNG-encode a {image.shape} frame")
+    return png.tobytes()
+
+
 def _image_messages(session: Session, tracked: TrackedSession,
                     progress: Callable[[], None] | None) -> Iterator[list[Event]]:
     """Per frame: its PNG image (checked to decode to the same pixels) and tag annotations."""
@@ -273,13 +282,12 @@ def _image_messages(session: Session, tracked: TrackedSession,
     homography = meta.homography()
     for frame, base, ee in zip(session.frames(), tracked.base_xy_m, tracked.ee_xy_m):
         t_ns = L.time_ns(frame.t_s)
-        ok, png = cv2.imencode(".png", frame.image, [cv2.IMWRITE_PNG_COMPRESSION,
-                                                     PNG_COMPRESSION])
-        back = cv2.imdecode(png, cv2.IMREAD_UNCHANGED) if ok else None
+        png = encode_png(frame.image)
+        back = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
         if back is None or not np.array_equal(back, frame.image):
             raise FailedCheck(f"frame {frame.index}: PNG does not decode to the same pixels")
         yield [(t_ns, L.IMAGE_TOPIC, CompressedImage(
-                    timestamp=_stamp(t_ns), frame_id=L.CAMERA_FRAME, data=png.tobytes(),
+                    timestamp=_stamp(t_ns), frame_id=L.CAMERA_FRAME, data=png,
                     format="png")),
                (t_ns, L.TAGS_TOPIC, tag_annotations(
                     t_ns, homography, meta.tag_size_m,

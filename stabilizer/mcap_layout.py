@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from stabilizer.session import SessionError
+
 PROFILE = ""
 """MCAP header profile: none (protobuf messages of Foxglove's schemas need no ROS profile)."""
 
@@ -62,7 +64,7 @@ EXPORT_METADATA = "export"
 def time_ns(t_s: float) -> int:
     """Session seconds -> MCAP nanoseconds (nearest; exact for times with <= 9 decimals)."""
     if not math.isfinite(t_s) or t_s < 0:
-        raise ValueError(f"time {t_s} s cannot be an MCAP time (finite and >= 0 needed)")
+        raise SessionError(f"time {t_s} s cannot be an MCAP log time (finite, >= 0 needed)")
     return int(round(t_s * 1e9))
 
 
@@ -82,8 +84,11 @@ def parse_table(text: str, required, name: str) -> dict[str, np.ndarray]:
     missing = [c for c in required if c not in header]
     if missing:
         raise ValueError(f"{name}: missing column(s) {', '.join(missing)}")
+    rows = [ln.split(",") for ln in lines[1:]]
+    if any(len(r) != len(header) for r in rows):
+        raise ValueError(f"{name}: a row's length differs from the header's")
     try:
-        data = np.array([[float(c) for c in ln.split(",")] for ln in lines[1:]], float)
+        data = np.array([[float(c) for c in r] for r in rows], float)
     except ValueError:
         raise ValueError(f"{name}: a value is not a number") from None
     data = data.reshape(len(lines) - 1, len(header))

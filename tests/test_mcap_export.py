@@ -1,0 +1,254 @@
+"""MCAP export and import of recorded camera sessions (issue 13 item 2): the file passes the
+`mcap` package's reader with a Foxglove schema on every channel and the session's clock on
+every message; read back, it is the same session (metadata, frame times, pixels, motors,
+truth) and tracks and evaluates to the same numbers as the directory; the CLI keeps the
+contract (one-line errors, exit 2 / 3, no overwrite without --force, nothing left on failure).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import Writer as RawWriter
+from mcap_protobuf.decoder import DecoderFactory
+
+from stabilizer import mcap_export
+from stabilizer import mcap_layout as L
+from stabilizer.export_cli import main
+from stabilizer.mcap_export import export_session
+from stabilizer.mcap_import import McapSession, open_session, read_mcap_session
+from stabilizer.metrics import table4
+from stabilizer.replay import recorded_errors, track_session
+from stabilizer.session import SessionError, read_session
+from stabilizer.tracker import detect_tags, make_detector
+
+SESSION = Path(__file__).resolve().parents[1] / "recordings" / "sim_ext_step_camera"
+
+SCHEMAS = {
+    L.IMAGE_TOPIC: "foxglove.CompressedImage",
+    L.CALIBRATION_TOPIC: "foxglove.CameraCalibration",
+    L.TAGS_TOPIC: "foxglove.ImageAnnotations",
+    L.TRACKED_BASE_TOPIC: "foxglove.Point3InFrame",
+    L.TRACKED_EE_TOPIC: "foxglove.Point3InFrame",
+    L.TRACKED_ERROR_TOPIC: "foxglove.Vector3",
+    L.TF_TOPIC: "foxglove.FrameTransforms",
+    L.JOINT_STATES_TOPIC: "foxglove.JointStates",
+    L.GOALS_TOPIC: "foxglove.JointStates",
+    L.TRUTH_BASE_TOPIC: "foxglove.Point3InFrame",
+    L.TRUTH_EE_TOPIC: "foxglove.Point3InFrame",
+    L.TRUTH_ERROR_TOPIC: "foxglove.Vector3",
+}
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """(directory session, exported MCAP path, export summary)."""
+    out = tmp_path_factory.mktemp("mcap") / "run.mcap"
+    session = read_session(SESSION)
+    return session, out, export_session(session, out)
+
+
+@pytest.fixture(scope="module")
+def decoded(exported):
+    """Every message of the file decoded through the schemas stored in it, by topic."""
+    _, path, _ = exported
+    by_topic: dict[str, list] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, proto in reader.iter_decoded_messages(log_time_order=True):
+            by_topic.setdefault(channel.topic, []).append((schema, channel, message, proto))
+    return by_topic
+
+
+def _csv(name: str) -> np.ndarray:
+    """A session CSV read independently of the project's readers."""
+    return np.loadtxt(SESSION / name, delimiter=",", skiprows=1, ndmin=2)
+
+
+def test_every_channel_has_a_foxglove_protobuf_schema(exported, decoded):
+    _, path, summary = exported
+    with open(path, "rb") as f:
+        s = make_reader(f).get_summary()
+    assert {c.topic for c in s.channels.values()} == set(SCHEMAS)
+    for channel in s.channels.values():
+        schema = s.schemas[channel.schema_id]
+        assert schema.name == SCHEMAS[channel.topic], channel.topic
+        assert schema.encoding == "protobuf" and channel.message_encoding == "protobuf"
+        assert len(schema.data) > 0  # the descriptor set travels in the file
+    assert {t: len(v) for t, v in decoded.items()} == summary.topics
+    frames, motors, truth = _csv("frames.csv"), _csv("motors.csv"), _csv("truth.csv")
+    assert summary.topics[L.IMAGE_TOPIC] == summary.topics[L.TAGS_TOPIC] == len(frames)
+    assert summary.topics[L.JOINT_STATES_TOPIC] == summary.topics[L.GOALS_TOPIC] == len(motors)
+    assert summary.topics[L.TRUTH_EE_TOPIC] == len(truth)
+    assert path.stat().st_size == summary.bytes
+
+
+def test_messages_carry_the_session_clock(exported, decoded):
+    frames, motors = _csv("frames.csv"), _csv("motors.csv")
+    img = decoded[L.IMAGE_TOPIC]
+    assert [m.log_time for _, _, m, _ in img] == [round(t * 1e9) for t in frames[:, 1]]
+    for _, _, m, p in img:
+        assert m.publish_time == m.log_time
+        assert p.timestamp.seconds * 10**9 + p.timestamp.nanos == m.log_time
+        assert p.format == "png" and p.frame_id == L.CAMERA_FRAME
+    joints = decoded[L.JOINT_STATES_TOPIC]
+    assert [m.log_time for _, _, m, _ in joints] == [round(t * 1e9) for t in motors[:, 0]]
+    assert [[j.position for j in p.joints] for *_, p in joints] == motors[:, [2, 4]].tolist()
+    goals = decoded[L.GOALS_TOPIC]
+    assert [[j.position for j in p.joints] for *_, p in goals] == motors[:, [1, 3]].tolist()
+
+
+def test_truth_positions_and_errors(decoded):
+    truth = _csv("truth.csv")
+    ee = [(p.point.x, p.point.y) for *_, p in decoded[L.TRUTH_EE_TOPIC]]
+    assert np.array_equal(ee, truth[:, 3:5])
+    err = np.array([(p.x, p.y) for *_, p in decoded[L.TRUTH_ERROR_TOPIC]])
+    assert np.allclose(err, truth[:, 3:5] - truth[0, 3:5], atol=1e-15, rtol=0)
+    assert np.max(np.abs(err[:, 1])) > 0.05  # the extension step moves the end-effector
+
+
+def test_tag_annotations_sit_on_the_detected_tag_centres(exported, decoded):
+    session, _, _ = exported
+    detector = make_detector(session.meta.tag_family)
+    names = {session.meta.base_tag_id: "base", session.meta.ee_tag_id: "ee"}
+    for (*_, image), (*_, ann) in zip(decoded[L.IMAGE_TOPIC][::10], decoded[L.TAGS_TOPIC][::10]):
+        grey = cv2.imdecode(np.frombuffer(image.data, np.uint8), cv2.IMREAD_UNCHANGED)
+        found = {d.tag_id: d for d in detect_tags(detector, grey)}
+        assert len(ann.circles) == 2
+        for circle, text in zip(ann.circles, ann.texts):
+            tag_id = int(text.text.split()[1])
+            assert text.text.split()[0] == names[tag_id]
+            d = found[tag_id]
+            centre = np.array([circle.position.x, circle.position.y]) - 0.5  # Foxglove origin
+            # the tracker's (blurred, decimated) detection against a full-resolution one
+            assert np.hypot(*(centre - d.centre_px)) < 0.3  # 0.71 without the 0.5 px shift
+            side_px = np.mean(np.hypot(*(np.roll(d.corners_px, 1, 0) - d.corners_px).T))
+            assert circle.diameter == pytest.approx(side_px, rel=0.02)
+
+
+def test_round_trip_is_the_same_session(exported):
+    session, path, _ = exported
+    back = read_mcap_session(path)
+    assert isinstance(back, McapSession) and back.path == path
+    assert back.meta == session.meta
+    assert np.array_equal(back.frame_t_s, session.frame_t_s)
+    for table, again in ((session.motors, back.motors), (session.truth, back.truth)):
+        assert list(again) == list(table)
+        for column in table:
+            assert np.array_equal(again[column], table[column]), column
+    n = 0
+    for a, b in zip(session.frames(), back.frames(), strict=True):
+        assert (a.index, a.t_s) == (b.index, b.t_s)
+        assert b.image.dtype == np.uint8 and np.array_equal(a.image, b.image)
+        n += 1
+    assert n == len(_csv("frames.csv"))
+
+
+def test_tracking_and_evaluate_equal_the_directory(exported, capsys):
+    session, path, _ = exported
+    a, b = track_session(session), track_session(open_session(path))
+    assert np.array_equal(a.t_s, b.t_s)
+    assert np.array_equal(a.base_xy_m, b.base_xy_m, equal_nan=True)
+    assert np.array_equal(a.ee_xy_m, b.ee_xy_m, equal_nan=True)
+    assert a.seen_ids == b.seen_ids
+    from stabilizer.cli import main as stabilize
+    assert stabilize(["--replay", str(SESSION), "--evaluate", "--json"]) == 0
+    directory = json.loads(capsys.readouterr().out)
+    imported = table4(recorded_errors(b))
+    for key in ("mean_abs_dx_cm", "std_abs_dx_cm", "mean_abs_dy_cm", "std_abs_dy_cm"):
+        assert imported[key] == directory[key], key
+    assert directory["frames"] == len(b.t_s)
+
+
+def test_open_session_dispatches_by_path(exported, tmp_path):
+    _, path, _ = exported
+    assert type(open_session(SESSION)).__name__ == "Session"
+    assert isinstance(open_session(path), McapSession)
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    with pytest.raises(SessionError, match="not a readable MCAP"):
+        open_session(junk)
+    foreign = tmp_path / "foreign.mcap"
+    with open(foreign, "wb") as f:
+        w = RawWriter(f)
+        w.start()
+        w.finish()
+    with pytest.raises(SessionError, match="no session.json attachment"):
+        read_mcap_session(foreign)
+    with pytest.raises(SessionError, match="no such MCAP file"):
+        read_mcap_session(tmp_path / "missing.mcap")
+
+
+def test_reexport_of_an_import_is_the_same_data(exported, tmp_path):
+    session, path, first = exported
+    again = export_session(read_mcap_session(path), tmp_path / "again.mcap")
+    assert again.topics == first.topics
+    back = read_mcap_session(again.path)
+    assert back.meta == session.meta and np.array_equal(back.frame_t_s, session.frame_t_s)
+
+
+# ---------------------------------------------------------------- the CLI contract
+
+def _one_line_error(capsys, *argv, code=2, match=""):
+    assert main(list(argv)) == code
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert match in err, err
+    return err
+
+
+def test_cli_writes_json_and_refuses_to_overwrite(capsys, tmp_path):
+    out = tmp_path / "run.mcap"
+    assert main([str(SESSION), "-o", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["frames"] == len(_csv("frames.csv")) and report["bytes"] == out.stat().st_size
+    before = out.read_bytes()
+    _one_line_error(capsys, str(SESSION), "-o", str(out), match="use --force")
+    assert out.read_bytes() == before
+    assert main([str(SESSION), "-o", str(out), "--force"]) == 0
+    assert "/camera/image" in capsys.readouterr().out
+    assert read_mcap_session(out).meta == read_session(SESSION).meta
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.mcap"]
+
+
+def test_cli_bad_input_exit_2(capsys, tmp_path):
+    out = str(tmp_path / "x.mcap")
+    _one_line_error(capsys, str(tmp_path / "nothing"), "-o", out, match="not a session")
+    _one_line_error(capsys, str(tmp_path), "-o", out, match="no session.json")
+    _one_line_error(capsys, str(SESSION), "-o", str(tmp_path / "no" / "x.mcap"),
+                    match="does not exist")
+    a_file = tmp_path / "file"
+    a_file.write_text("")
+    _one_line_error(capsys, str(SESSION), "-o", str(a_file / "x.mcap"), match="not a directory")
+    _one_line_error(capsys, str(SESSION), "-o", str(tmp_path), match="is a directory")
+    _one_line_error(capsys, str(SESSION), match="Missing option")
+    _one_line_error(capsys, str(SESSION), "-o", out, "--log", str(tmp_path / "none.csv"),
+                    match="no such file")
+    broken = tmp_path / "broken"
+    shutil.copytree(SESSION, broken)
+    (broken / "session.json").write_text('{"frame_width": 640,')
+    _one_line_error(capsys, str(broken), "-o", out, match="invalid JSON")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["broken", "file"]
+
+
+def test_failure_while_writing_leaves_nothing(capsys, tmp_path, monkeypatch):
+    calls = []
+
+    def corrupting_png(image):
+        calls.append(1)
+        image = image.copy()
+        if len(calls) > 50:  # halfway through the frames, a frame that does not round-trip
+            image[0, 0] ^= 1
+        return cv2.imencode(".png", image)[1].tobytes()
+
+    monkeypatch.setattr(mcap_export, "encode_png", corrupting_png)
+    _one_line_error(capsys, str(SESSION), "-o", str(tmp_path / "run.mcap"), code=3,
+                    match="same pixels")
+    assert len(calls) == 51
+    assert list(tmp_path.iterdir()) == []
