@@ -238,7 +238,9 @@ def check_loop_log(log: dict[str, np.ndarray], session: Session) -> None:
     if missing:
         raise SessionError(f"loop log: missing column(s) {', '.join(missing)}")
     t0, t1 = session.frame_t_s[0], session.frame_t_s[-1]
-    if not len(log["t"]) or log["t"][0] > t1 or log["t"][-1] < t0:
+    if not len(log["t"]):
+        raise SessionError("loop log: no rows")
+    if log["t"][0] > t1 or log["t"][-1] < t0:
         raise SessionError(f"loop log times {log['t'][0]:.3f}..{log['t'][-1]:.3f} s do not "
                            f"overlap the session's frames {t0:.3f}..{t1:.3f} s")
 

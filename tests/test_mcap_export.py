@@ -252,3 +252,34 @@ def test_failure_while_writing_leaves_nothing(capsys, tmp_path, monkeypatch):
                     match="same pixels")
     assert len(calls) == 51
     assert list(tmp_path.iterdir()) == []
+
+
+def test_loop_log_adds_predictions_goals_and_errors(capsys, tmp_path):
+    from stabilizer.cli import main as stabilize
+    rec, log = tmp_path / "rec", tmp_path / "log.csv"
+    assert stabilize(["--duration", "1", "--record", str(rec), "--log", str(log)]) == 0
+    capsys.readouterr()
+    out = tmp_path / "run.mcap"
+    assert main([str(rec), "-o", str(out), "--log", str(log), "--json"]) == 0
+    topics = json.loads(capsys.readouterr().out)["topics"]
+    table = np.genfromtxt(log, delimiter=",", names=True)
+    with open(out, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        pan = [(m.log_time, p.point.x, p.point.y) for _, _, m, p in reader.iter_decoded_messages(
+            topics=[L.LOOP_PRED_PAN_TOPIC], log_time_order=True)]
+        names = [a.name for a in reader.iter_attachments()]
+    seen = np.isfinite(table["pred_pan_x"])
+    assert seen.sum() > 10 and topics[L.LOOP_PRED_PAN_TOPIC] == seen.sum()
+    predicted = np.c_[table["pred_pan_x"], table["pred_pan_y"]][seen]
+    assert np.array_equal([p[1:] for p in pan], predicted)
+    assert [p[0] for p in pan] == [round(t * 1e9) for t in table["t"][seen]]
+    assert topics[L.LOOP_ERROR_TOPIC] == np.isfinite(table["err_dx"]).sum()
+    assert topics[L.LOOP_GOALS_TOPIC] == len(table)
+    assert L.LOOP_LOG_ATTACHMENT in names
+    # a log of another run (times past the session's end) is refused
+    shifted = tmp_path / "late.csv"
+    lines = log.read_text().splitlines()
+    shifted.write_text("\n".join([lines[0]] + [
+        ",".join([str(float(r.split(",")[0]) + 100)] + r.split(",")[1:]) for r in lines[1:]]))
+    _one_line_error(capsys, str(rec), "-o", str(tmp_path / "late.mcap"), "--log", str(shifted),
+                    match="do not overlap")
