@@ -16,7 +16,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
@@ -53,7 +52,7 @@ class McapSession(Session):
                 for _, _, message, image in reader.iter_decoded_messages(
                         topics=[L.IMAGE_TOPIC], log_time_order=True):
                     if n >= len(self.frame_t_s):
-                        raise SessionError(f"{self.path}: more images than {FRAMES_COLUMNS[0]} "
+                        raise SessionError(f"{self.path}: more images than {L.FRAMES_ATTACHMENT} "
                                            f"rows ({len(self.frame_t_s)})")
                     t_s = float(self.frame_t_s[n])
                     if message.log_time != L.time_ns(t_s):
@@ -61,7 +60,9 @@ class McapSession(Session):
                                            f"{message.log_time} ns, frames.csv says {t_s} s")
                     yield Frame(index=n, t_s=t_s, image=self._decode(image.data, image.format, n))
                     n += 1
-        except (McapError, OSError) as exc:
+        except SessionError:
+            raise
+        except Exception as exc:  # mcap, zstd, lz4 and protobuf each have their own types
             raise SessionError(f"{self.path}: cannot read MCAP ({exc})") from None
         if n != len(self.frame_t_s):
             raise SessionError(f"{self.path}: {n} images but frames.csv has "
@@ -86,7 +87,7 @@ def _attachments(path: Path) -> tuple[dict[str, bytes], dict]:
             reader = make_reader(f)
             summary = reader.get_summary()
             attachments = {a.name: a.data for a in reader.iter_attachments()}
-    except (McapError, OSError, ValueError) as exc:
+    except Exception as exc:  # mcap, zstd, lz4 and struct each have their own types
         raise SessionError(f"{path}: not a readable MCAP file ({exc})") from None
     if summary is None:
         raise SessionError(f"{path}: MCAP file has no summary section (not finished?)")

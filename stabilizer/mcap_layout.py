@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from stabilizer.session import SessionError
+from stabilizer.session import FRAMES_CSV, MOTORS_CSV, SESSION_JSON, TRUTH_CSV, SessionError
 
 PROFILE = ""
 """MCAP header profile: none (protobuf messages of Foxglove's schemas need no ROS profile)."""
@@ -50,10 +50,12 @@ PAN_JOINT = "pan"
 EXT_JOINT = "ext_motor"
 
 # ---------------------------------------------------------------- attachments and metadata
-SESSION_ATTACHMENT = "session.json"
-FRAMES_ATTACHMENT = "frames.csv"
-MOTORS_ATTACHMENT = "motors.csv"
-TRUTH_ATTACHMENT = "truth.csv"
+SESSION_ATTACHMENT = SESSION_JSON
+"""Attachments carry the session directory's files under their names (tables re-formatted
+with round-trip precision)."""
+FRAMES_ATTACHMENT = FRAMES_CSV
+MOTORS_ATTACHMENT = MOTORS_CSV
+TRUTH_ATTACHMENT = TRUTH_CSV
 LOOP_LOG_ATTACHMENT = "loop_log.csv"
 JSON_MEDIA_TYPE = "application/json"
 CSV_MEDIA_TYPE = "text/csv"

@@ -283,3 +283,18 @@ def test_loop_log_adds_predictions_goals_and_errors(capsys, tmp_path):
         ",".join([str(float(r.split(",")[0]) + 100)] + r.split(",")[1:]) for r in lines[1:]]))
     _one_line_error(capsys, str(rec), "-o", str(tmp_path / "late.mcap"), "--log", str(shifted),
                     match="do not overlap")
+
+
+def test_damaged_files_are_one_line_session_errors(exported, tmp_path):
+    _, path, _ = exported
+    data = path.read_bytes()
+    corrupt = bytearray(data)
+    corrupt[len(data) // 2: len(data) // 2 + 64] = bytes(64)  # inside a compressed chunk
+    for name, content in (("half", data[: len(data) // 2]), ("tail", data[:-8]),
+                          ("corrupt", bytes(corrupt))):
+        bad = tmp_path / f"{name}.mcap"
+        bad.write_bytes(content)
+        with pytest.raises(SessionError) as info:
+            for _ in read_mcap_session(bad).frames():
+                pass
+        assert str(bad) in str(info.value) and "\n" not in str(info.value)
