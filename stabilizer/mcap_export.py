@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import json
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -277,26 +279,45 @@ def encode_png(image: np.ndarray) -> bytes:
     return png.tobytes()
 
 
-def _image_messages(session: Session, tracked: TrackedSession,
+def lossless_png(frame) -> bytes:
+    """The frame's PNG, FailedCheck unless it decodes back to the very same pixels."""
+    png = encode_png(frame.image)
+    back = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+    if back is None or not np.array_equal(back, frame.image):
+        raise FailedCheck(f"frame {frame.index}: PNG does not decode to the same pixels")
+    return png
+
+
+def _image_messages(session: Session, tracked: TrackedSession, threads: int,
                     progress: Callable[[], None] | None) -> Iterator[list[Event]]:
-    """Per frame: its PNG image (checked to decode to the same pixels) and tag annotations."""
+    """Per frame, in order: its PNG image and tag annotations. PNGs are encoded on `threads`
+    threads (OpenCV releases the GIL), a bounded number in flight."""
     meta = session.meta
     homography = meta.homography()
-    for frame, base, ee in zip(session.frames(), tracked.base_xy_m, tracked.ee_xy_m):
+
+    def messages(frame, base, ee, png) -> list[Event]:
         t_ns = L.time_ns(frame.t_s)
-        png = encode_png(frame.image)
-        back = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
-        if back is None or not np.array_equal(back, frame.image):
-            raise FailedCheck(f"frame {frame.index}: PNG does not decode to the same pixels")
-        yield [(t_ns, L.IMAGE_TOPIC, CompressedImage(
-                    timestamp=_stamp(t_ns), frame_id=L.CAMERA_FRAME, data=png,
-                    format="png")),
-               (t_ns, L.TAGS_TOPIC, tag_annotations(
+        return [(t_ns, L.IMAGE_TOPIC, CompressedImage(
+                    timestamp=_stamp(t_ns), frame_id=L.CAMERA_FRAME, data=png, format="png")),
+                (t_ns, L.TAGS_TOPIC, tag_annotations(
                     t_ns, homography, meta.tag_size_m,
                     [(f"base {meta.base_tag_id}", base, BASE_COLOUR),
                      (f"ee {meta.ee_tag_id}", ee, EE_COLOUR)]))]
-        if progress:
-            progress()
+
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        pending: deque = deque()
+        for frame, base, ee in zip(session.frames(), tracked.base_xy_m, tracked.ee_xy_m):
+            pending.append((frame, base, ee, pool.submit(lossless_png, frame)))
+            while len(pending) > 4 * threads or (pending and pending[0][3].done()):
+                frame0, base0, ee0, png = pending.popleft()
+                yield messages(frame0, base0, ee0, png.result())
+                if progress:
+                    progress()
+        while pending:
+            frame0, base0, ee0, png = pending.popleft()
+            yield messages(frame0, base0, ee0, png.result())
+            if progress:
+                progress()
 
 
 def _verify(path: Path, expected: dict[str, int]) -> None:
@@ -317,15 +338,16 @@ def _verify(path: Path, expected: dict[str, int]) -> None:
 
 
 def export_session(session: Session, target: Path, *, force: bool = False,
-                   loop_log: dict | None = None,
+                   loop_log: dict | None = None, threads: int = 2,
                    progress: Callable[[], None] | None = None) -> ExportSummary:
     """Write `session` (and a `stabilize --log` table, optional) to the MCAP file `target`
     atomically (temporary name + rename; nothing left on failure); an existing target is
-    replaced only with force (BadInput otherwise, before any work)."""
+    replaced only with force (BadInput otherwise, before any work). Tracking and PNG encoding
+    run on `threads` threads; the file is the same for any number."""
     start = time.perf_counter()
     target = check_output(target, force, "output")
     _check_times(session)
-    tracked = track_session(session)
+    tracked = track_session(session, threads=threads)
     events = tracked_events(tracked)
     if session.motors is not None:
         events += motor_events(session.motors)
@@ -356,7 +378,7 @@ def export_session(session: Session, target: Path, *, force: bool = False,
 
             _write_records(writer, session, tracked, loop_log, t0_ns)
             i = 0
-            for frame_batch in _image_messages(session, tracked, progress):
+            for frame_batch in _image_messages(session, tracked, threads, progress):
                 t_ns = frame_batch[0][0]
                 j = i
                 while j < len(events) and events[j][0] <= t_ns:

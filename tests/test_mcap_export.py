@@ -185,6 +185,13 @@ def test_open_session_dispatches_by_path(exported, tmp_path):
         read_mcap_session(tmp_path / "missing.mcap")
 
 
+def test_export_is_deterministic_for_any_thread_count(exported, tmp_path):
+    session, path, _ = exported
+    one = tmp_path / "one.mcap"
+    export_session(session, one, threads=1)
+    assert one.read_bytes() == path.read_bytes()
+
+
 def test_reexport_of_an_import_is_the_same_data(exported, tmp_path):
     session, path, first = exported
     again = export_session(read_mcap_session(path), tmp_path / "again.mcap")
@@ -250,7 +257,7 @@ def test_failure_while_writing_leaves_nothing(capsys, tmp_path, monkeypatch):
     monkeypatch.setattr(mcap_export, "encode_png", corrupting_png)
     _one_line_error(capsys, str(SESSION), "-o", str(tmp_path / "run.mcap"), code=3,
                     match="same pixels")
-    assert len(calls) == 51
+    assert 51 <= len(calls) < len(_csv("frames.csv"))  # stopped soon after, a few in flight
     assert list(tmp_path.iterdir()) == []
 
 
