@@ -1,5 +1,5 @@
 """Write a recorded camera session to one self-contained MCAP file that Foxglove opens
-(layout in `stabilizer.mcap_layout`; issue 13 item 2).
+(layout in `stabilizer.mcap_layout`).
 
 Written with the `mcap` package's protobuf writer (`mcap_protobuf.writer`) and Foxglove's
 well-known schemas as compiled protobuf classes (`foxglove_schemas_protobuf`): the schemas
@@ -363,7 +363,7 @@ def export_session(session: Session, target: Path, *, force: bool = False,
         xyz, quat = camera_in_plane(meta.camera_pose)
         first.append((t0_ns, L.TF_TOPIC, FrameTransforms(
             transforms=[_transform(t0_ns, L.CAMERA_FRAME, xyz, quat)])))
-    events = first + sorted(events, key=lambda e: e[0])  # stable: topic order kept per time
+    events = sorted(first + events, key=lambda e: e[0])  # stable: topic order kept per time
 
     counts: dict[str, int] = {}
     with atomic_path(target) as tmp:
@@ -396,8 +396,12 @@ def export_session(session: Session, target: Path, *, force: bool = False,
     return ExportSummary(
         path=target, frames=len(t), duration_s=float(t[-1] - t[0]),
         bytes=target.stat().st_size, export_s=time.perf_counter() - start, topics=counts,
-        tracked_base_frames=int(np.sum(np.isfinite(tracked.base_xy_m[:, 0]))),
-        tracked_ee_frames=int(np.sum(np.isfinite(tracked.ee_xy_m[:, 0]))))
+        tracked_base_frames=_seen(tracked.base_xy_m), tracked_ee_frames=_seen(tracked.ee_xy_m))
+
+
+def _seen(xy_m: np.ndarray) -> int:
+    """Frames in which the tracker saw the tag (finite position)."""
+    return int(np.sum(np.all(np.isfinite(xy_m), axis=1)))
 
 
 def _write_records(writer: Writer, session: Session, tracked: TrackedSession,
@@ -416,8 +420,8 @@ def _write_records(writer: Writer, session: Session, tracked: TrackedSession,
     writer.add_metadata(L.EXPORT_METADATA, {
         "tool": "stabilize-export", "layout_version": str(L.SESSION_LAYOUT_VERSION),
         "source": str(session.path), "frames": str(len(tracked.t_s)),
-        "tracked_base_frames": str(int(np.sum(np.isfinite(tracked.base_xy_m[:, 0])))),
-        "tracked_ee_frames": str(int(np.sum(np.isfinite(tracked.ee_xy_m[:, 0])))),
+        "tracked_base_frames": str(_seen(tracked.base_xy_m)),
+        "tracked_ee_frames": str(_seen(tracked.ee_xy_m)),
         "tag_ids_seen": ",".join(map(str, sorted(tracked.seen_ids))),
         "tag_detection": "stabilizer.replay.track_session: tag centre, plane metres",
     })

@@ -1,4 +1,4 @@
-"""MCAP export and import of recorded camera sessions (issue 13 item 2): the file passes the
+"""MCAP export and import of recorded camera sessions: the file passes the
 `mcap` package's reader with a Foxglove schema on every channel and the session's clock on
 every message; read back, it is the same session (metadata, frame times, pixels, motors,
 truth) and tracks and evaluates to the same numbers as the directory; the CLI keeps the
