@@ -305,3 +305,19 @@ def test_damaged_files_are_one_line_session_errors(exported, tmp_path):
             for _ in read_mcap_session(bad).frames():
                 pass
         assert str(bad) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_camera_session_without_truth_motors_or_pose(tmp_path):
+    """A real-camera style session: homography only, no motors.csv, no truth.csv."""
+    bare = tmp_path / "bare"
+    shutil.copytree(SESSION, bare)
+    (bare / "truth.csv").unlink()
+    (bare / "motors.csv").unlink()
+    meta = json.loads((bare / "session.json").read_text())
+    meta.update(camera_pose=None, source="camera")
+    (bare / "session.json").write_text(json.dumps(meta))
+    summary = export_session(read_session(bare), tmp_path / "bare.mcap")
+    assert not any(t.startswith(("/truth", "/motors")) for t in summary.topics)
+    assert summary.topics[L.TF_TOPIC] == summary.frames  # no camera transform without a pose
+    back = read_mcap_session(summary.path)
+    assert back.motors is None and back.truth is None and back.meta == read_session(bare).meta
