@@ -125,12 +125,12 @@ def tag_annotations(t_ns: int, homography: np.ndarray, tag_size_m: float,
             continue
         centre, edge = plane_to_px(homography, np.array([xy_m, xy_m + [tag_size_m, 0.0]]))
         at = centre + OPENCV_TO_FOXGLOVE_PX
+        diameter = float(np.hypot(*(edge - centre)))
         circles.append(CircleAnnotation(
-            timestamp=_stamp(t_ns), position=Point2(x=at[0], y=at[1]),
-            diameter=float(np.hypot(*(edge - centre))), thickness=2.0,
-            outline_color=_colour(rgb), fill_color=Color(r=0, g=0, b=0, a=0)))
-        texts.append(TextAnnotation(
-            timestamp=_stamp(t_ns), position=Point2(x=at[0] + 6.0, y=at[1] - 6.0),
+            timestamp=_stamp(t_ns), position=Point2(x=at[0], y=at[1]), diameter=diameter,
+            thickness=2.0, outline_color=_colour(rgb), fill_color=Color(r=0, g=0, b=0, a=0)))
+        texts.append(TextAnnotation(  # beside the circle, clear of the tag
+            timestamp=_stamp(t_ns), position=Point2(x=at[0] + diameter / 2 + 4.0, y=at[1]),
             text=label, font_size=14.0, text_color=_colour(rgb),
             background_color=Color(r=0, g=0, b=0, a=0.6)))
     return ImageAnnotations(circles=circles, texts=texts)
