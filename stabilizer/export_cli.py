@@ -38,7 +38,7 @@ from stabilizer.tracker import TrackerConfigError
 @click.option("-o", "--output", "output", type=click.Path(path_type=Path), required=True,
               help="MCAP file to write (e.g. run.mcap).")
 @click.option("--log", "log_path", type=click.Path(path_type=Path),
-              help="a `stabilize --log` CSV of the same run: adds predicted base positions, "
+              help="A `stabilize --log` CSV of the same run: adds predicted base positions, "
                    "loop goals and errors.")
 @force_option
 @json_option
