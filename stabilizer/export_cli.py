@@ -29,7 +29,7 @@ from stabilizer.loop import LOG_COLUMNS
 from stabilizer.mcap_export import export_session
 from stabilizer.mcap_import import open_session
 from stabilizer.replay import ReplayError
-from stabilizer.session import SessionError
+from stabilizer.session_meta import SessionError
 from stabilizer.tracker import TrackerConfigError
 
 

@@ -48,13 +48,8 @@ from clikit import FailedCheck, atomic_path, check_output
 from stabilizer import mcap_layout as L
 from stabilizer.loop import LOG_COLUMNS
 from stabilizer.replay import TrackedSession, recorded_errors, track_session
-from stabilizer.session import (
-    FRAMES_COLUMNS,
-    MOTORS_COLUMNS,
-    TRUTH_COLUMNS,
-    Session,
-    SessionError,
-)
+from stabilizer.session_meta import FRAMES, MOTORS, TRUTH, SessionError
+from stabilizer.session_reader import Session
 
 PNG_COMPRESSION = 6
 """zlib level of the PNG frames: on sim_motion_held 2.6 kB/frame at 8 ms, against 4.4 kB at
@@ -192,7 +187,7 @@ def tracked_events(tracked: TrackedSession) -> list[Event]:
 def motor_events(motors: dict[str, np.ndarray]) -> list[Event]:
     """Present joint states and goals of motors.csv."""
     out: list[Event] = []
-    for t_s, gp, pp, ge, pe in zip(*(motors[c] for c in MOTORS_COLUMNS)):
+    for t_s, gp, pp, ge, pe in zip(*(motors[c] for c in MOTORS.columns)):
         t_ns = L.time_ns(t_s)
         out.append((t_ns, L.JOINT_STATES_TOPIC, _joints(t_ns, pp, pe)))
         out.append((t_ns, L.GOALS_TOPIC, _joints(t_ns, gp, ge)))
@@ -203,7 +198,7 @@ def truth_events(truth: dict[str, np.ndarray]) -> list[Event]:
     """Simulator truth: base and end-effector positions, and the end-effector error from its
     first truth position (the quantity --evaluate estimates from the video)."""
     out: list[Event] = []
-    t, base_x, base_y, ee_x, ee_y = (truth[c] for c in TRUTH_COLUMNS)
+    t, base_x, base_y, ee_x, ee_y = (truth[c] for c in TRUTH.columns)
     ee = np.c_[ee_x, ee_y]
     for t_s, bx, by, xy in zip(t, base_x, base_y, ee):
         t_ns = L.time_ns(t_s)
@@ -252,7 +247,7 @@ def check_loop_log(log: dict[str, np.ndarray], session: Session) -> None:
 def _tables(session: Session) -> list[tuple[str, str]]:
     """(attachment name, text) of the exact session tables."""
     out = [(L.FRAMES_ATTACHMENT, L.format_table(
-        FRAMES_COLUMNS, np.c_[np.arange(len(session.frame_t_s)), session.frame_t_s]))]
+        FRAMES.columns, np.c_[np.arange(len(session.frame_t_s)), session.frame_t_s]))]
     for name, table in ((L.MOTORS_ATTACHMENT, session.motors),
                         (L.TRUTH_ATTACHMENT, session.truth)):
         if table is not None:

@@ -21,15 +21,8 @@ from mcap_protobuf.decoder import DecoderFactory
 
 from stabilizer import mcap_layout as L
 from stabilizer.interfaces import Frame
-from stabilizer.session import (
-    FRAMES_COLUMNS,
-    MOTORS_COLUMNS,
-    TRUTH_COLUMNS,
-    Session,
-    SessionError,
-    SessionMeta,
-    read_session,
-)
+from stabilizer.session_meta import FRAMES, MOTORS, TRUTH, SessionError, SessionMeta
+from stabilizer.session_reader import Session, read_session
 
 MCAP_SUFFIX = ".mcap"
 IMAGE_SCHEMA = "foxglove.CompressedImage"
@@ -124,7 +117,7 @@ def read_mcap_session(path: Path) -> McapSession:
         raise SessionError(f"{path}: attachment {L.SESSION_ATTACHMENT} is not JSON ({exc})") \
             from None
     meta = SessionMeta.from_dict(data)
-    frames = _table(attachments, L.FRAMES_ATTACHMENT, FRAMES_COLUMNS, path, True)
+    frames = _table(attachments, L.FRAMES_ATTACHMENT, FRAMES.columns, path, True)
     idx, t = frames["frame"], frames["t"]
     if not np.array_equal(idx, np.arange(len(idx))):
         raise SessionError(f"{path}: {L.FRAMES_ATTACHMENT} frame column must count 0, 1, ...")
@@ -140,8 +133,8 @@ def read_mcap_session(path: Path) -> McapSession:
     count = summary.statistics.channel_message_counts.get(cid, 0) if summary.statistics else None
     if count != len(t):
         raise SessionError(f"{path}: {count} images but {L.FRAMES_ATTACHMENT} has {len(t)} rows")
-    motors = _table(attachments, L.MOTORS_ATTACHMENT, MOTORS_COLUMNS, path, False)
-    truth = _table(attachments, L.TRUTH_ATTACHMENT, TRUTH_COLUMNS, path, False)
+    motors = _table(attachments, L.MOTORS_ATTACHMENT, MOTORS.columns, path, False)
+    truth = _table(attachments, L.TRUTH_ATTACHMENT, TRUTH.columns, path, False)
     return McapSession(path=path, meta=meta, frame_t_s=t, motors=motors, truth=truth)
 
 

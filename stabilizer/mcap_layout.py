@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from stabilizer.session import FRAMES_CSV, MOTORS_CSV, SESSION_JSON, TRUTH_CSV, SessionError
+from stabilizer.session_meta import FRAMES, MOTORS, SESSION_JSON, TRUTH, SessionError
 
 PROFILE = ""
 """MCAP header profile: none (protobuf messages of Foxglove's schemas need no ROS profile)."""
@@ -53,9 +53,9 @@ EXT_JOINT = "ext_motor"
 SESSION_ATTACHMENT = SESSION_JSON
 """Attachments carry the session directory's files under their names (tables re-formatted
 with round-trip precision)."""
-FRAMES_ATTACHMENT = FRAMES_CSV
-MOTORS_ATTACHMENT = MOTORS_CSV
-TRUTH_ATTACHMENT = TRUTH_CSV
+FRAMES_ATTACHMENT = FRAMES.name
+MOTORS_ATTACHMENT = MOTORS.name
+TRUTH_ATTACHMENT = TRUTH.name
 LOOP_LOG_ATTACHMENT = "loop_log.csv"
 JSON_MEDIA_TYPE = "application/json"
 CSV_MEDIA_TYPE = "text/csv"

@@ -25,7 +25,8 @@ from stabilizer.mcap_export import export_session
 from stabilizer.mcap_import import McapSession, open_session, read_mcap_session
 from stabilizer.metrics import table4
 from stabilizer.replay import recorded_errors, track_session
-from stabilizer.session import SessionError, read_session
+from stabilizer.session_meta import SessionError
+from stabilizer.session_reader import read_session
 from stabilizer.tracker import detect_tags, make_detector
 
 SESSION = Path(__file__).resolve().parents[1] / "recordings" / "sim_ext_step_camera"
