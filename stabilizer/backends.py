@@ -13,16 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
+from predict.paper import N_TRAIN
+from stabilizer.dynamixel_table import PROFILE_VELOCITY_LIMITS
 from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
 from stabilizer.session_meta import SessionMeta
 from stabilizer.session_writer import SessionWriter, record_frames
 from stabilizer.tracker import AprilTagTracker, HomographyPlane
 
-TRAINING_SAMPLES = 3604
-"""Paper: the AR model was fitted on N = 3604 camera samples of motion with motors held."""
-PROFILE_VELOCITY = (46, 125)
-"""Dynamixel profile velocity registers for the paper's 1.1 / 3.0 rad/s speed limits
-(docs/reference.md §6): the servo shapes its goal, the stabilizer never exceeds them."""
 MOTION_ALIASES = {"ar11": "ar"}
 """CLI names of the sim's motion specs (`ar11`: paper Table 3 AR(11) models)."""
 FOV_HALF_M = 0.075
@@ -132,7 +129,8 @@ def _sim_backend(options: BackendOptions) -> Backend:
     except (MotionError, OSError) as exc:
         raise BackendError(str(exc)) from None
     sim = make_sim(SimConfig(motion=motion, camera=options.camera, seed=options.seed,
-                             duration_s=options.duration_s, profile_velocity=PROFILE_VELOCITY))
+                             duration_s=options.duration_s,
+                             profile_velocity=PROFILE_VELOCITY_LIMITS))
     meta = sim.session_metadata()
     meta = meta if isinstance(meta, SessionMeta) else SessionMeta.from_dict(meta)
     if options.camera == "ideal":
@@ -172,14 +170,14 @@ def make_backend(options: BackendOptions) -> Backend:
 def training_series(options: BackendOptions, fit_s: float | None):
     """The predictor's training data, its rate, the run's options and the time from which
     the run is scored: a separate seeded realisation of a synthetic disturbance
-    (paper-size, N = 3604; scored throughout), or the first fit_s seconds of a recorded one
-    (see recorded_split)."""
+    (paper-size, N_TRAIN samples; scored throughout), or the first fit_s seconds of a
+    recorded one (see recorded_split)."""
     from sim.motion import AR_RATE_HZ, MotionError, motion_from_spec
 
     rate = AR_RATE_HZ
     try:
         if options.motion == "ar11":
-            n = TRAINING_SAMPLES
+            n = N_TRAIN
             motion = motion_from_spec("ar", n / rate, options.seed + TRAINING_SEED_OFFSET)
             t = np.arange(n) / rate
             return np.array([motion.position(ti) for ti in t]), rate, options, 0.0
