@@ -26,10 +26,12 @@ def _commands() -> dict[str, click.Command]:
     from sim.cli import cli as sim
     from stabilizer.calibrate import command as calibrate
     from stabilizer.cli import command as stabilize
+    from stabilizer.export_cli import command as export
     from sysid.cli import command as sysid
+    from sysid.kincal.cli import cli as kincal
 
     return {"sysid": sysid, "predict": predict, "sim": sim, "stabilize": stabilize,
-            "stabilize-calibrate": calibrate}
+            "stabilize-calibrate": calibrate, "stabilize-export": export, "kincal": kincal}
 
 
 def _walk(name: str, cmd: click.Command, help_names=("--help",)):
