@@ -15,8 +15,13 @@ import click
 import clikit
 from clikit import BadInput, IntList
 from sim.emulator import MODELS, PtyEmulator, ScheduledFault, make_bus
-from stabilizer.dynamixel_table import ADDR_TORQUE_ENABLE as TORQUE_ENABLE
-from stabilizer.dynamixel_table import BAUD_RATES, EXT_MAP, PAN_MAP
+from stabilizer.dynamixel_table import (
+    ADDR_TORQUE_ENABLE,
+    BAUD_RATES,
+    EXT_MAP,
+    PAN_MAP,
+    TICKS_PER_REV,
+)
 from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
 
 
@@ -62,7 +67,7 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
     model_list = [m.strip().lower() for m in models.split(",") if m.strip()]
     if start_ticks is None:
         default = [PAN_MAP.to_tick(START_PAN_RAD), EXT_MAP.to_tick(START_EXT_MOTOR_RAD)]
-        ticks = (default + [2048] * len(id_list))[:len(id_list)]
+        ticks = (default + [TICKS_PER_REV // 2] * len(id_list))[:len(id_list)]
     else:
         ticks = start_ticks
     try:
@@ -119,7 +124,7 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
         "dropped": bus.faults.dropped, "corrupted": bus.faults.corrupted,
         **(session.truth_errors_cm() if session is not None else {}),
         **({"frames_sent": session.frames_sent} if session is not None else {}),
-        "servos": {str(i): {"torque": d.register(TORQUE_ENABLE, 1),
+        "servos": {str(i): {"torque": d.register(ADDR_TORQUE_ENABLE, 1),
                             "hardware_error": d.hardware_error(),
                             "position_tick": d.position_tick,
                             "goal_writes": len(d.goal_writes),

@@ -27,10 +27,13 @@ def _commands() -> dict[str, click.Command]:
     from stabilizer.calibrate import command as calibrate
     from stabilizer.cli import command as stabilize
     from stabilizer.errmodel_cli import cli as errmodel
+    from stabilizer.export_cli import command as export
     from sysid.cli import command as sysid
+    from sysid.kincal.cli import cli as kincal
 
     return {"sysid": sysid, "predict": predict, "sim": sim, "stabilize": stabilize,
-            "stabilize-calibrate": calibrate, "errmodel": errmodel}
+            "stabilize-calibrate": calibrate, "stabilize-export": export, "kincal": kincal,
+            "errmodel": errmodel}
 
 
 def _walk(name: str, cmd: click.Command, help_names=("--help",)):
