@@ -25,8 +25,9 @@ from predict.analysis import (
     validate_jobs,
 )
 from predict.ar import ARFitError, TooLittleData
-from predict.base import PREDICTORS, make_predictor
+from predict.base import LEARNED, PREDICTORS, available_predictors, make_predictor
 from predict.io import MAX_GAP_FRAMES, Motion, gap_report, read_motion, resample
+from predict.window import EXTRA_HINT
 
 MIN_TRAIN = 20  # samples
 PER_ORDER = 5  # training samples per AR order at least
@@ -162,6 +163,11 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
     acf_plot = clikit.check_output(acf_plot, force, "--acf-plot")
     if paper:  # the paper's literal convention: deviations from the first sample, no gate
         demean, gate = False, False
+    methods = available_predictors()
+    if method in LEARNED and method not in methods:
+        raise BadInput(EXTRA_HINT)
+    if method in ("all", "best") and len(methods) < len(PREDICTORS) + len(LEARNED):
+        click.echo(f"{PROG}: warning: {', '.join(LEARNED)} skipped: {EXTRA_HINT}", err=True)
 
     def load(f) -> Motion:
         m = resample(read_motion(f, marker), rate, max_gap)
@@ -219,12 +225,12 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
     failures = []
     chosen = None
     if method in ("all", "best"):
-        chosen, scores = choose_method(train, rate, horizon, list(PREDICTORS),
+        chosen, scores = choose_method(train, rate, horizon, list(methods),
                                        recordings=train_recs, **opts)
         out["selection"] = (f"leave one of {len(train_recs)} training recordings out"
                             if len(train_recs) > 1 else "inner chronological split 70/30")
         out["selection_mae_cm"] = scores
-    names = list(PREDICTORS) if method == "all" else [chosen if method == "best" else method]
+    names = list(methods) if method == "all" else [chosen if method == "best" else method]
     entries, fitted = {}, {}
     for name in names:
         try:
@@ -279,10 +285,10 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
 @click.option("--marker", default=None, help="Marker name in a .trc file (e.g. centelbow).")
 @click.option("--horizon", "-k", type=POSITIVE_INT, default=2, show_default=True,
               help="Prediction horizon (frames).")
-@click.option("--method", type=click.Choice([*PREDICTORS, "best", "all"]), default="ar",
-              show_default=True,
+@click.option("--method", type=click.Choice([*PREDICTORS, *LEARNED, "best", "all"]),
+              default="ar", show_default=True,
               help="A predictor; 'best' (chosen by inner validation on the training data) or "
-                   "'all' (compare every method).")
+                   "'all' (compare every method; transformer and mlp need torch).")
 @click.option("--max-order", type=POSITIVE_INT, default=20, show_default=True,
               help="Largest AR order for BIC.")
 @click.option("--order", type=POSITIVE_INT, default=None, help="Fix the AR order instead of BIC.")
