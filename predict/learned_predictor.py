@@ -18,7 +18,7 @@ from collections import deque
 import numpy as np
 
 from predict.predictors import FORMAT
-from predict.stream import Coasting
+from predict.stream import Coasting, Level
 from predict.window import WindowModel, fit_window_model, windows
 
 LEARNED_PREDICTORS = ("transformer", "mlp")
@@ -82,7 +82,8 @@ class LearnedPredictor(Coasting):
     def reset(self) -> None:
         self._hist: deque[tuple[float, float]] = deque(maxlen=self.width + 1)
         self._t_last: float | None = None
-        self._anchor: tuple[float, float] | None = None
+        self._gap = 0  # the Coasting prologue's pause counter (windows are of differences:
+        self._level = Level(False, 1)  # no level is used)
         self._cache: np.ndarray | None = None
 
     def _window(self) -> np.ndarray:
