@@ -19,6 +19,7 @@ import contextlib
 import glob
 import io
 import json
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -28,17 +29,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from stabilizer.backends import BackendOptions, training_series  # noqa: E402
-from stabilizer.cli import RunSpec, main, run_spec  # noqa: E402
-from stabilizer.loop import LOG_COLUMNS  # noqa: E402
+from stabilizer.backends import FOV_HALF_M, BackendOptions, training_series  # noqa: E402
+from stabilizer.experiment import NONE_SPEC, RunSpec, Setup, run_spec  # noqa: E402
+from stabilizer.loop import LOG_COLUMNS, Horizon  # noqa: E402
 from stabilizer.metrics import gap_closed_pct, reach_floor, reduction_pct  # noqa: E402
-from stabilizer.preview import EXT_MODEL, PAN_MODEL  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
-MODELS = (PAN_MODEL, EXT_MODEL)
-FOV_HALF_M = 0.075
-"""The camera's field of view fits ~15 cm of arm motion (paper): recordings are scaled so
-their largest deviation from the start is 7.5 cm (never enlarged)."""
 
 BEST = dict(predict="ar", horizon_pan=4, horizon_ext=6, preview=True)
 """Chosen by `search` on the tuning seed 1000 (ideal camera, 60 s): per-joint horizons near
@@ -47,17 +43,21 @@ seeds 1000-1002 (ideal camera, 120 s) against `--mpc` (stabilizer.mpc): MPC x 33
 13.5 %, this x 31.3 % / y 14.3 %; y, the axis short of 25 %, keeps this one (see `bound`)."""
 
 
+def best_spec() -> RunSpec:
+    return RunSpec(BEST["predict"], Horizon(BEST["horizon_pan"], BEST["horizon_ext"]),
+                   BEST["preview"])
+
+
 def quiet_run(spec, options, training, rate, drop=(0.0, 1)):
     with contextlib.redirect_stderr(io.StringIO()):
-        return run_spec(spec, options, training, rate, MODELS, 0.5, drop, None)
+        return run_spec(spec, Setup(options, training, rate, drop=drop))
 
 
 def cli_json(args):
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
-        code = main([*args, "--json"])
-    assert code == 0, code
-    return json.loads(out.getvalue())
+    proc = subprocess.run([sys.executable, "-m", "stabilizer.cli", *args, "--json"],
+                          capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr)
+    return json.loads(proc.stdout)
 
 
 def paper(args):
@@ -80,18 +80,18 @@ def paper(args):
 def search(args):
     options = BackendOptions(camera="ideal", seed=1000, duration_s=args.duration)
     training, rate, options, _ = training_series(options, 30.0)
-    none = quiet_run(RunSpec("none", 0, 0, False), options, training, rate)
+    none = quiet_run(NONE_SPEC, options, training, rate)
     rows = []
     grid = [(p, hp, he, pv) for p in args.predictors.split(",")
             for hp in range(2, 6) for he in range(2, 9) for pv in (False, True)
             if not (pv and (hp > 3 or he > 4))]
     for p, hp, he, pv in grid:
-        r = quiet_run(RunSpec(p, hp, he, pv), options, training, rate)
+        r = quiet_run(RunSpec(p, Horizon(hp, he), pv), options, training, rate)
         rx = reduction_pct(none["mean_abs_dx_cm"], r["mean_abs_dx_cm"])
         ry = reduction_pct(none["mean_abs_dy_cm"], r["mean_abs_dy_cm"])
         rows.append((min(rx, ry), rx, ry, p, hp, he, pv))
     for o_h in ((2, 2), (3, 5), (4, 6), (5, 8)):
-        r = quiet_run(RunSpec("oracle", *o_h, False), options, training, rate)
+        r = quiet_run(RunSpec("oracle", Horizon(*o_h), False), options, training, rate)
         print(f"oracle k={o_h}: x {reduction_pct(none['mean_abs_dx_cm'], r['mean_abs_dx_cm']):.1f}"
               f" %  y {reduction_pct(none['mean_abs_dy_cm'], r['mean_abs_dy_cm']):.1f} %")
     rows.sort(reverse=True)
@@ -103,9 +103,8 @@ def search(args):
 
 
 def _triple(spec_best):
-    return [RunSpec("none", 0, 0, False), spec_best,
-            RunSpec("oracle", spec_best.horizon_pan, spec_best.horizon_ext, spec_best.preview,
-                    spec_best.mpc)]
+    return [NONE_SPEC, spec_best,
+            RunSpec("oracle", spec_best.horizon, spec_best.preview, spec_best.mpc)]
 
 
 def _report(name, per_seed):
@@ -134,12 +133,12 @@ def _report(name, per_seed):
           f"{sum(clamp)} (none: {sum(r['none']['clamped_setpoints'] for r in per_seed)})")
 
 
-MPC = RunSpec("ar", 0, 0, False, mpc=True)
-ORACLE_MPC = RunSpec("oracle", 0, 0, False, mpc=True)
+MPC = RunSpec("ar", Horizon(0, 0), False, mpc=True)
+ORACLE_MPC = RunSpec("oracle", Horizon(0, 0), False, mpc=True)
 
 
 def best(args):
-    spec = RunSpec(**BEST)
+    spec = best_spec()
     print(f"best: {spec}; {args.camera} camera, {args.duration:g} s, seeds 0..{args.seeds - 1}")
     print("  also: ar --mpc and oracle --mpc (the tighter oracle bound)")
     per_seed, per_mpc = [], []
@@ -188,10 +187,10 @@ def bound(args):
     from predict.paper import PAPER_RATE_HZ, TABLE3
     from sim.motion import ar_motion
 
-    spec = RunSpec(**BEST)
+    spec = best_spec()
     c = {n: i for i, n in enumerate(LOG_COLUMNS)}
-    configs = {"none": RunSpec("none", 0, 0, False), "best": spec, "ar --mpc": MPC,
-               "oracle preview": RunSpec("oracle", 4, 6, True), "oracle --mpc": ORACLE_MPC}
+    configs = {"none": NONE_SPEC, "best": spec, "ar --mpc": MPC,
+               "oracle preview": RunSpec("oracle", Horizon(4, 6), True), "oracle --mpc": ORACLE_MPC}
     print(f"bound: {args.camera} camera, {args.duration:g} s, seeds "
           f"{args.seed}..{args.seed + args.seeds - 1}; |dy| split (cm, contributions to the "
           f"mean over all ticks): out of reach + within reach")
@@ -244,21 +243,22 @@ def bound(args):
 
 def recordings_26hz():
     """Every real elbow/wrist recording as (name, t, xy deviation, scaled into the FOV)."""
-    from sim.motion import AR_RATE_HZ, recorded_motion
+    from predict.paper import PAPER_RATE_HZ
+    from sim.motion import recorded_motion
     out = []
     for path in sorted(glob.glob(str(SHARED / "motion" / "vicon_arm" / "*.trc"))):
         m = recorded_motion(path, "centelbow")
-        t = np.arange(0, m.end_s, 1 / AR_RATE_HZ)
+        t = np.arange(0, m.end_s, 1 / PAPER_RATE_HZ)
         xy = np.array([m.position(ti) for ti in t])
         xy = xy - xy[0]
         scale = min(1.0, FOV_HALF_M / np.abs(xy).max())
         out.append((Path(path).stem, t, xy * scale, scale))
-    return out, AR_RATE_HZ
+    return out, PAPER_RATE_HZ
 
 
 def real(args):
     recs, rate = recordings_26hz()
-    spec = RunSpec(**BEST)
+    spec = best_spec()
     print(f"real recordings (vicon_arm centelbow, scaled into +/-{FOV_HALF_M * 100:.1f} cm), "
           f"leave-one-recording-out fits, {args.camera} camera; best {spec}")
     per = []

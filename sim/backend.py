@@ -35,6 +35,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from predict.paper import PAPER_RATE_HZ
 from sim.camera import PinholeCamera, TagRenderer
 from sim.dynamixel import MX28, MX64, RAD_PER_TICK, SimDynamixel
 from sim.motion import Trajectory, motion_from_spec
@@ -75,7 +76,7 @@ class SimConfig:
     bus_phase_s: float = 0.0
     camera_phase_s: float | None = None
     """Capture time of frame 0 (s, within one period); None: drawn from the seed."""
-    camera_rate_hz: float = 26.0
+    camera_rate_hz: float = PAPER_RATE_HZ
     exposure_s: float = 0.012
     transport_s: float = 0.0495
     processing_s: float = 0.017
@@ -356,7 +357,8 @@ class SimArm:
 
 
 class SimCamera:
-    """FrameSource: 26 Hz frames delivered `camera_latency_s` after capture (mid-exposure)."""
+    """FrameSource: frames at cfg.camera_rate_hz, delivered `camera_latency_s` after capture
+    (mid-exposure)."""
 
     def __init__(self, backend: SimBackend, seed_render, seed_obs):
         self.backend = backend

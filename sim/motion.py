@@ -14,8 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from predict.paper import PAPER_RATE_HZ as AR_RATE_HZ
-from predict.paper import TABLE3, simulate_ar
+from predict.paper import PAPER_RATE_HZ, TABLE3, simulate_ar
 
 
 class MotionError(ValueError):
@@ -56,10 +55,11 @@ class Trajectory:
 
 
 def ar_motion(duration_s: float, seed: int, scale: float = 1.0) -> Trajectory:
-    """The paper's AR(11) motion (Table 3) at 26 Hz, x and y independent, from rest at t = 0."""
+    """The paper's AR(11) motion (Table 3) at its 26 Hz sampling rate, x and y independent,
+    from rest at t = 0 (a camera at another rate samples the spline between the samples)."""
     rng_x, rng_y = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-    n = int(np.ceil(duration_s * AR_RATE_HZ)) + 2
-    t = np.arange(n) / AR_RATE_HZ
+    n = int(np.ceil(duration_s * PAPER_RATE_HZ)) + 2
+    t = np.arange(n) / PAPER_RATE_HZ
     # the paper's series include the rest sample x_0 = 0; drop it (the ramp below starts at rest)
     xy = np.column_stack([simulate_ar(TABLE3[ax]["coefs"], TABLE3[ax]["sigma2"], n + 1, rng)[1:]
                           for ax, rng in (("x", rng_x), ("y", rng_y))])

@@ -13,12 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
+from predict.paper import N_TRAIN, PAPER_RATE_HZ
 from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
 from stabilizer.session import SessionMeta, SessionWriter
 from stabilizer.tracker import AprilTagTracker, HomographyPlane
 
-TRAINING_SAMPLES = 3604
-"""Paper: the AR model was fitted on N = 3604 camera samples of motion with motors held."""
 PROFILE_VELOCITY = (46, 125)
 """Dynamixel profile velocity registers for the paper's 1.1 / 3.0 rad/s speed limits
 (docs/reference.md §6): the servo shapes its goal, the stabilizer never exceeds them."""
@@ -53,6 +52,9 @@ class BackendOptions:
     models: tuple[str, str] = ("mx64", "mx28")
     camera_device: str | None = None
     calibration: Path | None = None
+    camera_rate_hz: float = PAPER_RATE_HZ
+    """The simulated camera's rate (Hz): the paper's 26 Hz, or a replayed session's nominal
+    rate; the predictor's training data is sampled at it. A live camera has its own rate."""
 
 
 class PassThroughTracker:
@@ -133,7 +135,8 @@ def _sim_backend(options: BackendOptions) -> Backend:
     except (MotionError, OSError) as exc:
         raise BackendError(str(exc)) from None
     sim = make_sim(SimConfig(motion=motion, camera=options.camera, seed=options.seed,
-                             duration_s=options.duration_s, profile_velocity=PROFILE_VELOCITY))
+                             duration_s=options.duration_s, profile_velocity=PROFILE_VELOCITY,
+                             camera_rate_hz=options.camera_rate_hz))
     meta = sim.session_metadata()
     meta = meta if isinstance(meta, SessionMeta) else SessionMeta.from_dict(meta)
     if options.camera == "ideal":
@@ -174,13 +177,13 @@ def training_series(options: BackendOptions, fit_s: float | None):
     """The predictor's training data, its rate, the run's options and the time from which
     the run is scored: a separate seeded realisation of a synthetic disturbance
     (paper-size, N = 3604; scored throughout), or the first fit_s seconds of a recorded one
-    (see recorded_split)."""
-    from sim.motion import AR_RATE_HZ, MotionError, motion_from_spec
+    (see recorded_split); sampled at the camera rate options.camera_rate_hz."""
+    from sim.motion import MotionError, motion_from_spec
 
-    rate = AR_RATE_HZ
+    rate = options.camera_rate_hz
     try:
         if options.motion == "ar11":
-            n = TRAINING_SAMPLES
+            n = N_TRAIN                   # paper: N = 3604 samples, motors held
             motion = motion_from_spec("ar", n / rate, options.seed + TRAINING_SEED_OFFSET)
             t = np.arange(n) / rate
             return np.array([motion.position(ti) for ti in t]), rate, options, 0.0
@@ -195,13 +198,14 @@ def training_series(options: BackendOptions, fit_s: float | None):
 
 def recorded_split(options: BackendOptions, t_s: np.ndarray, xy_m: np.ndarray,
                    fit_s: float | None, name: str):
-    """A recorded disturbance (scaled by options.scale): the predictor is fitted on its
-    first fit_s seconds (default: a third, at most 30 s); the loop runs from the recording's
-    start (the wearer at rest) for fit_s + duration seconds and is scored after fit_s."""
+    """A recorded disturbance (scaled by options.scale), sampled at options.camera_rate_hz:
+    the predictor is fitted on its first fit_s seconds (default: a third, at most 30 s); the
+    loop runs from the recording's start (the wearer at rest) for fit_s + duration seconds
+    and is scored after fit_s."""
     t = np.asarray(t_s, float) - t_s[0]
     xy = np.asarray(xy_m, float) - xy_m[0]
     xy = xy * motion_scale(xy, options.scale)
-    rate = float((len(t) - 1) / t[-1])
+    rate = float(options.camera_rate_hz)
     if fit_s is None:
         fit_s = min(30.0, t[-1] / 3)
     n_fit = int(round(fit_s * rate))

@@ -38,19 +38,31 @@ class BasePredictor(Protocol):
     def predict(self, k: int) -> np.ndarray: ...
 
 
+@dataclass(frozen=True)
+class Horizon:
+    """Frames ahead the loop predicts the base, per joint (pan, extension): camera frames of
+    the backend's timebase, k = ceil(tau_d / T) by default (sysid.stepinfo.horizon_steps)."""
+
+    pan: int
+    ext: int
+
+    def __post_init__(self):
+        if min(self.pan, self.ext) < 0:
+            raise ValueError(f"horizons must be >= 0 frames, got {self.pan}, {self.ext}")
+
+
 class GoalShaper(Protocol):
-    """Lag-aware goals (--preview): joint goals from the predicted base trajectory."""
+    """Lag-aware goals (--preview, --mpc): joint goals from the predicted base trajectory."""
 
     def shape(self, predicted_base_xy_m: Callable[[int], np.ndarray], target_xy_m: np.ndarray,
-              previous_pan_rad: float) -> JointGoal: ...
+              previous_pan_rad: float, horizon: Horizon) -> JointGoal: ...
 
 
 @dataclass(frozen=True)
 class LoopConfig:
-    """Horizons in frames per joint, hold timeout (s), optional fixed end-effector target."""
+    """Horizon in frames per joint, hold timeout (s), optional fixed end-effector target."""
 
-    horizon_pan: int = 2
-    horizon_ext: int = 2
+    horizon: Horizon = Horizon(2, 2)
     hold_timeout_s: float = 0.5
     ee_target_xy_m: tuple[float, float] | None = None
     shaper: GoalShaper | None = None
@@ -139,10 +151,10 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: BasePredictor
         if not holding:
             predicted = _Predicted(predictor, last_base)
             previous_pan = START_PAN_RAD if last_goal is None else last_goal.pan_rad
-            p_pan, p_ext = predicted(config.horizon_pan), predicted(config.horizon_ext)
+            p_pan, p_ext = predicted(config.horizon.pan), predicted(config.horizon.ext)
             pred_pan, pred_ext = _or_nan(p_pan), _or_nan(p_ext)
             if config.shaper is not None:
-                raw = config.shaper.shape(predicted, target, previous_pan)
+                raw = config.shaper.shape(predicted, target, previous_pan, config.horizon)
             else:
                 raw = JointGoal(goal_for(p_pan, target, previous_pan).pan_rad,
                                 goal_for(p_ext, target, previous_pan).ext_motor_rad)

@@ -5,7 +5,7 @@ goal.
 
 Per joint, the closed loop P(s) = B0 / (s^3 + A2 s^2 + A1 s + A0) (docs/reference.md §2)
 is discretised exactly (zero-order hold) at the frame period. A goal chosen from the frame
-captured at t acts from t + lead_s (camera latency plus bus wait and transfer); the
+captured at t acts from t + lead_s (the camera delay tau_d of the extension model); the
 response at the capture times t + k T that the goal can still influence is linear in the
 goals: y = F x + G u, with x the model state when the goal acts. Each frame solves the
 bounded least-squares problem (eq. MPC)
@@ -28,11 +28,9 @@ from scipy.linalg import expm
 from scipy.optimize import lsq_linear
 
 from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD, PAN_RANGE_RAD, JointGoal, goal_for
+from stabilizer.loop import Horizon
 from stabilizer.preview import ServoModel
-
-LEAD_S = 0.0835
-"""Capture to servo acting, simulator budget (sim.backend): camera 72.5 ms, mean 50 Hz bus
-wait 10 ms, transfer 1 ms."""
+from sysid.stepinfo import horizon_steps
 
 
 def state_space(model: ServoModel) -> tuple[np.ndarray, np.ndarray]:
@@ -58,7 +56,8 @@ def prediction_matrices(model: ServoModel, frame_period_s: float, lead_s: float,
     (one per frame, the last one held)."""
     a, b = state_space(model)
     ad, bd = zoh(a, b, frame_period_s)
-    k0 = max(1, int(np.ceil(lead_s / frame_period_s - 1e-9)))
+    # the first capture a goal sent now can influence is at least one frame ahead
+    k0 = max(1, horizon_steps(lead_s, 1.0 / frame_period_s))
     phase = k0 * frame_period_s - lead_s
     ap, bp = zoh(a, b, phase) if phase > 0 else (np.eye(3), np.zeros(3))
     f = np.zeros((n_out, 3))
@@ -83,7 +82,8 @@ class JointMPC:
     model: ServoModel
     frame_period_s: float
     bounds_rad: tuple[float, float]
-    lead_s: float = LEAD_S
+    lead_s: float | None = None
+    """Capture to goal acting (s); None: the model's camera delay tau_d."""
     n_out: int = 14
     n_moves: int = 5
     move_weight: float = 0.5
@@ -92,6 +92,8 @@ class JointMPC:
     last_goal: float | None = field(default=None, init=False)
 
     def __post_init__(self):
+        if self.lead_s is None:
+            self.lead_s = self.model.delay_s
         self.k0, self.f, self.g = prediction_matrices(
             self.model, self.frame_period_s, self.lead_s, self.n_out, self.n_moves)
         self.ad, self.bd = zoh(*state_space(self.model), self.frame_period_s)
@@ -122,18 +124,22 @@ class JointMPC:
 
 class MPCShaper:
     """--mpc: both joints by JointMPC over the predicted base trajectory (the
-    GoalShaper of stabilizer.loop). Keeps the internal servo models between frames."""
+    GoalShaper of stabilizer.loop). Keeps the internal servo models between frames.
+    The lead (capture to goal acting) is the extension model's camera delay tau_d
+    (docs/reference.md §2) unless given."""
 
     def __init__(self, pan_model: ServoModel, ext_model: ServoModel, frame_period_s: float,
-                 lead_s: float = LEAD_S, n_out: int = 14, n_moves: int = 5,
+                 lead_s: float | None = None, n_out: int = 14, n_moves: int = 5,
                  move_weight: float = 0.5):
+        lead_s = ext_model.delay_s if lead_s is None else lead_s
         kw = dict(lead_s=lead_s, n_out=n_out, n_moves=n_moves, move_weight=move_weight)
         self.pan = JointMPC(pan_model, frame_period_s, PAN_RANGE_RAD, **kw)
         self.ext = JointMPC(ext_model, frame_period_s, EXT_MOTOR_RANGE_RAD, **kw)
 
     def shape(self, predicted_base_xy_m: Callable[[int], np.ndarray], target_xy_m: np.ndarray,
-              previous_pan_rad: float) -> JointGoal:
-        """MPC goals for both joints from the predicted base at the horizons they need."""
+              previous_pan_rad: float, horizon: Horizon) -> JointGoal:
+        """MPC goals for both joints from the predicted base at the horizons they need (its
+        own k0 .. k0 + n_out - 1; the loop's horizon is not used)."""
         now = goal_for(predicted_base_xy_m(0), target_xy_m, previous_pan_rad)
         goals = [goal_for(predicted_base_xy_m(k), target_xy_m, previous_pan_rad)
                  for k in self.pan.horizons]

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from predict.base import PREDICTORS, load_predictor, make_predictor
+from sysid.model_file import same_rate
 
 LOOP_PREDICTORS = ("none", "oracle", *(p for p in PREDICTORS if p != "hold"))
 
@@ -69,11 +70,22 @@ def read_predictor_file(path: Path):
         raise PredictorChoiceError(f"{path}: not a usable predictor file ({exc})") from None
 
 
+def check_rate(rate_hz: float, frame_period_s: float, what: str) -> None:
+    """A predictor runs on the camera's timebase only: PredictorChoiceError if rate_hz (its
+    fit's) is not the camera's 1 / frame_period_s (within sysid.model_file.RATE_MATCH_REL).
+    Refused rather than resampled: a fitted AR model's coefficients belong to its rate."""
+    camera_hz = 1.0 / frame_period_s
+    if not same_rate(float(rate_hz), camera_hz):
+        raise PredictorChoiceError(f"{what} fitted at {rate_hz:g} Hz but the camera runs at "
+                                   f"{camera_hz:g} Hz; fit it at the camera rate")
+
+
 def build_predictor(name: str, horizons: tuple[int, ...], training_xy_m: np.ndarray | None,
-                    rate_hz: float, frame_period_s: float,
+                    rate_hz: float | None, frame_period_s: float,
                     base_true_m: Callable[[float], np.ndarray] | None = None,
                     predictor_file: Path | None = None):
-    """The loop's predictor: `name` fitted on training_xy_m (or read from predictor_file)."""
+    """The loop's predictor: `name` fitted on training_xy_m sampled at rate_hz (or read from
+    predictor_file), refused unless fitted at the camera rate 1 / frame_period_s."""
     if name not in LOOP_PREDICTORS:
         raise PredictorChoiceError(
             f"unknown predictor {name!r}; choose from {', '.join(LOOP_PREDICTORS)}")
@@ -84,9 +96,12 @@ def build_predictor(name: str, horizons: tuple[int, ...], training_xy_m: np.ndar
     if name == "none":
         return make_predictor("hold")
     if predictor_file is not None:
-        return read_predictor_file(predictor_file)
-    if training_xy_m is None:
+        p = read_predictor_file(predictor_file)
+        check_rate(p.rate_hz, frame_period_s, f"{predictor_file}: predictor")
+        return p
+    if training_xy_m is None or rate_hz is None:
         raise PredictorChoiceError(f"predictor {name!r} needs a training series or --predictor")
+    check_rate(rate_hz, frame_period_s, f"predictor {name!r}: training data")
     try:
         if name == "direct":
             return PerHorizon({h: make_predictor("direct", horizon=h).fit(training_xy_m, rate_hz)

@@ -4,24 +4,20 @@ joint trajectory q(t) gives the goal that makes the servo arrive on time:
 u = (A0 q + A1 q' + A2 q'' + q''') / B0, truncated here after q'' (the third derivative of a
 predicted trajectory sampled at the camera rate is mostly noise).
 
-Models come from `sysid --save` files (`num`, `den` in descending powers of s, `delay_s`);
+Models come from `sysid --save` files, read by sysid.model_file (`num`, `den`, `delay_s`);
 docs/reference.md §2 gives the team's fits used when no file is given.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from stabilizer.kinematics import JointGoal, goal_for
-
-
-class ModelFileError(ValueError):
-    """A model file that is missing, not JSON, or not a third-order-or-lower lag model."""
+from stabilizer.loop import Horizon
+from sysid.model_file import ModelFile
 
 
 @dataclass(frozen=True)
@@ -45,38 +41,10 @@ EXT_MODEL = ServoModel(1273.4729, 1273.4729, 296.6156, 27.1120, delay_s=0.07648)
 """docs/reference.md §2: fits reproducing paper Table 2 (DoF-1, DoF-3) and tau_d."""
 
 
-def model_from_dict(d: dict) -> ServoModel:
-    """ServoModel from a sysid model file: den = [1, A2, A1, A0] (degree 1..3), num = [B0]."""
-    try:
-        num = np.trim_zeros(np.atleast_1d(np.asarray(d["num"], float)), "f")
-        den = np.trim_zeros(np.atleast_1d(np.asarray(d["den"], float)), "f")
-        delay = float(d.get("delay_s", 0.0) or 0.0)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ModelFileError(f"model needs numeric num, den (and delay_s): {exc}") from None
-    if not 2 <= den.size <= 4 or not np.all(np.isfinite(den)):
-        raise ModelFileError(f"model den must be of degree 1..3, got {den.tolist()}")
-    if num.size != 1 or not np.isfinite(num[0]):
-        raise ModelFileError(f"model num must be a single gain B0 (no zeros), got {num.tolist()}")
-    asc = (den / den[0])[::-1]                     # c0, c1, ... with the leading c_n = 1
-    a2 = asc[2] if asc.size > 2 else 0.0
-    return ServoModel(b0=float(num[0] / den[0]), a0=float(asc[0]), a1=float(asc[1]),
-                      a2=float(a2), delay_s=delay)
-
-
-def read_model_file(path: Path) -> tuple[ServoModel, dict]:
-    """A sysid model file: the servo model and the raw dict (for horizon_steps etc.)."""
-    try:
-        d = json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise ModelFileError(f"{path}: cannot read model file ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(f"{path}: invalid JSON ({exc.msg} at line {exc.lineno})") from None
-    if not isinstance(d, dict):
-        raise ModelFileError(f"{path}: model file must hold a JSON object")
-    try:
-        return model_from_dict(d), d
-    except ModelFileError as exc:
-        raise ModelFileError(f"{path}: {exc}") from None
+def servo_model(f: ModelFile) -> ServoModel:
+    """The ServoModel of a model file read by sysid.model_file.read_model_file."""
+    b0, a0, a1, a2 = f.all_pole()
+    return ServoModel(b0=b0, a0=a0, a1=a1, a2=a2, delay_s=f.delay_s)
 
 
 def inverse_goal(q: np.ndarray, dt_s: float, model: ServoModel) -> float:
@@ -94,21 +62,19 @@ class LagAwareShaper:
 
     pan_model: ServoModel
     ext_model: ServoModel
-    horizon_pan: int
-    horizon_ext: int
     frame_period_s: float
 
     def shape(self, predicted_base_xy_m: Callable[[int], np.ndarray], target_xy_m: np.ndarray,
-              previous_pan_rad: float) -> JointGoal:
-        """Lag-compensated goals for both joints."""
+              previous_pan_rad: float, horizon: Horizon) -> JointGoal:
+        """Lag-compensated goals for both joints at the loop's horizon."""
         def joint_trajectory(k: int, which: str) -> np.ndarray:
             k = max(k, 1)                          # q' and q'' need q[k - 1] with k - 1 >= 0
             goals = [goal_for(predicted_base_xy_m(j), target_xy_m, previous_pan_rad)
                      for j in (k - 1, k, k + 1)]
             return np.array([getattr(g, which) for g in goals])
 
-        pan = inverse_goal(joint_trajectory(self.horizon_pan, "pan_rad"), self.frame_period_s,
+        pan = inverse_goal(joint_trajectory(horizon.pan, "pan_rad"), self.frame_period_s,
                            self.pan_model)
-        ext = inverse_goal(joint_trajectory(self.horizon_ext, "ext_motor_rad"),
+        ext = inverse_goal(joint_trajectory(horizon.ext, "ext_motor_rad"),
                            self.frame_period_s, self.ext_model)
         return JointGoal(pan, ext)

@@ -2,16 +2,22 @@
 
 Complex poles and zeros are stored as ``[re, im]`` pairs; polynomials in descending powers
 of s; ``delay_ci_s`` is ``[low, high]`` or null when the delay was not estimated.
+
+``read_model_file`` is the one reader of model files for their consumers (the stabilizer's
+lag-aware preview and MPC): it needs only ``num``, ``den`` and optionally ``delay_s``,
+``camera_rate_hz`` and ``horizon_steps``, and gives one-line ``ModelFileError`` messages.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from sysid.stepinfo import StepInfo
+from sysid.stepinfo import StepInfo, horizon_steps
 
 FORMAT = "sysid-model/1"
 
@@ -125,3 +131,85 @@ def dynamics_from_dict(d: dict) -> tuple[np.ndarray, np.ndarray]:
     if poles.size == 0:
         raise ValueError("model has no poles")
     return poles, zeros
+
+
+class ModelFileError(ValueError):
+    """A model file that is missing, not JSON, or not a lag model of order 1..3 without zeros."""
+
+
+RATE_MATCH_REL = 0.005
+"""Two camera rates within 0.5 % are the same timebase (a nominal 30 Hz and a measured 29.97)."""
+
+
+def same_rate(a_hz: float, b_hz: float) -> bool:
+    """True if two rates name the same camera timebase (RATE_MATCH_REL)."""
+    return abs(a_hz - b_hz) <= RATE_MATCH_REL * max(abs(a_hz), abs(b_hz))
+
+
+@dataclass(frozen=True)
+class ModelFile:
+    """A model file as its consumers see it: e^(-delay_s s) num(s)/den(s) (descending powers),
+    and, when sysid wrote it, the camera rate its horizon_steps was computed for."""
+
+    num: np.ndarray
+    den: np.ndarray
+    delay_s: float
+    camera_rate_hz: float | None = None
+    horizon_steps: int | None = None
+
+    def all_pole(self) -> tuple[float, float, float, float]:
+        """(B0, A0, A1, A2) of B0 / (s^3 + A2 s^2 + A1 s + A0) (paper Table 2's form); den of
+        degree 1..3 (missing A's are 0), num a single gain; ModelFileError otherwise."""
+        num = np.trim_zeros(self.num, "f")
+        den = np.trim_zeros(self.den, "f")
+        if not 2 <= den.size <= 4 or not np.all(np.isfinite(den)):
+            raise ModelFileError(f"model den must be of degree 1..3, got {den.tolist()}")
+        if num.size != 1 or not np.isfinite(num[0]):
+            raise ModelFileError(f"model num must be a single gain B0 (no zeros), got "
+                                 f"{num.tolist()}")
+        asc = (den / den[0])[::-1]                 # c0, c1, ... with the leading c_n = 1
+        a2 = asc[2] if asc.size > 2 else 0.0
+        return float(num[0] / den[0]), float(asc[0]), float(asc[1]), float(a2)
+
+    def horizon_at(self, camera_rate_hz: float) -> int:
+        """k = ceil(tau_d / T) at this camera rate: the file's own horizon_steps when it was
+        computed for the same rate, else recomputed from delay_s (horizon_steps)."""
+        if self.horizon_steps is not None and self.camera_rate_hz is not None \
+                and same_rate(self.camera_rate_hz, camera_rate_hz):
+            return self.horizon_steps
+        return horizon_steps(self.delay_s, camera_rate_hz)
+
+
+def model_file_from_dict(d: dict) -> ModelFile:
+    """ModelFile from a model-file dict (sysid --save, or a hand-written num/den/delay_s)."""
+    try:
+        num = np.atleast_1d(np.asarray(d["num"], float))
+        den = np.atleast_1d(np.asarray(d["den"], float))
+        delay = float(d.get("delay_s", 0.0) or 0.0)
+        rate = d.get("camera_rate_hz")
+        k = d.get("horizon_steps")
+        rate = None if rate is None else float(rate)
+        k = None if k is None else int(k)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelFileError(f"model needs numeric num, den (and delay_s): {exc}") from None
+    if not math.isfinite(delay) or delay < 0:
+        raise ModelFileError(f"model delay_s must be finite and >= 0, got {delay}")
+    return ModelFile(num, den, delay, rate, k)
+
+
+def read_model_file(path: Path) -> ModelFile:
+    """The model file at path; ModelFileError (one line naming the file) if it is unusable."""
+    try:
+        d = json.loads(Path(path).read_text())
+    except OSError as exc:
+        raise ModelFileError(f"{path}: cannot read model file ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise ModelFileError(f"{path}: invalid JSON ({exc.msg} at line {exc.lineno})") from None
+    if not isinstance(d, dict):
+        raise ModelFileError(f"{path}: model file must hold a JSON object")
+    try:
+        f = model_file_from_dict(d)
+        f.all_pole()
+    except ModelFileError as exc:
+        raise ModelFileError(f"{path}: {exc}") from None
+    return f

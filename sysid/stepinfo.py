@@ -82,5 +82,7 @@ def step_info(num, den, n_points: int = 20_001) -> StepInfo:
 
 
 def horizon_steps(delay_s: float, camera_rate_hz: float) -> int:
-    """Prediction horizon k = ceil(tau_d / camera period) (at least 0)."""
+    """Prediction horizon k = ceil(tau_d / camera period) (docs/design.md), the one home of
+    this rule. Floor 0: a delay-free model needs no prediction. The 1e-9 keeps an exact
+    multiple (2 periods) from rounding up to 3."""
     return max(int(math.ceil(delay_s * camera_rate_hz - 1e-9)), 0)

@@ -45,7 +45,7 @@ def test_evaluate_recorded_session_matches_truth(capsys, session):
 
 def test_bad_inputs_one_line_exit_2(capsys, session, tmp_path):
     path, _ = session
-    one_line_error(capsys, "--predict", "crystal-ball", match="unknown predictor")
+    one_line_error(capsys, "--predict", "crystal-ball", match="--predict")
     one_line_error(capsys, "--horizon", "two", match="--horizon")
     one_line_error(capsys, "--horizon", "auto", "--duration", "1", match="needs --model")
     one_line_error(capsys, "--no-such-flag", match="No such option")

@@ -12,7 +12,7 @@ import pytest
 
 from stabilizer import kinematics as kin
 from stabilizer.interfaces import Frame, JointState, Observation
-from stabilizer.loop import LOG_COLUMNS, LoopConfig, run_loop
+from stabilizer.loop import LOG_COLUMNS, Horizon, LoopConfig, run_loop
 from stabilizer.metrics import table4
 
 DT = 1 / 26
@@ -93,9 +93,9 @@ class NaNPredictor(Hold):
         return np.full(2, np.nan)
 
 
-def run(world, predictor, **cfg):
-    return run_loop(world.frames(), PassThrough(), predictor, world, LoopConfig(**cfg),
-                    say=io.StringIO())
+def run(world, predictor, horizon_pan=2, horizon_ext=2, **cfg):
+    return run_loop(world.frames(), PassThrough(), predictor, world,
+                    LoopConfig(Horizon(horizon_pan, horizon_ext), **cfg), say=io.StringIO())
 
 
 def test_perfect_one_frame_prediction_holds_the_end_effector_exactly():

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD, START_EXT_MOTOR_RAD, START_PAN_RAD
+from stabilizer.loop import Horizon
 from stabilizer.mpc import JointMPC, MPCShaper, prediction_matrices
 from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper
 
@@ -69,7 +70,7 @@ def test_shaper_on_a_standing_base_holds_the_start_pose():
     target = start_end_effector(base)
     shaper = MPCShaper(PAN_MODEL, EXT_MODEL, 1 / 26)
     for _ in range(5):
-        goal = shaper.shape(lambda k: base, target, START_PAN_RAD)
+        goal = shaper.shape(lambda k: base, target, START_PAN_RAD, Horizon(2, 2))
     assert goal.pan_rad == pytest.approx(START_PAN_RAD, abs=1e-9)
     assert goal.ext_motor_rad == pytest.approx(START_EXT_MOTOR_RAD, abs=1e-9)
 
@@ -86,9 +87,9 @@ def test_closed_loop_with_the_oracle_beats_the_inverse_preview():
     for name in ("preview", "mpc"):
         b = make_backend(BackendOptions(camera="ideal", seed=1001, duration_s=30.0))
         shaper = (MPCShaper(PAN_MODEL, EXT_MODEL, b.frame_period_s) if name == "mpc" else
-                  LagAwareShaper(PAN_MODEL, EXT_MODEL, 4, 6, b.frame_period_s))
+                  LagAwareShaper(PAN_MODEL, EXT_MODEL, b.frame_period_s))
         log = run_loop(b.frames(), b.tracker, OraclePredictor(b.base_true_m, b.frame_period_s),
-                       b.arm, LoopConfig(4, 6, shaper=shaper), say=None)
+                       b.arm, LoopConfig(Horizon(4, 6), shaper=shaper), say=None)
         b.arm.close()
         m = table4(np.c_[log.column("err_dx"), log.column("err_dy")])
         means[name] = (m["mean_abs_dx_cm"], m["mean_abs_dy_cm"])

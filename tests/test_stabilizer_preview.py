@@ -8,28 +8,23 @@ import numpy as np
 import pytest
 
 from stabilizer.kinematics import START_PAN_RAD, start_end_effector
-from stabilizer.preview import (
-    EXT_MODEL,
-    PAN_MODEL,
-    LagAwareShaper,
-    ModelFileError,
-    inverse_goal,
-    model_from_dict,
-)
+from stabilizer.loop import Horizon
+from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper, inverse_goal, servo_model
+from sysid.model_file import ModelFileError, model_file_from_dict
 
 
 def test_model_file_coefficients_and_group_delays():
-    m = model_from_dict({"num": [2 * 4407.3459], "den": [2, 2 * 31.9163, 2 * 513.2657,
-                                                          2 * 4407.3459], "delay_s": 0.05})
+    m = servo_model(model_file_from_dict({"num": [2 * 4407.3459], "den": [
+        2, 2 * 31.9163, 2 * 513.2657, 2 * 4407.3459], "delay_s": 0.05}))
     assert (m.b0, m.a0, m.a1, m.a2, m.delay_s) == pytest.approx(
         (PAN_MODEL.b0, PAN_MODEL.a0, PAN_MODEL.a1, PAN_MODEL.a2, 0.05))
     # issue 6: low-frequency group delay A1/A0 ~ 0.12 s (pan), 0.23 s (extension)
     assert PAN_MODEL.group_delay_s == pytest.approx(0.116, abs=0.001)
     assert EXT_MODEL.group_delay_s == pytest.approx(0.233, abs=0.001)
     with pytest.raises(ModelFileError):
-        model_from_dict({"num": [1, 2], "den": [1, 2, 3]})
+        model_file_from_dict({"num": [1, 2], "den": [1, 2, 3]}).all_pole()
     with pytest.raises(ModelFileError):
-        model_from_dict({"den": [1, 2]})
+        model_file_from_dict({"den": [1, 2]})
 
 
 @pytest.mark.parametrize("model", [PAN_MODEL, EXT_MODEL])
@@ -53,8 +48,8 @@ def test_inverse_goal_makes_the_servo_arrive_on_time(model):
 def test_shaper_on_a_standing_base_is_plain_ik():
     base = np.array([0.01, 0.02])
     target = start_end_effector(base)
-    shaper = LagAwareShaper(PAN_MODEL, EXT_MODEL, 2, 4, 1 / 26)
-    goal = shaper.shape(lambda k: base, target, START_PAN_RAD)
+    shaper = LagAwareShaper(PAN_MODEL, EXT_MODEL, 1 / 26)
+    goal = shaper.shape(lambda k: base, target, START_PAN_RAD, Horizon(2, 4))
     assert goal.pan_rad == pytest.approx(START_PAN_RAD)
     from stabilizer.kinematics import START_EXT_MOTOR_RAD
     assert goal.ext_motor_rad == pytest.approx(START_EXT_MOTOR_RAD)

@@ -1,0 +1,355 @@
+"""The `stabilize` experiment, without its command line: run specifications, one run of the
+loop on a fresh backend, the comparison against no prediction and the oracle, and the
+Table-4 metrics of each run. The `stabilize` command (stabilizer.cli) and the benchmarks
+use it; the text it prints is stabilizer.report's.
+
+One timebase: every period here is the backend's `frame_period_s` (the simulator's camera
+rate, a replayed session's nominal rate, the live camera's). The predictor's training data
+is sampled at that rate, and a predictor fitted at another rate is refused
+(stabilizer.predictors.build_predictor), never silently run at the wrong rate.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from stabilizer.backends import (
+    BackendError,
+    BackendOptions,
+    make_backend,
+    motion_scale,
+    recorded_split,
+    training_series,
+)
+from stabilizer.faults import DroppingTracker
+from stabilizer.loop import LOG_COLUMNS, Horizon, LoopConfig, LoopLog, run_loop
+from stabilizer.metrics import extension_saturated, gap_closed_pct, reduction_pct, table4
+from stabilizer.mpc import MPCShaper
+from stabilizer.predictors import PredictorChoiceError, build_predictor
+from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper, ServoModel, servo_model
+from stabilizer.replay import ReplayError, TrackedSession, fill_gaps, recorded_errors, track_session
+from stabilizer.session import SessionError, read_session
+from stabilizer.tracker import TrackerConfigError
+from sysid.model_file import ModelFile, ModelFileError, read_model_file
+from sysid.stepinfo import horizon_steps
+
+PAPER_TABLE4 = {"reduction_x_pct": 19.4, "reduction_y_pct": 20.1}
+"""Paper Table 4: AR predictor, k = 2, reduction of the mean |dx| / |dy| against none (%)."""
+METRIC_KEYS = ("mean_abs_dx_cm", "std_abs_dx_cm", "mean_abs_dy_cm", "std_abs_dy_cm")
+
+
+class SetupError(ValueError):
+    """The options do not make a runnable experiment (bad input: the CLI exits 2)."""
+
+
+class CheckFailed(RuntimeError):
+    """A run finished but its result failed a check (the CLI exits 3)."""
+
+
+@contextmanager
+def setup_errors() -> Iterator[None]:
+    """The input errors of the layers below, as one SetupError with their one-line text."""
+    try:
+        yield
+    except (BackendError, SessionError, ReplayError, TrackerConfigError, PredictorChoiceError,
+            ModelFileError) as exc:
+        raise SetupError(str(exc)) from None
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One configuration of the loop; horizon None: k = ceil(tau_d / T) of the extension
+    model at the backend's frame period (resolve_horizon)."""
+
+    predict: str
+    horizon: Horizon | None
+    preview: bool
+    mpc: bool = False
+
+
+NONE_SPEC = RunSpec("none", Horizon(0, 0), False)
+
+
+@dataclass(frozen=True)
+class ServoModels:
+    """The (pan, extension) servo models of --preview, --mpc and the auto horizon, and the
+    extension's model file when one was given (its horizon_steps)."""
+
+    pan: ServoModel = PAN_MODEL
+    ext: ServoModel = EXT_MODEL
+    ext_file: ModelFile | None = None
+
+
+def load_models(model_path: Path | None, pan_model_path: Path | None) -> ServoModels:
+    """Servo models from sysid model files; by default the Table-2 fits (docs/reference.md §2)."""
+    with setup_errors():
+        ext_file = None if model_path is None else read_model_file(model_path)
+        pan = PAN_MODEL if pan_model_path is None else servo_model(read_model_file(pan_model_path))
+    return ServoModels(pan, EXT_MODEL if ext_file is None else servo_model(ext_file), ext_file)
+
+
+def resolve_horizon(spec: RunSpec, models: ServoModels, frame_period_s: float) -> Horizon:
+    """The spec's horizon, or k = ceil(tau_d / T) at the backend's frame period."""
+    if spec.horizon is not None:
+        return spec.horizon
+    rate_hz = 1.0 / frame_period_s
+    k = (models.ext_file.horizon_at(rate_hz) if models.ext_file is not None
+         else horizon_steps(models.ext.delay_s, rate_hz))
+    return Horizon(k, k)
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What every run of one experiment shares: the backend options (same seed: identical
+    disturbance), the predictor's training data and its rate, the servo models, the hold
+    timeout (s), fault injection (loss fraction, frames per loss), a fitted predictor file,
+    and the time from which runs are scored (s)."""
+
+    options: BackendOptions
+    training_xy_m: np.ndarray | None = None
+    training_rate_hz: float | None = None
+    models: ServoModels = field(default_factory=ServoModels)
+    hold_timeout_s: float = 0.5
+    drop: tuple[float, int] = (0.0, 1)
+    predictor_file: Path | None = None
+    score_from_s: float = 0.0
+
+
+def progress_bar(total: int, label: str):
+    """tqdm on stderr, silent when stderr is not a terminal."""
+    return tqdm(total=total, desc=label, unit="frame", file=sys.stderr, leave=False,
+                disable=not sys.stderr.isatty())
+
+
+def _shaper(spec: RunSpec, models: ServoModels, frame_period_s: float):
+    if spec.mpc:
+        return MPCShaper(models.pan, models.ext, frame_period_s)
+    return LagAwareShaper(models.pan, models.ext, frame_period_s) if spec.preview else None
+
+
+def _predictor(spec: RunSpec, setup: Setup, horizon: Horizon, backend):
+    with setup_errors():
+        predictor = build_predictor(spec.predict, (horizon.pan, horizon.ext),
+                                    setup.training_xy_m, setup.training_rate_hz,
+                                    backend.frame_period_s, base_true_m=backend.base_true_m,
+                                    predictor_file=setup.predictor_file)
+    if setup.predictor_file is not None and spec.predict not in ("none", "oracle") \
+            and predictor.name != spec.predict:
+        raise SetupError(f"--predict {spec.predict} but {setup.predictor_file} holds a "
+                         f"{predictor.name} predictor")
+    return predictor
+
+
+def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
+             force: bool = False) -> dict:
+    """Build a fresh backend (same seed: identical disturbance), run the loop, measure it."""
+    with setup_errors():
+        backend = make_backend(setup.options)
+    arm = backend.arm
+    tracker = backend.tracker
+    if setup.drop[0] > 0:
+        tracker = DroppingTracker(tracker, setup.drop[0], setup.drop[1],
+                                  seed=setup.options.seed + 7)
+    horizon = resolve_horizon(spec, setup.models, backend.frame_period_s)
+    predictor = _predictor(spec, setup, horizon, backend)
+    config = LoopConfig(horizon, setup.hold_timeout_s,
+                        shaper=_shaper(spec, setup.models, backend.frame_period_s),
+                        ee_target_xy_m=backend.ee_target_xy_m)
+    frames = backend.frames()
+    if record is not None:
+        frames = backend.recording(frames, record, force)
+    bar = progress_bar(backend.n_frames, spec.predict)
+    start = time.perf_counter()
+    try:
+        with setup_errors():
+            log = run_loop(_counted(frames, bar), tracker, predictor, backend.arm, config)
+    finally:
+        bar.close()
+        backend.arm.close()
+    wall_s = time.perf_counter() - start
+    out = summarise(spec, horizon, log, wall_s, setup.score_from_s)
+    bus_stats = getattr(arm, "round_trip_stats_ms", None)
+    if bus_stats is not None:
+        out["bus"] = bus_stats()
+    return out
+
+
+def _counted(frames, bar):
+    for f in frames:
+        yield f
+        bar.update()
+
+
+def summarise(spec: RunSpec, horizon: Horizon, log: LoopLog, wall_s: float,
+              score_from_s: float = 0.0) -> dict:
+    """The --json object of one run (the README's keys, then extras); errors scored from
+    score_from_s on (the part of a recorded disturbance the predictor was not fitted on)."""
+    a = log.array()
+    scored = a[:, 0] >= score_from_s
+    err = np.c_[log.column("err_dx"), log.column("err_dy")]
+    lost = ~np.isfinite(a[:, LOG_COLUMNS.index("base_x")]) | ~np.isfinite(err[:, 0])
+    duration = float(a[-1, 0] - a[0, 0]) if len(a) > 1 else 0.0
+    m = table4(err[scored])
+    same = horizon.pan == horizon.ext
+    out = {"predict": spec.predict, "horizon": horizon.pan if same else [horizon.pan, horizon.ext],
+           "duration_s": round(duration, 6), "frames": len(a), **{k: m[k] for k in METRIC_KEYS},
+           "dropped_frames": int(lost.sum()),
+           "clamped_setpoints": int(log.column("clamped").sum()),
+           "realtime_factor": duration / wall_s if wall_s > 0 else float("inf"),
+           "horizon_pan": horizon.pan, "horizon_ext": horizon.ext,
+           "preview": spec.preview, "mpc": spec.mpc, "samples": m["samples"],
+           "extension_saturated": extension_saturated(log.column("goal_ext")),
+           "holding_ticks": int(log.column("holding").sum()), "scored_from_s": score_from_s,
+           "events": log.events}
+    out["_log"] = a[scored]
+    return out
+
+
+def run_specs(predict: str, horizon: Horizon | None, preview: bool, mpc: bool,
+              compare: bool) -> tuple[RunSpec, list[RunSpec]]:
+    """(the user's configuration, every configuration to run): with compare, none and the
+    oracle around it (each once)."""
+    user = NONE_SPEC if predict == "none" else RunSpec(predict, horizon, preview, mpc)
+    if not compare:
+        return user, [user]
+    specs = [NONE_SPEC, user, RunSpec("oracle", horizon, preview, mpc)]
+    return user, [s for i, s in enumerate(specs) if s not in specs[:i]]
+
+
+def run_all(user: RunSpec, specs: list[RunSpec], setup: Setup, record: Path | None = None,
+            force: bool = False) -> list[dict]:
+    """Every spec on the same setup (the user's recorded to `record`); runs whose metrics are
+    not finite fail the check."""
+    runs = []
+    for spec in specs:
+        runs.append(run_spec(spec, setup, record if spec == user else None, force))
+        runs[-1]["chosen"] = spec == user
+    for r in runs:
+        if not all(np.isfinite(r[k]) for k in METRIC_KEYS):
+            raise CheckFailed(f"{run_label(r)}: the end-effector was never measured; no metrics")
+    return runs
+
+
+def run_label(run: dict) -> str:
+    """Short name of a run's configuration: `ar k=2 preview`, `ar mpc`, `none`."""
+    if run.get("mpc"):
+        return run["predict"] + " mpc"
+    h = run["horizon"]
+    h = f"{h[0]},{h[1]}" if isinstance(h, list) else str(h)
+    name = run["predict"] + ("" if run["predict"] == "none" else f" k={h}")
+    return name + (" preview" if run.get("preview") else "")
+
+
+def chosen_run(runs: list[dict]) -> dict:
+    """The user's configuration among the runs (--compare adds none and oracle)."""
+    return next(r for r in runs if r["chosen"])
+
+
+def comparison(runs: list[dict]) -> dict:
+    """Reductions of the chosen configuration against none, and the gap closed to oracle."""
+    by = {r["predict"]: r for r in runs}
+    none, chosen = by["none"], chosen_run(runs)
+    out = {f"reduction_{a}_pct": reduction_pct(none[f"mean_abs_d{a}_cm"],
+                                               chosen[f"mean_abs_d{a}_cm"]) for a in "xy"}
+    if "oracle" in by:
+        o = by["oracle"]
+        for a in "xy":
+            out[f"oracle_reduction_{a}_pct"] = reduction_pct(none[f"mean_abs_d{a}_cm"],
+                                                             o[f"mean_abs_d{a}_cm"])
+        for a in "xy":
+            out[f"gap_closed_{a}_pct"] = gap_closed_pct(
+                none[f"mean_abs_d{a}_cm"], chosen[f"mean_abs_d{a}_cm"], o[f"mean_abs_d{a}_cm"])
+    out["paper_reduction_x_pct"] = PAPER_TABLE4["reduction_x_pct"]
+    out["paper_reduction_y_pct"] = PAPER_TABLE4["reduction_y_pct"]
+    return out
+
+
+def track(path: Path) -> tuple[TrackedSession, float]:
+    """A recorded session tracked from its video, and its nominal camera rate (Hz)."""
+    with setup_errors():
+        session = read_session(path)
+        bar = progress_bar(len(session.frame_t_s), "tracking")
+        try:
+            tracked = track_session(session, progress=bar.update)
+        finally:
+            bar.close()
+    return tracked, float(session.meta.nominal_rate_hz)
+
+
+def replay_options(options: BackendOptions, tracked: TrackedSession, rate_hz: float,
+                   fit_s: float | None, name: str):
+    """(training xy, training rate, run options, scored from): the replayed session drives
+    the simulated arm at its own camera rate (rate_hz, its nominal rate)."""
+    options = replace(options, camera_rate_hz=rate_hz)
+    with setup_errors():
+        return recorded_split(options, tracked.t_s, fill_gaps(tracked.t_s, tracked.base_xy_m),
+                              fit_s, name)
+
+
+def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
+    """Training data and its rate from a motion-only session (tracked from its video, at its
+    nominal rate) or a motion file (sampled at rate_hz, the run's camera rate)."""
+    from sim.motion import MotionError, motion_from_spec
+
+    if Path(path).is_dir():
+        tracked, rate_hz = track(path)
+        t, xy = tracked.t_s, fill_gaps(tracked.t_s, tracked.base_xy_m)
+    else:
+        try:
+            m = motion_from_spec(str(path), 0.0, 0)
+        except MotionError as exc:
+            raise SetupError(str(exc)) from None
+        t = np.arange(0, m.end_s, 1 / rate_hz)
+        xy = np.array([m.position(ti) for ti in t])
+    with setup_errors():
+        recorded_split(BackendOptions(scale=scale, camera_rate_hz=rate_hz), t, xy, 0.0,
+                       str(path))
+    return (xy - xy[0]) * motion_scale(xy - xy[0], scale), rate_hz
+
+
+def prepare(options: BackendOptions, needs_fit: bool, fit_s: float | None,
+            fit_on: Path | None, replay: tuple[TrackedSession, float, str] | None):
+    """(training xy, training rate, run options, scored from) of an experiment: from the
+    replayed session, the synthetic or recorded --motion (stabilizer.backends), or --fit-on."""
+    fit_s = fit_s if needs_fit else 0.0
+    with setup_errors():
+        if replay is not None:
+            training, rate, options, score_from_s = replay_options(options, *replay[:2], fit_s,
+                                                                   replay[2])
+        else:
+            training, rate, options, score_from_s = training_series(options, fit_s)
+    if fit_on is not None:
+        training, rate = fit_series(fit_on, options.scale, options.camera_rate_hz)
+    return training, rate, options, score_from_s
+
+
+def evaluate_session(path: Path, tracked: TrackedSession) -> tuple[dict, np.ndarray]:
+    """--evaluate: the session's own Table-4 errors from its video, and the error series."""
+    err = recorded_errors(tracked)
+    m = table4(err)
+    if not np.isfinite(m["mean_abs_dx_cm"]):
+        raise CheckFailed(f"{path}: too few end-effector sightings to evaluate")
+    lost = int(np.sum(~np.all(np.isfinite(tracked.base_xy_m), axis=1)
+                      | ~np.all(np.isfinite(tracked.ee_xy_m), axis=1)))
+    out = {"session": str(path), "frames": len(tracked.t_s),
+           "duration_s": float(tracked.t_s[-1] - tracked.t_s[0]),
+           **{k: m[k] for k in METRIC_KEYS}, "dropped_frames": lost, "samples": m["samples"]}
+    return out, err
+
+
+def evaluate_log(tracked: TrackedSession, err: np.ndarray) -> np.ndarray:
+    """A LOG_COLUMNS array of a recorded session (for the plots): times, base, errors."""
+    log = np.full((len(tracked.t_s), len(LOG_COLUMNS)), np.nan)
+    for name, col in (("t", tracked.t_s), ("base_x", tracked.base_xy_m[:, 0]),
+                      ("base_y", tracked.base_xy_m[:, 1]), ("err_dx", err[:, 0]),
+                      ("err_dy", err[:, 1])):
+        log[:, LOG_COLUMNS.index(name)] = col
+    return log
