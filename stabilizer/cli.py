@@ -2,36 +2,31 @@
 (`--replay`, `--evaluate`), compared against no prediction and the oracle (`--compare`).
 The options only: the runs are stabilizer.experiment's, the text stabilizer.report's.
 
-Exit codes (docs/design.md): 0 ok, 2 bad input or usage (one line on stderr), 3 the run
-finished but failed its own checks (no end-effector measurement, a NaN in the metrics).
+Exit codes (clikit, docs/design.md): 0 ok, 2 bad input or usage (one line on stderr), 3 the
+run finished but failed its own checks (no end-effector measurement, a NaN in the metrics)
+or the bus faulted (torque off), 130 interrupted (Ctrl-C or SIGTERM; torque off).
 """
 
 from __future__ import annotations
 
 import json
-import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import click
 
+import clikit
+from clikit import BadInput
 from stabilizer import experiment as ex
 from stabilizer import report
 from stabilizer.backends import BackendOptions
 from stabilizer.dynamixel_backend import BusFault
-from stabilizer.entry import run_command
 from stabilizer.loop import LOG_COLUMNS, Horizon
 from stabilizer.predictors import LOOP_PREDICTORS
 from stabilizer.session import format_csv
 
 MAX_HORIZON = 50
 """Frames: far beyond any useful prediction at a camera rate (2 s at 26 Hz)."""
-
-
-class BadInput(Exception):
-    """Bad input or usage: one line on stderr, exit 2."""
 
 
 class HorizonType(click.ParamType):
@@ -69,58 +64,14 @@ class ScaleType(click.ParamType):
         return scale
 
 
-class PositiveSeconds(click.ParamType):
-    """A finite number of seconds > 0."""
-
-    name = "seconds"
-
-    def convert(self, value, param, ctx):
-        try:
-            s = float(value)
-        except (TypeError, ValueError):
-            self.fail(f"must be a number of seconds, got {value!r}", param, ctx)
-        if not (math.isfinite(s) and s > 0):
-            self.fail(f"must be positive, got {value}", param, ctx)
-        return s
-
-
-class IdPair(click.ParamType):
-    """Two integers PAN,EXT."""
-
-    name = "pan,ext"
-
-    def convert(self, value, param, ctx):
-        if isinstance(value, tuple):
-            return value
-        try:
-            ids = tuple(int(i) for i in str(value).split(","))
-        except ValueError:
-            ids = ()
-        if len(ids) != 2:
-            self.fail(f"must be two integers PAN,EXT, got {value!r}", param, ctx)
-        return ids
-
-
-def refuse_overwrite(path: Path | None, force: bool, what: str) -> None:
-    """Nothing the user recorded is overwritten without --force."""
-    if path is not None and Path(path).exists() and not force:
-        raise BadInput(f"{what} {path} exists (use --force to overwrite)")
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write a text file through a temporary name and a rename."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
-
-
 def check_combinations(o: dict) -> None:
-    """The option combinations click cannot check one option at a time."""
-    for path, what in ((o["log_path"], "log"), (o["plot_path"], "plot"),
-                       (o["record_dir"], "record")):
-        refuse_overwrite(path, o["force"], what)
+    """The output paths, and the option combinations click cannot check one at a time."""
+    clikit.check_output(o["log_path"], o["force"], "--log")
+    clikit.check_output(o["plot_path"], o["force"], "--plot")
+    if o["record_dir"] is not None and Path(o["record_dir"]).exists() and not o["force"]:
+        raise BadInput(f"--record {o['record_dir']}: exists; use --force to overwrite")
+    if len(o["ids"]) != 2:
+        raise BadInput(f"--ids must be two integers PAN,EXT, got {o['ids']}")
     if o["mpc"] and o["preview"]:
         raise BadInput("--mpc and --preview are two controllers; choose one")
     if o["evaluate"] and o["replay_path"] is None:
@@ -133,7 +84,7 @@ def backend_options(o: dict) -> BackendOptions:
     """BackendOptions of the command's options."""
     return BackendOptions(kind=o["backend"], motion=o["motion"], seed=o["seed"],
                           camera=o["camera"], duration_s=o["duration_s"], scale=o["scale"],
-                          port=o["port"], baud=o["baud"], ids=o["ids"],
+                          port=o["port"], baud=o["baud"], ids=tuple(o["ids"]),
                           camera_device=o["camera_device"], calibration=o["calibration"])
 
 
@@ -184,7 +135,7 @@ def write_outputs(runs: list[dict], log_path: Path | None, plot_path: Path | Non
     """--log (the chosen run's ticks) and --plot (every run); drops the logs from the runs."""
     chosen = ex.chosen_run(runs)
     if log_path is not None:
-        write_atomic(log_path, format_csv(LOG_COLUMNS, chosen["_log"]))
+        clikit.write_atomic(log_path, format_csv(LOG_COLUMNS, chosen["_log"]))
     if plot_path is not None:
         from stabilizer.plots import plot_runs
         plot_runs({ex.run_label(r): r["_log"] for r in runs}, plot_path, title=title)
@@ -206,7 +157,7 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
             click.echo(report.bus_text(runs[0]["bus"]))
 
 
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.command(context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.EXIT_CODES_HELP)
 @click.option("--predict", "predict_name", type=click.Choice(LOOP_PREDICTORS), default="ar",
               show_default=True, help="base predictor")
 @click.option("--horizon", type=HorizonType(), default="2", show_default=True,
@@ -232,9 +183,8 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
 @click.option("--scale", "scale", type=ScaleType(), default="1", show_default=True,
               help="scale a recorded --motion or --replay disturbance: a factor, or fov "
                    "(largest deviation fitted into the camera's +/-7.5 cm)")
-@click.option("--duration", "duration_s", type=PositiveSeconds(), default=60.0,
-              show_default=True, help="simulated seconds")
-@click.option("--seed", type=int, default=0, show_default=True)
+@clikit.duration_option(60.0)
+@clikit.seed_option()
 @click.option("--camera", type=click.Choice(["render", "ideal"]), default="render",
               show_default=True, help="rendered AprilTag frames + tracker, or exact positions")
 @click.option("--backend", type=click.Choice(["sim", "dynamixel"]), default="sim",
@@ -242,9 +192,9 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
               help="where the loop runs: the simulator, or Dynamixel servos + a camera")
 @click.option("--port", default=None, help="dynamixel: serial port of the U2D2 (/dev/ttyUSB0) "
               "or an emulator link (sim emulate --link)")
-@click.option("--baud", type=int, default=57600, show_default=True,
+@click.option("--baud", type=clikit.POSITIVE_INT, default=57600, show_default=True,
               help="dynamixel: bus baud rate (the servos' baud rate register)")
-@click.option("--ids", type=IdPair(), default="1,2", show_default=True,
+@click.option("--ids", type=clikit.IntList(min=0, max=252), default="1,2", show_default=True,
               help="dynamixel: ids of the pan (MX-64) and extension (MX-28) servos")
 @click.option("--camera-device", default=None,
               help="dynamixel: camera index (0), device (/dev/video2), video file, or "
@@ -261,14 +211,14 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
               help="with --replay: measure the session's own recorded end-effector error")
 @click.option("--fit-on", "fit_on", type=click.Path(path_type=Path),
               help="fit the predictor on this motion-only session or motion file instead")
-@click.option("--fit-s", type=float, default=None,
+@click.option("--fit-s", type=clikit.NON_NEGATIVE_FLOAT, default=None,
               help="seconds at the start of a recorded disturbance used to fit the predictor "
                    "and not scored (default: a third of it, at most 30 s)")
-@click.option("--hold-timeout", "hold_timeout_s", type=PositiveSeconds(), default=0.5,
+@click.option("--hold-timeout", "hold_timeout_s", type=clikit.POSITIVE_FLOAT, default=0.5,
               show_default=True, help="seconds without the base tag before holding position")
-@click.option("--drop", "drop_rate", type=click.FloatRange(0, 1, max_open=True), default=0.0,
+@click.option("--drop", "drop_rate", type=clikit.FiniteFloat(0, 1, max_open=True), default=0.0,
               show_default=True, help="fault injection: fraction of frames with tags lost")
-@click.option("--burst", type=click.IntRange(min=1), default=1, show_default=True,
+@click.option("--burst", type=clikit.POSITIVE_INT, default=1, show_default=True,
               help="fault injection: frames per loss")
 @click.option("--record", "record_dir", type=click.Path(path_type=Path),
               help="record the run (chosen predictor) as a camera session directory")
@@ -276,19 +226,17 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
               help="per-tick CSV of the chosen predictor's run")
 @click.option("--plot", "plot_path", type=click.Path(path_type=Path),
               help="PNG: Fig. 16 scatter/KDE/ellipses and time series")
-@click.option("--force", is_flag=True, help="overwrite --log/--plot/--record outputs")
-@click.option("--json", "as_json", is_flag=True, help="one JSON object on stdout")
+@clikit.force_option
+@clikit.json_option
 def command(**o):
     """Hold the arm's end-effector still while the wearer moves; report Table-4 errors."""
     return run(o)
 
 
 def main(argv=None) -> int:
-    """Console entry point: one-line errors with exit codes 2 (bad input) and 3 (failed check)."""
-    return run_command(command, argv, "stabilize", "stabilize",
-                       ((BadInput, "error", 2), (ex.SetupError, "error", 2),
-                        (ex.CheckFailed, "check failed", 3),
-                        (BusFault, "stopped, torque off", 3)))
+    """Console entry point under the CLI contract (clikit.run); a bus fault exits 3."""
+    return clikit.run(command, argv, "stabilize",
+                      known=((BusFault, "stopped, torque off", clikit.EXIT_FAILED_CHECK),))
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from clikit import BadInput, FailedCheck
 from stabilizer.backends import (
     BackendError,
     BackendOptions,
@@ -46,22 +47,14 @@ PAPER_TABLE4 = {"reduction_x_pct": 19.4, "reduction_y_pct": 20.1}
 METRIC_KEYS = ("mean_abs_dx_cm", "std_abs_dx_cm", "mean_abs_dy_cm", "std_abs_dy_cm")
 
 
-class SetupError(ValueError):
-    """The options do not make a runnable experiment (bad input: the CLI exits 2)."""
-
-
-class CheckFailed(RuntimeError):
-    """A run finished but its result failed a check (the CLI exits 3)."""
-
-
 @contextmanager
 def setup_errors() -> Iterator[None]:
-    """The input errors of the layers below, as one SetupError with their one-line text."""
+    """The input errors of the layers below as clikit.BadInput (exit 2), their one-line text."""
     try:
         yield
     except (BackendError, SessionError, ReplayError, TrackerConfigError, PredictorChoiceError,
             ModelFileError) as exc:
-        raise SetupError(str(exc)) from None
+        raise BadInput(str(exc)) from None
 
 
 @dataclass(frozen=True)
@@ -143,7 +136,7 @@ def _predictor(spec: RunSpec, setup: Setup, horizon: Horizon, backend):
                                     predictor_file=setup.predictor_file)
     if setup.predictor_file is not None and spec.predict not in ("none", "oracle") \
             and predictor.name != spec.predict:
-        raise SetupError(f"--predict {spec.predict} but {setup.predictor_file} holds a "
+        raise BadInput(f"--predict {spec.predict} but {setup.predictor_file} holds a "
                          f"{predictor.name} predictor")
     return predictor
 
@@ -234,7 +227,7 @@ def run_all(user: RunSpec, specs: list[RunSpec], setup: Setup, record: Path | No
         runs[-1]["chosen"] = spec == user
     for r in runs:
         if not all(np.isfinite(r[k]) for k in METRIC_KEYS):
-            raise CheckFailed(f"{run_label(r)}: the end-effector was never measured; no metrics")
+            raise FailedCheck(f"{run_label(r)}: the end-effector was never measured; no metrics")
     return runs
 
 
@@ -306,7 +299,7 @@ def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
         try:
             m = motion_from_spec(str(path), 0.0, 0)
         except MotionError as exc:
-            raise SetupError(str(exc)) from None
+            raise BadInput(str(exc)) from None
         t = np.arange(0, m.end_s, 1 / rate_hz)
         xy = np.array([m.position(ti) for ti in t])
     with setup_errors():
@@ -336,7 +329,7 @@ def evaluate_session(path: Path, tracked: TrackedSession) -> tuple[dict, np.ndar
     err = recorded_errors(tracked)
     m = table4(err)
     if not np.isfinite(m["mean_abs_dx_cm"]):
-        raise CheckFailed(f"{path}: too few end-effector sightings to evaluate")
+        raise FailedCheck(f"{path}: too few end-effector sightings to evaluate")
     lost = int(np.sum(~np.all(np.isfinite(tracked.base_xy_m), axis=1)
                       | ~np.all(np.isfinite(tracked.ee_xy_m), axis=1)))
     out = {"session": str(path), "frames": len(tracked.t_s),

@@ -141,6 +141,6 @@ def test_ctrl_c_or_kill_of_stabilize_turns_torque_off(tmp_path, sig):
     run.send_signal(sig)
     _, err = run.communicate(timeout=20)
     summary = _stop(emu)
-    assert run.returncode == 2 and err.strip().splitlines()[-1] == "stabilize: aborted"
+    assert run.returncode == 130 and err.strip().splitlines()[-1] == "stabilize: interrupted"
     assert summary["frames_sent"] > 10
     assert [s["torque"] for s in summary["servos"].values()] == [0, 0]
