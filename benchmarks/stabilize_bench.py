@@ -40,7 +40,8 @@ BEST = dict(predict="ar", horizon_pan=4, horizon_ext=6, preview=True)
 """Chosen by `search` on the tuning seed 1000 (ideal camera, 60 s): per-joint horizons near
 the servo lags (pan 4, extension 6 frames) with the lag-aware preview. Re-checked on tuning
 seeds 1000-1002 (ideal camera, 120 s) against `--mpc` (stabilizer.mpc): MPC x 33.1 % / y
-13.5 %, this x 31.3 % / y 14.3 %; y, the axis short of 25 %, keeps this one (see `bound`)."""
+13.5 %, this x 31.3 % / y 14.3 %; y, the axis short of 25 %, keeps this one (see `bound`).
+(The MPC figures are from its earlier fixed 83.5 ms lead; it now leads by the model's tau_d.)"""
 
 
 def best_spec() -> RunSpec:
@@ -304,13 +305,12 @@ def replay(args):
     import tempfile
 
     from predict.base import make_predictor
-    from stabilizer.replay import fill_gaps, track_session
-    from stabilizer.session import read_session
-    tracked = track_session(read_session(args.fit_on))
+    from stabilizer.experiment import track
+    from stabilizer.replay import fill_gaps
+    tracked, rate_hz = track(Path(args.fit_on))          # fitted at the session's camera rate
     base = fill_gaps(tracked.t_s, tracked.base_xy_m)
     pfile = Path(tempfile.mkdtemp()) / "ar.json"
-    pfile.write_text(json.dumps(make_predictor("ar").fit(base - base[0], tracked.rate_hz)
-                                .to_dict()))
+    pfile.write_text(json.dumps(make_predictor("ar").fit(base - base[0], rate_hz).to_dict()))
     for s in sessions:
         t0 = time.perf_counter()
         fit = [] if s.resolve() == Path(args.fit_on).resolve() else ["--predictor", str(pfile)]

@@ -109,7 +109,7 @@ def run(o: dict) -> int:
         tracked, rate_hz = ex.track(o["replay_path"])
         if o["evaluate"]:
             return evaluate(o["replay_path"], tracked, o["as_json"], o["plot_path"])
-        replay = (tracked, rate_hz, str(o["replay_path"]))
+        replay = ex.Replay(tracked, rate_hz, str(o["replay_path"]))
     fit_on = o["fit_on"] if o["predictor_path"] is None else None
     needs_fit = (o["predict_name"] not in ("none", "oracle") and o["predictor_path"] is None
                  and fit_on is None)
@@ -121,7 +121,7 @@ def run(o: dict) -> int:
                                o["compare"])
     runs = ex.run_all(user, specs, setup, o["record_dir"], o["force"])
     source = report.source_text(options, o["replay_path"],
-                                0 if replay is None else len(replay[0].t_s))
+                                0 if replay is None else len(replay.tracked.t_s))
     write_outputs(runs, o["log_path"], o["plot_path"], source)
     fitted = report.fitted_text(o["predictor_path"], len(training), fit_on,
                                 needs_fit or fit_on is not None)

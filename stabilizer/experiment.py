@@ -277,14 +277,23 @@ def track(path: Path) -> tuple[TrackedSession, float]:
     return tracked, float(session.meta.nominal_rate_hz)
 
 
-def replay_options(options: BackendOptions, tracked: TrackedSession, rate_hz: float,
-                   fit_s: float | None, name: str):
+@dataclass(frozen=True)
+class Replay:
+    """A recorded session to replay: its tracked tags, nominal camera rate (Hz) and name."""
+
+    tracked: TrackedSession
+    rate_hz: float
+    name: str
+
+
+def replay_options(options: BackendOptions, replay: Replay, fit_s: float | None):
     """(training xy, training rate, run options, scored from): the replayed session drives
-    the simulated arm at its own camera rate (rate_hz, its nominal rate)."""
-    options = replace(options, camera_rate_hz=rate_hz)
+    the simulated arm at its own camera rate (its nominal rate)."""
+    options = replace(options, camera_rate_hz=replay.rate_hz)
+    t = replay.tracked.t_s
     with setup_errors():
-        return recorded_split(options, tracked.t_s, fill_gaps(tracked.t_s, tracked.base_xy_m),
-                              fit_s, name)
+        return recorded_split(options, t, fill_gaps(t, replay.tracked.base_xy_m), fit_s,
+                              replay.name)
 
 
 def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
@@ -309,14 +318,13 @@ def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
 
 
 def prepare(options: BackendOptions, needs_fit: bool, fit_s: float | None,
-            fit_on: Path | None, replay: tuple[TrackedSession, float, str] | None):
+            fit_on: Path | None, replay: Replay | None):
     """(training xy, training rate, run options, scored from) of an experiment: from the
     replayed session, the synthetic or recorded --motion (stabilizer.backends), or --fit-on."""
     fit_s = fit_s if needs_fit else 0.0
     with setup_errors():
         if replay is not None:
-            training, rate, options, score_from_s = replay_options(options, *replay[:2], fit_s,
-                                                                   replay[2])
+            training, rate, options, score_from_s = replay_options(options, replay, fit_s)
         else:
             training, rate, options, score_from_s = training_series(options, fit_s)
     if fit_on is not None:

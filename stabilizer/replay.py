@@ -29,11 +29,6 @@ class TrackedSession:
     ee_xy_m: np.ndarray
     seen_ids: frozenset
 
-    @property
-    def rate_hz(self) -> float:
-        """Mean frame rate of the recording."""
-        return float((len(self.t_s) - 1) / (self.t_s[-1] - self.t_s[0]))
-
 
 def tracker_for_session(session: Session) -> AprilTagTracker:
     """AprilTag tracker configured from session.json (family, ids, plane homography)."""
