@@ -95,3 +95,15 @@ def test_closed_loop_with_the_oracle_beats_the_inverse_preview():
         means[name] = (m["mean_abs_dx_cm"], m["mean_abs_dy_cm"])
     assert means["mpc"][0] < 0.95 * means["preview"][0]
     assert means["mpc"][1] < means["preview"][1]
+
+
+def test_lead_is_the_extension_models_camera_delay():
+    """The goal chosen from a frame acts tau_d after its capture (the model's delay_s): the
+    first frame it can influence is ceil(tau_d / T) ahead, at least one."""
+    from dataclasses import replace
+
+    shaper = MPCShaper(PAN_MODEL, EXT_MODEL, 1 / 26)
+    assert shaper.pan.lead_s == shaper.ext.lead_s == EXT_MODEL.delay_s
+    assert shaper.ext.k0 == shaper.pan.k0 == 2            # 76.48 ms x 26 Hz = 1.99 frames
+    assert MPCShaper(PAN_MODEL, replace(EXT_MODEL, delay_s=0.1), 1 / 26).ext.k0 == 3
+    assert MPCShaper(PAN_MODEL, replace(EXT_MODEL, delay_s=0.0), 1 / 26).ext.k0 == 1
