@@ -17,8 +17,6 @@ import clikit
 from clikit import options as shared
 
 BIN = Path(sys.executable).parent
-AFTER_H3 = pytest.mark.xfail(strict=False, reason="stabilize switches to clikit with the "
-                                                  "stabilizer/cli.py split (h3-loop)")
 
 
 def _commands() -> dict[str, click.Command]:
@@ -73,7 +71,7 @@ BAD_VALUES = [
     ["sim", "emulate", "--link", "dxl", "--duration", "-1"],
     ["stabilize", "--duration", "abc"],
     ["stabilize", "--camera", "fisheye"],
-    pytest.param(["stabilize", "--seed", "-1"], marks=AFTER_H3),
+    ["stabilize", "--seed", "-1"],
     ["stabilize", "--duration", "nan"],
     ["stabilize-calibrate", "f.png", "--out", "c.json", "--tag", "1:0,0", "--base-id", "-1"],
     ["stabilize-calibrate", "f.png", "--out", "c.json", "--tag", "1:0,0", "--rate", "nan"],
@@ -103,9 +101,7 @@ SHARED = {"--json": shared.JSON_HELP, "--force": shared.FORCE_HELP,
           "--seed": shared.SEED_HELP, "--duration": shared.DURATION_HELP}
 
 
-@pytest.mark.parametrize("path, cmd, help_names", [
-    pytest.param(*walked, marks=AFTER_H3 if walked[0] == "stabilize" else ())
-    for walked in ALL], ids=[walked[0] for walked in ALL])
+@pytest.mark.parametrize("path, cmd, help_names", ALL, ids=[walked[0] for walked in ALL])
 def test_shared_options_have_one_help_text_and_h(path, cmd, help_names):
     """Every --json/--force/--seed/--duration is clikit's, -h is help, exit codes are listed."""
     assert "-h" in help_names, path
@@ -117,8 +113,7 @@ def test_shared_options_have_one_help_text_and_h(path, cmd, help_names):
 
 def test_shared_options_are_used():
     """The shared options are present where expected (the test above is not vacuous)."""
-    seen = {flag for path, cmd, _ in ALL if path != "stabilize"
-            for p in cmd.params for flag in p.opts if flag in SHARED}
+    seen = {flag for path, cmd, _ in ALL for p in cmd.params for flag in p.opts if flag in SHARED}
     assert seen == SHARED.keys()
 
 
@@ -147,7 +142,6 @@ def test_interrupted_sim_record_is_one_line_130_nothing_left(sig, tmp_path):
     assert list(tmp_path.iterdir()) == []  # no session, no temporary directory
 
 
-@AFTER_H3
 def test_interrupted_stabilize_is_one_line_130(tmp_path):
     rec = tmp_path / "rec"
     proc = _interrupt(["stabilize", "--duration", "20", "--record", str(rec)], rec,
