@@ -17,6 +17,7 @@ from stabilizer.dynamixel_backend import DynamixelActuators, default_servos
 from stabilizer.interfaces import Frame, Tracker
 from stabilizer.session import SessionError, SessionMeta
 from stabilizer.tracker import AprilTagTracker, HomographyPlane, TrackerConfigError
+from sysid.model_file import same_rate
 
 
 def start_position(camera: CameraFrames, tracker: Tracker) -> tuple[float, float]:
@@ -83,6 +84,11 @@ def dynamixel_parts(options) -> HardwareParts:
                                 "stabilizer.calibrate, or a session.json)")
             meta = read_calibration(options.calibration)
             camera = CameraFrames(options.camera_device, duration_s=options.duration_s)
+            # one timebase: a camera that says its rate must run at the calibration's
+            if camera.rate_hz and not same_rate(camera.rate_hz, meta.nominal_rate_hz):
+                raise error_cls(f"camera {options.camera_device} runs at {camera.rate_hz:g} "
+                                f"Hz, calibration {options.calibration} is for "
+                                f"{meta.nominal_rate_hz:g} Hz (stabilize-calibrate --rate)")
             if camera.size_wh != (meta.frame_width, meta.frame_height):
                 raise error_cls(f"camera {options.camera_device} gives {camera.size_wh[0]}x"
                                 f"{camera.size_wh[1]} frames, calibration is for "

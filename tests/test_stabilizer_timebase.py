@@ -92,3 +92,19 @@ def test_rate_check_and_model_horizon_at_a_rate():
     assert f.horizon_at(26.0) == 2 and f.horizon_at(30.0) == 3 and f.horizon_at(52.0) == 4
     assert horizon_steps(TAU_D_S, 26.0) == 2 and horizon_steps(0.0, 26.0) == 0
     assert horizon_steps(2 / 26.0, 26.0) == 2           # an exact multiple is not rounded up
+
+
+def test_a_live_camera_at_another_rate_than_its_calibration_is_refused(capsys, tmp_path):
+    """A video recorded at 30 Hz played as the camera, with a calibration for 26 Hz."""
+    from stabilizer_scene import write_session
+
+    video = tmp_path / "v30"
+    write_session(video, n=10, rate_hz=RATE_HZ)
+    meta = json.loads((video / "session.json").read_text())
+    meta["nominal_rate_hz"] = 26.0
+    cal = tmp_path / "cal26.json"
+    cal.write_text(json.dumps(meta))
+    code, out, err = run(capsys, "--backend", "dynamixel", "--port", tmp_path / "no-bus",
+                         "--camera-device", video / meta["video"], "--calibration", cal)
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "runs at 30 Hz" in err and "26 Hz" in err, err
