@@ -20,10 +20,10 @@ from clikit import BadInput
 from stabilizer import experiment as ex
 from stabilizer import report
 from stabilizer.backends import BackendOptions
+from stabilizer.csv_table import format_csv
 from stabilizer.dynamixel_backend import BusFault
 from stabilizer.loop import LOG_COLUMNS, Horizon
 from stabilizer.predictors import LOOP_PREDICTORS
-from stabilizer.session import format_csv
 
 MAX_HORIZON = 50
 """Frames: far beyond any useful prediction at a camera rate (2 s at 26 Hz)."""

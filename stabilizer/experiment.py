@@ -37,7 +37,8 @@ from stabilizer.mpc import MPCShaper
 from stabilizer.predictors import PredictorChoiceError, build_predictor
 from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper, ServoModel, servo_model
 from stabilizer.replay import ReplayError, TrackedSession, fill_gaps, recorded_errors, track_session
-from stabilizer.session import SessionError, read_session
+from stabilizer.session_meta import SessionError
+from stabilizer.session_reader import read_session
 from stabilizer.tracker import TrackerConfigError
 from sysid.model_file import ModelFile, ModelFileError, read_model_file
 from sysid.stepinfo import horizon_steps

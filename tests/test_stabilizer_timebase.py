@@ -16,7 +16,7 @@ from sim.runs import record_session
 from stabilizer.cli import main
 from stabilizer.loop import LOG_COLUMNS
 from stabilizer.predictors import PredictorChoiceError, check_rate
-from stabilizer.session import read_session
+from stabilizer.session_reader import read_session
 from sysid.model_file import model_file_from_dict
 from sysid.stepinfo import horizon_steps
 
