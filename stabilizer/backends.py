@@ -14,14 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from predict.paper import N_TRAIN, PAPER_RATE_HZ
+from stabilizer.dynamixel_table import PROFILE_VELOCITY_LIMITS
 from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
 from stabilizer.session_meta import SessionMeta
 from stabilizer.session_writer import SessionWriter, record_frames
 from stabilizer.tracker import AprilTagTracker, HomographyPlane
 
-PROFILE_VELOCITY = (46, 125)
-"""Dynamixel profile velocity registers for the paper's 1.1 / 3.0 rad/s speed limits
-(docs/reference.md §6): the servo shapes its goal, the stabilizer never exceeds them."""
 MOTION_ALIASES = {"ar11": "ar"}
 """CLI names of the sim's motion specs (`ar11`: paper Table 3 AR(11) models)."""
 FOV_HALF_M = 0.075
@@ -134,7 +132,8 @@ def _sim_backend(options: BackendOptions) -> Backend:
     except (MotionError, OSError) as exc:
         raise BackendError(str(exc)) from None
     sim = make_sim(SimConfig(motion=motion, camera=options.camera, seed=options.seed,
-                             duration_s=options.duration_s, profile_velocity=PROFILE_VELOCITY,
+                             duration_s=options.duration_s,
+                             profile_velocity=PROFILE_VELOCITY_LIMITS,
                              camera_rate_hz=options.camera_rate_hz))
     meta = sim.session_metadata()
     meta = meta if isinstance(meta, SessionMeta) else SessionMeta.from_dict(meta)
@@ -175,14 +174,14 @@ def make_backend(options: BackendOptions) -> Backend:
 def training_series(options: BackendOptions, fit_s: float | None):
     """The predictor's training data, its rate, the run's options and the time from which
     the run is scored: a separate seeded realisation of a synthetic disturbance
-    (paper-size, N = 3604; scored throughout), or the first fit_s seconds of a recorded one
-    (see recorded_split); sampled at the camera rate options.camera_rate_hz."""
+    (paper-size, N_TRAIN samples; scored throughout), or the first fit_s seconds of a
+    recorded one (see recorded_split); sampled at the camera rate options.camera_rate_hz."""
     from sim.motion import MotionError, motion_from_spec
 
     rate = options.camera_rate_hz
     try:
         if options.motion == "ar11":
-            n = N_TRAIN                   # paper: N = 3604 samples, motors held
+            n = N_TRAIN
             motion = motion_from_spec("ar", n / rate, options.seed + TRAINING_SEED_OFFSET)
             t = np.arange(n) / rate
             return np.array([motion.position(ti) for ti in t]), rate, options, 0.0

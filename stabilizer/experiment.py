@@ -35,7 +35,7 @@ from stabilizer.loop import LOG_COLUMNS, Horizon, LoopConfig, LoopLog, run_loop
 from stabilizer.metrics import extension_saturated, gap_closed_pct, reduction_pct, table4
 from stabilizer.mpc import MPCShaper
 from stabilizer.predictors import PredictorChoiceError, build_predictor
-from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper, ServoModel, servo_model
+from stabilizer.preview import EXT_MODEL, PAN_MODEL, ClosedLoopModel, LagAwareShaper, servo_model
 from stabilizer.replay import ReplayError, TrackedSession, fill_gaps, recorded_errors, track_session
 from stabilizer.session_meta import SessionError
 from stabilizer.session_reader import read_session
@@ -77,8 +77,8 @@ class ServoModels:
     """The (pan, extension) servo models of --preview, --mpc and the auto horizon, and the
     extension's model file when one was given (its horizon_steps)."""
 
-    pan: ServoModel = PAN_MODEL
-    ext: ServoModel = EXT_MODEL
+    pan: ClosedLoopModel = PAN_MODEL
+    ext: ClosedLoopModel = EXT_MODEL
     ext_file: ModelFile | None = None
 
 

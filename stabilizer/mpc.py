@@ -29,11 +29,11 @@ from scipy.optimize import lsq_linear
 
 from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD, PAN_RANGE_RAD, JointGoal, goal_for
 from stabilizer.loop import Horizon
-from stabilizer.preview import ServoModel
+from stabilizer.preview import ClosedLoopModel
 from sysid.stepinfo import horizon_steps
 
 
-def state_space(model: ServoModel) -> tuple[np.ndarray, np.ndarray]:
+def state_space(model: ClosedLoopModel) -> tuple[np.ndarray, np.ndarray]:
     """Controllable canonical form of B0 / (s^3 + A2 s^2 + A1 s + A0): x = (y, y', y'')."""
     a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-model.a0, -model.a1, -model.a2]])
     b = np.array([0.0, 0.0, model.b0])
@@ -49,7 +49,7 @@ def zoh(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarr
     return e[:n, :n], e[:n, n]
 
 
-def prediction_matrices(model: ServoModel, frame_period_s: float, lead_s: float,
+def prediction_matrices(model: ClosedLoopModel, frame_period_s: float, lead_s: float,
                         n_out: int, n_moves: int) -> tuple[int, np.ndarray, np.ndarray]:
     """(k0, F, G): the response at capture times t + k T, k = k0 .. k0 + n_out - 1, is
     F x + G u for the state x when the next goal acts (t + lead_s) and goals u_0..u_{M-1}
@@ -79,7 +79,7 @@ def prediction_matrices(model: ServoModel, frame_period_s: float, lead_s: float,
 class JointMPC:
     """Receding-horizon goals for one joint over its internal servo model (eq. MPC)."""
 
-    model: ServoModel
+    model: ClosedLoopModel
     frame_period_s: float
     bounds_rad: tuple[float, float]
     lead_s: float | None = None
@@ -128,8 +128,9 @@ class MPCShaper:
     The lead (capture to goal acting) is the extension model's camera delay tau_d
     (docs/reference.md §2) unless given."""
 
-    def __init__(self, pan_model: ServoModel, ext_model: ServoModel, frame_period_s: float,
-                 lead_s: float | None = None, n_out: int = 14, n_moves: int = 5,
+    def __init__(self, pan_model: ClosedLoopModel, ext_model: ClosedLoopModel,
+                 frame_period_s: float, lead_s: float | None = None, n_out: int = 14,
+                 n_moves: int = 5,
                  move_weight: float = 0.5):
         lead_s = ext_model.delay_s if lead_s is None else lead_s
         kw = dict(lead_s=lead_s, n_out=n_out, n_moves=n_moves, move_weight=move_weight)

@@ -18,10 +18,11 @@ import numpy as np
 from stabilizer.kinematics import JointGoal, goal_for
 from stabilizer.loop import Horizon
 from sysid.model_file import ModelFile
+from sysid.paper import TABLE2, TAU_D_S
 
 
 @dataclass(frozen=True)
-class ServoModel:
+class ClosedLoopModel:
     """Closed-loop servo model B0 / (s^3 + A2 s^2 + A1 s + A0) and camera delay tau_d (s)."""
 
     b0: float
@@ -36,18 +37,24 @@ class ServoModel:
         return self.a1 / self.a0
 
 
-PAN_MODEL = ServoModel(4407.3459, 4407.3459, 513.2657, 31.9163)
-EXT_MODEL = ServoModel(1273.4729, 1273.4729, 296.6156, 27.1120, delay_s=0.07648)
-"""docs/reference.md §2: fits reproducing paper Table 2 (DoF-1, DoF-3) and tau_d."""
+def table2_model(servo: str, delay_s: float = 0.0) -> ClosedLoopModel:
+    """The paper's Table 2 closed loop of one servo (unit DC gain: B0 = A0)."""
+    a2, a1, a0 = TABLE2[servo]
+    return ClosedLoopModel(a0, a0, a1, a2, delay_s)
 
 
-def servo_model(f: ModelFile) -> ServoModel:
-    """The ServoModel of a model file read by sysid.model_file.read_model_file."""
+PAN_MODEL = table2_model("MX-64")
+EXT_MODEL = table2_model("MX-28", delay_s=TAU_D_S)
+"""The models used when no sysid file is given: Table 2 (DoF-1, DoF-3) and tau_d."""
+
+
+def servo_model(f: ModelFile) -> ClosedLoopModel:
+    """The ClosedLoopModel of a model file read by sysid.model_file.read_model_file."""
     b0, a0, a1, a2 = f.all_pole()
-    return ServoModel(b0=b0, a0=a0, a1=a1, a2=a2, delay_s=f.delay_s)
+    return ClosedLoopModel(b0=b0, a0=a0, a1=a1, a2=a2, delay_s=f.delay_s)
 
 
-def inverse_goal(q: np.ndarray, dt_s: float, model: ServoModel) -> float:
+def inverse_goal(q: np.ndarray, dt_s: float, model: ClosedLoopModel) -> float:
     """Goal from three predicted joint values q[k-1], q[k], q[k+1] (dt apart): the closed loop
     inverted to second order, u = (A0 q + A1 q' + A2 q'') / B0."""
     qd = (q[2] - q[0]) / (2 * dt_s)
@@ -60,8 +67,8 @@ class LagAwareShaper:
     """--preview: per joint, invert its servo model over the predicted trajectory at its
     horizon (the GoalShaper of stabilizer.loop)."""
 
-    pan_model: ServoModel
-    ext_model: ServoModel
+    pan_model: ClosedLoopModel
+    ext_model: ClosedLoopModel
     frame_period_s: float
 
     def shape(self, predicted_base_xy_m: Callable[[int], np.ndarray], target_xy_m: np.ndarray,

@@ -18,11 +18,10 @@ from stabilizer.loop import LOG_COLUMNS
 from stabilizer.predictors import PredictorChoiceError, check_rate
 from stabilizer.session_reader import read_session
 from sysid.model_file import model_file_from_dict
+from sysid.paper import DOF3_DEN, TABLE2, TAU_D_S
 from sysid.stepinfo import horizon_steps
 
 RATE_HZ = 30.0
-TAU_D_S = 0.07648
-"""docs/reference.md §2: the camera delay of the Table-2 extension model."""
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +37,7 @@ def session_30hz(tmp_path_factory):
 def model_26hz(tmp_path_factory):
     """A sysid model file of the extension, identified for a 26 Hz camera (k = 2 there)."""
     path = tmp_path_factory.mktemp("model") / "ext.json"
-    path.write_text(json.dumps({"num": [1273.4729], "den": [1, 27.1120, 296.6156, 1273.4729],
+    path.write_text(json.dumps({"num": [TABLE2["MX-28"][2]], "den": list(DOF3_DEN),
                                 "delay_s": TAU_D_S, "camera_rate_hz": 26.0,
                                 "horizon_steps": 2}))
     return path
