@@ -25,8 +25,9 @@ from predict.analysis import (
     validate_jobs,
 )
 from predict.ar import ARFitError
-from predict.base import PREDICTORS, make_predictor
+from predict.base import LEARNED, PREDICTORS, available_predictors, make_predictor
 from predict.io import Motion, gap_report, read_motion, resample
+from predict.window import EXTRA_HINT
 
 MIN_TRAIN = 20  # samples
 PER_ORDER = 5  # training samples per AR order at least
@@ -133,6 +134,11 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
     save = clikit.check_output(save, force, "--save")
     plot = clikit.check_output(plot, force, "--plot")
     acf_plot = clikit.check_output(acf_plot, force, "--acf-plot")
+    methods = available_predictors()
+    if method in LEARNED and method not in methods:
+        raise BadInput(EXTRA_HINT)
+    if method in ("all", "best") and len(methods) < len(PREDICTORS) + len(LEARNED):
+        click.echo(f"warning: {', '.join(LEARNED)} skipped: {EXTRA_HINT}", err=True)
     if demean and len(files) > 1:
         raise BadInput("--demean needs a single training recording")
 
@@ -185,9 +191,9 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
     failures = []
     chosen = None
     if method in ("all", "best"):
-        chosen, scores = choose_method(train, rate, horizon, list(PREDICTORS), **opts)
+        chosen, scores = choose_method(train, rate, horizon, list(methods), **opts)
         out["selection_mae_cm"] = scores
-    names = list(PREDICTORS) if method == "all" else [chosen if method == "best" else method]
+    names = list(methods) if method == "all" else [chosen if method == "best" else method]
     entries, fitted = {}, {}
     for name in names:
         try:
@@ -232,10 +238,10 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
 @click.option("--marker", default=None, help="Marker name in a .trc file (e.g. centelbow).")
 @click.option("--horizon", "-k", type=POSITIVE_INT, default=2, show_default=True,
               help="Prediction horizon (frames).")
-@click.option("--method", type=click.Choice([*PREDICTORS, "best", "all"]), default="ar",
-              show_default=True,
+@click.option("--method", type=click.Choice([*PREDICTORS, *LEARNED, "best", "all"]),
+              default="ar", show_default=True,
               help="A predictor; 'best' (chosen by inner validation on the training data) or "
-                   "'all' (compare every method).")
+                   "'all' (compare every method; transformer and mlp need torch).")
 @click.option("--max-order", type=POSITIVE_INT, default=20, show_default=True,
               help="Largest AR order for BIC.")
 @click.option("--order", type=POSITIVE_INT, default=None, help="Fix the AR order instead of BIC.")
