@@ -4,10 +4,12 @@ off on both emulated servos; the emulated arm stabilizes like the in-process sim
 session recorded from a video file opened as a camera evaluates to the live run's numbers."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -129,6 +131,21 @@ def test_video_file_as_camera_records_a_session_that_evaluates_the_same(tmp_path
     assert again.returncode == 2 and "exists" in again.stderr
 
 
+def _wait_for_open(proc: subprocess.Popen, link: Path, timeout_s: float = 90.0) -> None:
+    """Return once proc holds the pty behind link open (it has imported and opened the bus)."""
+    device = os.path.realpath(link)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            fds = os.listdir(f"/proc/{proc.pid}/fd")
+            if any(os.path.realpath(f"/proc/{proc.pid}/fd/{fd}") == device for fd in fds):
+                return
+        except OSError:
+            pass
+        time.sleep(0.1)
+    raise AssertionError(f"stabilize did not open {device} within {timeout_s} s")
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_ctrl_c_or_kill_of_stabilize_turns_torque_off(tmp_path, sig):
     emu, link, sock = _emulator(tmp_path, "--camera-link", str(tmp_path / "cam.sock"),
@@ -137,7 +154,8 @@ def test_ctrl_c_or_kill_of_stabilize_turns_torque_off(tmp_path, sig):
                             str(link), "--baud", "1000000", "--camera-device", f"stream:{sock}",
                             "--duration", "30", "--predict", "none"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)  # startup (slow on a loaded machine) and a few seconds of loop
+    _wait_for_open(run, link)  # imports take seconds on a loaded machine: wait for the port
+    time.sleep(2.0)  # a few seconds of loop
     assert run.poll() is None
     run.send_signal(sig)
     _, err = run.communicate(timeout=20)
