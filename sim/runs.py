@@ -150,7 +150,7 @@ def step_tracker(sim: SimBackend):
 
 def record_session(out: Path, cfg: SimConfig, hold_motors: bool, step: tuple[str, float] | None,
                    force: bool, progress: Callable[[float], None] | None = None) -> SimBackend:
-    """Run the simulator with the rendered camera and write a recorded session (DESIGN.md):
+    """Run the simulator with the rendered camera and write a recorded session (docs/design.md):
     video, frames.csv, truth.csv at the capture times, motors.csv at the bus samples."""
     if step is not None:
         pan0, ext0 = step_start(*step)

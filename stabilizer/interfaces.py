@@ -1,4 +1,4 @@
-"""The small interfaces between the parts of the data path (DESIGN.md):
+"""The small interfaces between the parts of the data path (docs/design.md):
 frame source -> tracker -> predictor -> kinematics -> actuators -> log.
 
 Every backend (simulator, recorded session, live camera, real servos) implements these;

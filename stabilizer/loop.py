@@ -1,4 +1,4 @@
-"""The closed loop of DESIGN.md, as one function over the interfaces:
+"""The closed loop of docs/design.md, as one function over the interfaces:
 frame -> tracker -> predictor (k frames ahead, per joint) -> eq. 1 IK -> clamp (counted)
 -> actuators -> log of every tick.
 

@@ -1,4 +1,4 @@
-"""The identified model as a value, and its JSON form (the DESIGN.md model file).
+"""The identified model as a value, and its JSON form (the docs/design.md model file).
 
 Complex poles and zeros are stored as ``[re, im]`` pairs; polynomials in descending powers
 of s; ``delay_ci_s`` is ``[low, high]`` or null when the delay was not estimated.
@@ -66,7 +66,7 @@ class Model:
         return np.roots(self.num) if np.size(self.num) > 1 else np.array([], dtype=complex)
 
     def to_dict(self) -> dict:
-        """JSON-ready dict (DESIGN.md model-file keys plus covariance and provenance)."""
+        """JSON-ready dict (docs/design.md model-file keys plus covariance and provenance)."""
         return {
             "format": FORMAT,
             "num": [float(v) for v in self.num],

@@ -29,7 +29,7 @@ class StepInfo:
     bandwidth_hz: float
 
     def to_dict(self) -> dict:
-        """Plain dict with the DESIGN.md key names."""
+        """Plain dict with the docs/design.md key names."""
         return asdict(self)
 
 
