@@ -103,11 +103,14 @@ def build_predictor(name: str, horizons: tuple[int, ...], training_xy_m: np.ndar
     if training_xy_m is None or rate_hz is None:
         raise PredictorChoiceError(f"predictor {name!r} needs a training series or --predictor")
     check_rate(rate_hz, frame_period_s, f"predictor {name!r}: training data")
+    # The paper's convention (deviations from the first sample, no mean removed, no online
+    # gate): the closed-loop figures of the README are measured with it.
     try:
         if name == "direct":
-            return PerHorizon({h: make_predictor("direct", horizon=h).fit(training_xy_m, rate_hz)
+            return PerHorizon({h: make_predictor("direct", horizon=h, demean=False)
+                               .fit(training_xy_m, rate_hz)
                                for h in sorted(set(horizons)) if h > 0})
-        return make_predictor(name).fit(training_xy_m, rate_hz)
+        return make_predictor(name, demean=False).fit(training_xy_m, rate_hz)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise PredictorChoiceError(f"cannot fit {name} on {len(training_xy_m)} training "
                                    f"samples: {exc}") from None
