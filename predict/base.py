@@ -8,6 +8,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from predict.ar import max_root_modulus
 from predict.kalman import KalmanPredictor
 from predict.predictors import FORMAT, HoldPredictor, LinearPredictor
 from predict.rls import RLSPredictor
@@ -66,10 +67,57 @@ def make_predictor(name: str, **kwargs) -> Predictor:
     raise ValueError(f"unknown predictor {name!r}; choose from {', '.join(PREDICTORS)}")
 
 
+MAX_RATE_HZ = 10_000.0
+"""Largest sample rate a predictor file may claim (a camera or a mocap system, not a typo)."""
+
+
+def _non_finite(value, where: str = "") -> str | None:
+    """The path of the first non-finite or non-numeric-where-numeric value, or None."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            bad = _non_finite(v, f"{where}.{k}" if where else str(k))
+            if bad:
+                return bad
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            bad = _non_finite(v, f"{where}[{i}]")
+            if bad:
+                return bad
+    elif isinstance(value, float) and not np.isfinite(value):
+        return where
+    return None
+
+
+def check_predictor_dict(d: dict) -> None:
+    """ValueError naming the field unless a saved predictor is usable: finite numbers, a
+    positive rate and stationary AR fits (an unstable model would drive the arm away)."""
+    bad = _non_finite(d)
+    if bad:
+        raise ValueError(f"field {bad} is not a finite number")
+    rate = d.get("rate_hz")
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) \
+            or not 0 < rate <= MAX_RATE_HZ:
+        raise ValueError(f"field rate_hz must be a number in (0, {MAX_RATE_HZ:g}] Hz, "
+                         f"got {rate!r}")
+    fits = d.get("fits")
+    if isinstance(fits, dict):
+        for ax, fit in fits.items():
+            coefs = fit.get("coefs") if isinstance(fit, dict) else None
+            if not isinstance(coefs, list) or not all(
+                    isinstance(a, (int, float)) and not isinstance(a, bool) for a in coefs):
+                raise ValueError(f"field fits.{ax}.coefs must be a list of numbers")
+            root = max_root_modulus(np.asarray(coefs, float)) if coefs else 0.0
+            if root >= 1.0:
+                raise ValueError(f"field fits.{ax}.coefs: unstable AR model (largest root "
+                                 f"modulus {root:.3f} >= 1)")
+
+
 def load_predictor(d: dict) -> Predictor:
-    """Rebuild a fitted predictor from its to_dict() (e.g. a `predict --save` file)."""
+    """Rebuild a fitted predictor from its to_dict() (e.g. a `predict --save` file); ValueError
+    naming the field when the file is not a usable predictor (`check_predictor_dict`)."""
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise ValueError(f"not a predictor file (expected format {FORMAT!r})")
+    check_predictor_dict(d)
     name = d.get("name")
     if name == "hold":
         return HoldPredictor.from_dict(d)

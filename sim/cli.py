@@ -113,6 +113,7 @@ def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, no
     from sim.motion import MotionError
     from sim.runs import JOINTS, record_session
     from stabilizer.session_meta import SessionError
+    from stabilizer.session_writer import check_replaceable
 
     step = None
     if step_spec is not None:
@@ -126,6 +127,11 @@ def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, no
         if joint not in JOINTS:
             raise BadInput(f"--step joint must be one of {JOINTS}, got {joint!r}")
     clikit.check_output(output, force, "--output", directory=True)
+    if output.exists():
+        try:
+            check_replaceable(output)
+        except SessionError as exc:
+            raise BadInput(f"--output {exc}") from None
     try:
         cfg = SimConfig(motion=motion, seed=seed, camera="render", duration_s=duration_s,
                         blur=not no_blur, noise_grey=noise)

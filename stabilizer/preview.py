@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from stabilizer.kinematics import JointGoal, goal_for
+from sysid.model_file import check_model_dict
 from sysid.paper import TABLE2, TAU_D_S
 
 
@@ -79,11 +80,10 @@ def read_model_file(path: Path) -> tuple[ClosedLoopModel, dict]:
         raise ModelFileError(f"{path}: cannot read model file ({exc.strerror})") from None
     except json.JSONDecodeError as exc:
         raise ModelFileError(f"{path}: invalid JSON ({exc.msg} at line {exc.lineno})") from None
-    if not isinstance(d, dict):
-        raise ModelFileError(f"{path}: model file must hold a JSON object")
     try:
+        check_model_dict(d)  # one validation for every model-file reader
         return model_from_dict(d), d
-    except ModelFileError as exc:
+    except ValueError as exc:  # ModelFileError included
         raise ModelFileError(f"{path}: {exc}") from None
 
 

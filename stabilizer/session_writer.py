@@ -1,11 +1,14 @@
 """Writing a recorded session (layout in `stabilizer.session_meta`) frame by frame.
 
 Sessions are written atomically (a hidden temporary directory beside the target, renamed at
-the end) and never replace an existing directory unless `force=True`.
+the end, removed on any failure or interrupt) with the permissions the umask gives, and never
+replace an existing directory unless `force=True` -- and even then only a directory this tool
+wrote (`check_replaceable`): anything else may hold the user's data (issue 14).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -16,8 +19,47 @@ import numpy as np
 
 from stabilizer.csv_table import write_csv
 from stabilizer.interfaces import Frame
-from stabilizer.session_meta import FRAMES, MOTORS, SESSION_JSON, TRUTH, SessionError, SessionMeta
+from stabilizer.session_meta import (
+    FRAMES,
+    MOTORS,
+    SESSION_JSON,
+    TRUTH,
+    VIDEO_NAMES,
+    SessionError,
+    SessionMeta,
+)
 from stabilizer.session_video import open_video_writer
+
+SESSION_FILES = frozenset({SESSION_JSON, FRAMES.name, MOTORS.name, TRUTH.name, *VIDEO_NAMES})
+"""Every name a session directory written by `SessionWriter` may hold."""
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def check_replaceable(target: Path) -> None:
+    """SessionError unless ``target`` may be replaced by a new session: an empty directory, or
+    one holding a session.json that parses as a session and nothing but session files."""
+    target = Path(target)
+    if target.is_symlink() or (target.exists() and not target.is_dir()):
+        raise SessionError(f"{target}: is not a directory; refusing to replace it with a "
+                           "session")
+    entries = sorted(p.name for p in target.iterdir())
+    if not entries:
+        return
+    foreign = [n for n in entries if n not in SESSION_FILES]
+    if foreign or SESSION_JSON not in entries:
+        what = f"holds {', '.join(foreign[:3])}" if foreign else f"has no {SESSION_JSON}"
+        raise SessionError(f"{target}: not a session directory ({what}); refusing to replace "
+                           "it even with --force")
+    try:
+        SessionMeta.from_dict(json.loads((target / SESSION_JSON).read_text()))
+    except (SessionError, ValueError, OSError) as exc:
+        raise SessionError(f"{target}: its {SESSION_JSON} is not a valid session ({exc}); "
+                           "refusing to replace it even with --force") from None
 
 
 class SessionWriter:
@@ -31,11 +73,15 @@ class SessionWriter:
         self.target = Path(target)
         self.meta = meta.validate()
         self.force = force
-        if self.target.exists() and not force:
-            raise SessionError(f"{self.target} exists (use force to overwrite)")
+        if self.target.exists() or self.target.is_symlink():
+            if not force:
+                raise SessionError(f"{self.target} exists (use --force to overwrite)")
+            check_replaceable(self.target)
         parent = self.target.parent
-        parent.mkdir(parents=True, exist_ok=True)
+        if not parent.is_dir():
+            raise SessionError(f"{self.target}: directory {parent} does not exist")
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", dir=parent))
+        os.chmod(self._tmp, 0o777 & ~_umask())  # mkdtemp made it 0700
         self._video = open_video_writer(self._tmp / meta.video,
                                         (meta.frame_width, meta.frame_height),
                                         meta.nominal_rate_hz)
@@ -63,6 +109,13 @@ class SessionWriter:
 
     def close(self) -> Path:
         """Finish the files and rename the temporary directory onto the target."""
+        try:
+            return self._commit()
+        except BaseException:
+            self.abort()
+            raise
+
+    def _commit(self) -> Path:
         self._video.release()
         frames = np.column_stack([np.arange(len(self._frame_t)), self._frame_t]) \
             if self._frame_t else np.zeros((0, 2))
@@ -74,8 +127,8 @@ class SessionWriter:
         (self._tmp / SESSION_JSON).write_text(self.meta.to_json())
         if self.target.exists():
             if not self.force:
-                self.abort()
-                raise SessionError(f"{self.target} appeared while writing (use force)")
+                raise SessionError(f"{self.target} appeared while writing (use --force)")
+            check_replaceable(self.target)
             old = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.old.", dir=self.target.parent))
             os.replace(self.target, old / "x")
             os.replace(self._tmp, self.target)

@@ -52,12 +52,9 @@ def _load_dynamics(path: str):
     except json.JSONDecodeError as exc:
         raise BadInput(f"--dynamics {path}: not JSON ({exc.msg} at line {exc.lineno})") from None
     try:
-        poles, zeros = dynamics_from_dict(d)
+        return dynamics_from_dict(d)
     except (KeyError, TypeError, ValueError) as exc:
-        raise BadInput(f"--dynamics {path}: not a model file (missing or bad {exc})") from None
-    if np.any(poles.real >= 0):
-        raise BadInput(f"--dynamics {path}: model has unstable poles")
-    return poles, zeros
+        raise BadInput(f"--dynamics {path}: not a usable model file ({exc})") from None
 
 
 def _poly(coeffs) -> str:

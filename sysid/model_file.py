@@ -14,6 +14,76 @@ import numpy as np
 from sysid.stepinfo import StepInfo
 
 FORMAT = "sysid-model/1"
+MAX_DELAY_S = 5.0
+"""Longest dead time a model file may hold: the servos' is ~0.1 s (docs/reference.md); seconds
+of delay mean a unit mistake, and the prediction horizon would be absurd."""
+MAX_HORIZON_STEPS = 1000
+
+
+def _numbers(d: dict, key: str, required: bool = True) -> np.ndarray | None:
+    """Field ``key`` as a finite float vector, or ValueError naming it."""
+    if key not in d:
+        if required:
+            raise ValueError(f"field {key} is missing")
+        return None
+    v = d[key]
+    items = v if isinstance(v, list) else [v]
+    flat = [x for item in items for x in (item if isinstance(item, list) else [item])]
+    if not flat or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in flat):
+        if key == "zeros" and not flat:
+            return np.zeros(0)
+        raise ValueError(f"field {key} must be a non-empty list of numbers, got {v!r}")
+    arr = np.asarray(flat, float)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"field {key} holds a non-finite number ({v!r})")
+    return arr
+
+
+def check_model_dict(d) -> None:
+    """ValueError naming the field unless ``d`` is a model the code can use: finite num/den,
+    fewer zeros than poles, A0 != 0, every pole in the left half plane, 0 <= delay_s <=
+    MAX_DELAY_S, positive rates and a sane horizon."""
+    if not isinstance(d, dict):
+        raise ValueError("a model file must hold a JSON object")
+    num = np.trim_zeros(_numbers(d, "num"), "f")
+    den = np.trim_zeros(_numbers(d, "den"), "f")
+    if den.size < 2:
+        raise ValueError(f"field den must be a polynomial of degree >= 1, got {d['den']!r}")
+    if num.size == 0:
+        raise ValueError("field num is all zeros (no gain)")
+    if num.size >= den.size:
+        raise ValueError(f"fields num/den: {num.size - 1} zeros but {den.size - 1} poles "
+                         "(need fewer zeros than poles)")
+    if den[-1] == 0:
+        raise ValueError("field den: A0 (the constant term) is 0, a pole at s = 0")
+    poles = np.roots(den)
+    if np.any(poles.real >= 0):
+        raise ValueError(f"field den: unstable (pole {poles[np.argmax(poles.real)]:.4g} not in "
+                         "the left half plane)")
+    if "poles" in d:
+        _numbers(d, "poles")
+        p = _complex(d["poles"])
+        z = _complex(d.get("zeros") or [])
+        if np.any(p.real >= 0):
+            raise ValueError("field poles: a pole is not in the left half plane")
+        if z.size >= p.size:
+            raise ValueError(f"fields poles/zeros: {z.size} zeros but {p.size} poles")
+    delay = d.get("delay_s", 0.0)
+    if delay is not None:
+        if isinstance(delay, bool) or not isinstance(delay, (int, float)) \
+                or not np.isfinite(delay) or not 0 <= delay <= MAX_DELAY_S:
+            raise ValueError(f"field delay_s must be seconds in [0, {MAX_DELAY_S:g}], "
+                             f"got {delay!r}")
+    for key in ("sample_rate_hz", "camera_rate_hz"):
+        r = d.get(key)
+        if r is not None and (isinstance(r, bool) or not isinstance(r, (int, float))
+                              or not np.isfinite(r) or r <= 0):
+            raise ValueError(f"field {key} must be a positive number of Hz, got {r!r}")
+    k = d.get("horizon_steps")
+    if k is not None and (isinstance(k, bool) or not isinstance(k, int)
+                          or not 0 <= k <= MAX_HORIZON_STEPS):
+        raise ValueError(f"field horizon_steps must be an integer in [0, {MAX_HORIZON_STEPS}], "
+                         f"got {k!r}")
 
 
 def _pairs(z) -> list[list[float]]:
@@ -88,6 +158,7 @@ class Model:
     @classmethod
     def from_dict(cls, d: dict) -> Model:
         """Inverse of to_dict; raises KeyError/ValueError/TypeError on a malformed dict."""
+        check_model_dict(d)
         si = d["step_info"]
         ci = d.get("delay_ci_s")
         return cls(
@@ -114,7 +185,9 @@ class Model:
 
 
 def dynamics_from_dict(d: dict) -> tuple[np.ndarray, np.ndarray]:
-    """(poles, zeros) of a model-file dict: the ``poles``/``zeros`` lists, else roots of den/num."""
+    """(poles, zeros) of a model-file dict: the ``poles``/``zeros`` lists, else roots of den/num
+    (ValueError naming the field when the model is unusable, `check_model_dict`)."""
+    check_model_dict(d)
     if "poles" in d:
         poles = _complex(d["poles"])
         zeros = _complex(d.get("zeros", []))
