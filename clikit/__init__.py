@@ -14,8 +14,17 @@ One small layer, importing nothing of the project, so that the pure-numerics pac
 - one CSV column reader with one input error carrying FILE:LINE (`clikit.csvread`).
 """
 
-from clikit.csvread import MISSING_CELLS, Table, read_columns
+from clikit.csvread import (
+    MAX_ABS_TIME_S,
+    MISSING_CELLS,
+    ROWS_OPTION,
+    Table,
+    check_magnitude,
+    check_seconds,
+    read_columns,
+)
 from clikit.errors import (
+    COMMANDS,
     EXIT_BAD_INPUT,
     EXIT_CODES_HELP,
     EXIT_FAILED_CHECK,
@@ -25,6 +34,7 @@ from clikit.errors import (
     BadInput,
     FailedCheck,
     InputFileError,
+    epilog,
 )
 from clikit.options import (
     CONTEXT_SETTINGS,
@@ -43,10 +53,11 @@ from clikit.output import atomic_path, check_output, save_png, write_atomic
 from clikit.runner import run
 
 __all__ = [
-    "BadInput", "CONTEXT_SETTINGS", "EXIT_BAD_INPUT", "EXIT_CODES_HELP", "EXIT_FAILED_CHECK",
-    "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK", "FailedCheck", "FiniteFloat",
-    "InputFileError", "IntList", "MISSING_CELLS", "NON_NEGATIVE_FLOAT", "NON_NEGATIVE_INT",
-    "POSITIVE_FLOAT", "POSITIVE_INT", "Table", "atomic_path", "check_output", "duration_option",
-    "force_option", "json_option", "read_columns", "run", "save_png", "seed_option",
-    "write_atomic",
+    "BadInput", "COMMANDS", "CONTEXT_SETTINGS", "EXIT_BAD_INPUT", "EXIT_CODES_HELP",
+    "EXIT_FAILED_CHECK", "EXIT_INTERNAL", "EXIT_INTERRUPTED", "EXIT_OK", "FailedCheck",
+    "FiniteFloat",
+    "InputFileError", "IntList", "MAX_ABS_TIME_S", "MISSING_CELLS", "NON_NEGATIVE_FLOAT",
+    "NON_NEGATIVE_INT", "POSITIVE_FLOAT", "POSITIVE_INT", "ROWS_OPTION", "Table", "atomic_path",
+    "check_magnitude", "check_output", "check_seconds", "duration_option", "epilog", "force_option",
+    "json_option", "read_columns", "run", "save_png", "seed_option", "write_atomic",
 ]

@@ -18,6 +18,13 @@ from clikit.errors import InputFileError
 MISSING_CELLS = frozenset({"", "nan", "na", "null"})
 """Cells read as a missing value (NaN) when the caller allows missing values."""
 
+MAX_ABS_TIME_S = 1e10
+"""Largest time stamp accepted as seconds: Unix seconds (1.7e9) pass, milliseconds or
+nanoseconds since an epoch (1.7e12, 1.7e18) are unit mistakes."""
+
+ROWS_OPTION = "--max-rows"
+"""The option every command that reads a large CSV offers to raise its row limit."""
+
 
 @dataclass(frozen=True)
 class Table:
@@ -51,6 +58,23 @@ def _lines(path: Path) -> Iterator[tuple[int, str]]:
         raise InputFileError(path, f"not a UTF-8 text file (byte {exc.start})") from None
     except OSError as exc:
         raise InputFileError(path, f"cannot read ({exc.strerror or exc})") from None
+
+
+def _quick_data_lines(path: Path) -> int:
+    """Number of lines that are neither blank nor ``#`` comments, counted on raw bytes (a
+    10-million-row file in well under a second, without parsing it)."""
+    n = 0
+    last = b"\n"
+    try:
+        with path.open("rb") as fh:
+            while chunk := fh.read(1 << 22):
+                text = last + chunk
+                n += text.count(b"\n") - text.count(b"\n#") - text.count(b"\n\n") \
+                    - text.count(b"\n\r\n")
+                last = chunk[-1:]
+    except OSError:
+        return 0  # the reader proper reports it
+    return n + (last != b"\n")
 
 
 def _rows(path: Path) -> Iterator[tuple[int, list[str]]]:
@@ -101,6 +125,11 @@ def read_columns(path: str | Path, columns: Sequence[str], *, all_columns: bool 
     are refused.
     """
     path = Path(path)
+    if max_rows is not None and path.is_file():
+        n = _quick_data_lines(path) - 1  # the header
+        if n > max_rows:
+            raise InputFileError(path, f"{n} data rows, more than the limit of {max_rows}; "
+                                       f"raise it with {ROWS_OPTION} N or decimate the file")
     rows = _rows(path)
     expected = ",".join(columns)
     first = next(rows, None)
@@ -123,7 +152,8 @@ def read_columns(path: str | Path, columns: Sequence[str], *, all_columns: bool 
             raise InputFileError(path, f"{len(fields)} fields, header has {len(header)}",
                                  lineno)
         if max_rows is not None and len(data) >= max_rows:
-            raise InputFileError(path, f"more than {max_rows} data rows (the limit)")
+            raise InputFileError(path, f"more than {max_rows} data rows, the limit; raise it "
+                                       f"with {ROWS_OPTION} N or decimate the file")
         data.append([_value(path, lineno, c, fields[i] if i < len(fields) else "",
                             allow_missing) for c, i in zip(names, index, strict=True)])
         lines.append(lineno)
@@ -132,3 +162,31 @@ def read_columns(path: str | Path, columns: Sequence[str], *, all_columns: bool 
     arr = np.array(data, dtype=float).reshape(len(data), len(names))
     return Table(path, tuple(header), {c: arr[:, j] for j, c in enumerate(names)},
                  np.array(lines, dtype=int))
+
+
+def check_seconds(path: str | Path, t_s: np.ndarray, column: str = "t",
+                  max_step_s: float = 1.0) -> None:
+    """InputFileError unless the time column looks like seconds: no |t| beyond MAX_ABS_TIME_S
+    (epoch milliseconds), a median step of at most max_step_s (a record in milliseconds
+    would otherwise be resampled to millions of samples)."""
+    t = np.asarray(t_s, float)
+    if t.size and np.nanmax(np.abs(t)) > MAX_ABS_TIME_S:
+        raise InputFileError(path, f"column {column}: time {np.nanmax(np.abs(t)):.4g} is not "
+                                   f"seconds (more than {MAX_ABS_TIME_S:g} s; milliseconds or "
+                                   "nanoseconds since an epoch?)")
+    if t.size > 1:
+        step = float(np.nanmedian(np.diff(t)))
+        if step > max_step_s:
+            raise InputFileError(path, f"column {column}: median time step {step:g} s is longer "
+                                       f"than {max_step_s:g} s; times must be seconds "
+                                       "(milliseconds?)")
+
+
+def check_magnitude(path: str | Path, values: np.ndarray, column: str, limit: float,
+                    unit: str) -> None:
+    """InputFileError when a column holds a value beyond +-limit (a unit mistake or garbage
+    that would only overflow the numerics)."""
+    v = np.asarray(values, float)
+    if v.size and np.nanmax(np.abs(v)) > limit:
+        raise InputFileError(path, f"column {column}: value {np.nanmax(np.abs(v)):.4g} beyond "
+                                   f"+-{limit:g} {unit} (wrong unit?)")

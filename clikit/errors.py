@@ -17,7 +17,23 @@ EXIT_INTERRUPTED = 130
 
 EXIT_CODES_HELP = ("Exit codes: 0 ok, 2 bad input or usage, 3 the computation failed its own "
                    "checks, 130 interrupted (Ctrl-C or SIGTERM), 1 internal error.")
-"""The epilog every command's --help shows."""
+"""The first paragraph of the epilog every command's --help shows (`epilog`)."""
+
+COMMANDS = {
+    "sysid": "identify a servo model from a step response",
+    "predict": "fit and validate predictors of the wearer's motion",
+    "sim": "simulated step tests, recorded sessions and the bus emulator",
+    "stabilize": "run the stabilizing loop: simulator, replay or hardware",
+    "stabilize-calibrate": "calibrate the camera against the plane",
+}
+"""The console scripts (pyproject.toml [project.scripts]), as --help names them."""
+
+
+def epilog(prog: str) -> str:
+    """--help epilog: the exit codes and the other console scripts by name."""
+    others = "; ".join(f"{name} ({what})" for name, what in COMMANDS.items()
+                       if name != prog.split()[0])
+    return f"{EXIT_CODES_HELP}\n\nOther commands: {others}."
 
 
 class BadInput(ValueError):

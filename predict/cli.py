@@ -26,7 +26,14 @@ from predict.analysis import (
 )
 from predict.ar import ARFitError
 from predict.base import PREDICTORS, make_predictor
-from predict.io import Motion, gap_report, read_motion, resample
+from predict.io import (
+    MAX_SAMPLES,
+    Motion,
+    check_resample,
+    gap_report,
+    read_motion,
+    resample,
+)
 
 MIN_TRAIN = 20  # samples
 PER_ORDER = 5  # training samples per AR order at least
@@ -127,7 +134,7 @@ def _clean(o):
 
 
 def run(files, marker, horizon, method, max_order, order, rate, validate_files, split,
-        demean, adjusted, as_json, plot, acf_plot, save, force) -> None:
+        demean, adjusted, as_json, plot, acf_plot, save, force, max_rows=MAX_SAMPLES) -> None:
     """Fit, validate and report; BadInput for unusable input, FailedCheck after the report
     when a method failed its checks."""
     save = clikit.check_output(save, force, "--save")
@@ -137,7 +144,9 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
         raise BadInput("--demean needs a single training recording")
 
     def load(f) -> Motion:
-        m = resample(read_motion(f, marker), rate)
+        raw = read_motion(f, marker, max_rows)
+        check_resample(raw, rate, max_rows)
+        m = resample(raw, rate)
         for w in m.warnings:
             click.echo(f"{PROG}: warning: {f}: {w}", err=True)
         return m
@@ -227,7 +236,7 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
         raise FailedCheck("; ".join(failures))
 
 
-@click.command(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.EXIT_CODES_HELP)
+@click.command(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG))
 @click.argument("files", nargs=-1, required=True, type=click.Path())
 @click.option("--marker", default=None, help="Marker name in a .trc file (e.g. centelbow).")
 @click.option("--horizon", "-k", type=POSITIVE_INT, default=2, show_default=True,
@@ -253,6 +262,9 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
 @click.option("--plot", type=click.Path(path_type=Path), help="Fig. 14: prediction vs truth (PNG).")
 @click.option("--acf-plot", type=click.Path(path_type=Path), help="Fig. 13: ACF and PACF (PNG).")
 @click.option("--save", type=click.Path(path_type=Path), help="Write the fitted predictor (JSON).")
+@click.option("--max-rows", type=POSITIVE_INT, default=MAX_SAMPLES, show_default=True,
+              help="Refuse recordings with more rows, or more samples after resampling "
+                   "(time and memory grow faster than the length).")
 @clikit.force_option
 def cli(**kw):
     """Fit and validate predictors of the base motion in FILES (motion CSV t,x,y in metres,

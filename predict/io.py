@@ -11,11 +11,28 @@ from pathlib import Path
 
 import numpy as np
 
-from clikit import MISSING_CELLS, BadInput, InputFileError, read_columns, write_atomic
+from clikit import (
+    MISSING_CELLS,
+    ROWS_OPTION,
+    BadInput,
+    InputFileError,
+    check_magnitude,
+    check_seconds,
+    read_columns,
+    write_atomic,
+)
 from predict.base import Predictor, load_predictor
 
 IRREGULAR_REL = 0.05  # timestamp spread (max-min of dt, relative to the median) that warns
 GAP_FACTOR = 1.5  # a time step this many median periods long is a gap, not interpolated
+MAX_SAMPLES = 100_000
+"""Default limit on the rows of a recording and on the samples after resampling
+(`--max-rows`): 64 min at 26 Hz. The ADF test and the order search grow superlinearly
+(issue 14: 200k samples took 83 s and 6.3 GB in the ADF alone)."""
+MAX_ABS_POSITION_M = 100.0
+"""Largest |x| or |y| accepted as plane metres (a file in millimetres fails here)."""
+MAX_STEP_S = 1.0
+"""Longest median time step of a motion recording (a camera or mocap runs at >= 1 Hz)."""
 
 
 @dataclass
@@ -43,9 +60,13 @@ def _float(s: str) -> float:
     return v
 
 
-def read_motion_csv(path: Path, cols: tuple[str, str, str] = ("t", "x", "y")) -> Motion:
+def read_motion_csv(path: Path, cols: tuple[str, str, str] = ("t", "x", "y"),
+                    max_rows: int | None = MAX_SAMPLES) -> Motion:
     """Motion CSV: header row with `t,x,y` (metres), `#` comment lines; empty cell = missing."""
-    table = read_columns(path, cols, allow_missing=True, min_rows=0)
+    table = read_columns(path, cols, allow_missing=True, min_rows=0, max_rows=max_rows)
+    check_seconds(path, table[cols[0]], cols[0], MAX_STEP_S)
+    for c in cols[1:]:
+        check_magnitude(path, table[c], c, MAX_ABS_POSITION_M, "m")
     return Motion(table[cols[0]], np.column_stack([table[cols[1]], table[cols[2]]]),
                   str(path))
 
@@ -87,11 +108,15 @@ def read_trc(path: Path, marker: str) -> Motion:
     if not rows:
         raise BadInput(f"{path}: no data rows")
     d = np.asarray(rows)
+    check_seconds(path, d[:, 0], "Time", MAX_STEP_S)
+    check_magnitude(path, d[:, 1:] * scale, marker, MAX_ABS_POSITION_M, "m")
     return Motion(d[:, 0], d[:, 1:] * scale, f"{path}:{marker}")
 
 
-def read_motion(path: str | Path, marker: str | None = None) -> Motion:
-    """Any supported recording: .trc (needs marker), session directory (truth.csv), CSV."""
+def read_motion(path: str | Path, marker: str | None = None,
+                max_rows: int | None = MAX_SAMPLES) -> Motion:
+    """Any supported recording: .trc (needs marker), session directory (truth.csv), CSV;
+    at most max_rows rows."""
     p = Path(path)
     if not p.exists():
         raise InputFileError(p, "no such file or directory")
@@ -100,15 +125,32 @@ def read_motion(path: str | Path, marker: str | None = None) -> Motion:
         if not truth.exists():
             raise BadInput(f"{p}: session directory without truth.csv "
                              "(camera sessions need the tracker: use `stabilize`)")
-        m = read_motion_csv(truth, ("t", "base_x", "base_y"))
+        m = read_motion_csv(truth, ("t", "base_x", "base_y"), max_rows)
     elif p.suffix.lower() == ".trc":
         if not marker:
             raise BadInput(f"{p}: a .trc file needs --marker NAME")
         m = read_trc(p, marker)
+        if max_rows is not None and len(m.t_s) > max_rows:
+            raise InputFileError(p, f"{len(m.t_s)} frames, more than the limit of {max_rows}; "
+                                    f"raise it with {ROWS_OPTION} N or decimate the file")
     else:
-        m = read_motion_csv(p)
+        m = read_motion_csv(p, max_rows=max_rows)
     check_motion(m)
     return m
+
+
+def resampled_count(m: Motion, rate_hz: float) -> int:
+    """Number of samples `resample` gives at rate_hz (computed before allocating them)."""
+    return int(np.floor((m.t_s[-1] - m.t_s[0]) * rate_hz + 1e-9)) + 1
+
+
+def check_resample(m: Motion, rate_hz: float, max_samples: int | None = MAX_SAMPLES) -> None:
+    """BadInput when resampling m at rate_hz would give more than max_samples samples."""
+    n = resampled_count(m, rate_hz)
+    if max_samples is not None and n > max_samples:
+        raise BadInput(f"{m.source}: {m.t_s[-1] - m.t_s[0]:g} s at {rate_hz:g} Hz is {n} "
+                       f"samples, more than the limit of {max_samples}; raise it with "
+                       f"{ROWS_OPTION} N, lower --rate, or cut the recording")
 
 
 def check_motion(m: Motion) -> None:

@@ -23,14 +23,14 @@ MAX_DURATION_S = 3600.0
 """Longest simulated run a command accepts (an hour of 26 Hz frames is already 94k frames)."""
 
 
-@click.group(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.EXIT_CODES_HELP,
+@click.group(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG),
              help="Simulator of the wearable arm: step tests and recorded camera sessions.")
 def cli() -> None:
     pass
 
 
 @cli.command(help="Step one joint and write the response as a CSV (t,u,y) for sysid.",
-             epilog=clikit.EXIT_CODES_HELP)
+             epilog=clikit.epilog(PROG))
 @click.option("--joint", type=click.Choice(["pan", "extension"]), required=True)
 @click.option("--amplitude", type=FiniteFloat(), default=None,
               help="step size in rad of the joint's motor (default 0.2 pan, 1.0 extension)")
@@ -89,7 +89,7 @@ def step(joint, amplitude, sensor, duration_s, seed, rate, camera_mode, profile_
 
 
 @cli.command(help="Record a camera session (video, frames.csv, truth.csv, motors.csv, "
-                  "session.json).", epilog=clikit.EXIT_CODES_HELP)
+                  "session.json).", epilog=clikit.epilog(PROG))
 @click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
               help="session directory to create")
 @clikit.duration_option(60.0, max_s=MAX_DURATION_S)

@@ -26,7 +26,7 @@ from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
 
 
 @click.command("emulate", context_settings=clikit.CONTEXT_SETTINGS,
-               epilog=clikit.EXIT_CODES_HELP)
+               epilog=clikit.epilog("sim"))
 @click.option("--link", required=True, type=click.Path(path_type=Path),
               help="Symlink to create for the pty (the 'serial port' clients open).")
 @click.option("--ids", type=IntList(min=0), default="1,2", show_default=True,

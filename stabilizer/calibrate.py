@@ -93,7 +93,7 @@ def _first_frame(source: str) -> np.ndarray:
     return frame.image
 
 
-@click.command(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.EXIT_CODES_HELP)
+@click.command(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG))
 @click.argument("source")
 @click.option("--tag", "tags", multiple=True, required=True, metavar="ID:X,Y",
               help="A tag of known centre position in the plane (m); at least 4, 5+ checks.")

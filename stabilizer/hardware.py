@@ -31,7 +31,7 @@ def start_position(camera: CameraFrames, tracker: Tracker) -> tuple[float, float
 
 
 def read_calibration(path: Path) -> SessionMeta:
-    """A calibration file (`python -m stabilizer.calibrate`) or any session.json."""
+    """A calibration file (`stabilize-calibrate`) or any session.json."""
     path = Path(path)
     if path.is_dir():
         path = path / "session.json"
@@ -79,8 +79,8 @@ def dynamixel_parts(options) -> HardwareParts:
                                        meta.ee_tag_id, family=meta.tag_family))
         else:
             if options.calibration is None:
-                raise error_cls("--camera-device needs --calibration FILE (python -m "
-                                "stabilizer.calibrate, or a session.json)")
+                raise error_cls("--camera-device needs --calibration FILE (written by "
+                                "stabilize-calibrate, or a session.json)")
             meta = read_calibration(options.calibration)
             camera = CameraFrames(options.camera_device, duration_s=options.duration_s)
             if camera.size_wh != (meta.frame_width, meta.frame_height):

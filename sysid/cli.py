@@ -15,10 +15,10 @@ import click
 import numpy as np
 
 import clikit
-from clikit import POSITIVE_FLOAT, BadInput, FailedCheck, FiniteFloat
+from clikit import POSITIVE_FLOAT, POSITIVE_INT, BadInput, FailedCheck, FiniteFloat
 from sysid.delay import IdentificationFailed
 from sysid.identify import identify
-from sysid.io import read_step_csv, to_rest
+from sysid.io import MAX_ROWS, read_step_csv, to_rest
 from sysid.model_file import Model, dynamics_from_dict
 from sysid.srivc import simulate
 
@@ -130,7 +130,7 @@ def _human(model: Model, name: str, n_samples: int) -> str:
 
 
 @click.command("sysid", context_settings=clikit.CONTEXT_SETTINGS,
-               epilog=clikit.EXIT_CODES_HELP)
+               epilog=clikit.epilog(PROG))
 @click.argument("file", metavar="FILE.csv")
 @click.option("--poles", type=click.IntRange(1, 8), default=3, show_default=True,
               help="Number of poles n of A(s).")
@@ -153,10 +153,12 @@ def _human(model: Model, name: str, n_samples: int) -> str:
 @click.option("--t-col", default="t", show_default=True, help="Name of the time column (s).")
 @click.option("--u-col", default="u", show_default=True, help="Name of the command column.")
 @click.option("--y-col", default="y", show_default=True, help="Name of the measured column.")
+@click.option("--max-rows", type=POSITIVE_INT, default=MAX_ROWS, show_default=True,
+              help="Refuse a FILE with more data rows (memory grows ~0.5 KB per row).")
 @click.option("--min-fit", type=FiniteFloat(max=1.0), default=0.5, show_default=True,
               help="Sanity limit on the NRMSE fit (exit 3 below it).")
 def command(file, poles, zeros, delay, max_delay, camera_rate, dynamics, as_json, plot, save,
-            force, t_col, u_col, y_col, min_fit):
+            force, t_col, u_col, y_col, max_rows, min_fit):
     """Identify e^(-tau_d s) B(s)/A(s) from a step response FILE.csv (columns t,u,y) by SRIVC.
 
     Prints the transfer function, tau_d with its 95 % interval, the NRMSE fit, the
@@ -168,7 +170,7 @@ def command(file, poles, zeros, delay, max_delay, camera_rate, dynamics, as_json
     save_path = clikit.check_output(save, force, "--save")
     plot_path = clikit.check_output(plot, force, "--plot")
     dyn = _load_dynamics(dynamics) if dynamics else None
-    rec = read_step_csv(file, t_col, u_col, y_col)
+    rec = read_step_csv(file, t_col, u_col, y_col, max_rows)
     rec, warning = to_rest(rec)
     if warning:
         click.echo(f"{PROG}: warning: {warning}", err=True)

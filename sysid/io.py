@@ -12,10 +12,15 @@ from pathlib import Path
 
 import numpy as np
 
-from clikit import InputFileError, read_columns
+from clikit import InputFileError, check_magnitude, check_seconds, read_columns
 from sysid.identify import rest_offsets
 
 MIN_SAMPLES = 20
+MAX_ROWS = 1_000_000
+"""Default row limit (`--max-rows`): a million rows identify in about 0.5 GB and 6 s; ten
+million would need ~11 GB (issue 14)."""
+MAX_ABS_VALUE = 1e6
+"""Largest |u| or |y| accepted: joint angles in rad (even raw encoder ticks stay below)."""
 
 
 @dataclass(frozen=True)
@@ -27,10 +32,15 @@ class StepRecord:
     y: np.ndarray
 
 
-def read_step_csv(path, t_col: str = "t", u_col: str = "u", y_col: str = "y") -> StepRecord:
+def read_step_csv(path, t_col: str = "t", u_col: str = "u", y_col: str = "y",
+                  max_rows: int = MAX_ROWS) -> StepRecord:
     """Read and validate a step-response CSV; raises BadInput with a one-line reason."""
-    table = read_columns(Path(path), (t_col, u_col, y_col), min_rows=MIN_SAMPLES)
+    table = read_columns(Path(path), (t_col, u_col, y_col), min_rows=MIN_SAMPLES,
+                         max_rows=max_rows)
     t, u, y = table[t_col], table[u_col], table[y_col]
+    check_seconds(table.path, t, t_col)
+    for col, v in ((u_col, u), (y_col, y)):
+        check_magnitude(table.path, v, col, MAX_ABS_VALUE, "rad")
     dt = np.diff(t)
     if np.any(dt <= 0):
         k = int(np.nonzero(dt <= 0)[0][0])
