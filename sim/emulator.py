@@ -15,6 +15,7 @@ the emulated servos respond like the in-process simulator's.
 
 from __future__ import annotations
 
+import math
 import os
 import select
 import sys
@@ -220,6 +221,10 @@ class ScheduledFault:
             at_s, n = float(parts[1]), int(parts[2]) if len(parts) == 3 else 1
         except ValueError as exc:
             raise ValueError(f"bad fault {text!r}: T must be seconds, N/ID an integer") from exc
+        if not math.isfinite(at_s) or at_s < 0:
+            raise ValueError(f"bad fault {text!r}: T must be finite seconds >= 0")
+        if n < (0 if parts[0] == "overload" else 1) or n > 252:
+            raise ValueError(f"bad fault {text!r}: N must be 1..252 replies, ID 0..252")
         if parts[0] == "overload":
             return ScheduledFault("overload", at_s, dxl_id=n)
         return ScheduledFault(parts[0], at_s, count=n)

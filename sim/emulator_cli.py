@@ -29,13 +29,13 @@ from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
                epilog=clikit.epilog("sim"))
 @click.option("--link", required=True, type=click.Path(path_type=Path),
               help="Symlink to create for the pty (the 'serial port' clients open).")
-@click.option("--ids", type=IntList(min=0), default="1,2", show_default=True,
+@click.option("--ids", type=IntList(min=0, max=252), default="1,2", show_default=True,
               help="Servo ids, comma-separated.")
 @click.option("--models", default="mx64,mx28", show_default=True,
               help=f"Model per id ({', '.join(MODELS)}).")
 @click.option("--baud", default=57600, show_default=True, type=int,
               help="Bus baud rate; a client at another rate gets no replies, as on hardware.")
-@click.option("--start-ticks", type=IntList(min=0), default=None,
+@click.option("--start-ticks", type=IntList(min=0, max=TICKS_PER_REV - 1), default=None,
               help="Initial positions (ticks) per id; default: the arm's start pose.")
 @click.option("--fault", "faults", multiple=True, metavar="KIND:T[:N]",
               help="Inject a fault at T s (world clock; without a world, after start): "
@@ -87,9 +87,10 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
         bus = None if world else make_bus(id_list, model_list, baud, ticks)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    for path in (link, camera_link):
+    for path, option in ((link, "--link"), (camera_link, "--camera-link")):
         if path is None:
             continue
+        clikit.check_output(path, True, option)  # parent exists, writable; not a directory
         if (path.is_symlink() or path.is_socket()) and force:
             path.unlink()
         elif path.exists() or path.is_symlink():

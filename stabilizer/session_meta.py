@@ -68,6 +68,22 @@ class SessionMeta:
 
     def validate(self) -> SessionMeta:
         """Raise SessionError on the first inconsistent field; return self."""
+        for name in ("format_version", "frame_width", "frame_height", "base_tag_id",
+                     "ee_tag_id"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise SessionError(f"session field {name} must be an integer, got {value!r}")
+        for name in ("tag_size_m", "nominal_rate_hz"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise SessionError(f"session field {name} must be a number, got {value!r}")
+        for name in ("source", "tag_family", "video", "notes"):
+            if not isinstance(getattr(self, name), str):
+                raise SessionError(f"session field {name} must be a string, got "
+                                   f"{getattr(self, name)!r}")
+        if self.base_tag_id < 0 or self.ee_tag_id < 0:
+            raise SessionError(f"session tag ids must be >= 0, got base {self.base_tag_id}, "
+                               f"end effector {self.ee_tag_id}")
         if self.format_version != FORMAT_VERSION:
             raise SessionError(f"unsupported session format_version {self.format_version} "
                                f"(this reader knows {FORMAT_VERSION})")
@@ -132,6 +148,8 @@ def _matrix(value, shape: tuple, name: str) -> np.ndarray:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise SessionError(f"{name} must be numeric") from None
-    if arr.shape != shape or not np.all(np.isfinite(arr)):
-        raise SessionError(f"{name} must be a finite array of shape {shape}, got {arr.shape}")
+    if arr.shape != shape:
+        raise SessionError(f"{name} must be an array of shape {shape}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise SessionError(f"{name} must hold finite numbers, got {np.asarray(value).tolist()}")
     return arr
