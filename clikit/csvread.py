@@ -69,7 +69,7 @@ def _quick_data_lines(path: Path) -> int:
         with path.open("rb") as fh:
             while chunk := fh.read(1 << 22):
                 text = last + chunk
-                n += text.count(b"\n") - text.count(b"\n#") - text.count(b"\n\n") \
+                n += chunk.count(b"\n") - text.count(b"\n#") - text.count(b"\n\n") \
                     - text.count(b"\n\r\n")
                 last = chunk[-1:]
     except OSError:

@@ -45,7 +45,20 @@ def check_output(path: str | Path | None, force: bool, option: str,
         raise BadInput(f"{option} {p}: directory {parent} is not writable")
     if (p.exists() or p.is_symlink()) and not force:
         raise BadInput(f"{option} {p}: exists; use --force to overwrite")
+    _probe(parent, p, option)
     return p
+
+
+def _probe(parent: Path, p: Path, option: str) -> None:
+    """Create and remove a temporary file in parent: the one sure test that the output can
+    be written (root passes os.access everywhere; /proc, read-only mounts, full disks)."""
+    try:
+        fd, name = tempfile.mkstemp(dir=parent, prefix=f".{p.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise BadInput(f"{option} {p}: cannot write in {parent} "
+                       f"({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(name)
 
 
 @contextlib.contextmanager
@@ -53,7 +66,12 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path beside ``path`` to write to (e.g. ``fig.savefig(tmp, format="png")``);
     renamed onto ``path`` when the block ends normally, removed on any exception."""
     target = Path(path)
-    fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    if target.is_dir():
+        raise BadInput(f"{target}: is a directory, expected a file")
+    try:
+        fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise BadInput(f"{target}: cannot write ({exc.strerror or exc})") from None
     os.close(fd)
     tmp = Path(name)
     try:
@@ -62,6 +80,9 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp made it 0600
         os.replace(tmp, target)
+    except OSError as exc:  # disk full, the directory vanished, ...: the user's environment
+        tmp.unlink(missing_ok=True)
+        raise BadInput(f"{target}: cannot write ({exc.strerror or exc})") from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

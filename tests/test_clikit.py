@@ -225,7 +225,7 @@ def test_atomic_path_leaves_nothing_on_failure(tmp_path):
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["t.txt"]
     (tmp_path / "d").mkdir()
-    with pytest.raises(IsADirectoryError):
+    with pytest.raises(BadInput, match="is a directory"):
         write_atomic(tmp_path / "d", "x")  # a directory where a file is expected
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "t.txt"]
 
@@ -288,7 +288,8 @@ def test_read_columns_missing_values_and_limits(tmp_path):
         read_columns(p, ("t", "x", "y"))
     with pytest.raises(InputFileError, match="column x is inf"):
         read_columns(_csv(tmp_path, "t,x\n0,inf\n", "inf.csv"), ("t", "x"), allow_missing=True)
-    with pytest.raises(InputFileError, match="more than 3 data rows"):
+    with pytest.raises(InputFileError, match="4 data rows, more than the limit of 3; raise it "
+                                               "with --max-rows"):
         read_columns(p, ("t",), allow_missing=True, max_rows=3)
     with pytest.raises(InputFileError, match="4 data rows; need at least 20"):
         read_columns(p, ("t",), allow_missing=True, min_rows=20)
