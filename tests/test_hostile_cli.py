@@ -7,7 +7,6 @@ included)."""
 from __future__ import annotations
 
 import pytest
-
 from hostile_util import Case, check_case, make_inputs
 
 S, P, M, C = "sysid", "predict", "sim", "stabilize-calibrate"
