@@ -1,0 +1,118 @@
+"""Session outputs under hostile conditions (issue 14): --force replaces only a session the tool
+wrote, never the user's directory or file; sessions get the permissions the umask gives; an
+interrupted `sim record` (SIGINT, SIGTERM) exits 130 with one line and leaves nothing."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hostile_util import SESSION, snapshot
+
+from stabilizer.session_meta import SessionError, SessionMeta
+from stabilizer.session_reader import read_session
+from stabilizer.session_writer import SessionWriter, check_replaceable
+
+BIN = Path(sys.executable).parent
+
+
+def _meta() -> SessionMeta:
+    return SessionMeta.from_dict(json.loads((SESSION / "session.json").read_text()))
+
+
+def _write(target: Path, force: bool = False, n: int = 3) -> Path:
+    meta = _meta()
+    with SessionWriter(target, meta, force=force) as w:
+        for i in range(n):
+            w.add_frame(i / 26.0, np.full((meta.frame_height, meta.frame_width), 40 * i,
+                                          np.uint8))
+    return target
+
+
+def test_force_refuses_a_user_directory_and_keeps_it(tmp_path):
+    user = tmp_path / "thesis"
+    user.mkdir()
+    (user / "thesis.txt").write_text("four years")
+    before = snapshot(tmp_path)
+    with pytest.raises(SessionError, match="not a session directory.*thesis.txt"):
+        _write(user, force=True)
+    assert snapshot(tmp_path) == before
+
+
+def test_force_refuses_a_file_and_a_session_with_extra_files(tmp_path):
+    f = tmp_path / "notes.txt"
+    f.write_text("keep")
+    with pytest.raises(SessionError, match="not a directory"):
+        _write(f, force=True)
+    sess = tmp_path / "s"
+    shutil.copytree(SESSION, sess)
+    (sess / "my_notes.md").write_text("mine")
+    before = snapshot(tmp_path)
+    with pytest.raises(SessionError, match="my_notes.md"):
+        _write(sess, force=True)
+    assert snapshot(tmp_path) == before
+    (sess / "my_notes.md").unlink()
+    (sess / "session.json").write_text("{}")  # a session.json that is not one
+    with pytest.raises(SessionError, match="not a valid session"):
+        _write(sess, force=True)
+    assert (sess / "video.mkv").exists() and f.read_text() == "keep"
+
+
+def test_force_replaces_a_session_it_wrote(tmp_path):
+    target = _write(tmp_path / "s", n=2)
+    assert len(read_session(target).frame_t_s) == 2
+    with pytest.raises(SessionError, match="--force"):
+        _write(target, n=4)
+    _write(target, force=True, n=4)
+    assert len(read_session(target).frame_t_s) == 4
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s"]  # no temporary left
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    check_replaceable(empty)  # nothing in it to lose
+
+
+@pytest.mark.parametrize("mask", [0o022, 0o077, 0o002])
+def test_session_permissions_follow_the_umask(tmp_path, mask):
+    old = os.umask(mask)
+    try:
+        target = _write(tmp_path / "s")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(target.stat().st_mode) == 0o777 & ~mask
+    for p in target.iterdir():
+        assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~mask, p.name
+
+
+def test_aborted_writer_leaves_nothing(tmp_path):
+    meta = _meta()
+    with pytest.raises(KeyboardInterrupt), SessionWriter(tmp_path / "s", meta) as w:
+        w.add_frame(0.0, np.zeros((meta.frame_height, meta.frame_width), np.uint8))
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_interrupted_sim_record_exits_130_and_leaves_nothing(tmp_path, sig):
+    (tmp_path / "keep.txt").write_text("x")
+    proc = subprocess.Popen([str(BIN / "sim"), "record", "-o", str(tmp_path / "rec"),
+                             "--duration", "120", "--motion", "sines"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not any(p.name.startswith(".rec.") for p in tmp_path.iterdir()):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    time.sleep(0.5)  # well inside the frame loop
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == ["sim: interrupted"], err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
