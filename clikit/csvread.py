@@ -170,12 +170,15 @@ def check_seconds(path: str | Path, t_s: np.ndarray, column: str = "t",
     (epoch milliseconds), a median step of at most max_step_s (a record in milliseconds
     would otherwise be resampled to millions of samples)."""
     t = np.asarray(t_s, float)
-    if t.size and np.nanmax(np.abs(t)) > MAX_ABS_TIME_S:
-        raise InputFileError(path, f"column {column}: time {np.nanmax(np.abs(t)):.4g} is not "
+    finite = np.abs(t[np.isfinite(t)])
+    if finite.size and finite.max() > MAX_ABS_TIME_S:
+        raise InputFileError(path, f"column {column}: time {finite.max():.4g} is not "
                                    f"seconds (more than {MAX_ABS_TIME_S:g} s; milliseconds or "
                                    "nanoseconds since an epoch?)")
-    if t.size > 1:
-        step = float(np.nanmedian(np.diff(t)))
+    steps = np.diff(t)
+    steps = steps[np.isfinite(steps)]
+    if steps.size:
+        step = float(np.median(steps))
         if step > max_step_s:
             raise InputFileError(path, f"column {column}: median time step {step:g} s is longer "
                                        f"than {max_step_s:g} s; times must be seconds "
@@ -186,7 +189,8 @@ def check_magnitude(path: str | Path, values: np.ndarray, column: str, limit: fl
                     unit: str) -> None:
     """InputFileError when a column holds a value beyond +-limit (a unit mistake or garbage
     that would only overflow the numerics)."""
-    v = np.asarray(values, float)
-    if v.size and np.nanmax(np.abs(v)) > limit:
-        raise InputFileError(path, f"column {column}: value {np.nanmax(np.abs(v)):.4g} beyond "
+    v = np.abs(np.asarray(values, float))
+    v = v[np.isfinite(v)]
+    if v.size and v.max() > limit:
+        raise InputFileError(path, f"column {column}: value {v.max():.4g} beyond "
                                    f"+-{limit:g} {unit} (wrong unit?)")
