@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import select
 import signal
+import termios
 import threading
 import time
 from collections.abc import Callable
@@ -27,6 +28,7 @@ from dataclasses import dataclass
 import dynamixel_sdk as sdk
 import numpy as np
 
+from clikit import BadInput
 from stabilizer.dynamixel_table import (
     ADDR_GOAL_POSITION,
     ADDR_HARDWARE_ERROR,
@@ -55,6 +57,15 @@ from stabilizer.kinematics import (
 DRAIN_S = 0.02
 """Wait before a retry for a late reply to arrive and be flushed (longer than any servo's
 return delay plus a USB latency-timer period)."""
+
+
+PORT_IO_ERRORS = (OSError, termios.error)
+"""What pyserial raises when the port goes away mid-run (unplugged adapter: SerialException,
+an OSError; a vanished pty: termios.error from the attribute calls)."""
+
+
+class PortError(BadInput):
+    """The --port cannot be used as a serial port (missing, not a tty): bad input, exit 2."""
 
 
 class BusFault(RuntimeError):
@@ -157,6 +168,8 @@ class DynamixelActuators:
             self._old_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
         try:
             self._configure()
+        except PORT_IO_ERRORS as exc:
+            self._port_lost(exc)
         except BaseException:
             self.close()
             raise
@@ -166,9 +179,10 @@ class DynamixelActuators:
         try:
             opened = self.port.openPort()
         except Exception as exc:  # pyserial raises SerialException/OSError with a long text
-            raise BusFault(f"cannot open {port}: {str(exc).splitlines()[0]}") from None
+            raise PortError(f"--port {port}: cannot open as a serial port: "
+                            f"{str(exc).splitlines()[0]}") from None
         if not opened:
-            raise BusFault(f"cannot open {port}")
+            raise PortError(f"--port {port}: cannot open as a serial port")
         if not self.port.setBaudRate(baud):
             self.port.closePort()
             raise BusFault(f"baud rate {baud} not supported by dynamixel-sdk on {port}")
@@ -265,6 +279,32 @@ class DynamixelActuators:
     def send(self, goal: JointGoal) -> None:
         """One GroupSyncWrite of both goal positions (clamped, range-asserted)."""
         self._check_running()
+        try:
+            self._send(goal)
+        except PORT_IO_ERRORS as exc:
+            self._port_lost(exc)
+
+    def read(self) -> JointState:
+        """One GroupSyncRead of present positions; alerts and polled errors stop the servos."""
+        self._check_running()
+        try:
+            return self._read_state()
+        except PORT_IO_ERRORS as exc:
+            self._port_lost(exc)
+
+    def _port_lost(self, exc: BaseException):
+        """The serial port failed mid-run: try torque off anyway, raise a one-line BusFault
+        that says whether the servos acknowledged it."""
+        text = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
+        self.fault = f"serial port I/O error ({text})"
+        self.close()
+        if self.unacknowledged_torque_off:
+            ids = ", ".join(map(str, self.unacknowledged_torque_off))
+            raise BusFault(f"{self.fault}; torque off NOT confirmed on servo(s) {ids}: the bus "
+                           "does not answer, switch the arm's power off")
+        raise BusFault(self.fault)
+
+    def _send(self, goal: JointGoal) -> None:
         ticks = encode_goal(goal, tuple(s.joint for s in self.servos))
         self._tick_start_s = time.perf_counter()
         self._sync_write.clearParam()
@@ -278,9 +318,7 @@ class DynamixelActuators:
                 self._drain()
         self._stop(f"sync write of goals: {_comm_text(result)} after {self.retries + 1} tries")
 
-    def read(self) -> JointState:
-        """One GroupSyncRead of present positions; alerts and polled errors stop the servos."""
-        self._check_running()
+    def _read_state(self) -> JointState:
         positions, alerts = self._sync_read_positions()
         if self._tick_start_s is not None:  # a tick = the goals' write + this read
             self.round_trips_s.append(time.perf_counter() - self._tick_start_s)
@@ -367,6 +405,16 @@ class DynamixelActuators:
         main = threading.current_thread() is threading.main_thread()
         old_int = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
         try:
+            self._torque_off()
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, old_int)
+            self._restore_sigterm()
+
+    def _torque_off(self) -> None:
+        """Broadcast torque off, then confirm it per id; a dead port confirms nothing."""
+        confirmed: set[int] = set()
+        try:
             self.port.is_using = False  # an interrupted transaction may have left it set
             off = sdk.GroupSyncWrite(self.port, self.ph, ADDR_TORQUE_ENABLE, 1)
             for s in self.servos:
@@ -377,14 +425,18 @@ class DynamixelActuators:
                     self.port.is_using = False
                     result, _ = self.ph.write1ByteTxRx(self.port, s.dxl_id, ADDR_TORQUE_ENABLE, 0)
                     if result == sdk.COMM_SUCCESS:
+                        confirmed.add(s.dxl_id)
                         break
                 else:
                     self.unacknowledged_torque_off.append(s.dxl_id)
+        except PORT_IO_ERRORS:
+            done = set(self.unacknowledged_torque_off) | confirmed
+            self.unacknowledged_torque_off += [s.dxl_id for s in self.servos
+                                               if s.dxl_id not in done]
+        try:
             self.port.closePort()
-        finally:
-            if main:
-                signal.signal(signal.SIGINT, old_int)
-            self._restore_sigterm()
+        except PORT_IO_ERRORS:
+            pass  # already gone
 
     def __enter__(self) -> DynamixelActuators:
         return self

@@ -15,7 +15,12 @@ import pytest
 
 import stabilizer.dynamixel_table as dxt
 from sim.emulator import PtyEmulator, ScheduledFault, make_bus
-from stabilizer.dynamixel_backend import BusFault, DynamixelActuators, default_servos
+from stabilizer.dynamixel_backend import (
+    BusFault,
+    DynamixelActuators,
+    PortError,
+    default_servos,
+)
 from stabilizer.dynamixel_table import (
     EXT_MAP,
     PAN_MAP,
@@ -182,8 +187,8 @@ def test_wrong_model_or_missing_servo_refused_before_torque(emu):
     with pytest.raises(BusFault, match=r"servo 3 \(extension\): no reply \(timeout\) to ping"):
         DynamixelActuators(emu.port, baud=BAUD, servos=default_servos((1, 3)))
     assert _torque(emu) == [0, 0]
-    with pytest.raises(BusFault, match="cannot open /nonexistent/tty"):
-        DynamixelActuators("/nonexistent/tty")
+    with pytest.raises(PortError, match="--port /nonexistent/tty: cannot open"):
+        DynamixelActuators("/nonexistent/tty")  # bad input (exit 2), not a bus fault
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
