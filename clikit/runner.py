@@ -14,6 +14,7 @@ import os
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Sequence
 
 import click
@@ -64,7 +65,11 @@ def run(command: click.Command, argv: Sequence[str] | None = None, prog: str | N
     if previous is None:  # installed outside Python: restore the default afterwards
         previous = signal.SIG_DFL
     try:
-        return _invoke(command, args, prog)
+        with warnings.catch_warnings():
+            # a library's RuntimeWarning is never the one line the contract promises: the
+            # commands check results themselves and say what went wrong
+            warnings.simplefilter("ignore")
+            return _invoke(command, args, prog)
     except click.exceptions.Exit as exc:
         return exc.exit_code
     except (KeyboardInterrupt, click.exceptions.Abort):

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
-import cv2
+# FFmpeg's own log lines ("[matroska,webm @ 0x...] File ended prematurely") would land on
+# stderr beside the command's one line; OpenCV's FFmpeg backend reads this level (-8 =
+# AV_LOG_QUIET) when it first opens a video. Our own checks report a short video.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
+import cv2  # noqa: E402 - after the log level
 import numpy as np
 
 from stabilizer.session_meta import SessionError

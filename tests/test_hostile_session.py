@@ -116,3 +116,21 @@ def test_interrupted_sim_record_exits_130_and_leaves_nothing(tmp_path, sig):
     assert proc.returncode == 130, err
     assert err.strip().splitlines() == ["sim: interrupted"], err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
+
+
+def test_truncated_video_gives_no_ffmpeg_noise(tmp_path):
+    sess = tmp_path / "s"
+    shutil.copytree(SESSION, sess)
+    video = sess / "video.mkv"
+    with open(video, "r+b") as fh:
+        fh.truncate(video.stat().st_size // 2)
+    code = ("from stabilizer.session_reader import read_session\n"
+            "from stabilizer.session_meta import SessionError\n"
+            f"s = read_session({str(sess)!r})\n"
+            "try:\n    sum(1 for _ in s.frames())\n"
+            "except SessionError as e:\n    print(e)\n")
+    env = {k: v for k, v in os.environ.items() if k != "OPENCV_FFMPEG_LOGLEVEL"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, env=env)
+    assert "frames but frames.csv has" in out.stdout
+    assert out.stderr == "", out.stderr
