@@ -25,9 +25,9 @@ from predict.base import Predictor, load_predictor
 
 IRREGULAR_REL = 0.05  # timestamp spread (max-min of dt, relative to the median) that warns
 GAP_FACTOR = 1.5  # a time step this many median periods long is a gap, not interpolated
-MAX_SAMPLES = 100_000
+MAX_SAMPLES = 50_000
 """Default limit on the rows of a recording and on the samples after resampling
-(`--max-rows`): 64 min at 26 Hz. The ADF test and the order search grow superlinearly
+(`--max-rows`): 32 min at 26 Hz, ~1.2 GB peak. The ADF test and the order search grow superlinearly
 (issue 14: 200k samples took 83 s and 6.3 GB in the ADF alone)."""
 MAX_ABS_POSITION_M = 100.0
 """Largest |x| or |y| accepted as plane metres (a file in millimetres fails here)."""

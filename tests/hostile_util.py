@@ -134,6 +134,14 @@ def make_inputs(d: Path) -> Path:
     (d / "pred_nan.json").write_text(json.dumps(ar).replace("1.5", "NaN", 1))
     (d / "pred_rate.json").write_text(json.dumps({**ar, "rate_hz": -26.0}))
     (d / "pred_format.json").write_text(json.dumps({"format": "nope"}))
+    for name, over in (("session_booltags", {"base_tag_id": True, "ee_tag_id": False}),
+                       ("session_strversion", {"format_version": "1"}),
+                       ("session_nanh", {"plane_homography_px_to_m": [[1, 0, 0], [0, 1, 0],
+                                                                      [0, 0, None]]})):
+        shutil.copytree(SESSION, d / name)
+        js = json.loads((d / name / "session.json").read_text())
+        js.update(over)
+        (d / name / "session.json").write_text(json.dumps(js))
     (d / "existing.json").write_text("precious\n")
     (d / "existing.png").write_bytes(b"precious png")
     (d / "existing.csv").write_text("precious,csv\n")

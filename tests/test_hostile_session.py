@@ -134,3 +134,22 @@ def test_truncated_video_gives_no_ffmpeg_noise(tmp_path):
                          timeout=120, env=env)
     assert "frames but frames.csv has" in out.stdout
     assert out.stderr == "", out.stderr
+
+
+@pytest.mark.parametrize("over, says", [
+    ({"base_tag_id": True, "ee_tag_id": False}, "base_tag_id must be an integer, got True"),
+    ({"format_version": "1"}, "format_version must be an integer, got '1'"),
+    ({"format_version": 2}, "unsupported session format_version 2"),
+    ({"ee_tag_id": -1}, "tag ids must be >= 0"),
+    ({"nominal_rate_hz": "26"}, "nominal_rate_hz must be a number"),
+    ({"plane_homography_px_to_m": [[1, 0, 0], [0, 1, 0], [0, 0, None]]},
+     "plane_homography_px_to_m must hold finite numbers"),
+    ({"plane_homography_px_to_m": [[1, 0], [0, 1]]},
+     "plane_homography_px_to_m must be an array of shape (3, 3), got shape (2, 2)"),
+])
+def test_session_json_fields_refused_with_field_and_reason(over, says):
+    d = json.loads((SESSION / "session.json").read_text())
+    d.update(over)
+    with pytest.raises(SessionError) as err:
+        SessionMeta.from_dict(d)
+    assert says in str(err.value), str(err.value)
