@@ -220,3 +220,18 @@ def test_case_table_is_large_and_unique():
     assert len(ids) >= 100
     counts = {cmd: sum(c.command == cmd for c in CASES) for cmd in (S, P, M, C)}
     assert min(counts.values()) >= 10, counts
+
+
+@pytest.mark.parametrize("argv", [["sysid"], ["predict"], ["sim"], ["sim", "step"],
+                                  ["sim", "record"], ["sim", "emulate"],
+                                  ["stabilize-calibrate"]], ids=" ".join)
+def test_help_lists_exit_codes_and_names_the_console_scripts(argv, capsys):
+    from hostile_util import mains
+
+    assert mains()[argv[0]]([*argv[1:], "-h"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "Exit codes: 0 ok, 2 bad input or usage, 3 the computation failed its own checks, " \
+           "130 interrupted" in text
+    others = {"sysid", "predict", "sim", "stabilize", "stabilize-calibrate"} - {argv[0]}
+    assert all(f"{name} (" in text for name in others), text
+    assert "python -m" not in text
