@@ -31,9 +31,9 @@ COMMANDS = {
 
 def epilog(prog: str) -> str:
     """--help epilog: the exit codes and the other console scripts by name."""
-    others = "; ".join(f"{name} ({what})" for name, what in COMMANDS.items()
-                       if name != prog.split()[0])
-    return f"{EXIT_CODES_HELP}\n\nOther commands: {others}."
+    others = "\n".join(f"  {name} ({what})" for name, what in COMMANDS.items()
+                        if name != prog.split()[0])
+    return f"{EXIT_CODES_HELP}\n\n\b\nOther commands:\n{others}"  # \b: click keeps the lines
 
 
 class BadInput(ValueError):
