@@ -109,7 +109,8 @@ SHARED = {"--json": shared.JSON_HELP, "--force": shared.FORCE_HELP,
 def test_shared_options_have_one_help_text_and_h(path, cmd, help_names):
     """Every --json/--force/--seed/--duration is clikit's, -h is help, exit codes are listed."""
     assert "-h" in help_names, path
-    assert cmd.epilog == clikit.EXIT_CODES_HELP, path
+    assert cmd.epilog == clikit.epilog(path), path  # exit codes, then the other commands
+    assert cmd.epilog.startswith(clikit.EXIT_CODES_HELP), path
     for param in cmd.params:
         for flag in set(param.opts) & SHARED.keys():
             assert param.help == SHARED[flag], (path, flag, param.help)
