@@ -25,6 +25,9 @@ COMMANDS = {
     "sim": "simulated step tests, recorded sessions and the bus emulator",
     "stabilize": "run the stabilizing loop: simulator, replay or hardware",
     "stabilize-calibrate": "calibrate the camera against the plane",
+    "stabilize-export": "export a session as MCAP, or import one",
+    "errmodel": "learned tracking-error models",
+    "kincal": "kinematic calibration of the arm",
 }
 """The console scripts (pyproject.toml [project.scripts]), as --help names them."""
 

@@ -232,6 +232,8 @@ def test_help_lists_exit_codes_and_names_the_console_scripts(argv, capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "Exit codes: 0 ok, 2 bad input or usage, 3 the computation failed its own checks, " \
            "130 interrupted" in text
-    others = {"sysid", "predict", "sim", "stabilize", "stabilize-calibrate"} - {argv[0]}
+    import clikit
+
+    others = set(clikit.COMMANDS) - {argv[0]}
     assert all(f"{name} (" in text for name in others), text
     assert "python -m" not in text
