@@ -118,7 +118,8 @@ def _non_finite(value, where: str = "") -> str | None:
 
 def check_predictor_dict(d: dict) -> None:
     """ValueError naming the field unless a saved predictor is usable: finite numbers, a
-    positive rate and stationary AR fits (an unstable model would drive the arm away)."""
+    positive rate and stationary AR fits (an unstable model would drive the arm away; the
+    `direct` predictor's AR fits only seed its order, its regression weights predict)."""
     bad = _non_finite(d)
     if bad:
         raise ValueError(f"field {bad} is not a finite number")
@@ -128,7 +129,7 @@ def check_predictor_dict(d: dict) -> None:
         raise ValueError(f"field rate_hz must be a number in (0, {MAX_RATE_HZ:g}] Hz, "
                          f"got {rate!r}")
     fits = d.get("fits")
-    if isinstance(fits, dict):
+    if isinstance(fits, dict) and d.get("name") != "direct":  # direct predicts by regression
         for ax, fit in fits.items():
             coefs = fit.get("coefs") if isinstance(fit, dict) else None
             if not isinstance(coefs, list) or not all(
