@@ -223,8 +223,10 @@ class ScheduledFault:
             raise ValueError(f"bad fault {text!r}: T must be seconds, N/ID an integer") from exc
         if not math.isfinite(at_s) or at_s < 0:
             raise ValueError(f"bad fault {text!r}: T must be finite seconds >= 0")
-        if n < (0 if parts[0] == "overload" else 1) or n > 252:
-            raise ValueError(f"bad fault {text!r}: N must be 1..252 replies, ID 0..252")
+        if parts[0] == "overload" and not 0 <= n <= 252:
+            raise ValueError(f"bad fault {text!r}: ID must be a servo id 0..252")
+        if parts[0] != "overload" and n < 1:
+            raise ValueError(f"bad fault {text!r}: N must be at least 1 reply")
         if parts[0] == "overload":
             return ScheduledFault("overload", at_s, dxl_id=n)
         return ScheduledFault(parts[0], at_s, count=n)
