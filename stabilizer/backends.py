@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from predict.paper import N_TRAIN
+from predict.paper import N_TRAIN, PAPER_RATE_HZ
 from stabilizer.dynamixel_table import PROFILE_VELOCITY_LIMITS
 from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
 from stabilizer.session_meta import SessionMeta
@@ -51,6 +51,9 @@ class BackendOptions:
     models: tuple[str, str] = ("mx64", "mx28")
     camera_device: str | None = None
     calibration: Path | None = None
+    camera_rate_hz: float = PAPER_RATE_HZ
+    """The simulated camera's rate (Hz): the paper's 26 Hz, or a replayed session's nominal
+    rate; the predictor's training data is sampled at it. A live camera has its own rate."""
 
 
 class PassThroughTracker:
@@ -130,7 +133,8 @@ def _sim_backend(options: BackendOptions) -> Backend:
         raise BackendError(str(exc)) from None
     sim = make_sim(SimConfig(motion=motion, camera=options.camera, seed=options.seed,
                              duration_s=options.duration_s,
-                             profile_velocity=PROFILE_VELOCITY_LIMITS))
+                             profile_velocity=PROFILE_VELOCITY_LIMITS,
+                             camera_rate_hz=options.camera_rate_hz))
     meta = sim.session_metadata()
     meta = meta if isinstance(meta, SessionMeta) else SessionMeta.from_dict(meta)
     if options.camera == "ideal":
@@ -171,10 +175,10 @@ def training_series(options: BackendOptions, fit_s: float | None):
     """The predictor's training data, its rate, the run's options and the time from which
     the run is scored: a separate seeded realisation of a synthetic disturbance
     (paper-size, N_TRAIN samples; scored throughout), or the first fit_s seconds of a
-    recorded one (see recorded_split)."""
-    from sim.motion import AR_RATE_HZ, MotionError, motion_from_spec
+    recorded one (see recorded_split); sampled at the camera rate options.camera_rate_hz."""
+    from sim.motion import MotionError, motion_from_spec
 
-    rate = AR_RATE_HZ
+    rate = options.camera_rate_hz
     try:
         if options.motion == "ar11":
             n = N_TRAIN
@@ -192,13 +196,14 @@ def training_series(options: BackendOptions, fit_s: float | None):
 
 def recorded_split(options: BackendOptions, t_s: np.ndarray, xy_m: np.ndarray,
                    fit_s: float | None, name: str):
-    """A recorded disturbance (scaled by options.scale): the predictor is fitted on its
-    first fit_s seconds (default: a third, at most 30 s); the loop runs from the recording's
-    start (the wearer at rest) for fit_s + duration seconds and is scored after fit_s."""
+    """A recorded disturbance (scaled by options.scale), sampled at options.camera_rate_hz:
+    the predictor is fitted on its first fit_s seconds (default: a third, at most 30 s); the
+    loop runs from the recording's start (the wearer at rest) for fit_s + duration seconds
+    and is scored after fit_s."""
     t = np.asarray(t_s, float) - t_s[0]
     xy = np.asarray(xy_m, float) - xy_m[0]
     xy = xy * motion_scale(xy, options.scale)
-    rate = float((len(t) - 1) / t[-1])
+    rate = float(options.camera_rate_hz)
     if fit_s is None:
         fit_s = min(30.0, t[-1] / 3)
     n_fit = int(round(fit_s * rate))

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD, START_EXT_MOTOR_RAD, START_PAN_RAD
+from stabilizer.loop import Horizon
 from stabilizer.mpc import JointMPC, MPCShaper, prediction_matrices
 from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper
 
@@ -69,7 +70,7 @@ def test_shaper_on_a_standing_base_holds_the_start_pose():
     target = start_end_effector(base)
     shaper = MPCShaper(PAN_MODEL, EXT_MODEL, 1 / 26)
     for _ in range(5):
-        goal = shaper.shape(lambda k: base, target, START_PAN_RAD)
+        goal = shaper.shape(lambda k: base, target, START_PAN_RAD, Horizon(2, 2))
     assert goal.pan_rad == pytest.approx(START_PAN_RAD, abs=1e-9)
     assert goal.ext_motor_rad == pytest.approx(START_EXT_MOTOR_RAD, abs=1e-9)
 
@@ -86,11 +87,23 @@ def test_closed_loop_with_the_oracle_beats_the_inverse_preview():
     for name in ("preview", "mpc"):
         b = make_backend(BackendOptions(camera="ideal", seed=1001, duration_s=30.0))
         shaper = (MPCShaper(PAN_MODEL, EXT_MODEL, b.frame_period_s) if name == "mpc" else
-                  LagAwareShaper(PAN_MODEL, EXT_MODEL, 4, 6, b.frame_period_s))
+                  LagAwareShaper(PAN_MODEL, EXT_MODEL, b.frame_period_s))
         log = run_loop(b.frames(), b.tracker, OraclePredictor(b.base_true_m, b.frame_period_s),
-                       b.arm, LoopConfig(4, 6, shaper=shaper), say=None)
+                       b.arm, LoopConfig(Horizon(4, 6), shaper=shaper), say=None)
         b.arm.close()
         m = table4(np.c_[log.column("err_dx"), log.column("err_dy")])
         means[name] = (m["mean_abs_dx_cm"], m["mean_abs_dy_cm"])
     assert means["mpc"][0] < 0.95 * means["preview"][0]
     assert means["mpc"][1] < means["preview"][1]
+
+
+def test_lead_is_the_extension_models_camera_delay():
+    """The goal chosen from a frame acts tau_d after its capture (the model's delay_s): the
+    first frame it can influence is ceil(tau_d / T) ahead, at least one."""
+    from dataclasses import replace
+
+    shaper = MPCShaper(PAN_MODEL, EXT_MODEL, 1 / 26)
+    assert shaper.pan.lead_s == shaper.ext.lead_s == EXT_MODEL.delay_s
+    assert shaper.ext.k0 == shaper.pan.k0 == 2            # 76.48 ms x 26 Hz = 1.99 frames
+    assert MPCShaper(PAN_MODEL, replace(EXT_MODEL, delay_s=0.1), 1 / 26).ext.k0 == 3
+    assert MPCShaper(PAN_MODEL, replace(EXT_MODEL, delay_s=0.0), 1 / 26).ext.k0 == 1
