@@ -100,11 +100,16 @@ def test_aborted_writer_leaves_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+RECORDERS = {"sim": ["sim", "record", "--duration", "120", "--motion", "sines", "-o"],
+             "stabilize": ["stabilize", "--duration", "120", "--record"]}
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_interrupted_sim_record_exits_130_and_leaves_nothing(tmp_path, sig):
+@pytest.mark.parametrize("prog", list(RECORDERS))
+def test_interrupted_recording_exits_130_and_leaves_nothing(tmp_path, sig, prog):
     (tmp_path / "keep.txt").write_text("x")
-    proc = subprocess.Popen([str(BIN / "sim"), "record", "-o", str(tmp_path / "rec"),
-                             "--duration", "120", "--motion", "sines"],
+    exe, *args = RECORDERS[prog]
+    proc = subprocess.Popen([str(BIN / exe), *args, str(tmp_path / "rec")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while not any(p.name.startswith(".rec.") for p in tmp_path.iterdir()):
@@ -114,7 +119,7 @@ def test_interrupted_sim_record_exits_130_and_leaves_nothing(tmp_path, sig):
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert err.strip().splitlines() == ["sim: interrupted"], err
+    assert err.strip().splitlines() == [f"{prog}: interrupted"], err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
 
 

@@ -10,6 +10,8 @@ from hostile_util import Case, check_case, make_inputs
 
 T = "stabilize"
 RUN = "--duration 2 --camera ideal"
+HW = ("--backend dynamixel --duration 1 --camera-device {d}/session/video.mkv "
+      "--calibration {d}/session/session.json")  # a video file as the camera
 
 
 def _c(id_, argv, code=2, says=""):
@@ -79,9 +81,9 @@ CASES = [
     _c("plot-exists", f"{RUN} --plot {{d}}/existing.png", says="--force"),
     _c("plot-no-parent", f"{RUN} --plot {{d}}/no/p.png", says="does not exist"),
     # the hardware path
-    _c("port-dev-null", "--backend dynamixel --port /dev/null --duration 1", says="/dev/null"),
-    _c("port-missing", "--backend dynamixel --port /nonexistent/ttyUSB9 --duration 1",
-       says="ttyUSB9"),
+    _c("port-dev-null", f"{HW} --port /dev/null", says="--port /dev/null: cannot open"),
+    _c("port-missing", f"{HW} --port /nonexistent/ttyUSB9",
+       says="--port /nonexistent/ttyUSB9: cannot open"),
     _c("port-none", "--backend dynamixel --duration 1", says="--port"),
 ]
 
