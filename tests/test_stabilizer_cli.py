@@ -110,7 +110,7 @@ def test_outputs_not_overwritten_without_force(capsys, session, tmp_path):
         existing = tmp_path / f"out{flag}"
         existing.write_text("precious")
         one_line_error(capsys, "--replay", str(path), "--evaluate", flag, str(existing),
-                       match="use --force")
+                       match="is a file" if flag == "--record" else "use --force")
         assert existing.read_text() == "precious"
     plot = tmp_path / "out--plot"
     code, _, _ = run(capsys, "--replay", str(path), "--evaluate", "--plot", str(plot), "--force")
