@@ -24,7 +24,11 @@ from stabilizer.csv_table import format_csv
 from stabilizer.dynamixel_backend import BusFault
 from stabilizer.loop import LOG_COLUMNS, Horizon
 from stabilizer.predictors import LOOP_PREDICTORS
+from stabilizer.session_meta import SessionError
+from stabilizer.session_writer import check_replaceable
 
+MAX_DURATION_S = 86_400.0
+"""Longest run accepted (a day); --duration 1e9 would only allocate until memory runs out."""
 MAX_HORIZON = 50
 """Frames: far beyond any useful prediction at a camera rate (2 s at 26 Hz)."""
 
@@ -68,8 +72,12 @@ def check_combinations(o: dict) -> None:
     """The output paths, and the option combinations click cannot check one at a time."""
     clikit.check_output(o["log_path"], o["force"], "--log")
     clikit.check_output(o["plot_path"], o["force"], "--plot")
-    if o["record_dir"] is not None and Path(o["record_dir"]).exists() and not o["force"]:
-        raise BadInput(f"--record {o['record_dir']}: exists; use --force to overwrite")
+    record = clikit.check_output(o["record_dir"], o["force"], "--record", directory=True)
+    if record is not None and record.exists():
+        try:  # --force replaces only a session this tool wrote, never the user's directory
+            check_replaceable(record)
+        except SessionError as exc:
+            raise BadInput(f"--record {exc}") from None
     if len(o["ids"]) != 2:
         raise BadInput(f"--ids must be two integers PAN,EXT, got {o['ids']}")
     if o["mpc"] and o["preview"]:
@@ -157,7 +165,7 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
             click.echo(report.bus_text(runs[0]["bus"]))
 
 
-@click.command(context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.EXIT_CODES_HELP)
+@click.command(context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog("stabilize"))
 @click.option("--predict", "predict_name", type=click.Choice(LOOP_PREDICTORS), default="ar",
               show_default=True, help="base predictor")
 @click.option("--horizon", type=HorizonType(), default="2", show_default=True,
@@ -183,7 +191,7 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
 @click.option("--scale", "scale", type=ScaleType(), default="1", show_default=True,
               help="scale a recorded --motion or --replay disturbance: a factor, or fov "
                    "(largest deviation fitted into the camera's +/-7.5 cm)")
-@clikit.duration_option(60.0)
+@clikit.duration_option(60.0, max_s=MAX_DURATION_S)
 @clikit.seed_option()
 @click.option("--camera", type=click.Choice(["render", "ideal"]), default="render",
               show_default=True, help="rendered AprilTag frames + tracker, or exact positions")
@@ -200,7 +208,7 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
               help="dynamixel: camera index (0), device (/dev/video2), video file, or "
                    "stream:SOCK (sim emulate --camera-link)")
 @click.option("--calibration", type=click.Path(path_type=Path), default=None,
-              help="dynamixel: plane calibration JSON (python -m stabilizer.calibrate) or a "
+              help="dynamixel: plane calibration JSON (stabilize-calibrate) or a "
                    "session.json, for --camera-device INDEX|PATH")
 @click.option("--compare", is_flag=True,
               help="run none, the chosen predictor and oracle on the identical disturbance")

@@ -237,12 +237,12 @@ def _with(options):
     return deco
 
 
-@click.group(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.EXIT_CODES_HELP)
+@click.group(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG))
 def cli():
     """Train and evaluate window models of the arm's end-effector error (seed 000)."""
 
 
-@cli.command("train", epilog=clikit.EXIT_CODES_HELP)
+@cli.command("train", epilog=clikit.epilog(PROG))
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--horizon", "-k", type=clikit.NON_NEGATIVE_INT, default=2, show_default=True,
               help="Predict the error this many camera frames ahead.")
@@ -264,7 +264,7 @@ def train_cmd(sessions, horizon, width, model, epochs, threads, seed, save, plot
                       as_json, "m", {"inputs": [str(s) for s in sessions]})
 
 
-@cli.command("eval", epilog=clikit.EXIT_CODES_HELP)
+@cli.command("eval", epilog=clikit.epilog(PROG))
 @click.argument("model_file", type=click.Path(path_type=Path))
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--plot", type=click.Path(path_type=Path), help="PNG: before and after.")
@@ -298,7 +298,7 @@ def _nist_windows(logs, width: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
     return np.concatenate(Xs), np.concatenate(Ys), notes
 
 
-@cli.command("nist", epilog=clikit.EXIT_CODES_HELP)
+@cli.command("nist", epilog=clikit.epilog(PROG))
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--width", type=clikit.POSITIVE_INT, default=SEED_WIDTH, show_default=True,
               help="Window length (time steps; seed 000: 100).")
@@ -316,7 +316,7 @@ def nist_cmd(logs, width, model, epochs, threads, seed, save, plot, as_json, for
                       {"inputs": [str(f) for f in logs]})
 
 
-@cli.command("nist-eval", epilog=clikit.EXIT_CODES_HELP)
+@cli.command("nist-eval", epilog=clikit.epilog(PROG))
 @click.argument("model_file", type=click.Path(path_type=Path))
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--plot", type=click.Path(path_type=Path), help="PNG: before and after.")

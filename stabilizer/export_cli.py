@@ -17,9 +17,9 @@ from tqdm import tqdm
 
 from clikit import (
     CONTEXT_SETTINGS,
-    EXIT_CODES_HELP,
     BadInput,
     check_output,
+    epilog,
     force_option,
     json_option,
     read_columns,
@@ -33,7 +33,7 @@ from stabilizer.session_meta import SessionError
 from stabilizer.tracker import TrackerConfigError
 
 
-@click.command(context_settings=CONTEXT_SETTINGS, epilog=EXIT_CODES_HELP)
+@click.command(context_settings=CONTEXT_SETTINGS, epilog=epilog("stabilize-export"))
 @click.argument("session", type=click.Path(path_type=Path))
 @click.option("-o", "--output", "output", type=click.Path(path_type=Path), required=True,
               help="MCAP file to write (e.g. run.mcap).")

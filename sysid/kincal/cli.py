@@ -13,11 +13,11 @@ import numpy as np
 
 from clikit import (
     CONTEXT_SETTINGS,
-    EXIT_CODES_HELP,
     POSITIVE_FLOAT,
     POSITIVE_INT,
     BadInput,
     check_output,
+    epilog,
     force_option,
     json_option,
     run,
@@ -85,12 +85,12 @@ def _dump(obj) -> str:
     return json.dumps(obj, indent=2, default=float)
 
 
-@click.group(context_settings=CONTEXT_SETTINGS, epilog=EXIT_CODES_HELP)
+@click.group(context_settings=CONTEXT_SETTINGS, epilog=epilog("kincal"))
 def cli():
     """Kinematic calibration from measured tool positions (seeds 002 and 001)."""
 
 
-@cli.command(epilog=EXIT_CODES_HELP)
+@cli.command(epilog=epilog("kincal"))
 @click.argument("data", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--format", "fmt", type=click.Choice(["ipa", "csv"]), default="ipa",
               show_default=True, help="ipa laser-tracker file or q1..qn,x,y,z CSV (rad, mm).")
@@ -212,7 +212,7 @@ def _human_fit(r: dict) -> str:
     return "\n".join(lines)
 
 
-@cli.command(epilog=EXIT_CODES_HELP)
+@cli.command(epilog=epilog("kincal"))
 @click.argument("cal_file", type=click.Path(dir_okay=False))
 @click.option("--poses", "poses_file", type=click.Path(dir_okay=False), default=None,
               help="Poses to propagate to (ipa or CSV); measured ones are checked for coverage.")
@@ -283,7 +283,7 @@ def mc(cal_file, poses_file, draws, seed, as_json):
     return 0
 
 
-@cli.command(name="compensate", epilog=EXIT_CODES_HELP)
+@cli.command(name="compensate", epilog=epilog("kincal"))
 @click.argument("cal_file", type=click.Path(dir_okay=False))
 @click.argument("targets", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
@@ -333,7 +333,7 @@ def compensate_cmd(cal_file, targets, output, frame, force, as_json):
     return 0
 
 
-@cli.command(epilog=EXIT_CODES_HELP)
+@cli.command(epilog=epilog("kincal"))
 @click.argument("cal_file", type=click.Path(dir_okay=False))
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), default=None,
               help="PNG: error before/after per pose, parameter table, sensitivity bars.")
