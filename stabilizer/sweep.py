@@ -195,10 +195,13 @@ def run(o: dict) -> int:
             click.echo(f"{mark} stabilize {c.command}")
         return 0
     workers = o["workers"] or (None if o["scheduler"] else os.cpu_count() or 1)
-    with dask_client(workers, o["scheduler"]) as client:
-        where = _where(client, o["scheduler"])
-        done_before = sum(table.done(c) for c in cells)
-        result = run_cells(cells, client, o["retries"], table)
+    done_before = sum(table.done(c) for c in cells)
+    if done_before == len(cells):  # nothing to run: no cluster to start
+        where, result = "nothing to run", SweepRun()
+    else:
+        with dask_client(workers, o["scheduler"]) as client:
+            where = _where(client, o["scheduler"])
+            result = run_cells(cells, client, o["retries"], table)
     header = (f"stabilize-sweep: {len(cells)} cells ({len(result.outcomes)} run, {done_before} "
               f"already in {o['out']}), {where}, {result.wall_s:.1f} s")
     return _finish(cells, table, result, done_before, header, o["plot_path"], o["as_json"])
