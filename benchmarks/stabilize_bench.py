@@ -29,10 +29,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from stabilizer import sweep_grid as grid  # noqa: E402
 from stabilizer.backends import FOV_HALF_M, BackendOptions, training_series  # noqa: E402
 from stabilizer.experiment import NONE_SPEC, RunSpec, Setup, run_spec  # noqa: E402
 from stabilizer.loop import LOG_COLUMNS, Horizon  # noqa: E402
 from stabilizer.metrics import gap_closed_pct, reach_floor, reduction_pct  # noqa: E402
+from stabilizer.sweep import sweep_results  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
 
@@ -79,20 +81,30 @@ def paper(args):
 
 
 def search(args):
-    options = BackendOptions(camera="ideal", seed=1000, duration_s=args.duration)
-    training, rate, options, _ = training_series(options, 30.0)
-    none = quiet_run(NONE_SPEC, options, training, rate)
+    """The configuration grid as `stabilize` cells on the sweep (stabilizer.sweep, Dask): the
+    same runs as run_spec over the tuning seed's options (ar11: a separate training
+    realisation, so the CLI's default fit equals training_series(options, 30.0))."""
+    def cell(predict, hp, he, preview=False):
+        return grid.make_cell(predict, f"{hp},{he}", "preview" if preview else "ik", "ideal",
+                              1000, ("motion", "ar11"), str(args.duration))
+
+    configs = [(p, hp, he, pv) for p in args.predictors.split(",")
+               for hp in range(2, 6) for he in range(2, 9) for pv in (False, True)
+               if not (pv and (hp > 3 or he > 4))]
+    oracles = ((2, 2), (3, 5), (4, 6), (5, 8))
+    none_cell = grid.make_cell("none", "0", "ik", "ideal", 1000, ("motion", "ar11"),
+                               str(args.duration))
+    cells = [none_cell, *(cell(*c) for c in configs), *(cell("oracle", *o) for o in oracles)]
+    results = sweep_results(cells, workers=args.workers)
+    none = results[none_cell.key]
     rows = []
-    grid = [(p, hp, he, pv) for p in args.predictors.split(",")
-            for hp in range(2, 6) for he in range(2, 9) for pv in (False, True)
-            if not (pv and (hp > 3 or he > 4))]
-    for p, hp, he, pv in grid:
-        r = quiet_run(RunSpec(p, Horizon(hp, he), pv), options, training, rate)
+    for (p, hp, he, pv), c in zip(configs, cells[1:1 + len(configs)], strict=True):
+        r = results[c.key]
         rx = reduction_pct(none["mean_abs_dx_cm"], r["mean_abs_dx_cm"])
         ry = reduction_pct(none["mean_abs_dy_cm"], r["mean_abs_dy_cm"])
         rows.append((min(rx, ry), rx, ry, p, hp, he, pv))
-    for o_h in ((2, 2), (3, 5), (4, 6), (5, 8)):
-        r = quiet_run(RunSpec("oracle", Horizon(*o_h), False), options, training, rate)
+    for o_h, c in zip(oracles, cells[1 + len(configs):], strict=True):
+        r = results[c.key]
         print(f"oracle k={o_h}: x {reduction_pct(none['mean_abs_dx_cm'], r['mean_abs_dx_cm']):.1f}"
               f" %  y {reduction_pct(none['mean_abs_dy_cm'], r['mean_abs_dy_cm']):.1f} %")
     rows.sort(reverse=True)
@@ -364,6 +376,8 @@ def main_(argv=None):
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--camera", default="render")
     ap.add_argument("--predictors", default="ar,ar-ols,ar-burg,ar-diff,kalman-cv")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="search: Dask worker processes (default: the cores)")
     ap.add_argument("--sessions", nargs="*", help="replay: these sessions, not recordings/")
     ap.add_argument("--fit-on", default=str(ROOT / "recordings" / "sim_motion_held"),
                     help="replay: motion-only session to fit on (itself: its first third)")
