@@ -62,9 +62,9 @@ def main(argv=None) -> None:
     ap.add_argument("--seeds", type=int, default=3)
     args = ap.parse_args(argv)
     axes = grid.Axes()
-    axes.values.update(predict=["ar", "kalman-cv"], horizon=["2", "4,6"],
-                       controller=["ik", "preview"], camera=["ideal"],
-                       seed=[str(s) for s in range(args.seeds)], duration=[args.duration])
+    axes.values.update(predictors=["ar", "kalman-cv"], horizons=["2", "4,6"],
+                       controllers=["ik", "preview"], cameras=["ideal"],
+                       seeds=[str(s) for s in range(args.seeds)], durations=[args.duration])
     cells = grid.expand(axes)
     print(f"grid: {len(cells)} cells (predict ar, kalman-cv x horizon 2 and 4,6 x controller "
           f"ik,preview x {args.seeds} seeds), {args.duration} s, ideal camera; "

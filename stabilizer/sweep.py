@@ -215,16 +215,16 @@ def _axis(name: str, help_text: str, metavar: str):
 @click.option("--grid", "grid_path", type=click.Path(dir_okay=False, path_type=Path),
               help="TOML file of the axes (keys: " + ", ".join(grid.AXES) + ", and args: the "
                    "fixed stabilize arguments); a flag given replaces its axis")
-@_axis("predict", "predictors (repeat or comma-separate; stabilize --predict)", "P[,P..]")
-@_axis("horizon", "horizons: K, K_PAN,K_EXT or auto (repeat or space-separate)", "H")
-@_axis("controller", "controllers: ik (plain goals), preview, mpc (repeat or comma-separate)",
+@_axis("predictors", "predictors (repeat or comma-separate; stabilize --predict)", "P[,P..]")
+@_axis("horizons", "horizons: K, K_PAN,K_EXT or auto (repeat or space-separate)", "H")
+@_axis("controllers", "controllers: ik (plain goals), preview, mpc (repeat or comma-separate)",
        "C[,C..]")
-@_axis("camera", "cameras: render, ideal (repeat or comma-separate)", "CAM[,CAM..]")
-@_axis("seed", "seeds: integers or ranges A-B (repeat or comma-separate)", "S[,A-B..]")
-@_axis("motion", "disturbances: ar11 or motion files (repeat or comma-separate)", "M[,M..]")
-@_axis("replay", "recorded sessions to replay (repeat or comma-separate); with --motion, "
+@_axis("cameras", "cameras: render, ideal (repeat or comma-separate)", "CAM[,CAM..]")
+@_axis("seeds", "seeds: integers or ranges A-B (repeat or comma-separate)", "S[,A-B..]")
+@_axis("motions", "disturbances: ar11 or motion files (repeat or comma-separate)", "M[,M..]")
+@_axis("replays", "recorded sessions to replay (repeat or comma-separate); with --motions, "
        "the source axis holds both", "SESSION")
-@_axis("duration", "run lengths in seconds (repeat or comma-separate)", "SECONDS")
+@_axis("durations", "run lengths in seconds (repeat or comma-separate)", "SECONDS")
 @click.option("-o", "--out", type=click.Path(path_type=Path), required=True,
               help="results table (CSV), one row per finished cell, appended as they finish")
 @click.option("--workers", type=clikit.POSITIVE_INT, default=None,

@@ -27,13 +27,15 @@ CONTROLLER_FLAGS = {"ik": (), "preview": ("--preview",), "mpc": ("--mpc",)}
 """Controller name -> its `stabilize` flags: the plain eq.-1 goals (ik), the lag-aware
 preview, the model-predictive goals."""
 
-AXES = ("predict", "horizon", "controller", "camera", "seed", "motion", "replay", "duration")
-"""The grid's axes (flags and TOML keys); `motion` and `replay` together form the source axis."""
+AXES = ("predictors", "horizons", "controllers", "cameras", "seeds", "motions", "replays",
+        "durations")
+"""The grid's axes (flags and TOML keys, plural: each holds a list, where the `stabilize`
+option holds one value); `motions` and `replays` together form the source axis."""
 
-AXIS_OPTIONS = {"predict": "--predict", "horizon": "--horizon", "camera": "--camera",
-                "seed": "--seed", "motion": "--motion", "replay": "--replay",
-                "duration": "--duration"}
-"""The `stabilize` option of each axis (controller: CONTROLLER_FLAGS)."""
+AXIS_OPTIONS = {"predictors": "--predict", "horizons": "--horizon", "cameras": "--camera",
+                "seeds": "--seed", "motions": "--motion", "replays": "--replay",
+                "durations": "--duration"}
+"""The `stabilize` option of each axis (controllers: CONTROLLER_FLAGS)."""
 
 FORBIDDEN = {"--json": "the sweep adds it to every cell",
              "--compare": "a cell is one run; put `none` (and `oracle`) on the predict axis",
@@ -95,11 +97,11 @@ def make_cell(predict: str, horizon: str, controller: str, camera: str, seed: in
     """The cell of one point of the grid; source is ("motion", SPEC) or ("replay", SESSION),
     duration the seconds as given (the argument text, so the cell's value is exactly it)."""
     if controller not in CONTROLLER_FLAGS:
-        raise BadInput(f"controller must be one of {', '.join(CONTROLLER_FLAGS)}, "
+        raise BadInput(f"controllers: must be one of {', '.join(CONTROLLER_FLAGS)}, "
                        f"got {controller!r}")
     kind, name = source
     argv = ("--predict", predict, "--horizon", horizon, *CONTROLLER_FLAGS[controller],
-            "--camera", camera, "--seed", str(seed), AXIS_OPTIONS[kind], name,
+            "--camera", camera, "--seed", str(seed), AXIS_OPTIONS[kind + "s"], name,
             "--duration", duration, *extra)
     return Cell(argv, name, seed, controller, camera, horizon, _duration(duration), tuple(extra))
 
@@ -115,7 +117,7 @@ class Axes:
 def _split(values: Iterable[str], axis: str) -> list[str]:
     """Repeated or comma-separated values (horizon: repeated or space-separated, since
     `K_PAN,K_EXT` is one value)."""
-    sep = None if axis == "horizon" else ","
+    sep = None if axis == "horizons" else ","
     out = [v.strip() for value in values for v in str(value).split(sep)]
     return [v for v in out if v]
 
@@ -128,9 +130,9 @@ def _seeds(values: Iterable[str]) -> list[str]:
         try:
             lo, hi = int(a), int(b) if dash else int(a)
         except ValueError:
-            raise BadInput(f"--seed: {v!r} is not an integer or a range A-B") from None
+            raise BadInput(f"--seeds: {v!r} is not an integer or a range A-B") from None
         if dash and hi < lo:
-            raise BadInput(f"--seed: empty range {v!r}")
+            raise BadInput(f"--seeds: empty range {v!r}")
         out.extend(str(s) for s in range(lo, hi + 1))
     return out
 
@@ -141,7 +143,7 @@ def axis_values(axis: str, raw: Iterable) -> list[str]:
     if any(isinstance(v, bool) or not isinstance(v, str | int | float) for v in items):
         raise BadInput(f"{axis}: values must be strings or numbers, got {items!r}")
     values = _split((str(v) for v in items), axis)
-    return _seeds(values) if axis == "seed" else values
+    return _seeds(values) if axis == "seeds" else values
 
 
 def read_toml(path: Path) -> Axes:
@@ -172,8 +174,8 @@ def read_toml(path: Path) -> Axes:
 
 def _check_extra(extra: Sequence[str]) -> None:
     """The fixed arguments may not set an axis nor one of FORBIDDEN's options."""
-    axis_opts = {o: a for a, o in AXIS_OPTIONS.items()} | {"--preview": "controller",
-                                                           "--mpc": "controller"}
+    axis_opts = {o: a for a, o in AXIS_OPTIONS.items()} | {"--preview": "controllers",
+                                                           "--mpc": "controllers"}
     for token in extra:
         name = token.split("=", 1)[0]
         if name in FORBIDDEN:
@@ -195,15 +197,16 @@ def expand(axes: Axes) -> list[Cell]:
             raise BadInput(f"the {axis} axis is empty")
         return given if given is not None else [default]
 
-    sources = [("motion", m) for m in (v.get("motion") or [])] + \
-              [("replay", r) for r in (v.get("replay") or [])]
+    sources = [("motion", m) for m in (v.get("motions") or [])] + \
+              [("replay", r) for r in (v.get("replays") or [])]
     if not sources:
         sources = [("motion", _cli_default("motion"))]
-    durations = get("duration", str(_cli_default("duration_s")))
-    seeds = [int(s) for s in get("seed", str(_cli_default("seed")))]
-    product = itertools.product(get("predict", _cli_default("predict_name")),
-                                get("horizon", _cli_default("horizon")),
-                                get("controller", "ik"), get("camera", _cli_default("camera")),
+    durations = get("durations", str(_cli_default("duration_s")))
+    seeds = [int(s) for s in get("seeds", str(_cli_default("seed")))]
+    product = itertools.product(get("predictors", _cli_default("predict_name")),
+                                get("horizons", _cli_default("horizon")),
+                                get("controllers", "ik"),
+                                get("cameras", _cli_default("camera")),
                                 seeds, sources, durations)
     cells = list({c.argv: c for c in (make_cell(*p, extra=axes.extra) for p in product)}
                  .values())
@@ -216,7 +219,7 @@ def _duration(text: str) -> float:
     try:
         return float(text)
     except ValueError:
-        raise BadInput(f"--duration: {text!r} is not a number") from None
+        raise BadInput(f"--durations: {text!r} is not a number") from None
 
 
 def check_cell(cell: Cell) -> None:

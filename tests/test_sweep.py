@@ -47,7 +47,7 @@ def assert_same_run(row: dict, alone: dict) -> None:
 
 
 def grid_args(*axes: str) -> list[str]:
-    return ["--camera", "ideal", "--duration", "2", *axes]
+    return ["--cameras", "ideal", "--durations", "2", *axes]
 
 
 @pytest.fixture(scope="module")
@@ -59,14 +59,14 @@ def local_client():
 
 def _axes(**values) -> grid.Axes:
     axes = grid.Axes()
-    for axis, v in {"camera": ["ideal"], "duration": ["2"], **values}.items():
+    for axis, v in {"cameras": ["ideal"], "durations": ["2"], **values}.items():
         axes.values[axis] = grid.axis_values(axis, v)
     return axes
 
 
 def test_cells_equal_standalone_runs(tmp_path, capsys, local_client):
-    cells = grid.expand(_axes(predict=["ar"], horizon=["2", "3,4"],
-                              controller=["preview", "mpc"], seed=["3"]))
+    cells = grid.expand(_axes(predictors=["ar"], horizons=["2", "3,4"],
+                              controllers=["preview", "mpc"], seeds=["3"]))
     table = ResultsTable(tmp_path / "r.csv", resume=False)
     run = sweep.run_cells(cells, local_client, table=table)
     assert not run.failed and len(run.outcomes) == 4
@@ -86,7 +86,7 @@ def test_cells_equal_standalone_runs(tmp_path, capsys, local_client):
 
 def test_worker_killed_mid_sweep_loses_and_duplicates_no_cell(tmp_path, capsys, local_client):
     client = local_client
-    cells = grid.expand(_axes(predict=["ar"], controller=["ik", "preview"], seed=["0-2"]))
+    cells = grid.expand(_axes(predictors=["ar"], controllers=["ik", "preview"], seeds=["0-2"]))
     table = ResultsTable(tmp_path / "r.csv", resume=False)
     pids = client.run(os.getpid)
     killed = []
@@ -108,7 +108,7 @@ def test_worker_killed_mid_sweep_loses_and_duplicates_no_cell(tmp_path, capsys, 
 
 def test_resume_after_interruption_runs_only_the_missing_cells(tmp_path, capsys):
     out = tmp_path / "r.csv"
-    args = [*grid_args("--predict", "ar,none", "--seed", "0-1"), "-o", str(out)]
+    args = [*grid_args("--predictors", "ar,none", "--seeds", "0-1"), "-o", str(out)]
     proc = subprocess.Popen([BIN / "stabilize-sweep", *args, "--workers", "1"], cwd=ROOT,
                             text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 180
@@ -161,7 +161,7 @@ def test_cluster_of_separate_processes_through_scheduler(tmp_path, capsys):
                                    stderr=subprocess.DEVNULL, cwd=tmp_path) for _ in range(2)]
         out = tmp_path / "r.csv"
         proc = subprocess.run([BIN / "stabilize-sweep",
-                               *grid_args("--predict", "ar", "--seed", "0-1"),
+                               *grid_args("--predictors", "ar", "--seeds", "0-1"),
                                "-o", out, "--scheduler", address, "--json"],
                               capture_output=True, text=True, cwd=ROOT, timeout=240)
         assert proc.returncode == 0, proc.stderr
@@ -188,14 +188,14 @@ def one_line_error(capsys, argv) -> str:
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--controller", "lqr"], "controller must be one of ik, preview, mpc"),
-    (["--predict", "bogus"], "--predict"),
-    (["--horizon", "99"], "--horizon"),
-    (["--seed", "3-1"], "empty range"),
-    (["--duration", "-1"], "--duration"),
+    (["--controllers", "lqr"], "controllers: must be one of ik, preview, mpc"),
+    (["--predictors", "bogus"], "--predict"),
+    (["--horizons", "99"], "--horizon"),
+    (["--seeds", "3-1"], "empty range"),
+    (["--durations", "-1"], "--duration"),
     (["--", "--json"], "fixed argument --json"),
-    (["--", "--seed", "4"], "the seed axis"),
-    (["--controller", "mpc", "--", "--preview"], "the controller axis"),
+    (["--", "--seed", "4"], "the seeds axis"),
+    (["--controllers", "mpc", "--", "--preview"], "the controllers axis"),
     (["--resume", "--force"], "choose one"),
 ])
 def test_bad_grid_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
@@ -206,8 +206,8 @@ def test_bad_grid_is_one_line_and_exit_2(tmp_path, capsys, argv, message):
 
 def test_bad_toml_grid(tmp_path, capsys):
     bad = tmp_path / "g.toml"
-    bad.write_text('predict = ["ar"]\nhorizons = [2]\n')
-    assert "unknown key(s) horizons" in one_line_error(
+    bad.write_text('predictors = ["ar"]\nhorizon = [2]\n')
+    assert "unknown key(s) horizon" in one_line_error(
         capsys, ["--grid", str(bad), "-o", str(tmp_path / "r.csv")])
     bad.write_text("predict = [")
     assert "not TOML" in one_line_error(capsys, ["--grid", str(bad), "-o", str(tmp_path / "r")])
@@ -215,9 +215,9 @@ def test_bad_toml_grid(tmp_path, capsys):
 
 def test_toml_grid_and_flags(tmp_path, capsys):
     g = tmp_path / "g.toml"
-    g.write_text('predict = ["ar", "none"]\nhorizon = [2, "4,6"]\nseed = "0-2"\n'
-                 'camera = "ideal"\nduration = 3\nargs = ["--drop", "0.1"]\n')
-    assert sweep.main(["--grid", str(g), "--seed", "5", "-o", str(tmp_path / "r.csv"),
+    g.write_text('predictors = ["ar", "none"]\nhorizons = [2, "4,6"]\nseeds = "0-2"\n'
+                 'cameras = "ideal"\ndurations = 3\nargs = ["--drop", "0.1"]\n')
+    assert sweep.main(["--grid", str(g), "--seeds", "5", "-o", str(tmp_path / "r.csv"),
                        "--dry-run"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 4  # the flag's seed replaces the file's three
@@ -231,3 +231,16 @@ def test_existing_output_needs_force(tmp_path, capsys):
     assert "exists; use --force" in one_line_error(capsys, ["-o", str(out)])
     assert out.read_text() == "precious\n"
     assert "not a sweep table" in one_line_error(capsys, ["-o", str(out), "--resume"])
+
+
+def test_shared_options_keep_their_one_help_text():
+    """The CLI contract's rule (tests/test_cli_contract.py): --json and --force are clikit's;
+    the axes are plural (--seeds, --durations), never a second --seed or --duration."""
+    import clikit
+    from clikit import options as shared
+
+    opts = {o: p for p in sweep.command.params for o in p.opts}
+    assert opts["--json"].help == shared.JSON_HELP and opts["--force"].help == shared.FORCE_HELP
+    assert "--seed" not in opts and "--duration" not in opts and "-h" in \
+        sweep.command.context_settings["help_option_names"]
+    assert sweep.command.epilog == clikit.EXIT_CODES_HELP
