@@ -41,7 +41,8 @@ def timed_sweep(cells, workers: int):
         startup = time.perf_counter() - t0
         run = sweep.run_cells(cells, client)
     assert not run.failed, run.failed[0]
-    return startup, run.wall_s, {k: o.result for k, o in run.outcomes.items()}
+    busy_s = sum(o.wall_s for o in run.outcomes.values())
+    return startup, run.wall_s, busy_s, {k: o.result for k, o in run.outcomes.items()}
 
 
 def standalone(cell) -> dict:
@@ -72,10 +73,12 @@ def main(argv=None) -> None:
     results = {}
     walls = {}
     for workers in (1, 2):
-        startup, wall, results[workers] = timed_sweep(cells, workers)
+        startup, wall, busy_s, results[workers] = timed_sweep(cells, workers)
         walls[workers] = wall
         print(f"  {workers} worker(s): grid {wall:.1f} s (cluster start-up and warm-up "
-              f"{startup:.1f} s apart); load {os.getloadavg()[0]:.2f}")
+              f"{startup:.1f} s apart); cells running at once on average "
+              f"{busy_s / wall:.2f} (sum of cell wall times / grid wall); load "
+              f"{os.getloadavg()[0]:.2f}")
     print(f"  speed-up 2 vs 1 worker: {walls[1] / walls[2]:.2f}x (target >= 1.6x)")
     same_12 = all(strip(results[1][c.key]) == strip(results[2][c.key]) for c in cells)
     t0 = time.perf_counter()
