@@ -185,7 +185,8 @@ def run(o: dict) -> int:
         raise BadInput("--workers sizes the local cluster; with --scheduler the cluster's "
                        "workers run the cells")
     clikit.check_output(o["out"], o["force"] or o["resume"], "--out")
-    clikit.check_output(o["plot_path"], o["force"], "--plot")
+    # the plot is drawn from the table: resuming the table redraws it
+    clikit.check_output(o["plot_path"], o["force"] or o["resume"], "--plot")
     cells = grid.expand(read_axes(o["grid_path"], o, o["stabilize_args"]))
     table = ResultsTable(o["out"], resume=o["resume"]) if not o["dry_run"] else None
     if o["dry_run"]:
@@ -237,7 +238,8 @@ def _axis(name: str, help_text: str, metavar: str):
 @click.option("--resume", is_flag=True,
               help="continue the table: run only the cells it does not hold")
 @click.option("--plot", "plot_path", type=click.Path(path_type=Path),
-              help="PNG: per source, the best configurations with the spread over seeds")
+              help="PNG: per source, the best configurations with the spread over seeds "
+                   "(redrawn by --resume)")
 @click.option("--dry-run", is_flag=True, help="list the cells (todo/done) and run none")
 @clikit.force_option
 @clikit.json_option
