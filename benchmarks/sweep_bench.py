@@ -4,7 +4,7 @@ run (wall time and speed-up; workers started and warmed before the clock starts,
 cluster start-up reported apart), and every cell against the standalone console script
 `stabilize ARGV --json` (each in its own process; all keys but realtime_factor).
 
-    python benchmarks/sweep_bench.py [--duration 30] [--seeds 3]
+    python benchmarks/sweep_bench.py [--duration 30] [--seeds 3] [--no-check]
 """
 
 from __future__ import annotations
@@ -61,6 +61,8 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", default="30")
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--no-check", action="store_true",
+                    help="time only: skip the standalone runs")
     args = ap.parse_args(argv)
     axes = grid.Axes()
     axes.values.update(predictors=["ar", "kalman-cv"], horizons=["2", "4,6"],
@@ -80,6 +82,8 @@ def main(argv=None) -> None:
               f"{busy_s / wall:.2f} (sum of cell wall times / grid wall); load "
               f"{os.getloadavg()[0]:.2f}")
     print(f"  speed-up 2 vs 1 worker: {walls[1] / walls[2]:.2f}x (target >= 1.6x)")
+    if args.no_check:
+        return
     same_12 = all(strip(results[1][c.key]) == strip(results[2][c.key]) for c in cells)
     t0 = time.perf_counter()
     with ThreadPoolExecutor(2) as pool:
