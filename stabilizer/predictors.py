@@ -97,7 +97,8 @@ def build_predictor(name: str, horizons: tuple[int, ...], training_xy_m: np.ndar
         return make_predictor("hold")
     if predictor_file is not None:
         p = read_predictor_file(predictor_file)
-        check_rate(p.rate_hz, frame_period_s, f"{predictor_file}: predictor")
+        if getattr(p, "rate_hz", None) is not None:   # learned window models keep no rate
+            check_rate(p.rate_hz, frame_period_s, f"{predictor_file}: predictor")
         return p
     if training_xy_m is None or rate_hz is None:
         raise PredictorChoiceError(f"predictor {name!r} needs a training series or --predictor")
