@@ -40,7 +40,8 @@ def small_csv(tmp_path, n=300, seed=1, name="m.csv"):
 
 def test_json_reproduces_table3(sim_csv, capsys):
     split = N_TRAIN / (N_TRAIN + N_VALIDATION)
-    code, out, err = run([sim_csv, "--json", "--order", "11", "--split", split], capsys)
+    code, out, err = run([sim_csv, "--json", "--order", "11", "--split", split, "--paper"],
+                         capsys)
     assert code == 0, err
     d = json.loads(out)
     assert KEYS <= d.keys() and VKEYS <= d["validation"].keys()
@@ -210,7 +211,7 @@ def test_unstable_yule_walker_is_reported_not_used(tmp_path, capsys):
     xy = np.column_stack([bump, 0.5 * bump]) + rng.normal(0, 1e-4, (n, 2))
     path = tmp_path / "raise.csv"
     write_motion_csv(path, t, xy)
-    code, out, err = run([path, "--json", "--adjusted"], capsys)
+    code, out, err = run([path, "--json", "--adjusted", "--no-demean"], capsys)
     assert code == 0
     d = json.loads(out)
     for ax in "xy":
