@@ -28,6 +28,7 @@ COMMANDS = {
     "stabilize-export": "export a session as MCAP, or import one",
     "errmodel": "learned tracking-error models",
     "kincal": "kinematic calibration of the arm",
+    "stabilize-sweep": "grids of stabilize runs on Dask, resumable",
 }
 """The console scripts (pyproject.toml [project.scripts]), as --help names them."""
 

@@ -212,7 +212,7 @@ def _axis(name: str, help_text: str, metavar: str):
     return click.option(f"--{name}", name, multiple=True, metavar=metavar, help=help_text)
 
 
-@click.command(context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.EXIT_CODES_HELP)
+@click.command(context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog("stabilize-sweep"))
 @click.option("--grid", "grid_path", type=click.Path(dir_okay=False, path_type=Path),
               help="TOML file of the axes (keys: " + ", ".join(grid.AXES) + ", and args: the "
                    "fixed stabilize arguments); a flag given replaces its axis")

@@ -17,6 +17,7 @@ import clikit
 from clikit import options as shared
 
 BIN = Path(sys.executable).parent
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _commands() -> dict[str, click.Command]:
@@ -26,12 +27,13 @@ def _commands() -> dict[str, click.Command]:
     from stabilizer.cli import command as stabilize
     from stabilizer.errmodel_cli import cli as errmodel
     from stabilizer.export_cli import command as export
+    from stabilizer.sweep import command as sweep
     from sysid.cli import command as sysid
     from sysid.kincal.cli import cli as kincal
 
     return {"sysid": sysid, "predict": predict, "sim": sim, "stabilize": stabilize,
             "stabilize-calibrate": calibrate, "stabilize-export": export, "kincal": kincal,
-            "errmodel": errmodel}
+            "errmodel": errmodel, "stabilize-sweep": sweep}
 
 
 def _walk(name: str, cmd: click.Command, help_names=("--help",)):
@@ -157,3 +159,14 @@ def test_interrupted_stabilize_is_one_line_130(tmp_path):
                       signal.SIGINT, tmp_path)
     assert (proc.returncode, proc.stderr.splitlines()) == (130, ["stabilize: interrupted"])
     assert list(tmp_path.iterdir()) == []
+
+
+def test_every_console_script_is_covered_and_named_in_help():
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    import clikit
+
+    scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
+    assert set(scripts) == set(clikit.COMMANDS) == set(_commands())
