@@ -121,7 +121,8 @@ def _human(model: Model, name: str, n_samples: int) -> str:
         f"    rise time (s)       {si.rise_time_s:.3f}",
         f"    settling time (s)   {si.settling_time_s:.3f}",
         f"    overshoot (%)       {si.overshoot_pct:.3f}",
-        f"    peak time (s)       {si.peak_time_s:.3f}",
+        "    peak time (s)       "
+        + ("none (no overshoot)" if si.peak_time_s is None else f"{si.peak_time_s:.3f}"),
         f"    bandwidth (Hz)      {si.bandwidth_hz:.3f}",
         f"    NRMSE fit           {model.fit_nrmse:.4f}",
         "",

@@ -101,7 +101,8 @@ class Model:
             horizon_steps=int(d["horizon_steps"]),
             iterations=int(d.get("iterations", 0)),
             converged=bool(d.get("converged", True)),
-            step_info=StepInfo(**{k: float(si[k]) for k in StepInfo.__dataclass_fields__}),
+            step_info=StepInfo(**{k: None if si[k] is None else float(si[k])
+                                  for k in StepInfo.__dataclass_fields__}),
             covariance=np.asarray(d.get("covariance", []), float),
             parameter_names=tuple(d.get("parameter_names", ())),
             n_samples=int(d.get("n_samples", 0)),

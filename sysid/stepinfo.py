@@ -20,12 +20,16 @@ import scipy.optimize
 
 @dataclass(frozen=True)
 class StepInfo:
-    """Table-2 rows: 10-90 % rise, 2 % settling, overshoot, peak time, -3 dB bandwidth."""
+    """Table-2 rows: 10-90 % rise, 2 % settling, overshoot, peak time, -3 dB bandwidth.
+
+    ``peak_time_s`` is None (JSON null) for a response that does not overshoot: a monotone
+    response has no peak, and the time of its maximum is only where it stops creeping up.
+    """
 
     rise_time_s: float
     settling_time_s: float
     overshoot_pct: float
-    peak_time_s: float
+    peak_time_s: float | None
     bandwidth_hz: float
 
     def to_dict(self) -> dict:
@@ -40,6 +44,13 @@ def _normalised(num, den) -> control.TransferFunction:
     if den[-1] == 0 or num[-1] == 0:
         raise ValueError("step characteristics need a finite, non-zero DC gain")
     return control.tf(num * den[-1] / num[-1], den)
+
+
+OVERSHOOT_MIN_PCT = 0.01
+"""Overshoot (%) at or below which a response counts as monotone (no peak time).
+
+Far below any overshoot a model can be said to have (paper Table 2's smallest is 0.487 %),
+far above the simulation's numerical noise around the final value."""
 
 
 def bandwidth_hz(num, den) -> float:
@@ -72,11 +83,12 @@ def step_info(num, den, n_points: int = 20_001) -> StepInfo:
     T = np.linspace(0.0, t_end, n_points)
     resp = control.step_response(g, T)
     info = control.step_info(np.asarray(resp.outputs).ravel(), T, yfinal=1.0)
+    overshoot = float(info["Overshoot"])
     return StepInfo(
         rise_time_s=float(info["RiseTime"]),
         settling_time_s=float(info["SettlingTime"]),
-        overshoot_pct=float(info["Overshoot"]),
-        peak_time_s=float(info["PeakTime"]),
+        overshoot_pct=overshoot,
+        peak_time_s=float(info["PeakTime"]) if overshoot > OVERSHOOT_MIN_PCT else None,
         bandwidth_hz=bandwidth_hz(num, den),
     )
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.signal
 
+from sysid.paper import DOF3_DEN
+
 RAO_GARNIER_NUM = np.array([-6400.0, 1600.0])
 RAO_GARNIER_DEN = np.array([1.0, 5.0, 408.0, 416.0, 1600.0])
 
@@ -93,4 +95,105 @@ def step_record(
         levels.append(level)
     x = piecewise_response(num, den, t, switches, levels, delay_s)
     y = x + noise_std * rng.standard_normal(t.size)
+    return t, u, y
+
+
+def ramp_response_at(num, den, t: np.ndarray) -> np.ndarray:
+    """Analytic response of num/den to the unit ramp max(t, 0) at times t (s), distinct poles."""
+    r, p, k = scipy.signal.residue(num, np.polymul(den, [1.0, 0.0, 0.0]))
+    t = np.asarray(t, float)
+    tt = np.maximum(t, 0.0)
+    # residue returns the repeated pole at 0 as (1/s, 1/s^2) terms: t^(j) / j! factors
+    out = np.zeros(t.size, complex)
+    seen: dict[complex, int] = {}
+    for ri, pi in zip(r, p, strict=True):
+        key = complex(np.round(pi, 12))
+        j = seen.get(key, 0)
+        seen[key] = j + 1
+        out += ri * tt**j / np.prod(np.arange(1, j + 1)) * np.exp(pi * tt)
+    return np.where(t >= 0, np.real(out), 0.0)
+
+
+def slewed_response(num, den, t, t_switch, levels, slew_per_s: float,
+                    delay_s: float = 0.0) -> np.ndarray:
+    """Exact x(t) when the commanded levels reach the plant through a rate limiter.
+
+    Each command jump d at t_j becomes a ramp of slope sign(d) * slew lasting |d| / slew (the
+    ramps must not overlap, which ``servo_record``'s hold times guarantee); the rate limit
+    models a servo's profile velocity.  A ramp is the difference of two unit ramps.
+    """
+    levels = np.asarray(levels, float)
+    jumps = np.diff(np.concatenate([[0.0], levels]))
+    t = np.asarray(t, float)
+    x = np.zeros(t.size)
+    for tj, dj in zip(t_switch, jumps, strict=True):
+        if dj == 0.0:
+            continue
+        if not np.isfinite(slew_per_s):
+            x += dj * step_response_at(num, den, t - tj - delay_s)
+            continue
+        rate = np.sign(dj) * slew_per_s
+        dur = abs(dj) / slew_per_s
+        x += rate * (ramp_response_at(num, den, t - tj - delay_s)
+                     - ramp_response_at(num, den, t - tj - delay_s - dur))
+    return x
+
+
+SERVO_DEN = np.array(DOF3_DEN)
+SERVO_NUM = SERVO_DEN[-1:].copy()
+"""Generating model of ``servo_record``: paper Table 2's MX-28 loop (unit DC gain)."""
+
+
+def servo_record(
+    seed: int = 0,
+    num=SERVO_NUM,
+    den=SERVO_DEN,
+    rate_hz: float = 1000.0,
+    jitter_s: float = 0.3e-3,
+    duration_s: float = 20.0,
+    sizes=(20.0, 60.0),
+    n_steps: int = 5,
+    slew_per_s: float = 200.0,
+    quantum: float = 360.0 / 1024,
+    noise_std: float = 0.1,
+    delay_s: float = 0.010,
+    ar_rho: float = 0.0,
+):
+    """(t, u, y) like a real hobby-servo step test: the generator of the sysid acceptance records.
+
+    - stamps: k / rate + uniform(-jitter, +jitter) per sample, sorted, first at 0 (~1 kHz,
+      irregular, as a logging PC stamps serial reads);
+    - command u (degrees): ``n_steps`` up/down pulses over ``duration_s``, alternating the two
+      ``sizes`` (small, large, small, ...), each up for half its slot and back to 0 for the
+      rest, switches at sample stamps (u is exactly zero-order hold);
+    - plant: e^(-delay s) num/den with the command passed through a rate limiter of
+      ``slew_per_s`` degrees/s (the servo's maximum speed; ``inf`` for none).  With the
+      defaults the MX-28 loop's peak unit-step rate is ~6.1 /s, so a 20 degree step would
+      need ~120 degrees/s (not limited) and a 60 degree step ~370 degrees/s (limited);
+    - measurement: the exact response plus noise (white, or AR(1) with ``ar_rho`` and the
+      same marginal std ``noise_std``), rounded to ``quantum`` (a 1024-tick-per-turn
+      hobby-servo potentiometer ADC, coarser than the simulator's 4096-tick encoder).
+
+    Everything is exact (analytic step/ramp responses, no filter bank) and seeded.
+    """
+    rng = np.random.default_rng(seed)
+    k = np.arange(int(round(duration_s * rate_hz)) + 1)
+    t = k / rate_hz + rng.uniform(-jitter_s, jitter_s, k.size)
+    t[0] = 0.0
+    t = np.sort(t)
+    slot = duration_s / (n_steps + 0.5)
+    switches, levels = [], []
+    u = np.zeros(t.size)
+    for i in range(n_steps):
+        size = sizes[i % len(sizes)]
+        for t_nom, level in ((0.5 * slot + i * slot, size), (slot + i * slot, 0.0)):
+            j = int(np.searchsorted(t, t_nom))
+            u[j:] = level
+            switches.append(t[j])
+            levels.append(level)
+    x = slewed_response(num, den, t, switches, levels, slew_per_s, delay_s)
+    w = rng.standard_normal(t.size)
+    if ar_rho:
+        w = scipy.signal.lfilter([np.sqrt(1 - ar_rho**2)], [1.0, -ar_rho], w)
+    y = np.round((x + noise_std * w) / quantum) * quantum if quantum > 0 else x + noise_std * w
     return t, u, y
