@@ -9,10 +9,18 @@ the loss is a profile V(tau).  V is multimodal in tau, hence
 2. alternate Gauss–Newton steps on tau, using the sensitivity d x_hat / d tau = -d x_hat/dt,
    halving each step until the loss drops and clamping to the bounds, with SRIVC (or the
    gain) re-estimated at each accepted tau;
-3. a 95 % interval from the profile likelihood N ln V(tau) - N ln V(tau_hat) <= 3.84 (chi^2_1),
-   walked outward from tau_hat in steps of the Gauss–Newton (Fisher) standard deviation and
-   interpolated, clamped to [0, max_delay]; it is wide when the record cannot separate the
-   delay from the fast poles, which is the honest answer.
+3. a 95 % interval from the profile likelihood N ln V(tau) - N ln V(tau_hat) <= c 3.84
+   (chi^2_1), walked outward from tau_hat in steps of the standard deviation and
+   interpolated, clamped to [0, max_delay].  The profile re-fits A and B at every tau, so
+   the delay/fast-pole trade-off widens it; c >= 1 corrects the white-noise likelihood for
+   coloured residuals (slow sensor noise, and the structured residual an inexact model
+   leaves): c = var_sandwich(tau) / var_white(tau) from the Jacobian J over (A, B, tau)
+   and an AR(p) model of the residuals (p by BIC, <= 10), the sandwich
+   (J'J)^-1 J' Sigma_e J (J'J)^-1 with Sigma_e = s_w^2 H H' (H the AR impulse response,
+   so J'H is one anti-causal filter pass).  The delay is flagged not identifiable
+   (``DelayEstimate.warning``) when the interval reaches the max-delay bound or is wider
+   than the model's time unit 1 / root radius of A (the record cannot tell the delay from
+   the dynamics).
 
 Fractional delays are exact with a zero-order-hold input (``sysid.filters``).
 ``check_model`` is the final stability and sanity gate; it raises ``IdentificationFailed``.
@@ -23,8 +31,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.signal
 
-from sysid.srivc import SrivcResult, nrmse_fit, output_jacobian, simulate, srivc
+from sysid.filters import shift_input
+from sysid.srivc import SrivcResult, nrmse_fit, output_jacobian, root_radius, simulate, srivc
 
 CHI2_1_95 = 3.841458820694124
 
@@ -47,6 +57,8 @@ class DelayEstimate:
     converged: bool
     grid_s: np.ndarray
     grid_loss: np.ndarray
+    inflation: float = 1.0
+    warning: str | None = None
 
 
 def unit_gain_shape(poles, zeros) -> tuple[np.ndarray, np.ndarray]:
@@ -105,8 +117,37 @@ def _srivc_at(t, u, y, n, m, tau, init=None, max_iter=50, tol=1e-9, fallback=Tru
     return res if np.isfinite(res.loss) else None
 
 
-def _profile_ci(profile, tau_hat, loss_hat, n_samples, std, lo, hi):
-    """95 % profile-likelihood interval walked outward from tau_hat in steps of ``std``."""
+MAX_AR_ORDER = 10
+"""Largest AR order of the residual model behind the coloured-noise correction."""
+
+
+def residual_ar(e: np.ndarray, max_order: int = MAX_AR_ORDER) -> tuple[np.ndarray, float]:
+    """AR polynomial [1, a_1..a_p] (BIC order, least squares) and innovation variance of e."""
+    e = np.asarray(e, float) - np.mean(e)
+    N = e.size
+    best = (N * np.log(max(np.mean(e**2), 1e-300)), np.array([1.0]), float(np.mean(e**2)))
+    for p in range(1, min(max_order, N // 10) + 1):
+        X = np.column_stack([e[p - i - 1 : N - i - 1] for i in range(p)])
+        coef, *_ = np.linalg.lstsq(X, e[p:], rcond=None)
+        s2 = float(np.mean((e[p:] - X @ coef) ** 2))
+        bic = (N - p) * np.log(max(s2, 1e-300)) + p * np.log(N - p)
+        if bic < best[0]:
+            best = (bic, np.concatenate([[1.0], -coef]), s2)
+    return best[1], best[2]
+
+
+def coloured_covariance(J: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """Sandwich covariance of least-squares parameters under AR(p) residual noise (see doc)."""
+    a, s2w = residual_ar(e)
+    if np.any(np.abs(np.roots(a)) >= 1.0):  # a non-stationary fit: no finite long-run variance
+        return np.full((J.shape[1], J.shape[1]), np.inf)
+    HJ = scipy.signal.lfilter([1.0], a, J[::-1], axis=0)[::-1]  # H' J, H = 1/A(q) causal
+    bread = np.linalg.pinv(J.T @ J)
+    return bread @ (s2w * HJ.T @ HJ) @ bread
+
+
+def _profile_ci(profile, tau_hat, loss_hat, n_samples, std, lo, hi, threshold=CHI2_1_95):
+    """Profile-likelihood interval (N ln V rise <= threshold) walked out in steps of ``std``."""
     j_hat = n_samples * np.log(loss_hat)
     ladder = np.array([0.5, 1, 1.5, 2, 2.5, 3, 4, 5, 7, 10, 15, 22, 33, 50, 75, 110])
     ends = []
@@ -118,8 +159,8 @@ def _profile_ci(profile, tau_hat, loss_hat, n_samples, std, lo, hi):
             tau = min(max(tau, lo), hi)
             loss = profile(tau)
             dj = n_samples * np.log(loss) - j_hat if np.isfinite(loss) else np.inf
-            if dj > CHI2_1_95:
-                frac = (CHI2_1_95 - prev_j) / (dj - prev_j) if np.isfinite(dj) else 0.0
+            if dj > threshold:
+                frac = (threshold - prev_j) / (dj - prev_j) if np.isfinite(dj) else 0.0
                 end = prev_tau + frac * (tau - prev_tau)
                 break
             prev_tau, prev_j = tau, max(dj, 0.0)
@@ -141,8 +182,8 @@ def estimate_delay(
     max_gn: int = 30,
 ) -> DelayEstimate:
     """Grid + Gauss–Newton delay estimate; ``dynamics=(poles, zeros)`` fixes A and B's shape."""
+    u = shift_input(u, t[0])
     t = np.asarray(t, float) - t[0]
-    u = np.asarray(u, float)
     y = np.asarray(y, float)
     h = float(np.median(np.diff(t)))
     lo, hi = 0.0, float(max_delay_s)
@@ -244,10 +285,25 @@ def estimate_delay(
     _, J = jacobian(res, tau)
     dof = max(N - J.shape[1], 1)
     sigma2 = float(np.sum((y - res.y_hat) ** 2)) / dof
-    cov = sigma2 * np.linalg.pinv(J.T @ J)
+    white = sigma2 * np.linalg.pinv(J.T @ J)
+    cov = coloured_covariance(J, y - res.y_hat)
+    inflation = float(cov[-1, -1] / white[-1, -1]) if white[-1, -1] > 0 else np.inf
+    if not np.isfinite(inflation) or inflation < 1.0:
+        cov, inflation = (white, 1.0) if np.isfinite(inflation) else (cov, inflation)
     std = float(np.sqrt(max(cov[-1, -1], 0.0)))
     step_std = std if np.isfinite(std) and std > 1e-6 * h else 0.1 * h
-    ci = _profile_ci(profile, tau, res.loss, N, step_std, lo, hi)
+    if not np.isfinite(step_std):
+        step_std = 0.05 * (hi - lo)
+    ci = _profile_ci(profile, tau, res.loss, N, step_std, lo, hi, CHI2_1_95 * inflation)
+    warning = None
+    unit_s = 1.0 / root_radius(res.den)
+    if ci[1] >= hi * (1 - 1e-9):
+        warning = (f"delay not identifiable: its 95 % interval reaches the --max-delay bound "
+                   f"{hi:g} s")
+    elif ci[1] - ci[0] > unit_s:
+        warning = (f"delay not identifiable: its 95 % interval {1e3 * ci[0]:.1f}..{1e3 * ci[1]:.1f}"
+                   f" ms is wider than the model's time unit {1e3 * unit_s:.1f} ms (the delay "
+                   "trades against the dynamics)")
     return DelayEstimate(
         model=res,
         delay_s=float(tau),
@@ -259,6 +315,8 @@ def estimate_delay(
         converged=converged and res.converged,
         grid_s=grid,
         grid_loss=grid_loss,
+        inflation=inflation,
+        warning=warning,
     )
 
 

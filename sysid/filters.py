@@ -15,10 +15,33 @@ Time may be in any unit (SRIVC passes scaled time); A is given in descending pow
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.signal
 
 _REGULAR_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Held:
+    """A command given by its switch times: ``levels[j]`` held from ``t_s[j]`` (0 before).
+
+    Lets a regular output grid (a decimated record) keep the command's exact, irregular
+    switch times; ``bank_zoh`` then sums one exactly delayed step response per switch.
+    """
+
+    t_s: np.ndarray
+    levels: np.ndarray
+
+    def shifted(self, t0: float, scale: float = 1.0) -> Held:
+        """The same command in time (t - t0) * scale."""
+        return Held((np.asarray(self.t_s, float) - t0) * scale, np.asarray(self.levels, float))
+
+
+def shift_input(u, t0: float, scale: float = 1.0):
+    """u in time (t - t0) * scale: a Held is re-timed, sampled arrays need nothing."""
+    return u.shifted(t0, scale) if isinstance(u, Held) else np.asarray(u, float)
 
 
 def companion(den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -120,13 +143,23 @@ def _delayed_index(k: np.ndarray, w: np.ndarray) -> np.ndarray:
     return out
 
 
-def bank_zoh(den: np.ndarray, t: np.ndarray, u: np.ndarray, delay: float = 0.0) -> np.ndarray:
-    """Rows p^i/A(p) u(t - delay), i = 0..n, at t; u held from each sample (ZOH), 0 before t[0]."""
+def bank_zoh(den: np.ndarray, t: np.ndarray, u, delay: float = 0.0) -> np.ndarray:
+    """Rows p^i/A(p) u(t - delay), i = 0..n, at t; u held from each sample (ZOH), 0 before t[0].
+
+    ``u`` is sampled at t, or a ``Held`` command with its own switch times.
+    """
     F, G, C, D = companion(den)
     t = np.asarray(t, float)
-    u = np.asarray(u, float)
     if delay < 0:
         raise ValueError("delay must be >= 0")
+    if isinstance(u, Held):
+        jumps = np.diff(np.concatenate([[0.0], u.levels]))
+        if not is_regular(t):
+            return _bank_zoh_irregular(F, G, C, D, t, u.levels, delay, u.t_s)
+        keep = jumps != 0.0
+        return _bank_zoh_held(F, G, C, D, t, np.asarray(u.t_s, float)[keep] - t[0] + delay,
+                              jumps[keep])
+    u = np.asarray(u, float)
     if is_regular(t):
         return _bank_zoh_regular(F, G, C, D, t, u, delay)
     return _bank_zoh_irregular(F, G, C, D, t, u, delay)
@@ -161,9 +194,45 @@ def _bank_zoh_regular(F, G, C, D, t, u, delay):
     return np.array(out)
 
 
-def _bank_zoh_irregular(F, G, C, D, t, u, delay):
+def _bank_zoh_held(F, G, C, D, t, at, jumps):
+    """Regular grid, steps of ``jumps`` held from ``at`` (after t[0]): one lfilter per row.
+
+    Step j starts d_j + f_j samples in (0 < f_j <= 1); as in ``_bank_zoh_regular`` its
+    numerator is nb(f_j) + z^-1 na(f_j) + D z^-1 den_z, and a step through an FIR is the
+    FIR's cumulative sum, so all steps are summed before the one recursive filter.
+    """
+    N = t.size
+    rows = C.shape[0]
+    if jumps.size == 0:
+        return np.zeros((rows, N))
+    h = (t[-1] - t[0]) / (N - 1)
+    q = np.maximum(at / h, 1e-9)
+    d = np.ceil(q - 1e-12).astype(int) - 1
+    f = q - d  # in (0, 1]
+    Phi_full = expm_batch(F * h)
+    den_z = np.real(np.poly(Phi_full))
+    Phi_b, Gb = _zoh_gamma(F, G, (1.0 - f) * h)
+    _, Ga0 = _zoh_gamma(F, G, f * h)
+    Ga = np.einsum("sij,sj->si", Phi_b, Ga0)
+    n = F.shape[0]
+    Z = np.zeros((rows, N))
+    for j in range(jumps.size):
+        if d[j] >= N:
+            continue
+        nb, _ = _ss2tf(Phi_full, Gb[j], C, np.zeros(rows))
+        na, _ = _ss2tf(Phi_full, Ga[j], C, np.zeros(rows))
+        b = np.zeros((rows, n + 2))
+        b[:, : n + 1] += nb
+        b[:, 1:] += na + D[:, None] * den_z[None, :]
+        cum = np.cumsum(b, axis=1)
+        idx = np.minimum(np.arange(N - d[j]), n + 1)
+        Z[:, d[j]:] += jumps[j] * cum[:, idx]
+    return scipy.signal.lfilter([1.0], den_z, Z, axis=-1)
+
+
+def _bank_zoh_irregular(F, G, C, D, t, u, delay, t_u=None):
     """Irregular grid: merge sample times with the delayed switch times, ZOH on each piece."""
-    sw = t + delay
+    sw = (t if t_u is None else np.asarray(t_u, float)) + delay
     inner = sw[(sw > t[0]) & (sw < t[-1])]
     grid = np.union1d(t, inner)
     # input on [grid_a, grid_{a+1}) is u_j with j = last switch at or before grid_a

@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from sysid.delay import IdentificationFailed, check_model, estimate_delay, unit_gain_shape
+from sysid.filters import Held
 from sysid.model_file import Model
 from sysid.srivc import SrivcResult, nrmse_fit, simulate, srivc
 from sysid.stepinfo import horizon_steps, step_info
@@ -37,6 +38,40 @@ def rest_offsets(u, y) -> tuple[float, float]:
     changed = np.nonzero(u != u[0])[0]
     first = int(changed[0]) if changed.size else u.size
     return float(u[0]), float(np.mean(y[: max(first, 1)]))
+
+
+DECIMATE_ABOVE = 1500
+"""Records longer than this (samples) are fitted on a block-averaged copy of ~this length."""
+MAX_POLE_STEP = 0.2
+"""Largest |fastest pole| x block length accepted for a decimated fit (else refit finer)."""
+
+
+MAX_HELD_SWITCHES = 200
+"""Decimate only commands with at most this many changes (a step test, not a PRBS)."""
+
+
+def block_average(t, u, y, factor: int) -> tuple[np.ndarray, Held, np.ndarray]:
+    """A regular grid of bins of ``factor`` median periods: (bin centres, command, bin means).
+
+    The command keeps its exact switch stamps (``Held``), so it stays exactly zero-order
+    hold; y is averaged in each bin (white noise drops by sqrt(samples per bin), and the
+    mean of y over a bin much shorter than the dynamics is y at the bin centre to second
+    order); an empty bin is interpolated from its neighbours.  A regular grid runs the
+    filter bank through ``lfilter`` instead of the irregular prefix scan.
+    """
+    t = np.asarray(t, float)
+    u = np.asarray(u, float)
+    y = np.asarray(y, float)
+    h_bin = factor * float(np.median(np.diff(t)))
+    n_bins = max(int((t[-1] - t[0]) // h_bin), 2)
+    k = np.minimum(((t - t[0]) // h_bin).astype(int), n_bins - 1)
+    counts = np.bincount(k, minlength=n_bins)
+    sums = np.bincount(k, weights=y, minlength=n_bins)
+    centres = t[0] + (np.arange(n_bins) + 0.5) * h_bin
+    full = counts > 0
+    means = np.interp(centres, centres[full], sums[full] / counts[full])
+    change = np.concatenate([[0], np.nonzero(np.diff(u) != 0)[0] + 1])
+    return centres, Held(t[change], u[change]), means
 
 
 def identify(
@@ -67,7 +102,69 @@ def identify(
             (dynamics.poles, dynamics.zeros) if isinstance(dynamics, Model) else dynamics
         )
         n_poles, n_zeros = len(poles), len(zeros)
+    t_full, u_full, y_full = t, u, y
+    factor = max(1, t.size // DECIMATE_ABOVE)
+    if np.count_nonzero(np.diff(u)) > MAX_HELD_SWITCHES:
+        factor = 1
+    while True:
+        if factor > 1:
+            t, u, y = block_average(t_full, u_full, y_full, factor)
+        try:
+            out = _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid)
+        except IdentificationFailed:
+            if factor == 1:
+                raise
+            factor = max(1, factor // 4)  # a decimated fit that fails is retried finer
+            continue
+        h_block = float(np.median(np.diff(t)))
+        fastest = float(np.max(np.abs(out[0].poles)))
+        if factor == 1 or fastest * h_block <= MAX_POLE_STEP:
+            break
+        factor = max(1, int(factor * MAX_POLE_STEP / 2 / (fastest * h_block)))
+    res, tau, ci, cov, names, converged, dstd, ident = out
+    if factor > 1:  # report the fit of the decimated model on the full record
+        x, _ = simulate(res.num, res.den, t_full, u_full, tau)
+        res = SrivcResult(num=res.num, den=res.den, covariance=res.covariance,
+                          iterations=res.iterations, converged=res.converged,
+                          fit=nrmse_fit(y_full, x), loss=float(np.mean((y_full - x) ** 2)),
+                          delay_s=tau, y_hat=x)
+    check_model(res, rate, tau, max_delay_s if delay == "auto" else None, min_fit)
+    if not converged:
+        raise IdentificationFailed("delay Gauss–Newton did not converge")
+    try:
+        info = step_info(res.num, res.den)
+    except ValueError as exc:
+        raise IdentificationFailed(str(exc)) from exc
+    return Model(
+        num=res.num,
+        den=res.den,
+        delay_s=tau,
+        delay_ci_s=ci,
+        fit_nrmse=res.fit,
+        sample_rate_hz=rate,
+        camera_rate_hz=cam,
+        horizon_steps=horizon_steps(tau, cam),
+        iterations=res.iterations,
+        converged=converged,
+        step_info=info,
+        covariance=cov,
+        parameter_names=names,
+        n_samples=int(t_full.size),
+        decimation=factor,
+        delay_std_s=dstd,
+        delay_warning=ident,
+    )
+
+
+def _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid):
+    """(result, tau, ci, cov, names, converged, delay std, warning) on one (decimated) record."""
     ci = None
+    dstd = None
+    ident = None
+    if dynamics is not None:
+        poles, zeros = (
+            (dynamics.poles, dynamics.zeros) if isinstance(dynamics, Model) else dynamics
+        )
     if delay == "auto":
         if max_delay_s <= 0:
             raise ValueError("max delay must be > 0")
@@ -76,6 +173,7 @@ def identify(
             dynamics=None if dynamics is None else (poles, zeros), n_grid=n_grid,
         )
         res, tau, ci = est.model, est.delay_s, est.delay_ci_s
+        dstd, ident = est.delay_std_s, est.warning
         cov, names = est.covariance, est.parameter_names
         converged = est.converged
     else:
@@ -101,26 +199,4 @@ def identify(
                 f"b{j}" for j in range(n_zeros + 1)
             )
         converged = res.converged
-    check_model(res, rate, tau, max_delay_s if delay == "auto" else None, min_fit)
-    if not converged:
-        raise IdentificationFailed("delay Gauss–Newton did not converge")
-    try:
-        info = step_info(res.num, res.den)
-    except ValueError as exc:
-        raise IdentificationFailed(str(exc)) from exc
-    return Model(
-        num=res.num,
-        den=res.den,
-        delay_s=tau,
-        delay_ci_s=ci,
-        fit_nrmse=res.fit,
-        sample_rate_hz=rate,
-        camera_rate_hz=cam,
-        horizon_steps=horizon_steps(tau, cam),
-        iterations=res.iterations,
-        converged=converged,
-        step_info=info,
-        covariance=cov,
-        parameter_names=names,
-        n_samples=int(t.size),
-    )
+    return res, tau, ci, cov, names, converged, dstd, ident

@@ -1,7 +1,10 @@
 """The identified model as a value, and its JSON form (the DESIGN.md model file).
 
 Complex poles and zeros are stored as ``[re, im]`` pairs; polynomials in descending powers
-of s; ``delay_ci_s`` is ``[low, high]`` or null when the delay was not estimated.
+of s; ``delay_ci_s`` is ``[low, high]`` or null when the delay was not estimated;
+``delay_std_s`` its coloured-noise (sandwich) standard deviation; ``delay_identifiable`` is
+false and ``delay_warning`` says why when the record cannot pin the delay down;
+``decimation`` is the block length (samples) the fit ran on (1: every sample).
 """
 
 from __future__ import annotations
@@ -48,6 +51,9 @@ class Model:
     covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     parameter_names: tuple[str, ...] = ()
     n_samples: int = 0
+    decimation: int = 1
+    delay_std_s: float | None = None
+    delay_warning: str | None = None
 
     @property
     def poles(self) -> np.ndarray:
@@ -79,6 +85,10 @@ class Model:
             "parameter_names": list(self.parameter_names),
             "covariance": np.asarray(self.covariance, float).tolist(),
             "n_samples": int(self.n_samples),
+            "decimation": int(self.decimation),
+            "delay_std_s": None if self.delay_std_s is None else float(self.delay_std_s),
+            "delay_identifiable": self.delay_warning is None,
+            "delay_warning": self.delay_warning,
         }
 
     def to_json(self) -> str:
@@ -106,6 +116,9 @@ class Model:
             covariance=np.asarray(d.get("covariance", []), float),
             parameter_names=tuple(d.get("parameter_names", ())),
             n_samples=int(d.get("n_samples", 0)),
+            decimation=int(d.get("decimation", 1)),
+            delay_std_s=None if d.get("delay_std_s") is None else float(d["delay_std_s"]),
+            delay_warning=d.get("delay_warning"),
         )
 
     @classmethod

@@ -10,7 +10,11 @@ powers of s):
 2. iterate: reflect unstable roots of A, simulate the auxiliary output x_hat = B/A u,
    prefilter u, y and x_hat with s^i/A(s) (exact ZOH for u, FOH for y and x_hat, see
    ``sysid.filters``), solve the instrumental-variable normal equations (x_hat-based
-   instruments, column-equilibrated), stop on relative parameter change or the cap;
+   instruments, column-equilibrated), stop on relative parameter change or the cap; an
+   iteration cannot run away: the output-error loss of every iterate is tracked (free, it
+   is the auxiliary model's), and a non-finite step, a step that grows the time scale by
+   more than 1000x, or four iterations without a lower loss return the best iterate
+   (unconverged, which ``check_model`` reports);
 3. covariance sigma^2 (sum zeta zeta^T)^-1 from the noise-free instruments, NRMSE fit.
 
 Time is scaled by the root radius ``max |a_i|^(1/i)`` so the filter bank is well
@@ -23,7 +27,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sysid.filters import bank_foh, bank_zoh
+from sysid.filters import bank_foh, bank_zoh, shift_input
+
+_MAX_WORSE = 4
+"""Consecutive iterations without a lower output-error loss after which SRIVC stops (cycling)."""
+_MAX_GROWTH = 1e3
+"""Largest factor one iteration may grow the root radius by before it counts as a runaway."""
 
 
 @dataclass(frozen=True)
@@ -90,7 +99,8 @@ def split_theta(theta: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 def _time_scaled(num, den, t):
     """B/A and t rescaled by the root radius w of A (time unit 1/w s, for conditioning).
 
-    Returns (num_scaled, den_scaled, t_scaled, S, w) with theta = S theta_scaled.
+    Returns (num_scaled, den_scaled, t_scaled, S, w) with theta = S theta_scaled; the input
+    goes with ``shift_input(u, t[0], w)``.
     """
     num = np.asarray(num, float)
     den = np.asarray(den, float)
@@ -106,7 +116,7 @@ def simulate(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray
     """Noise-free output x_hat = B/A u(t - delay) and its time derivative at t (ZOH input)."""
     num_scaled, den_scaled, t_scaled, _, w = _time_scaled(num, den, t)
     m = num_scaled.size - 1
-    ub = bank_zoh(den_scaled, t_scaled, u, delay * w)
+    ub = bank_zoh(den_scaled, t_scaled, shift_input(u, t[0], w), delay * w)
     x = num_scaled @ ub[m::-1]
     dx = (num_scaled @ ub[m + 1 :: -1][: m + 1]) * w
     return x, dx
@@ -116,7 +126,7 @@ def output_jacobian(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.
     """x_hat and d x_hat / d[a_1..a_n, b_0..b_m, tau] (columns), exact sensitivities."""
     num_scaled, den_scaled, t_scaled, S, w = _time_scaled(num, den, t)
     n, m = den_scaled.size - 1, num_scaled.size - 1
-    ub = bank_zoh(den_scaled, t_scaled, u, delay * w)
+    ub = bank_zoh(den_scaled, t_scaled, shift_input(u, t[0], w), delay * w)
     x = num_scaled @ ub[m::-1]
     xb = bank_foh(den_scaled, t_scaled, x)
     J = np.column_stack([-xb[n - 1 :: -1].T, ub[m::-1].T]) / S[None, :]
@@ -165,19 +175,21 @@ def _output_loss(theta_scaled, t_scaled, u, y, n, m, delay_scaled) -> tuple[floa
 
 def initial_estimate(t, u, y, n: int, m: int, delay: float = 0.0, n_lambda: int = 5):
     """LSSVF start: (num, den) with the lowest output-error loss over a log grid of lambda."""
+    u = shift_input(u, t[0])
     t = np.asarray(t, float) - t[0]
     span = t[-1]
     h = np.median(np.diff(t))
     best = None
     for lam in np.geomspace(6.0 / span, 0.5 / h, n_lambda):
         t_scaled = t * lam
+        u_scaled = shift_input(u, 0.0, lam)
         try:
-            theta_scaled = _lssvf(t_scaled, u, y, n, m, delay * lam)
+            theta_scaled = _lssvf(t_scaled, u_scaled, y, n, m, delay * lam)
         except np.linalg.LinAlgError:
             continue
         if not np.all(np.isfinite(theta_scaled)):
             continue
-        loss, _ = _output_loss(theta_scaled, t_scaled, u, y, n, m, delay * lam)
+        loss, _ = _output_loss(theta_scaled, t_scaled, u_scaled, y, n, m, delay * lam)
         if best is None or loss < best[0]:
             best = (loss, theta_scaled * scale_factors(n, m, lam))
     if best is None:
@@ -200,8 +212,8 @@ def srivc(
     n, m = int(n_poles), int(n_zeros)
     if n < 1 or m < 0 or m >= n:
         raise ValueError("need n_poles >= 1 and 0 <= n_zeros < n_poles")
+    u = shift_input(u, t[0])
     t = np.asarray(t, float) - t[0]
-    u = np.asarray(u, float)
     y = np.asarray(y, float)
     num0, den0 = init if init is not None else initial_estimate(t, u, y, n, m, delay)
     w = root_radius(stabilise(np.asarray(den0, float)))
@@ -209,20 +221,39 @@ def srivc(
         w = 1.0 / np.median(np.diff(t))
     S = scale_factors(n, m, w)
     t_scaled = t * w
+    u = shift_input(u, 0.0, w)
     delay_scaled = delay * w
     theta = np.concatenate([np.asarray(den0, float)[1:], np.asarray(num0, float)]) / S
     converged = False
     iterations = 0
+    best = (np.inf, theta)
+    worse = 0
     for it in range(1, max_iter + 1):
         iterations = it
         num_scaled, den_scaled = split_theta(theta, n)
         den_f = stabilise(den_scaled)
-        phi, zeta, target, _ = _regressors(den_f, t_scaled, u, y, num_scaled, n, m, delay_scaled)
-        new = _solve_equilibrated(zeta, phi, target)
+        phi, zeta, target, x = _regressors(den_f, t_scaled, u, y, num_scaled, n, m, delay_scaled)
+        # x is the (stabilised) current model's output: its loss guards against a runaway
+        loss_now = float(np.mean((y - x) ** 2))
+        if loss_now < best[0]:
+            best, worse = (loss_now, theta), 0
+        else:
+            worse += 1
+            if worse >= _MAX_WORSE:
+                theta = best[1]
+                break
+        try:
+            new = _solve_equilibrated(zeta, phi, target)
+        except np.linalg.LinAlgError:
+            theta = best[1]
+            break
+        if not np.all(np.isfinite(new)) or root_radius(stabilise(split_theta(new, n)[1])) > (
+            _MAX_GROWTH * max(root_radius(den_f), 1.0)
+        ):
+            theta = best[1]  # a step that blows the time scale up is a runaway, not progress
+            break
         change = np.linalg.norm(new - theta) / max(np.linalg.norm(new), 1e-300)
         theta = new
-        if not np.all(np.isfinite(theta)):
-            break
         if change < tol:
             converged = True
             break
