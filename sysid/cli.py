@@ -102,7 +102,8 @@ def _human(model: Model, name: str, n_samples: int) -> str:
         lo, hi = model.delay_ci_s
         lines.append(
             f"  tau_d = {1e3 * model.delay_s:.2f} ms   (95 % interval {1e3 * lo:.2f} .. "
-            f"{1e3 * hi:.2f} ms)"
+            f"{1e3 * hi:.2f} ms, coloured-noise corrected"
+            + ("; NOT identifiable)" if model.delay_warning else ")")
         )
     else:
         lines.append(f"  tau_d = {1e3 * model.delay_s:.2f} ms   (fixed)")
@@ -112,6 +113,8 @@ def _human(model: Model, name: str, n_samples: int) -> str:
         else f"{model.iterations} SRIVC iterations, "
         f"{'converged' if model.converged else 'NOT converged'}"
     )
+    if model.decimation > 1:
+        how += f"; fitted on {model.decimation}-sample bins"
     lines += [
         f"  NRMSE fit = {model.fit_nrmse:.4f}   ({how})",
         f"  horizon k = ceil(tau_d / camera period) = {model.horizon_steps}   "
@@ -186,6 +189,8 @@ def command(file, poles, zeros, delay, max_delay, camera_rate, dynamics, as_json
         raise FailedCheck(str(exc)) from None
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise FailedCheck(f"identification failed: {exc}") from None
+    if model.delay_warning:
+        click.echo(f"{PROG}: warning: {model.delay_warning}", err=True)
     if as_json:
         click.echo(json.dumps(model.to_dict()))
     else:

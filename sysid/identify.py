@@ -51,13 +51,15 @@ MAX_HELD_SWITCHES = 200
 
 
 def block_average(t, u, y, factor: int) -> tuple[np.ndarray, Held, np.ndarray]:
-    """A regular grid of bins of ``factor`` median periods: (bin centres, command, bin means).
+    """A regular grid of bins of ``factor`` median periods: (bin centres, command, y at them).
 
     The command keeps its exact switch stamps (``Held``), so it stays exactly zero-order
-    hold; y is averaged in each bin (white noise drops by sqrt(samples per bin), and the
-    mean of y over a bin much shorter than the dynamics is y at the bin centre to second
-    order); an empty bin is interpolated from its neighbours.  A regular grid runs the
-    filter bank through ``lfilter`` instead of the irregular prefix scan.
+    hold.  y at a bin centre is the intercept of a least-squares quadratic over the bin's
+    samples: white noise drops by ~sqrt(samples / 2.25), and unlike the bin mean (whose
+    curvature error h^2 x''/24 shifts the delay estimate by a sizeable fraction of its
+    standard deviation) it is exact for quadratics and, the bin being symmetric, for the
+    cubic term too; a bin with fewer than 4 samples is interpolated from its neighbours.
+    A regular grid runs the filter bank through ``lfilter``, not the irregular prefix scan.
     """
     t = np.asarray(t, float)
     u = np.asarray(u, float)
@@ -65,11 +67,15 @@ def block_average(t, u, y, factor: int) -> tuple[np.ndarray, Held, np.ndarray]:
     h_bin = factor * float(np.median(np.diff(t)))
     n_bins = max(int((t[-1] - t[0]) // h_bin), 2)
     k = np.minimum(((t - t[0]) // h_bin).astype(int), n_bins - 1)
-    counts = np.bincount(k, minlength=n_bins)
-    sums = np.bincount(k, weights=y, minlength=n_bins)
     centres = t[0] + (np.arange(n_bins) + 0.5) * h_bin
-    full = counts > 0
-    means = np.interp(centres, centres[full], sums[full] / counts[full])
+    x = (t - centres[k]) / h_bin
+    mom = np.array([np.bincount(k, weights=x**p, minlength=n_bins) for p in range(5)])
+    rhs = np.array([np.bincount(k, weights=y * x**p, minlength=n_bins) for p in range(3)])
+    M = np.stack([mom[i : i + 3] for i in range(3)]).transpose(2, 0, 1)  # (bins, 3, 3)
+    full = mom[0] >= 4
+    values = np.zeros(n_bins)
+    values[full] = np.linalg.solve(M[full], rhs.T[full][:, :, None])[:, 0, 0]
+    means = np.interp(centres, centres[full], values[full])
     change = np.concatenate([[0], np.nonzero(np.diff(u) != 0)[0] + 1])
     return centres, Held(t[change], u[change]), means
 

@@ -13,7 +13,7 @@ powers of s):
    instruments, column-equilibrated), stop on relative parameter change or the cap; an
    iteration cannot run away: the output-error loss of every iterate is tracked (free, it
    is the auxiliary model's), and a non-finite step, a step that grows the time scale by
-   more than 1000x, or four iterations without a lower loss return the best iterate
+   more than 1000x, or four iterations each 0.1 % worse than the best return the best iterate
    (unconverged, which ``check_model`` reports);
 3. covariance sigma^2 (sum zeta zeta^T)^-1 from the noise-free instruments, NRMSE fit.
 
@@ -31,6 +31,8 @@ from sysid.filters import bank_foh, bank_zoh, shift_input
 
 _MAX_WORSE = 4
 """Consecutive iterations without a lower output-error loss after which SRIVC stops (cycling)."""
+_WORSE_RTOL = 1e-3
+"""Relative loss increase over the best iterate that counts as an iteration made worse."""
 _MAX_GROWTH = 1e3
 """Largest factor one iteration may grow the root radius by before it counts as a runaway."""
 
@@ -235,9 +237,9 @@ def srivc(
         phi, zeta, target, x = _regressors(den_f, t_scaled, u, y, num_scaled, n, m, delay_scaled)
         # x is the (stabilised) current model's output: its loss guards against a runaway
         loss_now = float(np.mean((y - x) ** 2))
-        if loss_now < best[0]:
+        if loss_now <= best[0]:
             best, worse = (loss_now, theta), 0
-        else:
+        elif loss_now > best[0] * (1.0 + _WORSE_RTOL):  # near convergence the loss only jitters
             worse += 1
             if worse >= _MAX_WORSE:
                 theta = best[1]
