@@ -46,7 +46,7 @@ def _write(path: Path, t, u, y) -> None:
 
 def robustness(seeds: int) -> None:
     print(f"1. servo records (1 kHz +/-0.3 ms, 20 s, 5 up/down steps of 20/60 deg, "
-          f"slew 200 deg/s, 1024 ticks/turn), {seeds} seeds, `sysid --poles 3 --json`")
+          f"slew 120 deg/s, 1024 ticks/turn), {seeds} seeds, `sysid --poles 3 --json`")
     stable, times, fails = 0, [], []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(seeds):
@@ -133,7 +133,7 @@ def coverage(seeds: int, step_seeds: int) -> None:
             except IdentificationFailed:
                 continue
             inside += m.delay_ci_s[0] <= whole <= m.delay_ci_s[1]
-    print(f"   five identical 60 deg steps, slew 200 deg/s not in the model, {step_seeds} "
+    print(f"   five identical 60 deg steps, slew 120 deg/s not in the model, {step_seeds} "
           f"records: per-step interval contains the whole-record estimate for {inside}/"
           f"{total} = {100 * inside / total:.0f} % of steps   (target >= 80 %)")
 

@@ -19,8 +19,8 @@ the loss is a profile V(tau).  V is multimodal in tau, hence
    (J'J)^-1 J' Sigma_e J (J'J)^-1 with Sigma_e = s_w^2 H H' (H the AR impulse response,
    so J'H is one anti-causal filter pass).  The delay is flagged not identifiable
    (``DelayEstimate.warning``) when the interval reaches the max-delay bound or is wider
-   than the model's slowest time constant 1 / min |pole| (the record cannot tell the delay
-   from the dynamics).
+   than half the model's slowest time constant 1 / min |pole| (the record cannot tell the
+   delay from the dynamics).
 
 Fractional delays are exact with a zero-order-hold input (``sysid.filters``).
 ``check_model`` is the final stability and sanity gate; it raises ``IdentificationFailed``.
@@ -296,14 +296,14 @@ def estimate_delay(
         step_std = 0.05 * (hi - lo)
     ci = _profile_ci(profile, tau, res.loss, N, step_std, lo, hi, CHI2_1_95 * inflation)
     warning = None
-    unit_s = 1.0 / float(np.min(np.abs(res.poles)))
+    unit_s = 0.5 / float(np.min(np.abs(res.poles)))
     if ci[1] >= hi * (1 - 1e-9):
         warning = (f"delay not identifiable: its 95 % interval reaches the --max-delay bound "
                    f"{hi:g} s")
     elif ci[1] - ci[0] > unit_s:
-        warning = (f"delay not identifiable: its 95 % interval {1e3 * ci[0]:.1f}..{1e3 * ci[1]:.1f}"
-                   f" ms is wider than the model's slowest time constant {1e3 * unit_s:.1f} ms"
-                   " (the delay trades against the dynamics)")
+        warning = (f"delay not identifiable: its 95 % interval {1e3 * ci[0]:.1f}.."
+                   f"{1e3 * ci[1]:.1f} ms is wider than half the model's slowest time constant, "
+                   f"{1e3 * unit_s:.1f} ms (the delay trades against the dynamics)")
     return DelayEstimate(
         model=res,
         delay_s=float(tau),

@@ -153,7 +153,7 @@ def servo_record(
     duration_s: float = 20.0,
     sizes=(20.0, 60.0),
     n_steps: int = 5,
-    slew_per_s: float = 200.0,
+    slew_per_s: float = 120.0,
     quantum: float = 360.0 / 1024,
     noise_std: float = 0.1,
     delay_s: float = 0.010,
@@ -167,9 +167,9 @@ def servo_record(
       ``sizes`` (small, large, small, ...), each up for half its slot and back to 0 for the
       rest, switches at sample stamps (u is exactly zero-order hold);
     - plant: e^(-delay s) num/den with the command passed through a rate limiter of
-      ``slew_per_s`` degrees/s (the servo's maximum speed; ``inf`` for none).  With the
-      defaults the MX-28 loop's peak unit-step rate is ~6.1 /s, so a 20 degree step would
-      need ~120 degrees/s (not limited) and a 60 degree step ~370 degrees/s (limited);
+      ``slew_per_s`` degrees/s (the servo's maximum speed; ``inf`` for none).  The MX-28
+      loop's peak unit-step rate is 3.50 /s, so with the defaults a 20 degree step needs
+      70 degrees/s (the limit is not active) and a 60 degree step 210 degrees/s (active);
     - measurement: the exact response plus noise (white, or AR(1) with ``ar_rho`` and the
       same marginal std ``noise_std``), rounded to ``quantum`` (a 1024-tick-per-turn
       hobby-servo potentiometer ADC, coarser than the simulator's 4096-tick encoder).

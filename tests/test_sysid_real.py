@@ -1,0 +1,113 @@
+"""sysid on servo-like records: decimation, held commands, coloured-noise interval, peak time."""
+
+import json
+
+import numpy as np
+import pytest
+import scipy.signal
+from click.testing import CliRunner
+
+from sysid import identify
+from sysid.cli import command
+from sysid.delay import coloured_covariance, residual_ar
+from sysid.filters import Held, bank_zoh
+from sysid.identify import block_average
+from sysid.paper import DOF1_DEN, DOF3_DEN
+from sysid.stepinfo import step_info
+from sysid.synth import (
+    SERVO_DEN,
+    SERVO_NUM,
+    ramp_response_at,
+    servo_record,
+    step_record,
+    step_response_at,
+)
+
+
+def test_held_command_bank_matches_a_fine_sampled_command():
+    den = np.array(DOF3_DEN)
+    t = np.arange(0, 3, 0.01)
+    ts, lv = np.array([0.0, 0.503, 1.2571, 2.0]), np.array([0.0, 1.0, -0.5, 2.0])
+    fine = np.arange(0, 3, 1e-4)
+    uf = np.zeros(fine.size)
+    for x, level in zip(ts, lv, strict=True):
+        uf[fine >= x - 1e-12] = level
+    want = bank_zoh(den, fine, uf, 0.0133)[:, ::100]
+    got = bank_zoh(den, t, Held(ts, lv), 0.0133)
+    # the fine reference itself is only ~1e-7 accurate (lfilter poles within 1e-3 of 1)
+    assert np.max(np.abs(got - want)) < 1e-6 * np.max(np.abs(want))
+
+
+def test_block_average_is_exact_for_a_cubic_and_keeps_switch_times():
+    rng = np.random.default_rng(0)
+    t = np.sort(np.arange(4001) * 1e-3 + rng.uniform(-3e-4, 3e-4, 4001))
+    t[0] = 0.0
+    u = np.where(t >= t[1234], 2.0, 0.0)
+    y = 1.0 + 2.0 * t - 3.0 * t**2 + 0.5 * t**3
+    tc, held, yc = block_average(t, u, y, 10)
+    assert np.allclose(np.diff(tc), np.diff(tc)[0])
+    cubic = 1.0 + 2.0 * tc - 3.0 * tc**2 + 0.5 * tc**3
+    assert np.max(np.abs(yc - cubic)) < 1e-7  # the bin mean would be off by ~h^2 x''/24 = 5e-5
+    assert list(held.t_s) == [t[0], t[1234]] and list(held.levels) == [0.0, 2.0]
+
+
+def test_ramp_response_is_the_integral_of_the_step_response():
+    t = np.linspace(-0.1, 2.0, 20001)
+    step = step_response_at(SERVO_NUM, SERVO_DEN, t)
+    integral = np.concatenate([[0.0], np.cumsum(0.5 * (step[1:] + step[:-1]) * np.diff(t))])
+    assert np.max(np.abs(ramp_response_at(SERVO_NUM, SERVO_DEN, t) - integral)) < 1e-6
+
+
+def test_servo_record_has_the_real_record_rough_edges():
+    t, u, y = servo_record(3)
+    h = np.diff(t)
+    assert 990 < 1 / np.median(h) < 1010 and np.std(h) > 1e-4  # ~1 kHz, irregular
+    assert 19.9 < t[-1] <= 20.01
+    jumps = np.diff(u)[np.diff(u) != 0]
+    assert jumps.size == 10 and set(np.abs(jumps)) == {20.0, 60.0}
+    q = 360.0 / 1024
+    assert np.allclose(y / q, np.round(y / q))  # quantised
+    _, _, x = servo_record(3, noise_std=0.0, quantum=0.0)
+    rate = np.diff(x) / h
+    assert rate.max() < 120.0 * 1.0001  # the unit-gain loop never outruns its slew-limited input
+    _, _, x_free = servo_record(3, noise_std=0.0, quantum=0.0, slew_per_s=np.inf)
+    assert (np.diff(x_free) / h).max() == pytest.approx(60 * 3.499, rel=0.01)  # 60 deg step
+
+
+def test_peak_time_only_where_the_model_overshoots():
+    assert step_info([1.0], [1.0, 3.0, 2.0]).peak_time_s is None  # poles -1, -2: monotone
+    si = step_info([DOF1_DEN[-1]], DOF1_DEN)
+    assert si.overshoot_pct > 10 and si.peak_time_s == pytest.approx(0.293, abs=1e-3)
+
+
+def test_coloured_covariance_of_a_mean_under_ar1_noise():
+    rho, N = 0.9, 200_000
+    e = scipy.signal.lfilter([1.0], [1.0, -rho], np.random.default_rng(1).standard_normal(N))
+    var = coloured_covariance(np.ones((N, 1)), e)[0, 0]
+    truth = 1.0 / (1 - rho) ** 2 / N  # long-run variance of AR(1) with unit innovations
+    assert var == pytest.approx(truth, rel=0.05)
+    a, s2 = residual_ar(np.random.default_rng(2).standard_normal(5000))
+    assert a.size == 1 and s2 == pytest.approx(1.0, rel=0.05)  # white: order 0
+
+
+def test_servo_record_without_slew_recovers_the_model_fast():
+    t, u, y = servo_record(7, slew_per_s=np.inf)
+    m = identify(t, u, y, n_poles=3)
+    truth = step_info(SERVO_NUM, SERVO_DEN)
+    for k in ("rise_time_s", "settling_time_s", "peak_time_s", "bandwidth_hz"):
+        assert getattr(m.step_info, k) == pytest.approx(getattr(truth, k), rel=0.05)
+    assert m.delay_ci_s[0] <= 0.010 <= m.delay_ci_s[1]
+    assert m.decimation > 1 and m.n_samples == t.size and m.delay_warning is None
+    assert np.all(m.poles.real < 0) and m.fit_nrmse > 0.99
+
+
+def test_unidentifiable_delay_is_warned_on_stderr_and_in_json(tmp_path):
+    t, u, y = step_record(DOF3_DEN, rate_hz=26.0, duration_s=3.0, steps=((0.5, 1.0),),
+                          delay_s=0.05, noise_std=0.25, seed=2)
+    path = tmp_path / "noisy.csv"
+    np.savetxt(path, np.c_[t, u, y], delimiter=",", header="t,u,y", comments="")
+    res = CliRunner().invoke(command, [str(path), "--json", "--min-fit", "0"])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    assert d["delay_identifiable"] is False and "not identifiable" in d["delay_warning"]
+    assert "warning: delay not identifiable" in res.stderr
