@@ -42,6 +42,8 @@ def rest_offsets(u, y) -> tuple[float, float]:
 
 DECIMATE_ABOVE = 1500
 """Records longer than this (samples) are fitted on a block-averaged copy of ~this length."""
+MIN_BIN = 5
+"""Fewest samples per bin worth decimating for (the per-bin quadratic needs >= 4)."""
 MAX_POLE_STEP = 0.2
 """Largest |fastest pole| x block length accepted for a decimated fit (else refit finer)."""
 
@@ -109,8 +111,8 @@ def identify(
         )
         n_poles, n_zeros = len(poles), len(zeros)
     t_full, u_full, y_full = t, u, y
-    factor = max(1, t.size // DECIMATE_ABOVE)
-    if np.count_nonzero(np.diff(u)) > MAX_HELD_SWITCHES:
+    factor = t.size // DECIMATE_ABOVE
+    if factor < MIN_BIN or np.count_nonzero(np.diff(u)) > MAX_HELD_SWITCHES:
         factor = 1
     while True:
         if factor > 1:
@@ -120,13 +122,14 @@ def identify(
         except IdentificationFailed:
             if factor == 1:
                 raise
-            factor = max(1, factor // 4)  # a decimated fit that fails is retried finer
+            factor = factor // 4 if factor // 4 >= MIN_BIN else 1  # failed: retry finer
             continue
         h_block = float(np.median(np.diff(t)))
         fastest = float(np.max(np.abs(out[0].poles)))
         if factor == 1 or fastest * h_block <= MAX_POLE_STEP:
             break
-        factor = max(1, int(factor * MAX_POLE_STEP / 2 / (fastest * h_block)))
+        factor = int(factor * MAX_POLE_STEP / 2 / (fastest * h_block))
+        factor = factor if factor >= MIN_BIN else 1
     res, tau, ci, cov, names, converged, dstd, ident = out
     if factor > 1:  # report the fit of the decimated model on the full record
         x, _ = simulate(res.num, res.den, t_full, u_full, tau)
