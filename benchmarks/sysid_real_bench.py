@@ -140,10 +140,15 @@ def coverage(seeds: int, step_seeds: int) -> None:
 
 @click.command()
 @click.option("--quick", is_flag=True, help="Few seeds (development).")
-def main(quick: bool) -> None:
+@click.option("--part", type=click.Choice(["all", "1", "2"]), default="all", show_default=True)
+@click.option("--coverage-runs", type=int, default=100, show_default=True)
+@click.option("--step-records", type=int, default=10, show_default=True)
+def main(quick: bool, part: str, coverage_runs: int, step_records: int) -> None:
     """Print the issue-10 sysid acceptance figures."""
-    robustness(5 if quick else 50)
-    coverage(10 if quick else 100, 2 if quick else 10)
+    if part in ("all", "1"):
+        robustness(5 if quick else 50)
+    if part in ("all", "2"):
+        coverage(10 if quick else coverage_runs, 2 if quick else step_records)
 
 
 if __name__ == "__main__":
