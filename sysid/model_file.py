@@ -1,7 +1,10 @@
 """The identified model as a value, and its JSON form (the docs/design.md model file).
 
 Complex poles and zeros are stored as ``[re, im]`` pairs; polynomials in descending powers
-of s; ``delay_ci_s`` is ``[low, high]`` or null when the delay was not estimated.
+of s; ``delay_ci_s`` is ``[low, high]`` or null when the delay was not estimated;
+``delay_std_s`` its coloured-noise (sandwich) standard deviation; ``delay_identifiable`` is
+false and ``delay_warning`` says why when the record cannot pin the delay down;
+``decimation`` is the block length (samples) the fit ran on (1: every sample).
 
 ``read_model_file`` is the one reader of model files for their consumers (the stabilizer's
 lag-aware preview and MPC): it needs only ``num``, ``den`` and optionally ``delay_s``,
@@ -124,6 +127,9 @@ class Model:
     covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     parameter_names: tuple[str, ...] = ()
     n_samples: int = 0
+    decimation: int = 1
+    delay_std_s: float | None = None
+    delay_warning: str | None = None
 
     @property
     def poles(self) -> np.ndarray:
@@ -155,6 +161,10 @@ class Model:
             "parameter_names": list(self.parameter_names),
             "covariance": np.asarray(self.covariance, float).tolist(),
             "n_samples": int(self.n_samples),
+            "decimation": int(self.decimation),
+            "delay_std_s": None if self.delay_std_s is None else float(self.delay_std_s),
+            "delay_identifiable": self.delay_warning is None,
+            "delay_warning": self.delay_warning,
         }
 
     def to_json(self) -> str:
@@ -178,10 +188,14 @@ class Model:
             horizon_steps=int(d["horizon_steps"]),
             iterations=int(d.get("iterations", 0)),
             converged=bool(d.get("converged", True)),
-            step_info=StepInfo(**{k: float(si[k]) for k in StepInfo.__dataclass_fields__}),
+            step_info=StepInfo(**{k: None if si[k] is None else float(si[k])
+                                  for k in StepInfo.__dataclass_fields__}),
             covariance=np.asarray(d.get("covariance", []), float),
             parameter_names=tuple(d.get("parameter_names", ())),
             n_samples=int(d.get("n_samples", 0)),
+            decimation=int(d.get("decimation", 1)),
+            delay_std_s=None if d.get("delay_std_s") is None else float(d["delay_std_s"]),
+            delay_warning=d.get("delay_warning"),
         )
 
     @classmethod
