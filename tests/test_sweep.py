@@ -243,4 +243,4 @@ def test_shared_options_keep_their_one_help_text():
     assert opts["--json"].help == shared.JSON_HELP and opts["--force"].help == shared.FORCE_HELP
     assert "--seed" not in opts and "--duration" not in opts and "-h" in \
         sweep.command.context_settings["help_option_names"]
-    assert sweep.command.epilog == clikit.EXIT_CODES_HELP
+    assert sweep.command.epilog == clikit.epilog("stabilize-sweep")
