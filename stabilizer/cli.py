@@ -213,7 +213,8 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
 @click.option("--compare", is_flag=True,
               help="run none, the chosen predictor and oracle on the identical disturbance")
 @click.option("--replay", "replay_path", type=click.Path(path_type=Path),
-              help="recorded session: drive the simulated arm with its tracked base motion, "
+              help="recorded session (directory or stabilize-export .mcap): drive the simulated "
+                   "arm with its tracked base motion, "
                    "at the session's camera rate")
 @click.option("--evaluate", is_flag=True,
               help="with --replay: measure the session's own recorded end-effector error")

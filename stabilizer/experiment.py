@@ -32,13 +32,13 @@ from stabilizer.backends import (
 )
 from stabilizer.faults import DroppingTracker
 from stabilizer.loop import LOG_COLUMNS, Horizon, LoopConfig, LoopLog, run_loop
+from stabilizer.mcap_import import MCAP_SUFFIX, open_session
 from stabilizer.metrics import extension_saturated, gap_closed_pct, reduction_pct, table4
 from stabilizer.mpc import MPCShaper
 from stabilizer.predictors import PredictorChoiceError, build_predictor
 from stabilizer.preview import EXT_MODEL, PAN_MODEL, ClosedLoopModel, LagAwareShaper, servo_model
 from stabilizer.replay import ReplayError, TrackedSession, fill_gaps, recorded_errors, track_session
 from stabilizer.session_meta import SessionError
-from stabilizer.session_reader import read_session
 from stabilizer.tracker import TrackerConfigError
 from sysid.model_file import ModelFile, ModelFileError, read_model_file
 from sysid.stepinfo import horizon_steps
@@ -266,10 +266,15 @@ def comparison(runs: list[dict]) -> dict:
     return out
 
 
+def _is_mcap(path: Path) -> bool:
+    return Path(path).suffix.lower() == MCAP_SUFFIX and not Path(path).is_dir()
+
+
 def track(path: Path) -> tuple[TrackedSession, float]:
-    """A recorded session tracked from its video, and its nominal camera rate (Hz)."""
+    """A recorded session (directory or MCAP) tracked from its frames, and its nominal camera
+    rate (Hz)."""
     with setup_errors():
-        session = read_session(path)
+        session = open_session(path)
         bar = progress_bar(len(session.frame_t_s), "tracking")
         try:
             tracked = track_session(session, progress=bar.update)
@@ -302,7 +307,7 @@ def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
     nominal rate) or a motion file (sampled at rate_hz, the run's camera rate)."""
     from sim.motion import MotionError, motion_from_spec
 
-    if Path(path).is_dir():
+    if Path(path).is_dir() or _is_mcap(path):
         tracked, rate_hz = track(path)
         t, xy = tracked.t_s, fill_gaps(tracked.t_s, tracked.base_xy_m)
     else:

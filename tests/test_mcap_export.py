@@ -165,6 +165,23 @@ def test_tracking_and_evaluate_equal_the_directory(exported, capsys):
     for key in ("mean_abs_dx_cm", "std_abs_dx_cm", "mean_abs_dy_cm", "std_abs_dy_cm"):
         assert imported[key] == directory[key], key
     assert directory["frames"] == len(b.t_s)
+    assert stabilize(["--replay", str(path), "--evaluate", "--json"]) == 0
+    replayed = json.loads(capsys.readouterr().out)
+    assert {k: v for k, v in replayed.items() if k != "session"} == \
+        {k: v for k, v in directory.items() if k != "session"}
+
+
+def test_replay_of_the_mcap_drives_the_arm_like_the_directory(exported, capsys):
+    _, path, _ = exported
+    from stabilizer.cli import main as stabilize
+
+    runs = []
+    for source in (SESSION, path):
+        assert stabilize(["--replay", str(source), "--predict", "none", "--camera", "ideal",
+                          "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        runs.append({k: v for k, v in out.items() if k not in ("session", "realtime_factor")})
+    assert runs[0] == runs[1]
 
 
 def test_open_session_dispatches_by_path(exported, tmp_path):
