@@ -170,6 +170,117 @@ def _profile_ci(profile, tau_hat, loss_hat, n_samples, std, lo, hi, threshold=CH
     return ends[0], ends[1]
 
 
+def _grid_search(fit_at, grid):
+    """Fit at every grid delay (warm-started); the lowest-loss stable fit and the grid losses."""
+    grid_loss = np.full(grid.size, np.inf)
+    best = None
+    init = None
+    restart = True  # stop least-squares restarts inside a run of unstable grid points
+    for i, tau in enumerate(grid):
+        res = fit_at(tau, init, tol=1e-4, fallback=restart)  # the grid only ranks delays
+        if res is None:
+            continue
+        grid_loss[i] = res.loss
+        restart = res.stable
+        if res.stable:
+            init = (res.num, res.den)
+        if res.stable and (best is None or res.loss < best.loss):
+            best = res
+    if best is None:
+        raise IdentificationFailed("no delay in [0, max-delay] gave a stable model")
+    return best, grid_loss
+
+
+def _line_search(fit_at, res, tau, step, lo, hi):
+    """Halve the tau step until the re-fitted loss drops; (accepted fit or None, its tau)."""
+    alpha = 1.0
+    cand = tau
+    for _ in range(30):
+        cand = min(max(tau + alpha * step, lo), hi)
+        if cand == tau:
+            break
+        new = fit_at(cand, (res.num, res.den))
+        if new is not None and new.stable and new.loss < res.loss:
+            return new, cand
+        alpha *= 0.5
+    return None, cand
+
+
+def _gauss_newton(fit_at, jacobian, res, tau, y, lo, hi, tol_tau, max_gn):
+    """Gauss–Newton steps on tau from (res, tau); (res, tau, iterations, converged)."""
+    N = y.size
+    converged = False
+    gn_iterations = 0
+    for it in range(1, max_gn + 1):
+        gn_iterations = it
+        x, J = jacobian(res, tau)
+        d = 1.0 / np.maximum(np.linalg.norm(J, axis=0), 1e-300)
+        # tau step of the joint Gauss-Newton step = variable-projection step on the profile
+        step = float(np.linalg.lstsq(J * d, y - x, rcond=None)[0][-1] * d[-1])
+        # stop once the step is negligible against the statistical precision of tau
+        Jd = J * d
+        var_tau = np.linalg.pinv(Jd.T @ Jd)[-1, -1] * d[-1] ** 2 * np.sum((y - x) ** 2) / N
+        if abs(step) < max(tol_tau, 1e-3 * np.sqrt(max(var_tau, 0.0))):
+            converged = True
+            break
+        accepted, cand = _line_search(fit_at, res, tau, step, lo, hi)
+        if accepted is None:
+            converged = True
+            break
+        moved = abs(cand - tau)
+        res, tau = accepted, cand
+        if moved < tol_tau:
+            converged = True
+            break
+    return res, tau, gn_iterations, converged
+
+
+def _delay_covariance(J, e):
+    """Parameter covariance (coloured-noise sandwich, never below white) and tau's inflation."""
+    dof = max(e.size - J.shape[1], 1)
+    sigma2 = float(np.sum(e**2)) / dof
+    white = sigma2 * np.linalg.pinv(J.T @ J)
+    cov = coloured_covariance(J, e)
+    inflation = float(cov[-1, -1] / white[-1, -1]) if white[-1, -1] > 0 else np.inf
+    if not np.isfinite(inflation) or inflation < 1.0:
+        cov, inflation = (white, 1.0) if np.isfinite(inflation) else (cov, inflation)
+    return cov, inflation
+
+
+def _identifiability_warning(ci, hi, res) -> str | None:
+    """Why the delay is not identifiable (interval hits the bound or outgrows the dynamics)."""
+    unit_s = 0.5 / float(np.min(np.abs(res.poles)))
+    if ci[1] >= hi * (1 - 1e-9):
+        return (f"delay not identifiable: its 95 % interval reaches the --max-delay bound "
+                f"{hi:g} s")
+    if ci[1] - ci[0] > unit_s:
+        return (f"delay not identifiable: its 95 % interval {1e3 * ci[0]:.1f}.."
+                f"{1e3 * ci[1]:.1f} ms is wider than half the model's slowest time constant, "
+                f"{1e3 * unit_s:.1f} ms (the delay trades against the dynamics)")
+    return None
+
+
+def _profile(t, u, y, n_poles, n_zeros, shape, warm):
+    """Profile loss V(tau) and parameter names: the gain for a fixed ``shape``, else SRIVC."""
+    if shape is not None:
+        num0, den0 = shape
+        names: tuple[str, ...] = ("gain", "delay_s")
+
+        def profile(tt):
+            return _fixed_gain(num0, den0, t, u, y, tt)[2]
+
+    else:
+        names = tuple(f"a{i}" for i in range(1, n_poles + 1)) + tuple(
+            f"b{j}" for j in range(n_zeros + 1)
+        ) + ("delay_s",)
+
+        def profile(tt):
+            r2 = _srivc_at(t, u, y, n_poles, n_zeros, tt, init=warm, max_iter=30, tol=1e-7)
+            return r2.loss if r2 is not None else np.inf
+
+    return profile, names
+
+
 def estimate_delay(
     t,
     u,
@@ -213,97 +324,19 @@ def estimate_delay(
         def jacobian(res, tau):
             return output_jacobian(res.num, res.den, t, u, tau)
 
-    grid_loss = np.full(n_grid, np.inf)
-    best = None
-    init = None
-    restart = True  # stop least-squares restarts inside a run of unstable grid points
-    for i, tau in enumerate(grid):
-        res = fit_at(tau, init, tol=1e-4, fallback=restart)  # the grid only ranks delays
-        if res is None:
-            continue
-        grid_loss[i] = res.loss
-        restart = res.stable
-        if res.stable:
-            init = (res.num, res.den)
-        if res.stable and (best is None or res.loss < best.loss):
-            best = res
-    if best is None:
-        raise IdentificationFailed("no delay in [0, max-delay] gave a stable model")
-
+    best, grid_loss = _grid_search(fit_at, grid)
     res, tau = fit_at(best.delay_s, (best.num, best.den)) or best, best.delay_s
-    converged = False
-    gn_iterations = 0
-    for it in range(1, max_gn + 1):
-        gn_iterations = it
-        x, J = jacobian(res, tau)
-        d = 1.0 / np.maximum(np.linalg.norm(J, axis=0), 1e-300)
-        # tau step of the joint Gauss-Newton step = variable-projection step on the profile
-        step = float(np.linalg.lstsq(J * d, y - x, rcond=None)[0][-1] * d[-1])
-        # stop once the step is negligible against the statistical precision of tau
-        Jd = J * d
-        var_tau = np.linalg.pinv(Jd.T @ Jd)[-1, -1] * d[-1] ** 2 * np.sum((y - x) ** 2) / N
-        if abs(step) < max(tol_tau, 1e-3 * np.sqrt(max(var_tau, 0.0))):
-            converged = True
-            break
-        accepted = None
-        alpha = 1.0
-        cand = tau
-        for _ in range(30):
-            cand = min(max(tau + alpha * step, lo), hi)
-            if cand == tau:
-                break
-            new = fit_at(cand, (res.num, res.den))
-            if new is not None and new.stable and new.loss < res.loss:
-                accepted = new
-                break
-            alpha *= 0.5
-        if accepted is None:
-            converged = True
-            break
-        moved = abs(cand - tau)
-        res, tau = accepted, cand
-        if moved < tol_tau:
-            converged = True
-            break
+    res, tau, gn_iterations, converged = _gauss_newton(fit_at, jacobian, res, tau, y, lo, hi,
+                                                       tol_tau, max_gn)
 
-    if dynamics is not None:
-        names: tuple[str, ...] = ("gain", "delay_s")
-
-        def profile(tt):
-            return _fixed_gain(num0, den0, t, u, y, tt)[2]
-
-    else:
-        names = tuple(f"a{i}" for i in range(1, n_poles + 1)) + tuple(
-            f"b{j}" for j in range(n_zeros + 1)
-        ) + ("delay_s",)
-        warm = (res.num, res.den)
-
-        def profile(tt):
-            r2 = _srivc_at(t, u, y, n_poles, n_zeros, tt, init=warm, max_iter=30, tol=1e-7)
-            return r2.loss if r2 is not None else np.inf
-
-    _, J = jacobian(res, tau)
-    dof = max(N - J.shape[1], 1)
-    sigma2 = float(np.sum((y - res.y_hat) ** 2)) / dof
-    white = sigma2 * np.linalg.pinv(J.T @ J)
-    cov = coloured_covariance(J, y - res.y_hat)
-    inflation = float(cov[-1, -1] / white[-1, -1]) if white[-1, -1] > 0 else np.inf
-    if not np.isfinite(inflation) or inflation < 1.0:
-        cov, inflation = (white, 1.0) if np.isfinite(inflation) else (cov, inflation)
+    shape = (num0, den0) if dynamics is not None else None
+    profile, names = _profile(t, u, y, n_poles, n_zeros, shape, (res.num, res.den))
+    cov, inflation = _delay_covariance(jacobian(res, tau)[1], y - res.y_hat)
     std = float(np.sqrt(max(cov[-1, -1], 0.0)))
     step_std = std if np.isfinite(std) and std > 1e-6 * h else 0.1 * h
     if not np.isfinite(step_std):
         step_std = 0.05 * (hi - lo)
     ci = _profile_ci(profile, tau, res.loss, N, step_std, lo, hi, CHI2_1_95 * inflation)
-    warning = None
-    unit_s = 0.5 / float(np.min(np.abs(res.poles)))
-    if ci[1] >= hi * (1 - 1e-9):
-        warning = (f"delay not identifiable: its 95 % interval reaches the --max-delay bound "
-                   f"{hi:g} s")
-    elif ci[1] - ci[0] > unit_s:
-        warning = (f"delay not identifiable: its 95 % interval {1e3 * ci[0]:.1f}.."
-                   f"{1e3 * ci[1]:.1f} ms is wider than half the model's slowest time constant, "
-                   f"{1e3 * unit_s:.1f} ms (the delay trades against the dynamics)")
     return DelayEstimate(
         model=res,
         delay_s=float(tau),
@@ -316,7 +349,7 @@ def estimate_delay(
         grid_s=grid,
         grid_loss=grid_loss,
         inflation=inflation,
-        warning=warning,
+        warning=_identifiability_warning(ci, hi, res),
     )
 
 

@@ -199,33 +199,8 @@ def initial_estimate(t, u, y, n: int, m: int, delay: float = 0.0, n_lambda: int 
     return split_theta(best[1], n)
 
 
-def srivc(
-    t,
-    u,
-    y,
-    n_poles: int = 3,
-    n_zeros: int = 0,
-    delay: float = 0.0,
-    init: tuple[np.ndarray, np.ndarray] | None = None,
-    max_iter: int = 50,
-    tol: float = 1e-9,
-) -> SrivcResult:
-    """SRIVC estimate of B/A (n_poles, n_zeros) for input delay ``delay`` (s); see module doc."""
-    n, m = int(n_poles), int(n_zeros)
-    if n < 1 or m < 0 or m >= n:
-        raise ValueError("need n_poles >= 1 and 0 <= n_zeros < n_poles")
-    u = shift_input(u, t[0])
-    t = np.asarray(t, float) - t[0]
-    y = np.asarray(y, float)
-    num0, den0 = init if init is not None else initial_estimate(t, u, y, n, m, delay)
-    w = root_radius(stabilise(np.asarray(den0, float)))
-    if not np.isfinite(w) or w <= 0:
-        w = 1.0 / np.median(np.diff(t))
-    S = scale_factors(n, m, w)
-    t_scaled = t * w
-    u = shift_input(u, 0.0, w)
-    delay_scaled = delay * w
-    theta = np.concatenate([np.asarray(den0, float)[1:], np.asarray(num0, float)]) / S
+def _iterate(theta, t_scaled, u, y, n, m, delay_scaled, max_iter, tol):
+    """Guarded SRIVC iterations from scaled theta; (theta, iterations, converged)."""
     converged = False
     iterations = 0
     best = (np.inf, theta)
@@ -259,6 +234,11 @@ def srivc(
         if change < tol:
             converged = True
             break
+    return theta, iterations, converged
+
+
+def _final_fit(theta, t_scaled, u, y, n, m, delay_scaled):
+    """Output-error loss, model output and scaled-theta covariance of the final iterate."""
     finite = np.all(np.isfinite(theta))
     loss, x = _output_loss(theta, t_scaled, u, y, n, m, delay_scaled) if finite else (
         np.inf,
@@ -271,6 +251,39 @@ def srivc(
         P = loss * np.linalg.pinv(zeta.T @ zeta)
     else:
         P = np.full((n + m + 1, n + m + 1), np.nan)
+    return loss, x, P
+
+
+def srivc(
+    t,
+    u,
+    y,
+    n_poles: int = 3,
+    n_zeros: int = 0,
+    delay: float = 0.0,
+    init: tuple[np.ndarray, np.ndarray] | None = None,
+    max_iter: int = 50,
+    tol: float = 1e-9,
+) -> SrivcResult:
+    """SRIVC estimate of B/A (n_poles, n_zeros) for input delay ``delay`` (s); see module doc."""
+    n, m = int(n_poles), int(n_zeros)
+    if n < 1 or m < 0 or m >= n:
+        raise ValueError("need n_poles >= 1 and 0 <= n_zeros < n_poles")
+    u = shift_input(u, t[0])
+    t = np.asarray(t, float) - t[0]
+    y = np.asarray(y, float)
+    num0, den0 = init if init is not None else initial_estimate(t, u, y, n, m, delay)
+    w = root_radius(stabilise(np.asarray(den0, float)))
+    if not np.isfinite(w) or w <= 0:
+        w = 1.0 / np.median(np.diff(t))
+    S = scale_factors(n, m, w)
+    t_scaled = t * w
+    u = shift_input(u, 0.0, w)
+    delay_scaled = delay * w
+    theta = np.concatenate([np.asarray(den0, float)[1:], np.asarray(num0, float)]) / S
+    theta, iterations, converged = _iterate(theta, t_scaled, u, y, n, m, delay_scaled, max_iter,
+                                            tol)
+    loss, x, P = _final_fit(theta, t_scaled, u, y, n, m, delay_scaled)
     theta_u = theta * S
     num, den = split_theta(theta_u, n)
     fit = nrmse_fit(y, x) if np.isfinite(loss) else -np.inf
