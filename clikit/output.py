@@ -10,6 +10,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
+
 from clikit.errors import BadInput
 
 
@@ -101,3 +103,18 @@ def save_png(fig, path: str | Path, dpi: int) -> None:
     """Write a matplotlib figure as PNG atomically, whatever the file name's extension."""
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi, format="png")
+
+
+def json_ready(o):
+    """JSON-safe copy: numpy scalars to Python, non-finite floats to None (JSON has no NaN)."""
+    if isinstance(o, dict):
+        return {str(k): json_ready(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [json_ready(v) for v in o]
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, (float, np.floating)):
+        return float(o) if np.isfinite(o) else None
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return o

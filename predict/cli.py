@@ -148,20 +148,6 @@ def _human(out: dict) -> str:
     return "\n".join(L)
 
 
-def _clean(o):
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    if isinstance(o, (np.floating, float)):
-        return None if not np.isfinite(o) else float(o)
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return o
-
-
 def run(files, marker, horizon, method, max_order, order, rate, validate_files, split,
         demean, gate, paper, max_gap, adjusted, as_json, plot, acf_plot, save, force,
         max_rows=MAX_SAMPLES) -> None:
@@ -280,9 +266,9 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
             n_all = int((~np.isnan(whole).any(axis=1)).sum())
             what = (f"fitted on all of {', '.join(map(str, files))} ({n_all} samples; the "
                     f"validation above used the first {split:g} of each)")
-        clikit.write_atomic(save, json.dumps(_clean(p.to_dict()), indent=1))
+        clikit.write_atomic(save, json.dumps(clikit.json_ready(p.to_dict()), indent=1))
         out["saved"] = {"path": str(save), "fitted_on": what}
-    out = _clean(out)
+    out = clikit.json_ready(out)
     if as_json:
         click.echo(json.dumps(out))
     elif not (failures and len(entries) == 1):

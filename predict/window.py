@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from clikit.output import json_ready
+
 MODEL_FORMAT = "window-model/1"
 KINDS = ("linear", "mlp", "transformer")
 LEARNED_KINDS = ("mlp", "transformer")
@@ -175,7 +177,7 @@ class WindowModel:
 
     def dumps(self) -> str:
         """The model file's text (sorted keys: the same model gives the same bytes)."""
-        return json.dumps(_plain(self.to_dict()), sort_keys=True, indent=1) + "\n"
+        return json.dumps(json_ready(self.to_dict()), sort_keys=True, indent=1) + "\n"
 
     @classmethod
     def from_dict(cls, d: dict) -> WindowModel:
@@ -201,21 +203,6 @@ class WindowModel:
             raise ValueError(f"not a window model file (invalid JSON at line {exc.lineno})"
                              ) from None
         return cls.from_dict(d)
-
-
-def _plain(o):
-    """JSON-safe copy: numpy scalars to Python, non-finite floats to None."""
-    if isinstance(o, dict):
-        return {str(k): _plain(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_plain(v) for v in o]
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (float, np.floating)):
-        return float(o) if np.isfinite(o) else None
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return o
 
 
 def fit_linear(X: np.ndarray, Y: np.ndarray, features, targets, horizon: int,

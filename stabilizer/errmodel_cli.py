@@ -150,7 +150,7 @@ def _train_and_report(X, Y, features, targets, horizon, kinds, seed, config, met
 
 def _emit(out: dict, as_json: bool, units: str) -> None:
     if as_json:
-        click.echo(json.dumps(_plain(out)))
+        click.echo(json.dumps(clikit.json_ready(out)))
         return
     L = [f"{out['n_windows']} windows of {out['width']} steps x {len(out['features'])} "
          f"features, horizon {out['horizon']}; scored on {out['n_test']} test windows"]
@@ -162,18 +162,6 @@ def _emit(out: dict, as_json: bool, units: str) -> None:
     if "saved" in out:
         L.append(f"saved {out['saved']}")
     click.echo("\n".join(L))
-
-
-def _plain(o):
-    if isinstance(o, dict):
-        return {k: _plain(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_plain(v) for v in o]
-    if isinstance(o, (np.floating, float)):
-        return float(o) if np.isfinite(o) else None
-    if isinstance(o, np.integer):
-        return int(o)
-    return o
 
 
 def _kinds(model: str, save) -> list[str]:
