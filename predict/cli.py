@@ -148,33 +148,19 @@ def _human(out: dict) -> str:
     return "\n".join(L)
 
 
-def run(files, marker, horizon, method, max_order, order, rate, validate_files, split,
-        demean, gate, paper, max_gap, adjusted, as_json, plot, acf_plot, save, force,
-        max_rows=MAX_SAMPLES) -> None:
-    """Fit, validate and report; BadInput for unusable input, FailedCheck after the report
-    when a method failed its checks."""
-    save = clikit.check_output(save, force, "--save")
-    plot = clikit.check_output(plot, force, "--plot")
-    acf_plot = clikit.check_output(acf_plot, force, "--acf-plot")
-    if paper:  # the paper's literal convention: deviations from the first sample, no gate
-        demean, gate = False, False
-    methods = available_predictors()
-    if method in LEARNED and method not in methods:
-        raise BadInput(EXTRA_HINT)
-    if method in ("all", "best") and len(methods) < len(PREDICTORS) + len(LEARNED):
-        click.echo(f"{PROG}: warning: {', '.join(LEARNED)} skipped: {EXTRA_HINT}", err=True)
+def _load(f, marker, rate, max_gap, max_rows) -> Motion:
+    """Read and resample one recording, its resampling warnings on stderr."""
+    raw = read_motion(f, marker, max_rows)
+    check_resample(raw, rate, max_rows)
+    m = resample(raw, rate, max_gap)
+    for w in m.warnings:
+        click.echo(f"{PROG}: warning: {f}: {w}", err=True)
+    return m
 
-    def load(f) -> Motion:
-        raw = read_motion(f, marker, max_rows)
-        check_resample(raw, rate, max_rows)
-        m = resample(raw, rate, max_gap)
-        for w in m.warnings:
-            click.echo(f"{PROG}: warning: {f}: {w}", err=True)
-        return m
 
-    train_m = [load(f) for f in files]
-    val_m = [load(f) for f in validate_files]
-    gaps = [gap_report(m) for m in train_m + val_m]
+def _gap_summary(motions) -> dict:
+    """Dropouts and pauses over all recordings, with one warning on stderr when any."""
+    gaps = [gap_report(m) for m in motions]
     gsum = {"missing": sum(g["missing"] for g in gaps), "gaps": sum(g["gaps"] for g in gaps),
             "longest_frames": max(g["longest_frames"] for g in gaps),
             "longest_s": max(g["longest_s"] for g in gaps)}
@@ -186,14 +172,22 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
         click.echo(f"{PROG}: warning: {gsum['missing']} missing samples in {gsum['gaps']} gap(s) "
                    f"(longest {gsum['longest_s']:.2f} s): dropouts coasted by the model{pauses}",
                    err=True)
+    return gsum
+
+
+def _train_and_jobs(train_m, val_m, split):
+    """Training records and validation jobs (t, xy, first scored index): the validation
+    files whole, else the last ``1 - split`` of each training file."""
     if val_m:
-        train_recs = [m.xy_m for m in train_m]
-        jobs = [(m.t_s, m.xy_m, 0) for m in val_m]
-    else:
-        cuts = [int(round(split * len(m.t_s))) for m in train_m]
-        train_recs = [m.xy_m[:c] for m, c in zip(train_m, cuts, strict=True)]
-        jobs = [(m.t_s, m.xy_m, c) for m, c in zip(train_m, cuts, strict=True)]
-    train = concat_recordings(train_recs, rate)
+        return [m.xy_m for m in train_m], [(m.t_s, m.xy_m, 0) for m in val_m]
+    cuts = [int(round(split * len(m.t_s))) for m in train_m]
+    train_recs = [m.xy_m[:c] for m, c in zip(train_m, cuts, strict=True)]
+    jobs = [(m.t_s, m.xy_m, c) for m, c in zip(train_m, cuts, strict=True)]
+    return train_recs, jobs
+
+
+def _check_sizes(train, jobs, horizon, max_order, order) -> tuple[int, int, int]:
+    """(n_train, n_validation, usable max order); BadInput when the data cannot support a fit."""
     n_train = int((~np.isnan(train).any(axis=1)).sum())
     n_val = sum(int((~np.isnan(xy[s:]).any(axis=1)).sum()) for _, xy, s in jobs)
     if n_train < MIN_TRAIN:
@@ -211,6 +205,42 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
         v = train[:, j][~np.isnan(train[:, j])]
         if np.ptp(v) == 0:
             raise BadInput(f"training part of coordinate {ax} is constant; nothing to model")
+    return n_train, n_val, usable
+
+
+def _plot_prediction(job, horizon, name, path) -> None:
+    """PNG of the first validation job's prediction against the recording."""
+    from predict.plots import plot_prediction
+
+    t, xy, pr, ho, start = job
+    sl = slice(max(start, horizon), len(t))
+    # a prediction made at i is drawn at its target time i + k
+    plot_prediction(t[sl], xy[sl], pr[sl.start - horizon: len(t) - horizon],
+                    ho[sl.start - horizon: len(t) - horizon], horizon, name, path)
+
+
+def run(files, marker, horizon, method, max_order, order, rate, validate_files, split,
+        demean, gate, paper, max_gap, adjusted, as_json, plot, acf_plot, save, force,
+        max_rows=MAX_SAMPLES) -> None:
+    """Fit, validate and report; BadInput for unusable input, FailedCheck after the report
+    when a method failed its checks."""
+    save = clikit.check_output(save, force, "--save")
+    plot = clikit.check_output(plot, force, "--plot")
+    acf_plot = clikit.check_output(acf_plot, force, "--acf-plot")
+    if paper:  # the paper's literal convention: deviations from the first sample, no gate
+        demean, gate = False, False
+    methods = available_predictors()
+    if method in LEARNED and method not in methods:
+        raise BadInput(EXTRA_HINT)
+    if method in ("all", "best") and len(methods) < len(PREDICTORS) + len(LEARNED):
+        click.echo(f"{PROG}: warning: {', '.join(LEARNED)} skipped: {EXTRA_HINT}", err=True)
+
+    train_m = [_load(f, marker, rate, max_gap, max_rows) for f in files]
+    val_m = [_load(f, marker, rate, max_gap, max_rows) for f in validate_files]
+    gsum = _gap_summary(train_m + val_m)
+    train_recs, jobs = _train_and_jobs(train_m, val_m, split)
+    train = concat_recordings(train_recs, rate)
+    n_train, n_val, usable = _check_sizes(train, jobs, horizon, max_order, order)
     opts = {"max_order": usable, "order": order, "demean": demean, "adjusted": adjusted,
             "gate": gate}
 
@@ -244,13 +274,7 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
             out["chosen"] = chosen
     primary = chosen if method in ("all", "best") else method
     if plot and primary in fitted:
-        from predict.plots import plot_prediction
-
-        t, xy, pr, ho, start = fitted[primary][1][0]
-        sl = slice(max(start, horizon), len(t))
-        # a prediction made at i is drawn at its target time i + k
-        plot_prediction(t[sl], xy[sl], pr[sl.start - horizon: len(t) - horizon],
-                        ho[sl.start - horizon: len(t) - horizon], horizon, primary, plot)
+        _plot_prediction(fitted[primary][1][0], horizon, primary, plot)
     if acf_plot:
         from predict.plots import plot_acf_pacf
 
