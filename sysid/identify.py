@@ -82,6 +82,31 @@ def block_average(t, u, y, factor: int) -> tuple[np.ndarray, Held, np.ndarray]:
     return centres, Held(t[change], u[change]), means
 
 
+def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid):
+    """``_fit`` on the coarsest block average that keeps the fastest pole resolved, finer on
+    failure; (``_fit``'s tuple, decimation factor)."""
+    factor = t.size // DECIMATE_ABOVE
+    if factor < MIN_BIN or np.count_nonzero(np.diff(u)) > MAX_HELD_SWITCHES:
+        factor = 1
+    t_full, u_full, y_full = t, u, y
+    while True:
+        if factor > 1:
+            t, u, y = block_average(t_full, u_full, y_full, factor)
+        try:
+            out = _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid)
+        except IdentificationFailed:
+            if factor == 1:
+                raise
+            factor = factor // 4 if factor // 4 >= MIN_BIN else 1  # failed: retry finer
+            continue
+        h_block = float(np.median(np.diff(t)))
+        fastest = float(np.max(np.abs(out[0].poles)))
+        if factor == 1 or fastest * h_block <= MAX_POLE_STEP:
+            return out, factor
+        factor = int(factor * MAX_POLE_STEP / 2 / (fastest * h_block))
+        factor = factor if factor >= MIN_BIN else 1
+
+
 def identify(
     t,
     u,
@@ -111,25 +136,7 @@ def identify(
         )
         n_poles, n_zeros = len(poles), len(zeros)
     t_full, u_full, y_full = t, u, y
-    factor = t.size // DECIMATE_ABOVE
-    if factor < MIN_BIN or np.count_nonzero(np.diff(u)) > MAX_HELD_SWITCHES:
-        factor = 1
-    while True:
-        if factor > 1:
-            t, u, y = block_average(t_full, u_full, y_full, factor)
-        try:
-            out = _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid)
-        except IdentificationFailed:
-            if factor == 1:
-                raise
-            factor = factor // 4 if factor // 4 >= MIN_BIN else 1  # failed: retry finer
-            continue
-        h_block = float(np.median(np.diff(t)))
-        fastest = float(np.max(np.abs(out[0].poles)))
-        if factor == 1 or fastest * h_block <= MAX_POLE_STEP:
-            break
-        factor = int(factor * MAX_POLE_STEP / 2 / (fastest * h_block))
-        factor = factor if factor >= MIN_BIN else 1
+    out, factor = _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid)
     res, tau, ci, cov, names, converged, dstd, ident = out
     if factor > 1:  # report the fit of the decimated model on the full record
         x, _ = simulate(res.num, res.den, t_full, u_full, tau)
