@@ -90,6 +90,25 @@ def cli():
     """Kinematic calibration from measured tool positions (seeds 002 and 001)."""
 
 
+def _train_test(poses, test_files, split_spec, fmt, table, seed, warnings):
+    """(train, test or None) from --test files or a --split of DATA; notes go to ``warnings``."""
+    if test_files:
+        test_set = _load(test_files, fmt, table.n_joints)
+        _checked(test_set, table, "--test")
+        return poses, test_set
+    if split_spec:
+        tr, te = split(poses, split_spec, seed)
+        if len(te) == 0 or len(tr) == 0:
+            raise BadInput(f"--split {split_spec}: leaves an empty train or test set")
+        leak = leak_fraction(poses, tr, te)
+        if leak > 0:
+            warnings.append(f"{100 * leak:.0f} % of the test poses share their commanded point "
+                            "with a training pose: the test leaks; use --split grouped:F")
+        return poses.take(tr), poses.take(te)
+    warnings.append("no --split or --test: the scores are on the training poses")
+    return poses, None
+
+
 @cli.command(epilog=epilog("kincal"))
 @click.argument("data", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--format", "fmt", type=click.Choice(["ipa", "csv"]), default="ipa",
@@ -121,22 +140,7 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     warnings = []  # printed once the fit has succeeded: a failure stays one line
     poses = _load(data, fmt, table.n_joints)
     _checked(poses, table, "DATA")
-    if test_files:
-        train_set = poses
-        test_set = _load(test_files, fmt, table.n_joints)
-        _checked(test_set, table, "--test")
-    elif split_spec:
-        tr, te = split(poses, split_spec, seed)
-        if len(te) == 0 or len(tr) == 0:
-            raise BadInput(f"--split {split_spec}: leaves an empty train or test set")
-        leak = leak_fraction(poses, tr, te)
-        if leak > 0:
-            warnings.append(f"{100 * leak:.0f} % of the test poses share their commanded point "
-                            "with a training pose: the test leaks; use --split grouped:F")
-        train_set, test_set = poses.take(tr), poses.take(te)
-    else:
-        train_set, test_set = poses, None
-        warnings.append("no --split or --test: the scores are on the training poses")
+    train_set, test_set = _train_test(poses, test_files, split_spec, fmt, table, seed, warnings)
     options = FitOptions(gravity=model == "geometric+gravity", prior_sigma=prior_sigma)
     t0 = time.perf_counter()
     cal = calibrate(table, train_set, options)
