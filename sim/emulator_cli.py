@@ -87,14 +87,7 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
         bus = None if world else make_bus(id_list, model_list, baud, ticks)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
-    for path, option in ((link, "--link"), (camera_link, "--camera-link")):
-        if path is None:
-            continue
-        clikit.check_output(path, True, option)  # parent exists, writable; not a directory
-        if (path.is_symlink() or path.is_socket()) and force:
-            path.unlink()
-        elif path.exists() or path.is_symlink():
-            raise BadInput(f"{path} exists; use --force to replace a stale link")
+    _free_links(link, camera_link, force)
     session = None
     if world:
         from sim.emulator_world import WorldSession
@@ -117,7 +110,30 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
         interrupted = True
     finally:
         emu.close()  # removes the link
-    summary = {
+    summary = _summary(emu, link, baud, bus, session)
+    if as_json:
+        click.echo(json.dumps(summary))
+    else:
+        _print_summary(summary)
+    if interrupted:
+        raise KeyboardInterrupt  # the summary is out; exit as an interrupted command
+
+
+def _free_links(link, camera_link, force) -> None:
+    """Check the --link / --camera-link paths; with --force remove a stale symlink or socket."""
+    for path, option in ((link, "--link"), (camera_link, "--camera-link")):
+        if path is None:
+            continue
+        clikit.check_output(path, True, option)  # parent exists, writable; not a directory
+        if (path.is_symlink() or path.is_socket()) and force:
+            path.unlink()
+        elif path.exists() or path.is_symlink():
+            raise BadInput(f"{path} exists; use --force to replace a stale link")
+
+
+def _summary(emu, link, baud, bus, session) -> dict:
+    """What the emulator served: traffic, faults, world truth errors and each servo's state."""
+    return {
         "port": emu.port, "link": str(link), "baud": baud,
         "elapsed_s": round(emu.elapsed_s(), 3),
         "packets_in": emu.stats.packets_in, "replies_out": emu.stats.replies_out,
@@ -132,12 +148,6 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
                             "rejected_goals": d.rejected_goals}
                    for i, d in bus.devices.items()},
     }
-    if as_json:
-        click.echo(json.dumps(summary))
-    else:
-        _print_summary(summary)
-    if interrupted:
-        raise KeyboardInterrupt  # the summary is out; exit as an interrupted command
 
 
 def _print_summary(summary: dict) -> None:
