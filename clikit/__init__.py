@@ -49,7 +49,14 @@ from clikit.options import (
     json_option,
     seed_option,
 )
-from clikit.output import atomic_path, check_output, json_ready, save_png, write_atomic
+from clikit.output import (
+    atomic_path,
+    check_output,
+    json_ready,
+    read_option_file,
+    save_png,
+    write_atomic,
+)
 from clikit.runner import run
 
 __all__ = [
@@ -59,5 +66,6 @@ __all__ = [
     "InputFileError", "IntList", "MAX_ABS_TIME_S", "MISSING_CELLS", "NON_NEGATIVE_FLOAT",
     "NON_NEGATIVE_INT", "POSITIVE_FLOAT", "POSITIVE_INT", "ROWS_OPTION", "Table", "atomic_path",
     "check_magnitude", "check_output", "check_seconds", "duration_option", "epilog", "force_option",
-    "json_option", "json_ready", "read_columns", "run", "save_png", "seed_option", "write_atomic",
+    "json_option", "json_ready", "read_columns", "read_option_file", "run", "save_png",
+    "seed_option", "write_atomic",
 ]

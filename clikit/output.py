@@ -118,3 +118,13 @@ def json_ready(o):
     if isinstance(o, np.bool_):
         return bool(o)
     return o
+
+
+def read_option_file(path: str | Path, option: str) -> str:
+    """The UTF-8 text of the file an option names; BadInput '<option> <path>: ...' if unreadable."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise BadInput(f"{option} {path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise BadInput(f"{option} {path}: cannot read ({exc})") from None

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import click
 
-from clikit import BadInput
+from clikit import BadInput, read_option_file
 from stabilizer import cli
 
 try:
@@ -149,12 +149,9 @@ def axis_values(axis: str, raw: Iterable) -> list[str]:
 def read_toml(path: Path) -> Axes:
     """Axes from a TOML file: one key per axis (a value or a list) and `args`, the fixed
     `stabilize` arguments of every cell."""
+    text = read_option_file(path, "--grid")
     try:
-        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise BadInput(f"--grid {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BadInput(f"--grid {path}: cannot read ({exc})") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise BadInput(f"--grid {path}: not TOML ({exc})") from None
     unknown = sorted(set(data) - set(AXES) - {"args"})

@@ -43,12 +43,9 @@ class DelayType(click.ParamType):
 
 
 def _load_dynamics(path: str):
+    text = clikit.read_option_file(path, "--dynamics")
     try:
-        d = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise BadInput(f"--dynamics {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BadInput(f"--dynamics {path}: cannot read ({exc})") from None
+        d = json.loads(text)
     except json.JSONDecodeError as exc:
         raise BadInput(f"--dynamics {path}: not JSON ({exc.msg} at line {exc.lineno})") from None
     try:
