@@ -164,11 +164,15 @@ def _emit(out: dict, as_json: bool, units: str) -> None:
     click.echo("\n".join(L))
 
 
-def _kinds(model: str, save) -> list[str]:
+def _outputs_and_kinds(save, plot, force, model: str) -> tuple[Path | None, Path | None,
+                                                              list[str]]:
+    """Checked --save and --plot paths and the model kinds to fit (one when saving)."""
+    save = clikit.check_output(save, force, "--save")
+    plot = clikit.check_output(plot, force, "--plot")
     kinds = list(KINDS) if model == "all" else [model]
     if save and len(kinds) > 1:
         raise BadInput("--save needs one --model (linear, mlp or transformer), not all")
-    return kinds
+    return save, plot, kinds
 
 
 def _config(epochs, threads) -> dict:
@@ -240,9 +244,7 @@ def cli():
 def train_cmd(sessions, horizon, width, model, epochs, threads, seed, save, plot, as_json,
               force):
     """Fit on recorded SESSIONS (motors.csv + truth.csv), in the given order, split 70/15/15."""
-    save = clikit.check_output(save, force, "--save")
-    plot = clikit.check_output(plot, force, "--plot")
-    kinds = _kinds(model, save)
+    save, plot, kinds = _outputs_and_kinds(save, plot, force, model)
     try:
         X, Y = session_windows(_sessions(sessions), width, horizon)
     except SessionDataError as exc:
@@ -293,9 +295,7 @@ def _nist_windows(logs, width: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
 @_with(_common)
 def nist_cmd(logs, width, model, epochs, threads, seed, save, plot, as_json, force):
     """The seed's set-up on NIST UR5 LOGs: 36 features, window 100, 6-D pose error."""
-    save = clikit.check_output(save, force, "--save")
-    plot = clikit.check_output(plot, force, "--plot")
-    kinds = _kinds(model, save)
+    save, plot, kinds = _outputs_and_kinds(save, plot, force, model)
     X, Y, notes = _nist_windows(logs, width)
     for n in notes:
         click.echo(f"{PROG}: note: {n}", err=True)
