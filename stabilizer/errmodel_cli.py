@@ -219,6 +219,11 @@ _common = [
     clikit.json_option,
     clikit.force_option,
 ]
+_eval_options = [
+    click.option("--plot", type=click.Path(path_type=Path), help="PNG: before and after."),
+    clikit.json_option,
+    clikit.force_option,
+]
 
 
 def _with(options):
@@ -257,9 +262,7 @@ def train_cmd(sessions, horizon, width, model, epochs, threads, seed, save, plot
 @cli.command("eval", epilog=clikit.epilog(PROG))
 @click.argument("model_file", type=click.Path(path_type=Path))
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--plot", type=click.Path(path_type=Path), help="PNG: before and after.")
-@clikit.json_option
-@clikit.force_option
+@_with(_eval_options)
 def eval_cmd(model_file, sessions, plot, as_json, force):
     """Tables 1-2 of a saved session error model on held-out SESSIONS (all windows)."""
     plot = clikit.check_output(plot, force, "--plot")
@@ -307,9 +310,7 @@ def nist_cmd(logs, width, model, epochs, threads, seed, save, plot, as_json, for
 @cli.command("nist-eval", epilog=clikit.epilog(PROG))
 @click.argument("model_file", type=click.Path(path_type=Path))
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--plot", type=click.Path(path_type=Path), help="PNG: before and after.")
-@clikit.json_option
-@clikit.force_option
+@_with(_eval_options)
 def nist_eval_cmd(model_file, logs, plot, as_json, force):
     """Tables 1-2 of a saved NIST model on other LOGs."""
     plot = clikit.check_output(plot, force, "--plot")
