@@ -148,18 +148,75 @@ def _human(out: dict) -> str:
     return "\n".join(L)
 
 
-def _clean(o):
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    if isinstance(o, (np.floating, float)):
-        return None if not np.isfinite(o) else float(o)
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.bool_):
-        return bool(o)
-    return o
+def _load(f, marker, rate, max_gap, max_rows) -> Motion:
+    """Read and resample one recording, its resampling warnings on stderr."""
+    raw = read_motion(f, marker, max_rows)
+    check_resample(raw, rate, max_rows)
+    m = resample(raw, rate, max_gap)
+    for w in m.warnings:
+        click.echo(f"{PROG}: warning: {f}: {w}", err=True)
+    return m
+
+
+def _gap_summary(motions) -> dict:
+    """Dropouts and pauses over all recordings, with one warning on stderr when any."""
+    gaps = [gap_report(m) for m in motions]
+    gsum = {"missing": sum(g["missing"] for g in gaps), "gaps": sum(g["gaps"] for g in gaps),
+            "longest_frames": max(g["longest_frames"] for g in gaps),
+            "longest_s": max(g["longest_s"] for g in gaps)}
+    gsum["pauses"] = sum(g["pauses"] for g in gaps)
+    gsum["segments"] = sum(g["segments"] for g in gaps)
+    if gsum["missing"]:
+        pauses = (f"; {gsum['pauses']} pause(s) split the data into {gsum['segments']} "
+                  "segments, fitted together, never bridged") if gsum["pauses"] else ""
+        click.echo(f"{PROG}: warning: {gsum['missing']} missing samples in {gsum['gaps']} gap(s) "
+                   f"(longest {gsum['longest_s']:.2f} s): dropouts coasted by the model{pauses}",
+                   err=True)
+    return gsum
+
+
+def _train_and_jobs(train_m, val_m, split):
+    """Training records and validation jobs (t, xy, first scored index): the validation
+    files whole, else the last ``1 - split`` of each training file."""
+    if val_m:
+        return [m.xy_m for m in train_m], [(m.t_s, m.xy_m, 0) for m in val_m]
+    cuts = [int(round(split * len(m.t_s))) for m in train_m]
+    train_recs = [m.xy_m[:c] for m, c in zip(train_m, cuts, strict=True)]
+    jobs = [(m.t_s, m.xy_m, c) for m, c in zip(train_m, cuts, strict=True)]
+    return train_recs, jobs
+
+
+def _check_sizes(train, jobs, horizon, max_order, order) -> tuple[int, int, int]:
+    """(n_train, n_validation, usable max order); BadInput when the data cannot support a fit."""
+    n_train = int((~np.isnan(train).any(axis=1)).sum())
+    n_val = sum(int((~np.isnan(xy[s:]).any(axis=1)).sum()) for _, xy, s in jobs)
+    if n_train < MIN_TRAIN:
+        raise BadInput(f"{n_train} training samples; need at least {MIN_TRAIN}")
+    if n_val <= horizon:
+        raise BadInput(f"{n_val} validation samples; need more than the horizon ({horizon})")
+    usable = min(max_order, n_train // PER_ORDER)
+    if order is not None and order > n_train // PER_ORDER:
+        raise BadInput(f"--order {order} needs at least {order * PER_ORDER} training samples "
+                         f"(have {n_train})")
+    if usable < max_order:
+        click.echo(f"{PROG}: warning: max order reduced to {usable} ({n_train} training samples)",
+                   err=True)
+    for j, ax in enumerate("xy"):
+        v = train[:, j][~np.isnan(train[:, j])]
+        if np.ptp(v) == 0:
+            raise BadInput(f"training part of coordinate {ax} is constant; nothing to model")
+    return n_train, n_val, usable
+
+
+def _plot_prediction(job, horizon, name, path) -> None:
+    """PNG of the first validation job's prediction against the recording."""
+    from predict.plots import plot_prediction
+
+    t, xy, pr, ho, start = job
+    sl = slice(max(start, horizon), len(t))
+    # a prediction made at i is drawn at its target time i + k
+    plot_prediction(t[sl], xy[sl], pr[sl.start - horizon: len(t) - horizon],
+                    ho[sl.start - horizon: len(t) - horizon], horizon, name, path)
 
 
 def run(files, marker, horizon, method, max_order, order, rate, validate_files, split,
@@ -178,53 +235,12 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
     if method in ("all", "best") and len(methods) < len(PREDICTORS) + len(LEARNED):
         click.echo(f"{PROG}: warning: {', '.join(LEARNED)} skipped: {EXTRA_HINT}", err=True)
 
-    def load(f) -> Motion:
-        raw = read_motion(f, marker, max_rows)
-        check_resample(raw, rate, max_rows)
-        m = resample(raw, rate, max_gap)
-        for w in m.warnings:
-            click.echo(f"{PROG}: warning: {f}: {w}", err=True)
-        return m
-
-    train_m = [load(f) for f in files]
-    val_m = [load(f) for f in validate_files]
-    gaps = [gap_report(m) for m in train_m + val_m]
-    gsum = {"missing": sum(g["missing"] for g in gaps), "gaps": sum(g["gaps"] for g in gaps),
-            "longest_frames": max(g["longest_frames"] for g in gaps),
-            "longest_s": max(g["longest_s"] for g in gaps)}
-    gsum["pauses"] = sum(g["pauses"] for g in gaps)
-    gsum["segments"] = sum(g["segments"] for g in gaps)
-    if gsum["missing"]:
-        pauses = (f"; {gsum['pauses']} pause(s) split the data into {gsum['segments']} "
-                  "segments, fitted together, never bridged") if gsum["pauses"] else ""
-        click.echo(f"{PROG}: warning: {gsum['missing']} missing samples in {gsum['gaps']} gap(s) "
-                   f"(longest {gsum['longest_s']:.2f} s): dropouts coasted by the model{pauses}",
-                   err=True)
-    if val_m:
-        train_recs = [m.xy_m for m in train_m]
-        jobs = [(m.t_s, m.xy_m, 0) for m in val_m]
-    else:
-        cuts = [int(round(split * len(m.t_s))) for m in train_m]
-        train_recs = [m.xy_m[:c] for m, c in zip(train_m, cuts, strict=True)]
-        jobs = [(m.t_s, m.xy_m, c) for m, c in zip(train_m, cuts, strict=True)]
+    train_m = [_load(f, marker, rate, max_gap, max_rows) for f in files]
+    val_m = [_load(f, marker, rate, max_gap, max_rows) for f in validate_files]
+    gsum = _gap_summary(train_m + val_m)
+    train_recs, jobs = _train_and_jobs(train_m, val_m, split)
     train = concat_recordings(train_recs, rate)
-    n_train = int((~np.isnan(train).any(axis=1)).sum())
-    n_val = sum(int((~np.isnan(xy[s:]).any(axis=1)).sum()) for _, xy, s in jobs)
-    if n_train < MIN_TRAIN:
-        raise BadInput(f"{n_train} training samples; need at least {MIN_TRAIN}")
-    if n_val <= horizon:
-        raise BadInput(f"{n_val} validation samples; need more than the horizon ({horizon})")
-    usable = min(max_order, n_train // PER_ORDER)
-    if order is not None and order > n_train // PER_ORDER:
-        raise BadInput(f"--order {order} needs at least {order * PER_ORDER} training samples "
-                         f"(have {n_train})")
-    if usable < max_order:
-        click.echo(f"{PROG}: warning: max order reduced to {usable} ({n_train} training samples)",
-                   err=True)
-    for j, ax in enumerate("xy"):
-        v = train[:, j][~np.isnan(train[:, j])]
-        if np.ptp(v) == 0:
-            raise BadInput(f"training part of coordinate {ax} is constant; nothing to model")
+    n_train, n_val, usable = _check_sizes(train, jobs, horizon, max_order, order)
     opts = {"max_order": usable, "order": order, "demean": demean, "adjusted": adjusted,
             "gate": gate}
 
@@ -258,13 +274,7 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
             out["chosen"] = chosen
     primary = chosen if method in ("all", "best") else method
     if plot and primary in fitted:
-        from predict.plots import plot_prediction
-
-        t, xy, pr, ho, start = fitted[primary][1][0]
-        sl = slice(max(start, horizon), len(t))
-        # a prediction made at i is drawn at its target time i + k
-        plot_prediction(t[sl], xy[sl], pr[sl.start - horizon: len(t) - horizon],
-                        ho[sl.start - horizon: len(t) - horizon], horizon, primary, plot)
+        _plot_prediction(fitted[primary][1][0], horizon, primary, plot)
     if acf_plot:
         from predict.plots import plot_acf_pacf
 
@@ -280,9 +290,9 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
             n_all = int((~np.isnan(whole).any(axis=1)).sum())
             what = (f"fitted on all of {', '.join(map(str, files))} ({n_all} samples; the "
                     f"validation above used the first {split:g} of each)")
-        clikit.write_atomic(save, json.dumps(_clean(p.to_dict()), indent=1))
+        clikit.write_atomic(save, json.dumps(clikit.json_ready(p.to_dict()), indent=1))
         out["saved"] = {"path": str(save), "fitted_on": what}
-    out = _clean(out)
+    out = clikit.json_ready(out)
     if as_json:
         click.echo(json.dumps(out))
     elif not (failures and len(entries) == 1):

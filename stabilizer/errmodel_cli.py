@@ -150,7 +150,7 @@ def _train_and_report(X, Y, features, targets, horizon, kinds, seed, config, met
 
 def _emit(out: dict, as_json: bool, units: str) -> None:
     if as_json:
-        click.echo(json.dumps(_plain(out)))
+        click.echo(json.dumps(clikit.json_ready(out)))
         return
     L = [f"{out['n_windows']} windows of {out['width']} steps x {len(out['features'])} "
          f"features, horizon {out['horizon']}; scored on {out['n_test']} test windows"]
@@ -164,23 +164,15 @@ def _emit(out: dict, as_json: bool, units: str) -> None:
     click.echo("\n".join(L))
 
 
-def _plain(o):
-    if isinstance(o, dict):
-        return {k: _plain(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_plain(v) for v in o]
-    if isinstance(o, (np.floating, float)):
-        return float(o) if np.isfinite(o) else None
-    if isinstance(o, np.integer):
-        return int(o)
-    return o
-
-
-def _kinds(model: str, save) -> list[str]:
+def _outputs_and_kinds(save, plot, force, model: str) -> tuple[Path | None, Path | None,
+                                                              list[str]]:
+    """Checked --save and --plot paths and the model kinds to fit (one when saving)."""
+    save = clikit.check_output(save, force, "--save")
+    plot = clikit.check_output(plot, force, "--plot")
     kinds = list(KINDS) if model == "all" else [model]
     if save and len(kinds) > 1:
         raise BadInput("--save needs one --model (linear, mlp or transformer), not all")
-    return kinds
+    return save, plot, kinds
 
 
 def _config(epochs, threads) -> dict:
@@ -227,6 +219,11 @@ _common = [
     clikit.json_option,
     clikit.force_option,
 ]
+_eval_options = [
+    click.option("--plot", type=click.Path(path_type=Path), help="PNG: before and after."),
+    clikit.json_option,
+    clikit.force_option,
+]
 
 
 def _with(options):
@@ -252,9 +249,7 @@ def cli():
 def train_cmd(sessions, horizon, width, model, epochs, threads, seed, save, plot, as_json,
               force):
     """Fit on recorded SESSIONS (motors.csv + truth.csv), in the given order, split 70/15/15."""
-    save = clikit.check_output(save, force, "--save")
-    plot = clikit.check_output(plot, force, "--plot")
-    kinds = _kinds(model, save)
+    save, plot, kinds = _outputs_and_kinds(save, plot, force, model)
     try:
         X, Y = session_windows(_sessions(sessions), width, horizon)
     except SessionDataError as exc:
@@ -267,9 +262,7 @@ def train_cmd(sessions, horizon, width, model, epochs, threads, seed, save, plot
 @cli.command("eval", epilog=clikit.epilog(PROG))
 @click.argument("model_file", type=click.Path(path_type=Path))
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--plot", type=click.Path(path_type=Path), help="PNG: before and after.")
-@clikit.json_option
-@clikit.force_option
+@_with(_eval_options)
 def eval_cmd(model_file, sessions, plot, as_json, force):
     """Tables 1-2 of a saved session error model on held-out SESSIONS (all windows)."""
     plot = clikit.check_output(plot, force, "--plot")
@@ -305,9 +298,7 @@ def _nist_windows(logs, width: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
 @_with(_common)
 def nist_cmd(logs, width, model, epochs, threads, seed, save, plot, as_json, force):
     """The seed's set-up on NIST UR5 LOGs: 36 features, window 100, 6-D pose error."""
-    save = clikit.check_output(save, force, "--save")
-    plot = clikit.check_output(plot, force, "--plot")
-    kinds = _kinds(model, save)
+    save, plot, kinds = _outputs_and_kinds(save, plot, force, model)
     X, Y, notes = _nist_windows(logs, width)
     for n in notes:
         click.echo(f"{PROG}: note: {n}", err=True)
@@ -319,9 +310,7 @@ def nist_cmd(logs, width, model, epochs, threads, seed, save, plot, as_json, for
 @cli.command("nist-eval", epilog=clikit.epilog(PROG))
 @click.argument("model_file", type=click.Path(path_type=Path))
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--plot", type=click.Path(path_type=Path), help="PNG: before and after.")
-@clikit.json_option
-@clikit.force_option
+@_with(_eval_options)
 def nist_eval_cmd(model_file, logs, plot, as_json, force):
     """Tables 1-2 of a saved NIST model on other LOGs."""
     plot = clikit.check_output(plot, force, "--plot")
