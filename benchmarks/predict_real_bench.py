@@ -7,7 +7,7 @@ beside its acceptance target.
    (target >= 90 %), the paper convention beside it; the paper convention still reproduces
    Table 3 (order-11 Yule-Walker coefficient errors, BIC order in 9..13).
 2. Kinect-like tracks (predict.synth: 15-40 ms steps, 10 % dropped frames, two pauses of
-   20-40 s): `predict TRAIN --validate VAL --method M` for every method, 3 seed pairs: exit
+   20-40 s): `predict TRAIN --validate VAL --method M` for every method, 5 seed pairs: exit
    code, warning lines, NaN, validated `best` against hold (target <= 1.05 per axis).
 3. Shrugs (../shared/data/motion/vicon_arm SHRUG*), each fitted on the other five
    recordings: the default (gated `ar`) against hold (target <= 1.05 per axis).
@@ -49,6 +49,10 @@ AR6 = tuple(float(c) for c in -np.real(np.poly(AR6_POLES))[1:])
 MAX_ORDER = 20
 
 
+def _verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
 def _cli(args: list[str]) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -75,9 +79,10 @@ def mean_section(seeds: int) -> None:
                 agree[conv] += p == p_sm
                 true_p[conv] += p == len(a)
         pct = {c: (100 * agree[c] / seeds, 100 * true_p[c] / seeds) for c in agree}
-        print(f"  {title:20s} default `ar` = statsmodels in {pct['default'][0]:5.1f}% "
-              f"(target >= 90 %), true order {pct['default'][1]:5.1f}%;  paper "
-              f"convention {pct['paper'][0]:5.1f}% / {pct['paper'][1]:5.1f}%")
+        print(f"  {title:20s} default `ar` = statsmodels in {agree['default']}/{seeds} = "
+              f"{pct['default'][0]:5.1f}% (target >= 90 %) {_verdict(pct['default'][0] >= 90)}"
+              f", true order {pct['default'][1]:5.1f}%;  paper convention "
+              f"{pct['paper'][0]:5.1f}% / {pct['paper'][1]:5.1f}%")
     errs, in_band = [], 0
     for seed in range(seeds):
         x = simulate_ar(TABLE3["x"]["coefs"], TABLE3["x"]["sigma2"], N_TRAIN,
@@ -86,15 +91,18 @@ def mean_section(seeds: int) -> None:
         in_band += 9 <= fit_ar(x, MAX_ORDER, "yw", demean=False).order <= 13
     e = np.abs(np.asarray(errs))
     bias = np.abs(np.mean(errs, 0)).max()
+    close, band = 100 * np.mean(e < 0.05), 100 * in_band / seeds
     print(f"  paper convention on Table 3 x (no offset): |bias| max {bias:.4f} (test bound 0.015)"
-          f", coefficient errors within 0.05: {100 * np.mean(e < 0.05):.1f}% "
-          f"(test bound 90 %), BIC order in 9..13: {100 * in_band / seeds:.0f}% (bound 90 %)")
+          f", coefficient errors within 0.05: {close:.1f}% "
+          f"(test bound 90 %), BIC order in 9..13: {band:.0f}% (bound 90 %) "
+          f"{_verdict(bias <= 0.015 and close >= 90 and band >= 90)}")
 
 
 def kinect_section(pairs: int, tmp: Path) -> None:
     print(f"== 2. Kinect-like tracks, `predict TRAIN --validate VAL --method M`, {pairs} seed "
           "pairs")
     worst_best = [0.0, 0.0]
+    bad: list[str] = []
     for s in range(pairs):
         paths = []
         for seed in (100 + s, 200 + s):
@@ -108,6 +116,7 @@ def kinect_section(pairs: int, tmp: Path) -> None:
             lines = err.strip().splitlines()
             if code != 0:
                 print(f"  pair {s} {m:10s} exit {code}: {err.strip()[:200]}")
+                bad.append(f"pair {s} {m} exit {code}")
                 continue
             v = json.loads(out)["validation"]
             nan = any(v[k] is None for k in ("mae_x_cm", "mae_y_cm"))
@@ -115,6 +124,8 @@ def kinect_section(pairs: int, tmp: Path) -> None:
             if m == "best":
                 worst_best = [max(worst_best[0], rx), max(worst_best[1], ry)]
             tb = any("Traceback" in ln for ln in lines)
+            if nan or tb:
+                bad.append(f"pair {s} {m}: {'NaN' if nan else 'traceback'}")
             chosen = f"  chosen {json.loads(out)['chosen']}" if m == "best" else ""
             print(f"  pair {s} {m:10s} exit {code}  {len(lines)} warning line(s)"
                   f"{' TRACEBACK' if tb else ''}  NaN {nan}  /hold {rx:.3f} {ry:.3f}  "
@@ -122,8 +133,11 @@ def kinect_section(pairs: int, tmp: Path) -> None:
         if s == 0:
             print("    warnings (pair 0, ar): " + " | ".join(
                 _cli([paths[0], "--validate", paths[1]])[2].strip().splitlines()))
+    runs = pairs * (len(PREDICTORS) + 1)
+    print(f"  every method exit 0, no NaN, no traceback: {runs - len(bad)}/{runs} runs "
+          f"{_verdict(not bad)}" + (f"  ({'; '.join(bad)})" if bad else ""))
     print(f"  validated best / hold, worst pair: x {worst_best[0]:.3f}  y {worst_best[1]:.3f} "
-          "(target <= 1.05 each)")
+          f"(target <= 1.05 each) {_verdict(max(worst_best) <= 1.05)}")
 
 
 def _recordings() -> list[Path]:
@@ -180,10 +194,10 @@ def raise_section() -> None:
 @click.command()
 @click.option("--sections", default="1234", show_default=True)
 @click.option("--seeds", default=40, show_default=True)
-@click.option("--pairs", default=3, show_default=True)
+@click.option("--pairs", default=5, show_default=True)
 def main(sections: str, seeds: int, pairs: int) -> None:
     warnings.simplefilter("ignore")
-    t0 = time.time()
+    t0, c0 = time.time(), time.process_time()
     with tempfile.TemporaryDirectory() as tmp:
         if "1" in sections:
             mean_section(seeds)
@@ -193,7 +207,7 @@ def main(sections: str, seeds: int, pairs: int) -> None:
             shrug_section()
         if "4" in sections and MOTION.is_dir():
             raise_section()
-    print(f"(total {time.time() - t0:.0f} s)")
+    print(f"(total {time.time() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU)")
 
 
 if __name__ == "__main__":

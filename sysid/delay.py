@@ -136,13 +136,22 @@ def residual_ar(e: np.ndarray, max_order: int = MAX_AR_ORDER) -> tuple[np.ndarra
     return best[1], best[2]
 
 
-def coloured_covariance(J: np.ndarray, e: np.ndarray) -> np.ndarray:
-    """Sandwich covariance of least-squares parameters under AR(p) residual noise (see doc)."""
+def coloured_covariance(J: np.ndarray, e: np.ndarray, rest: np.ndarray | None = None
+                        ) -> np.ndarray:
+    """Sandwich covariance of least-squares parameters under AR(p) residual noise (see doc).
+
+    ``rest`` (boolean mask) marks the samples whose mean was subtracted from y before the
+    fit (``identify``'s rest level): the estimate then sees e - mean(e[rest]), i.e. it is
+    (J'J)^-1 J_eff' e with J_eff = J - w 1'J (w the rest-mean weights), and that offset's
+    noise, strongly correlated under slow noise, enters the covariance.
+    """
     a, s2w = residual_ar(e)
     if np.any(np.abs(np.roots(a)) >= 1.0):  # a non-stationary fit: no finite long-run variance
         return np.full((J.shape[1], J.shape[1]), np.inf)
-    HJ = scipy.signal.lfilter([1.0], a, J[::-1], axis=0)[::-1]  # H' J, H = 1/A(q) causal
     bread = np.linalg.pinv(J.T @ J)
+    if rest is not None and np.any(rest):
+        J = J - np.outer(rest / np.count_nonzero(rest), J.sum(axis=0))
+    HJ = scipy.signal.lfilter([1.0], a, J[::-1], axis=0)[::-1]  # H' J, H = 1/A(q) causal
     return bread @ (s2w * HJ.T @ HJ) @ bread
 
 
@@ -235,12 +244,16 @@ def _gauss_newton(fit_at, jacobian, res, tau, y, lo, hi, tol_tau, max_gn):
     return res, tau, gn_iterations, converged
 
 
-def _delay_covariance(J, e):
-    """Parameter covariance (coloured-noise sandwich, never below white) and tau's inflation."""
+def _delay_covariance(J, e, rest=None):
+    """Parameter covariance (coloured-noise sandwich, never below white) and tau's inflation.
+
+    The inflation is relative to the white-noise variance without the rest offset, which is
+    what the curvature of the profile likelihood alone implies.
+    """
     dof = max(e.size - J.shape[1], 1)
     sigma2 = float(np.sum(e**2)) / dof
     white = sigma2 * np.linalg.pinv(J.T @ J)
-    cov = coloured_covariance(J, e)
+    cov = coloured_covariance(J, e, rest)
     inflation = float(cov[-1, -1] / white[-1, -1]) if white[-1, -1] > 0 else np.inf
     if not np.isfinite(inflation) or inflation < 1.0:
         cov, inflation = (white, 1.0) if np.isfinite(inflation) else (cov, inflation)
@@ -291,8 +304,14 @@ def estimate_delay(
     dynamics: tuple[np.ndarray, np.ndarray] | None = None,
     n_grid: int = 40,
     max_gn: int = 30,
+    rest_until_s: float | None = None,
 ) -> DelayEstimate:
-    """Grid + Gauss–Newton delay estimate; ``dynamics=(poles, zeros)`` fixes A and B's shape."""
+    """Grid + Gauss–Newton delay estimate; ``dynamics=(poles, zeros)`` fixes A and B's shape.
+
+    ``rest_until_s``: y had the mean of its samples before this time (s, the record's clock)
+    subtracted, as ``identify`` does; the interval then includes that offset's noise.
+    """
+    rest = None if rest_until_s is None else np.asarray(t, float) < rest_until_s
     u = shift_input(u, t[0])
     t = np.asarray(t, float) - t[0]
     y = np.asarray(y, float)
@@ -331,7 +350,7 @@ def estimate_delay(
 
     shape = (num0, den0) if dynamics is not None else None
     profile, names = _profile(t, u, y, n_poles, n_zeros, shape, (res.num, res.den))
-    cov, inflation = _delay_covariance(jacobian(res, tau)[1], y - res.y_hat)
+    cov, inflation = _delay_covariance(jacobian(res, tau)[1], y - res.y_hat, rest)
     std = float(np.sqrt(max(cov[-1, -1], 0.0)))
     step_std = std if np.isfinite(std) and std > 1e-6 * h else 0.1 * h
     if not np.isfinite(step_std):

@@ -7,8 +7,8 @@ number of samples) or a measured signal (first-order hold = linear interpolation
 samples).  The bank is the controllable-canonical realisation of 1/A(s); each sample
 interval is discretised exactly with one augmented matrix exponential, so irregular
 sampling (camera timestamps) is handled as exactly as regular sampling.  Regular grids run
-through ``scipy.signal.lfilter`` (C speed); irregular grids through a log2(N)-step
-prefix scan of the per-interval recursion (vectorised, no Python loop over samples).
+through ``scipy.signal.lfilter`` (C speed); irregular grids through a blocked prefix scan
+of the per-interval recursion (vectorised within blocks, work linear in the record).
 
 Time may be in any unit (SRIVC passes scaled time); A is given in descending powers, monic.
 """
@@ -84,16 +84,40 @@ def expm_batch(M: np.ndarray) -> np.ndarray:
     return E
 
 
-def linear_scan(Phi: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """States x_0 = 0, x_{k+1} = Phi_k x_k + d_k (d: (N, n, S)) by a log2(N)-step prefix scan."""
-    P = Phi.copy()
-    D = d.copy()
+SCAN_BLOCK = 64
+"""Samples per block of ``linear_scan``: log2(block) vectorised doubling steps within blocks."""
+
+
+def _prefix_scan(P: np.ndarray, D: np.ndarray) -> None:
+    """In place along axis 1: (P_k, D_k) <- composition of steps 0..k (Hillis-Steele)."""
     off = 1
-    while off < P.shape[0]:
-        D[off:] = P[off:] @ D[:-off] + D[off:]
-        P[off:] = P[off:] @ P[:-off]
+    while off < P.shape[1]:
+        D[:, off:] = P[:, off:] @ D[:, :-off] + D[:, off:]
+        P[:, off:] = P[:, off:] @ P[:, :-off]
         off *= 2
-    return np.concatenate([np.zeros((1,) + D.shape[1:]), D])
+
+
+def linear_scan(Phi: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """States x_0 = 0, x_{k+1} = Phi_k x_k + d_k (d: (N, n, S)); work linear in N.
+
+    The record is cut into blocks of ``SCAN_BLOCK`` steps; a doubling prefix scan inside every
+    block at once (log2(block) vectorised passes) gives each step's state from a zero block
+    start and the product of the block's Phi so far; one pass over the blocks carries the
+    block-start states, which are then added in.  O(N log block) work, not O(N log N).
+    """
+    N, n = Phi.shape[0], Phi.shape[1]
+    S = d.shape[2]
+    B = min(SCAN_BLOCK, max(N, 1))
+    blocks = -(-N // B)
+    pad = blocks * B - N
+    P = np.concatenate([Phi, np.broadcast_to(np.eye(n), (pad, n, n))]).reshape(blocks, B, n, n)
+    D = np.concatenate([d, np.zeros((pad, n, S))]).reshape(blocks, B, n, S)
+    _prefix_scan(P, D)
+    start = np.zeros((blocks, n, S))
+    for b in range(1, blocks):
+        start[b] = P[b - 1, -1] @ start[b - 1] + D[b - 1, -1]
+    states = (P @ start[:, None] + D).reshape(blocks * B, n, S)[:N]
+    return np.concatenate([np.zeros((1, n, S)), states])
 
 
 def _zoh_gamma(F: np.ndarray, G: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -133,6 +157,28 @@ def _ss2tf(Phi, B, C, D) -> tuple[np.ndarray, np.ndarray]:
         v = Phi @ v
     num = np.array([np.convolve(den, row)[: n + 1] for row in markov])
     return num, den
+
+
+def _ss2tf_batch(Phi, B, C) -> np.ndarray:
+    """Numerators (inputs, outputs, n+1) of C (zI - Phi)^-1 B_j over den(Phi) for a stack B_j.
+
+    Batched ``_ss2tf`` with D = 0: the Markov parameters C Phi^(k-1) B_j are linear in B_j,
+    and the numerator is their convolution with den truncated to n+1 terms (a Toeplitz
+    product), so one matrix product serves every input.
+    """
+    n = Phi.shape[0]
+    den = np.real(np.poly(Phi))
+    powers = np.empty((n, C.shape[0], n))  # C Phi^(k-1), k = 1..n
+    M = C
+    for k in range(n):
+        powers[k] = M
+        M = M @ Phi
+    markov = np.zeros((B.shape[0], C.shape[0], n + 1))
+    markov[:, :, 1:] = np.einsum("kon,jn->jok", powers, B)
+    toeplitz = np.zeros((n + 1, n + 1))  # num_i = sum_{k <= i} den_{i-k} markov_k
+    for i in range(n + 1):
+        toeplitz[i, : i + 1] = den[i::-1]
+    return markov @ toeplitz.T
 
 
 def _delayed_index(k: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -215,19 +261,15 @@ def _bank_zoh_held(F, G, C, D, t, at, jumps):
     _, Ga0 = _zoh_gamma(F, G, f * h)
     Ga = np.einsum("sij,sj->si", Phi_b, Ga0)
     n = F.shape[0]
-    Z = np.zeros((rows, N))
-    for j in range(jumps.size):
-        if d[j] >= N:
-            continue
-        nb, _ = _ss2tf(Phi_full, Gb[j], C, np.zeros(rows))
-        na, _ = _ss2tf(Phi_full, Ga[j], C, np.zeros(rows))
-        b = np.zeros((rows, n + 2))
-        b[:, : n + 1] += nb
-        b[:, 1:] += na + D[:, None] * den_z[None, :]
-        cum = np.cumsum(b, axis=1)
-        idx = np.minimum(np.arange(N - d[j]), n + 1)
-        Z[:, d[j]:] += jumps[j] * cum[:, idx]
-    return scipy.signal.lfilter([1.0], den_z, Z, axis=-1)
+    b = np.zeros((jumps.size, rows, n + 2))
+    b[:, :, : n + 1] += _ss2tf_batch(Phi_full, Gb, C)
+    b[:, :, 1:] += _ss2tf_batch(Phi_full, Ga, C) + D[None, :, None] * den_z[None, None, :]
+    # sum_j jump_j z^-d_j b_j / (1 - z^-1): place the taps, then one cumulative sum
+    at = d[:, None] + np.arange(n + 2)[None, :]
+    keep = at < N
+    taps = (jumps[:, None, None] * b).transpose(1, 0, 2)  # (rows, jumps, taps)
+    Z = np.array([np.bincount(at[keep], weights=taps[r][keep], minlength=N) for r in range(rows)])
+    return scipy.signal.lfilter([1.0], den_z, np.cumsum(Z, axis=1), axis=-1)
 
 
 def _bank_zoh_irregular(F, G, C, D, t, u, delay, t_u=None):

@@ -31,13 +31,24 @@ from sysid.stepinfo import horizon_steps, step_info
 __all__ = ["identify", "rest_offsets", "IdentificationFailed"]
 
 
+def _rest_samples(u) -> int:
+    """How many leading samples precede the first command change (at least 1)."""
+    u = np.asarray(u, float)
+    changed = np.nonzero(u != u[0])[0]
+    return max(int(changed[0]) if changed.size else u.size, 1)
+
+
 def rest_offsets(u, y) -> tuple[float, float]:
     """(u0, y0): initial command and the mean output before the command first changes."""
     u = np.asarray(u, float)
-    y = np.asarray(y, float)
-    changed = np.nonzero(u != u[0])[0]
-    first = int(changed[0]) if changed.size else u.size
-    return float(u[0]), float(np.mean(y[: max(first, 1)]))
+    return float(u[0]), float(np.mean(np.asarray(y, float)[: _rest_samples(u)]))
+
+
+def rest_until(t, u) -> float:
+    """End (s) of the rest window ``rest_offsets`` averages: y0 is the mean of y at t < this."""
+    k = _rest_samples(u)
+    t = np.asarray(t, float)
+    return float(t[k]) if k < t.size else float(np.inf)
 
 
 DECIMATE_ABOVE = 1500
@@ -82,7 +93,7 @@ def block_average(t, u, y, factor: int) -> tuple[np.ndarray, Held, np.ndarray]:
     return centres, Held(t[change], u[change]), means
 
 
-def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid):
+def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid, rest_s):
     """``_fit`` on the coarsest block average that keeps the fastest pole resolved, finer on
     failure; (``_fit``'s tuple, decimation factor)."""
     factor = t.size // DECIMATE_ABOVE
@@ -93,7 +104,7 @@ def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_gr
         if factor > 1:
             t, u, y = block_average(t_full, u_full, y_full, factor)
         try:
-            out = _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid)
+            out = _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid, rest_s)
         except IdentificationFailed:
             if factor == 1:
                 raise
@@ -124,6 +135,7 @@ def identify(
     """Identify e^(-tau s) B(s)/A(s) from a step record; see the module docstring."""
     t = np.asarray(t, float)
     u0, y0 = rest_offsets(u, y) if subtract_rest else (0.0, 0.0)
+    rest_s = rest_until(t, u) if subtract_rest else None
     u = np.asarray(u, float) - u0
     y = np.asarray(y, float) - y0
     rate = 1.0 / float(np.median(np.diff(t)))
@@ -136,7 +148,8 @@ def identify(
         )
         n_poles, n_zeros = len(poles), len(zeros)
     t_full, u_full, y_full = t, u, y
-    out, factor = _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid)
+    out, factor = _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid,
+                                 rest_s)
     res, tau, ci, cov, names, converged, dstd, ident = out
     if factor > 1:  # report the fit of the decimated model on the full record
         x, _ = simulate(res.num, res.den, t_full, u_full, tau)
@@ -172,7 +185,7 @@ def identify(
     )
 
 
-def _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid):
+def _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid, rest_s=None):
     """(result, tau, ci, cov, names, converged, delay std, warning) on one (decimated) record."""
     ci = None
     dstd = None
@@ -187,6 +200,7 @@ def _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid):
         est = estimate_delay(
             t, u, y, n_poles, n_zeros, max_delay_s,
             dynamics=None if dynamics is None else (poles, zeros), n_grid=n_grid,
+            rest_until_s=rest_s,
         )
         res, tau, ci = est.model, est.delay_s, est.delay_ci_s
         dstd, ident = est.delay_std_s, est.warning

@@ -10,8 +10,8 @@ from click.testing import CliRunner
 from sysid import identify
 from sysid.cli import command
 from sysid.delay import coloured_covariance, residual_ar
-from sysid.filters import Held, bank_zoh
-from sysid.identify import block_average
+from sysid.filters import SCAN_BLOCK, Held, bank_zoh, linear_scan
+from sysid.identify import block_average, rest_offsets, rest_until
 from sysid.paper import DOF1_DEN, DOF3_DEN
 from sysid.stepinfo import step_info
 from sysid.synth import (
@@ -88,6 +88,41 @@ def test_coloured_covariance_of_a_mean_under_ar1_noise():
     assert var == pytest.approx(truth, rel=0.05)
     a, s2 = residual_ar(np.random.default_rng(2).standard_normal(5000))
     assert a.size == 1 and s2 == pytest.approx(1.0, rel=0.05)  # white: order 0
+
+
+@pytest.mark.parametrize("N", [1, SCAN_BLOCK - 1, SCAN_BLOCK, 3 * SCAN_BLOCK + 5])
+def test_blocked_linear_scan_matches_the_sequential_recursion(N):
+    rng = np.random.default_rng(N)
+    Phi = 0.5 * rng.standard_normal((N, 3, 3))
+    d = rng.standard_normal((N, 3, 2))
+    x = np.zeros((3, 2))
+    want = [x]
+    for k in range(N):
+        x = Phi[k] @ x + d[k]
+        want.append(x)
+    np.testing.assert_allclose(linear_scan(Phi, d), np.array(want), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.9])
+def test_rest_offset_noise_enters_the_coloured_covariance(rho):
+    # y = beta * step + e, fitted after subtracting the mean of the n0 rest samples: the
+    # estimate is mean(e_after) - mean(e_rest), variance s_lr^2 (1/n1 + 1/n0) for long runs
+    n0, n1 = 20_000, 60_000
+    J = np.concatenate([np.zeros(n0), np.ones(n1)])[:, None]
+    e = scipy.signal.lfilter([1.0], [1.0, -rho], np.random.default_rng(3).standard_normal(n0 + n1))
+    rest = np.arange(n0 + n1) < n0
+    long_run = 1.0 / (1 - rho) ** 2
+    got = coloured_covariance(J, e, rest)[0, 0]
+    assert got == pytest.approx(long_run * (1 / n1 + 1 / n0), rel=0.05)
+    assert coloured_covariance(J, e)[0, 0] == pytest.approx(long_run / n1, rel=0.05)
+
+
+def test_rest_window_is_the_samples_rest_offsets_averages():
+    t = np.array([0.0, 0.1, 0.25, 0.4, 0.5])
+    u = np.array([2.0, 2.0, 2.0, 3.0, 2.0])
+    y = np.array([1.0, 2.0, 3.0, 9.0, 9.0])
+    assert rest_offsets(u, y) == (2.0, 2.0) and rest_until(t, u) == 0.4
+    assert rest_until(t, np.full(5, 1.0)) == np.inf
 
 
 def test_servo_record_without_slew_recovers_the_model_fast():
