@@ -17,7 +17,10 @@ the loss is a profile V(tau).  V is multimodal in tau, hence
    leaves): c = var_sandwich(tau) / var_white(tau) from the Jacobian J over (A, B, tau)
    and an AR(p) model of the residuals (p by BIC, <= 10), the sandwich
    (J'J)^-1 J' Sigma_e J (J'J)^-1 with Sigma_e = s_w^2 H H' (H the AR impulse response,
-   so J'H is one anti-causal filter pass).  The delay is flagged not identifiable
+   so J'H is one anti-causal filter pass).  When y had its rest level (the mean before the
+   first command change) subtracted, the estimate inherits that mean's noise, which slow
+   noise correlates over the whole record: the sandwich then uses J - w 1'J (w the
+   rest-mean weights; ``coloured_covariance``).  The delay is flagged not identifiable
    (``DelayEstimate.warning``) when the interval reaches the max-delay bound or is wider
    than half the model's slowest time constant 1 / min |pole| (the record cannot tell the
    delay from the dynamics).
