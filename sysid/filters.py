@@ -145,20 +145,6 @@ def _foh_gammas(F: np.ndarray, G: np.ndarray, h: np.ndarray):
     return E[:, :n, :n], g1 - g2, g2
 
 
-def _ss2tf(Phi, B, C, D) -> tuple[np.ndarray, np.ndarray]:
-    """Discrete transfer functions of all outputs (rows of C) from Markov parameters."""
-    n = Phi.shape[0]
-    den = np.real(np.poly(Phi))
-    markov = np.empty((C.shape[0], n + 1))
-    markov[:, 0] = D
-    v = B
-    for k in range(1, n + 1):
-        markov[:, k] = C @ v
-        v = Phi @ v
-    num = np.array([np.convolve(den, row)[: n + 1] for row in markov])
-    return num, den
-
-
 def _ss2tf_batch(Phi, B, C) -> np.ndarray:
     """Numerators (inputs, outputs, n+1) of C (zI - Phi)^-1 B_j over den(Phi) for a stack B_j.
 
@@ -179,6 +165,12 @@ def _ss2tf_batch(Phi, B, C) -> np.ndarray:
     for i in range(n + 1):
         toeplitz[i, : i + 1] = den[i::-1]
     return markov @ toeplitz.T
+
+
+def _ss2tf(Phi, B, C, D) -> tuple[np.ndarray, np.ndarray]:
+    """Discrete transfer functions of all outputs (rows of C) from Markov parameters."""
+    den = np.real(np.poly(Phi))
+    return _ss2tf_batch(Phi, B[None, :], C)[0] + np.outer(D, den), den
 
 
 def _delayed_index(k: np.ndarray, w: np.ndarray) -> np.ndarray:
