@@ -18,7 +18,7 @@ Each figure is printed beside its target with PASS/FAIL:
    100 records' design; and on records of five identical 60-degree steps with the slew
    limit active (which the linear model lacks), the share of steps whose own interval
    contains the whole-record estimate >= 80 %.
-3. Fit time against record length (10-160 s at 1 kHz, one up/down pulse per 4 s): CPU of
+3. Fit time against record length (5-160 s at 1 kHz, one up/down pulse per 4 s): CPU of
    ``identify`` in process; it must grow at most linearly (CPU per record second at the
    longest record <= 1.2 x that at the shortest, and at each doubling of the length).
 
@@ -234,7 +234,7 @@ def main(quick: bool, part: str, coverage_runs: int, step_records: int) -> None:
     if part in ("all", "2"):
         coverage(10 if quick else coverage_runs, 2 if quick else step_records)
     if part in ("all", "3"):
-        scaling((10.0, 20.0, 40.0, 80.0, 160.0), 1 if quick else 3)
+        scaling((5.0, 10.0, 20.0, 40.0, 80.0, 160.0), 1 if quick else 3)
     print(f"\n(total {time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s "
           f"CPU in process, {_child_cpu_s():.0f} s CPU in CLI children)")
 

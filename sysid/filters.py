@@ -65,20 +65,33 @@ def is_regular(t: np.ndarray) -> bool:
     return bool(np.all(np.abs(h - h.mean()) <= _REGULAR_RTOL * h.mean()))
 
 
+_TAYLOR = 1.0 / np.cumprod(np.concatenate([[1.0], np.arange(1.0, 13.0)]))
+"""Coefficients 1/k!, k = 0..12, of the Taylor polynomial behind ``expm_batch``."""
+
+
 def expm_batch(M: np.ndarray) -> np.ndarray:
     """e^M for a stack of small matrices: Taylor (degree 12) with scaling and squaring.
 
-    scipy.linalg.expm loops in Python over a stack; this is one vectorised pass.
+    scipy.linalg.expm loops in Python over a stack; this is one vectorised pass.  The
+    polynomial is evaluated Paterson-Stockmeyer style (powers A..A^4, Horner in A^4): six
+    matrix products instead of twelve, the same polynomial.
     """
     M = np.asarray(M, float)
     norm = np.max(np.sum(np.abs(M), axis=-2))  # largest 1-norm over the stack
     s = max(0, int(np.ceil(np.log2(norm / 0.25)))) if norm > 0 else 0
     A = M / 2.0**s
-    E = np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
-    term = E.copy()
-    for k in range(1, 13):
-        term = term @ A / k
-        E += term
+    eye = np.broadcast_to(np.eye(M.shape[-1]), M.shape)
+    A2 = A @ A
+    A3 = A2 @ A
+    A4 = A2 @ A2
+    c = _TAYLOR
+
+    def block(j):
+        return c[j] * eye + c[j + 1] * A + c[j + 2] * A2 + c[j + 3] * A3
+
+    E = block(8) + c[12] * A4
+    E = block(4) + A4 @ E
+    E = block(0) + A4 @ E
     for _ in range(s):
         E = E @ E
     return E

@@ -4,13 +4,14 @@ import json
 
 import numpy as np
 import pytest
+import scipy.linalg
 import scipy.signal
 from click.testing import CliRunner
 
 from sysid import identify
 from sysid.cli import command
 from sysid.delay import coloured_covariance, residual_ar
-from sysid.filters import SCAN_BLOCK, Held, bank_zoh, linear_scan
+from sysid.filters import SCAN_BLOCK, Held, bank_zoh, expm_batch, linear_scan
 from sysid.identify import block_average, rest_offsets, rest_until
 from sysid.paper import DOF1_DEN, DOF3_DEN
 from sysid.stepinfo import step_info
@@ -88,6 +89,14 @@ def test_coloured_covariance_of_a_mean_under_ar1_noise():
     assert var == pytest.approx(truth, rel=0.05)
     a, s2 = residual_ar(np.random.default_rng(2).standard_normal(5000))
     assert a.size == 1 and s2 == pytest.approx(1.0, rel=0.05)  # white: order 0
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1.0, 30.0])
+def test_expm_batch_matches_scipy_expm(scale):
+    M = scale * np.random.default_rng(4).standard_normal((20, 5, 5))
+    want = np.array([scipy.linalg.expm(m) for m in M])
+    got = expm_batch(M)
+    assert np.max(np.abs(got - want) / np.abs(want).max(axis=(1, 2), keepdims=True)) < 1e-11
 
 
 @pytest.mark.parametrize("N", [1, SCAN_BLOCK - 1, SCAN_BLOCK, 3 * SCAN_BLOCK + 5])
