@@ -4,6 +4,7 @@
     python benchmarks/stabilize_bench.py search    # configuration grid (tuning seed, ideal camera)
     python benchmarks/stabilize_bench.py best      # best configuration, 5 seeds x 120 s
     python benchmarks/stabilize_bench.py real      # real arm recordings, leave-one-out fits
+    python benchmarks/stabilize_bench.py gate      # the same, paper (gate off) vs default (gated)
     python benchmarks/stabilize_bench.py replay    # replay of every session in recordings/
     python benchmarks/stabilize_bench.py tracker   # reference photos: corner error, ms/frame
     python benchmarks/stabilize_bench.py bound     # why y stops near 15 %: floors and splits
@@ -34,6 +35,7 @@ from stabilizer.backends import FOV_HALF_M, BackendOptions, training_series  # n
 from stabilizer.experiment import NONE_SPEC, RunSpec, Setup, run_spec  # noqa: E402
 from stabilizer.loop import LOG_COLUMNS, Horizon  # noqa: E402
 from stabilizer.metrics import gap_closed_pct, reach_floor, reduction_pct  # noqa: E402
+from stabilizer.predictors import PredictionOptions  # noqa: E402
 from stabilizer.sweep import sweep_results  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
@@ -51,9 +53,9 @@ def best_spec() -> RunSpec:
                    BEST["preview"])
 
 
-def quiet_run(spec, options, training, rate, drop=(0.0, 1)):
+def quiet_run(spec, options, training, rate, drop=(0.0, 1), prediction=PredictionOptions()):
     with contextlib.redirect_stderr(io.StringIO()):
-        return run_spec(spec, Setup(options, training, rate, drop=drop))
+        return run_spec(spec, Setup(options, training, rate, drop=drop, prediction=prediction))
 
 
 def cli_json(args):
@@ -307,6 +309,87 @@ def real(args):
     _report("real (per recording x seed, unweighted)", per)
 
 
+GATE_CONFIGS = {"paper k=2": RunSpec("ar", Horizon(2, 2), False), "best": best_spec(),
+                "mpc": MPC}
+"""The closed-loop configurations of issue 10's acceptance: the paper's (AR, k = 2, the
+default of `stabilize`), the best one (BEST) and --mpc."""
+GATE_MODES = {"before (--paper)": PredictionOptions.paper(), "after (default)": PredictionOptions(),
+              "after, mean removed": PredictionOptions(gate=True, demean=True)}
+SHRUG_MAX_RATIO = 1.05
+"""Issue 10: on shrugs the default and the best configuration are within 5 % of none."""
+RAISE_MIN_KEPT = 0.90
+"""Issue 10: on arm raises the gated configurations keep 90 % of today's reductions."""
+
+
+def _pooled_cm(runs: list[dict]) -> dict:
+    """Sample-weighted mean |dx|, |dy| (cm) over runs."""
+    w = np.array([r["samples"] for r in runs], float)
+    return {a: float(np.sum(w * [r[f"mean_abs_d{a}_cm"] for r in runs]) / w.sum()) for a in "xy"}
+
+
+def gate(args):
+    """Issue 10 acceptance in the closed loop: every real recording fitted on the other five
+    (the `real` protocol, FOV scale), per configuration, before (the paper's: no gate, no
+    mean) and after (the default: gated); shrugs as ratios to none per recording, arm raises
+    as pooled reductions; pass/fail of the acceptance ratios."""
+    recs, rate = recordings_26hz()
+    modes = {k: v for k, v in GATE_MODES.items() if args.demean or "mean removed" not in k}
+    print(f"gate: real recordings (centelbow, FOV scale), each fitted on the other five, "
+          f"{args.camera} camera, seeds 0..{args.seeds - 1}; configurations "
+          + ", ".join(f"{n} = {s}" for n, s in GATE_CONFIGS.items()))
+    runs: dict = {}   # (mode, config, recording) -> [run per seed]; ("none", rec) -> [...]
+    t0 = time.process_time()
+    for seed in range(args.seeds):
+        for i, (name, t, xy, _) in enumerate(recs):
+            training = np.vstack([np.vstack([r[2], np.full((1, 2), np.nan)])
+                                  for j, r in enumerate(recs) if j != i])
+            options = BackendOptions(camera=args.camera, seed=seed, motion_t_s=t,
+                                     motion_xy_m=xy, duration_s=float(t[-1]) - 0.05)
+            runs.setdefault(("none", name), []).append(quiet_run(NONE_SPEC, options, None, rate))
+            for mode, pred in modes.items():
+                for cname, spec in GATE_CONFIGS.items():
+                    runs.setdefault((mode, cname, name), []).append(
+                        quiet_run(spec, options, training, rate, prediction=pred))
+    shrugs = [r[0] for r in recs if r[0].startswith("SHRUG")]
+    raises = [r[0] for r in recs if not r[0].startswith("SHRUG")]
+    none = {n: _pooled_cm(runs[("none", n)]) for n, *_ in recs}
+    none_raise = _pooled_cm([r for n in raises for r in runs[("none", n)]])
+    red: dict = {}
+    print(f"\nshrugs: mean |d| / none's (<= {SHRUG_MAX_RATIO} passes); arm raises "
+          f"{'+'.join(raises)}: pooled reduction vs none (%)")
+    header = f"{'mode':<22}{'configuration':<12}" + "".join(
+        f"{s + ' x':>12}{s + ' y':>12}" for s in shrugs) + f"{'raises x':>10}{'raises y':>10}"
+    print(header)
+    for mode in modes:
+        for cname in GATE_CONFIGS:
+            cells = []
+            for s in shrugs:
+                m = _pooled_cm(runs[(mode, cname, s)])
+                cells += [m["x"] / none[s]["x"], m["y"] / none[s]["y"]]
+            m = _pooled_cm([r for n in raises for r in runs[(mode, cname, n)]])
+            red[(mode, cname)] = {a: reduction_pct(none_raise[a], m[a]) for a in "xy"}
+            print(f"{mode:<22}{cname:<12}" + "".join(f"{c:>12.3f}" for c in cells)
+                  + f"{red[(mode, cname)]['x']:>10.1f}{red[(mode, cname)]['y']:>10.1f}")
+    before, after = "before (--paper)", "after (default)"
+    print("\nacceptance (after = default flags):")
+    ok_all = True
+    for cname in ("paper k=2", "best"):
+        worst = max(_pooled_cm(runs[(after, cname, s)])[a] / none[s][a]
+                    for s in shrugs for a in "xy")
+        ok = worst <= SHRUG_MAX_RATIO
+        ok_all &= ok
+        print(f"  shrugs, {cname}: worst ratio to none {worst:.3f} "
+              f"(<= {SHRUG_MAX_RATIO}) {'PASS' if ok else 'FAIL'}")
+    for cname in ("paper k=2", "best"):
+        kept = {a: red[(after, cname)][a] / red[(before, cname)][a] for a in "xy"}
+        ok = min(kept.values()) >= RAISE_MIN_KEPT
+        ok_all &= ok
+        print(f"  arm raises, {cname}: reduction kept x {kept['x']:.3f} y {kept['y']:.3f} "
+              f"(>= {RAISE_MIN_KEPT}) {'PASS' if ok else 'FAIL'}")
+    print(f"  overall {'PASS' if ok_all else 'FAIL'}; {len(runs)} cells, "
+          f"{time.process_time() - t0:.0f} s CPU")
+
+
 def replay(args):
     sessions = ([Path(p) for p in args.sessions] if args.sessions else
                 sorted(p.parent for p in (ROOT / "recordings").glob("*/session.json")))
@@ -369,13 +452,15 @@ def tracker(args):
 
 def main_(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("paper", "search", "best", "real", "replay", "tracker",
-                                       "bound"))
+    ap.add_argument("what", choices=("paper", "search", "best", "real", "gate", "replay",
+                                       "tracker", "bound"))
     ap.add_argument("--duration", type=float, default=120.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--camera", default="render")
     ap.add_argument("--predictors", default="ar,ar-ols,ar-burg,ar-diff,kalman-cv")
+    ap.add_argument("--demean", action="store_true",
+                    help="gate: also the gated fits with the mean removed (the convention choice)")
     ap.add_argument("--workers", type=int, default=None,
                     help="search: Dask worker processes (default: the cores)")
     ap.add_argument("--sessions", nargs="*", help="replay: these sessions, not recordings/")

@@ -9,14 +9,19 @@ Design (issue 10 item 5): a *mix*, not a switch. The output is
 h the last measurement (hold), p the wrapped predictor's k-step prediction. g is the
 least-squares blend of the two (Bates-Granger forecast combination): the regression slope of
 the realised hold error z - h on the predicted increment p - h, over the scored frames with
-exponential forgetting (time constant tau_s), shrunk toward prior_gain = 0.5 (halfway between
-model and hold: nothing is known of this stream yet) by prior_s seconds of pseudo-frames that
-fade with the same forgetting, so the stream itself decides after a few seconds. Why a mix:
+exponential forgetting (time constant tau_s), shrunk toward prior_gain = 1 (the fitted model
+as it is, the paper's behaviour) by prior_s seconds of pseudo-frames that fade with the same
+forgetting, so the stream itself decides after a few seconds. Why a mix:
 g = 1 is the model, g = 0 is hold, and every g in between is the MSE-optimal compromise for
 the recent past; a switch chatters between the two when they are close (costly in a closed
 loop) and cannot express "the model's increment is right in direction but too large" (noise
 amplified), which is exactly the shrug case. g is clipped to [0, 1]: never extrapolate past
-the model, never reverse it. Pure numerics; O(number of horizons) per tick.
+the model, never reverse it. One g per axis serves every horizon: the regression is pooled
+over all the horizons asked for (a closed loop asks several: --preview differentiates the
+predicted trajectory over k-1, k, k+1 and --mpc reads 14 frames ahead, and a g that differed
+between neighbouring horizons would put a kink into that trajectory whose second difference
+the lag inversion amplifies by 1 / T^2). With one horizon this is the per-horizon slope.
+Pure numerics; O(number of horizons) per tick.
 """
 
 from __future__ import annotations
@@ -29,12 +34,15 @@ import numpy as np
 from predict.stream import frames_skipped, sample_xy
 
 # Chosen on the six shared Vicon recordings (each gated model fitted on the other five) and on
-# simulated Table-3 AR(11) streams (benchmarks/predict_real_bench.py): tau 4 s, a 2 s prior
-# at g = 0.5 keeps the true Table-3 model within 0.3 % of its MAE, held-out shrugs within
-# 2.2 % of hold, and the held-out arm raises' reduction unchanged.
+# simulated Table-3 AR(11) streams: tau 4 s with a 2 s prior keeps the true Table-3 model
+# within 0.3 % of its MAE and held-out shrugs below hold (benchmarks/predict_real_bench.py
+# section 3: gated/hold <= 0.97 per axis). The prior is at g = 1, not 0.5: in the closed loop
+# (benchmarks/stabilize_bench.py gate; 4-8 s runs, every one starting afresh) a prior at 0.5
+# gave away 5-10 % of the arm raises' reduction in the first seconds of every run, while the
+# shrugs stayed below none either way.
 GATE_TAU_S = 4.0  # memory of the skill estimate: recent enough to follow a change of activity
 GATE_PRIOR_S = 2.0  # strength of the prior (pseudo-frames = rate * this), fading as tau
-GATE_PRIOR_GAIN = 0.5  # the prior: half the predicted increment (nothing known yet)
+GATE_PRIOR_GAIN = 1.0  # the prior: the fitted model as it is, until the stream says otherwise
 
 
 class GatedPredictor:
@@ -128,19 +136,14 @@ class GatedPredictor:
             st["pending"].append((self._frame, self._hold, st["p"]))
 
     def gains(self, k: int) -> tuple[float, float]:
-        """The current blend g per axis for horizon k (1 = the model, 0 = hold)."""
-        st = self._track(k)
-        n0 = self.prior_s * self.rate_hz
-        out = []
-        for i in range(2):
-            if st["s_pp"][i] > 0:
-                r = st["s_zp"][i] / st["s_pp"][i]
-                n0k = n0 * st["decay"]
-                g = (st["w"] * r + n0k * self.prior_gain) / (st["w"] + n0k)
-            else:
-                g = self.prior_gain
-            out.append(min(1.0, max(0.0, g)))
-        return out[0], out[1]
+        """The current blend g per axis (1 = the model, 0 = hold), one for the whole predicted
+        trajectory: the regression pooled over every horizon asked so far (k included)."""
+        self._track(k)
+        return pooled_gains([(st["s_zp"], st["s_pp"]) for st in self._state.values()],
+                            max(st["w"] for st in self._state.values()),
+                            self.prior_s * self.rate_hz
+                            * min(st["decay"] for st in self._state.values()),
+                            self.prior_gain)
 
     def predict(self, k: int) -> np.ndarray:
         if self._hold is None:
@@ -149,3 +152,19 @@ class GatedPredictor:
         g = self.gains(k)
         h, p = self._hold, st["p"]
         return np.array((h[0] + g[0] * (p[0] - h[0]), h[1] + g[1] * (p[1] - h[1])))
+
+
+def pooled_gains(sums, w: float, n_prior: float, prior_gain: float) -> tuple[float, float]:
+    """Per axis, g = (w r + n_prior prior_gain) / (w + n_prior) clipped to [0, 1], with r the
+    least-squares slope sum(s_zp) / sum(s_pp) pooled over the horizons' (s_zp, s_pp) sums
+    (prior_gain where nothing was scored yet) and w the scored frames (forgetting-weighted)."""
+    out = []
+    for i in range(2):
+        s_pp = sum(pp[i] for _, pp in sums)
+        if s_pp > 0:
+            r = sum(zp[i] for zp, _ in sums) / s_pp
+            g = (w * r + n_prior * prior_gain) / (w + n_prior)
+        else:
+            g = prior_gain
+        out.append(min(1.0, max(0.0, g)))
+    return out[0], out[1]

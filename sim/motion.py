@@ -119,4 +119,6 @@ def motion_from_spec(spec: str, duration_s: float, seed: int) -> Trajectory:
     path, _, marker = spec.partition(".trc:")
     if marker:
         return recorded_motion(path + ".trc", marker)
+    if spec.lower().endswith(".trc"):  # the marker is part of the spec: there is no --marker
+        raise MotionError(f"{spec}: a .trc motion names its marker: {spec}:MARKER")
     return recorded_motion(spec)

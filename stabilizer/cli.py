@@ -23,7 +23,7 @@ from stabilizer.backends import BackendOptions
 from stabilizer.csv_table import format_csv
 from stabilizer.dynamixel_backend import BusFault
 from stabilizer.loop import LOG_COLUMNS, Horizon
-from stabilizer.predictors import LOOP_PREDICTORS
+from stabilizer.predictors import LOOP_PREDICTORS, PredictionOptions
 from stabilizer.session_meta import SessionError
 from stabilizer.session_writer import check_replaceable
 
@@ -121,17 +121,20 @@ def run(o: dict) -> int:
     fit_on = o["fit_on"] if o["predictor_path"] is None else None
     needs_fit = (o["predict_name"] not in ("none", "oracle") and o["predictor_path"] is None
                  and fit_on is None)
-    training, rate_hz, options, score_from_s = ex.prepare(options, needs_fit, o["fit_s"],
-                                                          fit_on, replay)
+    training, rate_hz, options, score_from_s, fitted_on = ex.prepare(
+        options, needs_fit, o["fit_s"], fit_on, replay)
+    prediction = (PredictionOptions.paper() if o["paper"]
+                  else PredictionOptions(gate=o["gate"]))
     setup = ex.Setup(options, training, rate_hz, models, o["hold_timeout_s"],
-                     (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s)
+                     (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s,
+                     prediction=prediction)
     user, specs = ex.run_specs(o["predict_name"], o["horizon"], o["preview"], o["mpc"],
                                o["compare"])
     runs = ex.run_all(user, specs, setup, o["record_dir"], o["force"])
     source = report.source_text(options, o["replay_path"],
                                 0 if replay is None else len(replay.tracked.t_s))
     write_outputs(runs, o["log_path"], o["plot_path"], source)
-    fitted = report.fitted_text(o["predictor_path"], len(training), fit_on,
+    fitted = report.fitted_text(o["predictor_path"], len(training), fitted_on,
                                 needs_fit or fit_on is not None)
     echo_runs(runs, f"stabilize: {options.duration_s:g} s, {source}, {fitted}", o["compare"],
               o["as_json"])
@@ -186,6 +189,13 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
               help="fitted predictor file (predict --save) at the camera's rate; default: "
                    "fitted on a separate motion-only realisation (ar11) or the first --fit-s "
                    "seconds")
+@click.option("--gate/--no-gate", default=True, show_default=True,
+              help="online skill gate: per axis, shrink the prediction toward hold when its "
+                   "recent k-step skill does not pay (predict.gate); --preview and --mpc "
+                   "then fall back to hold's goals. Not for none or oracle")
+@click.option("--paper", is_flag=True,
+              help="the paper's configuration exactly (like predict --paper): no gate, "
+                   "deviations from the first sample, no mean removed")
 @click.option("--motion", default="ar11", show_default=True,
               help="disturbance: ar11 (paper Table 3) or a motion CSV (t,x,y) / .trc file")
 @click.option("--scale", "scale", type=ScaleType(), default="1", show_default=True,
@@ -211,7 +221,8 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
               help="dynamixel: plane calibration JSON (stabilize-calibrate) or a "
                    "session.json, for --camera-device INDEX|PATH")
 @click.option("--compare", is_flag=True,
-              help="run none, the chosen predictor and oracle on the identical disturbance")
+              help="run none, the chosen predictor and oracle on the identical disturbance "
+                   "(oracle: the same controller fed the true future base; not a bound)")
 @click.option("--replay", "replay_path", type=click.Path(path_type=Path),
               help="recorded session (directory or stabilize-export .mcap): drive the simulated "
                    "arm with its tracked base motion, "

@@ -35,7 +35,12 @@ from stabilizer.loop import LOG_COLUMNS, Horizon, LoopConfig, LoopLog, run_loop
 from stabilizer.mcap_import import MCAP_SUFFIX, open_session
 from stabilizer.metrics import extension_saturated, gap_closed_pct, reduction_pct, table4
 from stabilizer.mpc import MPCShaper
-from stabilizer.predictors import PredictorChoiceError, build_predictor
+from stabilizer.predictors import (
+    PredictionOptions,
+    PredictorChoiceError,
+    build_predictor,
+    prediction_entry,
+)
 from stabilizer.preview import EXT_MODEL, PAN_MODEL, ClosedLoopModel, LagAwareShaper, servo_model
 from stabilizer.replay import ReplayError, TrackedSession, fill_gaps, recorded_errors, track_session
 from stabilizer.session_meta import SessionError
@@ -105,7 +110,7 @@ class Setup:
     """What every run of one experiment shares: the backend options (same seed: identical
     disturbance), the predictor's training data and its rate, the servo models, the hold
     timeout (s), fault injection (loss fraction, frames per loss), a fitted predictor file,
-    and the time from which runs are scored (s)."""
+    the time from which runs are scored (s), and how the predictor is fitted and gated."""
 
     options: BackendOptions
     training_xy_m: np.ndarray | None = None
@@ -115,6 +120,7 @@ class Setup:
     drop: tuple[float, int] = (0.0, 1)
     predictor_file: Path | None = None
     score_from_s: float = 0.0
+    prediction: PredictionOptions = field(default_factory=PredictionOptions)
 
 
 def progress_bar(total: int, label: str):
@@ -134,7 +140,8 @@ def _predictor(spec: RunSpec, setup: Setup, horizon: Horizon, backend):
         predictor = build_predictor(spec.predict, (horizon.pan, horizon.ext),
                                     setup.training_xy_m, setup.training_rate_hz,
                                     backend.frame_period_s, base_true_m=backend.base_true_m,
-                                    predictor_file=setup.predictor_file)
+                                    predictor_file=setup.predictor_file,
+                                    options=setup.prediction)
     if setup.predictor_file is not None and spec.predict not in ("none", "oracle") \
             and predictor.name != spec.predict:
         raise BadInput(f"--predict {spec.predict} but {setup.predictor_file} holds a "
@@ -170,6 +177,7 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
         backend.arm.close()
     wall_s = time.perf_counter() - start
     out = summarise(spec, horizon, log, wall_s, setup.score_from_s)
+    out["prediction"] = prediction_entry(predictor)
     bus_stats = getattr(arm, "round_trip_stats_ms", None)
     if bus_stats is not None:
         out["bus"] = bus_stats()
@@ -193,12 +201,15 @@ def summarise(spec: RunSpec, horizon: Horizon, log: LoopLog, wall_s: float,
     duration = float(a[-1, 0] - a[0, 0]) if len(a) > 1 else 0.0
     m = table4(err[scored])
     same = horizon.pan == horizon.ext
-    out = {"predict": spec.predict, "horizon": horizon.pan if same else [horizon.pan, horizon.ext],
+    # --mpc chooses its own horizons (stabilizer.mpc): the loop's is not used, so null
+    used = (None, None) if spec.mpc else (horizon.pan, horizon.ext)
+    out = {"predict": spec.predict,
+           "horizon": None if spec.mpc else horizon.pan if same else [horizon.pan, horizon.ext],
            "duration_s": round(duration, 6), "frames": len(a), **{k: m[k] for k in METRIC_KEYS},
            "dropped_frames": int(lost.sum()),
            "clamped_setpoints": int(log.column("clamped").sum()),
            "realtime_factor": duration / wall_s if wall_s > 0 else float("inf"),
-           "horizon_pan": horizon.pan, "horizon_ext": horizon.ext,
+           "horizon_pan": used[0], "horizon_ext": used[1],
            "preview": spec.preview, "mpc": spec.mpc, "samples": m["samples"],
            "extension_saturated": extension_saturated(log.column("goal_ext")),
            "holding_ticks": int(log.column("holding").sum()), "scored_from_s": score_from_s,
@@ -294,12 +305,49 @@ class Replay:
 
 def replay_options(options: BackendOptions, replay: Replay, fit_s: float | None):
     """(training xy, training rate, run options, scored from): the replayed session drives
-    the simulated arm at its own camera rate (its nominal rate)."""
+    the simulated arm at its own camera rate (its nominal rate); BackendError if too short."""
     options = replace(options, camera_rate_hz=replay.rate_hz)
     t = replay.tracked.t_s
-    with setup_errors():
-        return recorded_split(options, t, fill_gaps(t, replay.tracked.base_xy_m), fit_s,
-                              replay.name)
+    return recorded_split(options, t, fill_gaps(t, replay.tracked.base_xy_m), fit_s,
+                          replay.name)
+
+
+FALLBACK_FIT = "the simulator's AR(11) motion (paper Table 3)"
+"""What a predictor is fitted on when the recorded disturbance is too short to fit on a
+third of it: the motion model of the simulator's default disturbance (backends.
+training_series of `ar11`), sampled at the run's camera rate."""
+
+
+def _split(options: BackendOptions, fit_s: float | None, replay: Replay | None):
+    if replay is not None:
+        return replay_options(options, replay, fit_s)
+    return training_series(options, fit_s)
+
+
+def _split_or_fallback(options: BackendOptions, fit_s: float | None, default_fit: bool,
+                       replay: Replay | None):
+    """(training, rate, run options, scored from, fitted on): a recorded disturbance too
+    short for the default fit (a third of it, default_fit) is run and scored whole, the
+    predictor fitted on FALLBACK_FIT at its camera rate, said in one line on stderr."""
+    try:
+        return (*_split(options, fit_s, replay), None)
+    except BackendError as exc:
+        if not default_fit:
+            raise
+        _, _, run, score_from_s = _split(options, 0.0, replay)   # too short even to score
+        training, rate, _, _ = training_series(replace(run, motion="ar11"), None)
+        print(f"stabilize: {exc}; the predictor is fitted instead on {len(training)} samples "
+              f"of {FALLBACK_FIT} at {rate:g} Hz and the whole run is scored", file=sys.stderr)
+        return training, rate, run, score_from_s, FALLBACK_FIT
+
+
+def _say_if_cut(requested_s: float, run: BackendOptions, score_from_s: float) -> None:
+    """One line on stderr when the recorded motion ends before --duration seconds scored."""
+    scored_s = run.duration_s - score_from_s
+    if scored_s < requested_s - 1e-6:
+        print(f"stabilize: the motion ends after {run.duration_s:.2f} s: the run lasts "
+              f"{run.duration_s:.2f} s ({scored_s:.2f} s scored), not --duration "
+              f"{requested_s:g} s", file=sys.stderr)
 
 
 def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
@@ -325,17 +373,22 @@ def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
 
 def prepare(options: BackendOptions, needs_fit: bool, fit_s: float | None,
             fit_on: Path | None, replay: Replay | None):
-    """(training xy, training rate, run options, scored from) of an experiment: from the
-    replayed session, the synthetic or recorded --motion (stabilizer.backends), or --fit-on."""
+    """(training xy, training rate, run options, scored from, what the predictor is fitted
+    on: None for the disturbance itself) of an experiment: from the replayed session, the
+    synthetic or recorded --motion (stabilizer.backends), --fit-on, or FALLBACK_FIT when the
+    recorded disturbance is too short for the default fit."""
+    requested_s = options.duration_s
+    default_fit = needs_fit and fit_s is None
     fit_s = fit_s if needs_fit else 0.0
     with setup_errors():
-        if replay is not None:
-            training, rate, options, score_from_s = replay_options(options, replay, fit_s)
-        else:
-            training, rate, options, score_from_s = training_series(options, fit_s)
+        training, rate, options, score_from_s, fitted_on = _split_or_fallback(
+            options, fit_s, default_fit, replay)
+    if options.motion_xy_m is not None:
+        _say_if_cut(requested_s, options, score_from_s)
     if fit_on is not None:
         training, rate = fit_series(fit_on, options.scale, options.camera_rate_hz)
-    return training, rate, options, score_from_s
+        fitted_on = str(fit_on)
+    return training, rate, options, score_from_s, fitted_on
 
 
 def evaluate_session(path: Path, tracked: TrackedSession) -> tuple[dict, np.ndarray]:

@@ -22,7 +22,7 @@ def source_text(options: BackendOptions, replay: Path | None = None,
             f"seed {options.seed}")
 
 
-def fitted_text(predictor_file: Path | None, n_training: int, fit_on: Path | None,
+def fitted_text(predictor_file: Path | None, n_training: int, fit_on: Path | str | None,
                 fitted: bool) -> str:
     """Where the predictor came from, for the header."""
     if predictor_file is not None:
@@ -53,7 +53,8 @@ def comparison_text(runs: list[dict], c: dict) -> str:
                  f"y {c['reduction_y_pct']:.1f} %   (paper Table 4, AR k=2: "
                  f"{c['paper_reduction_x_pct']} % / {c['paper_reduction_y_pct']} %)"]
     if "gap_closed_x_pct" in c:
-        lines.append(f"oracle reduction: x {c['oracle_reduction_x_pct']:.1f} %, "
+        lines.append(f"oracle (true future base, same controller) reduction: "
+                     f"x {c['oracle_reduction_x_pct']:.1f} %, "
                      f"y {c['oracle_reduction_y_pct']:.1f} %;  none-to-oracle gap closed: "
                      f"x {c['gap_closed_x_pct']:.0f} %, y {c['gap_closed_y_pct']:.0f} %")
     return "\n".join(lines)
