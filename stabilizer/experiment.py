@@ -345,9 +345,9 @@ def _say_if_cut(requested_s: float, run: BackendOptions, score_from_s: float) ->
     """One line on stderr when the recorded motion ends before --duration seconds scored."""
     scored_s = run.duration_s - score_from_s
     if scored_s < requested_s - 1e-6:
-        print(f"stabilize: the motion ends after {run.duration_s:.2f} s: the run lasts "
-              f"{run.duration_s:.2f} s ({scored_s:.2f} s scored), not --duration "
-              f"{requested_s:g} s", file=sys.stderr)
+        print(f"stabilize: the motion ends after {run.duration_s:.2f} s: the run stops there "
+              f"({scored_s:.2f} s scored), not after --duration {requested_s:g} s",
+              file=sys.stderr)
 
 
 def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
