@@ -388,6 +388,28 @@ def gate(args):
               f"(>= {RAISE_MIN_KEPT}) {'PASS' if ok else 'FAIL'}")
     print(f"  overall {'PASS' if ok_all else 'FAIL'}; {len(runs)} cells, "
           f"{time.process_time() - t0:.0f} s CPU")
+    if args.sim:
+        gate_sim(args, modes)
+
+
+def gate_sim(args, modes):
+    """The same configurations on the simulator's AR(11) disturbance (Table 3: the model is
+    right, so the gate should cost nothing): mean reduction vs none over the seeds."""
+    print(f"\nAR(11) simulator, {args.camera} camera, {args.duration:g} s, seeds "
+          f"0..{args.seeds - 1}: mean reduction vs none x / y (%)")
+    red = {(m, c): [] for m in modes for c in GATE_CONFIGS}
+    for seed in range(args.seeds):
+        options = BackendOptions(camera=args.camera, seed=seed, duration_s=args.duration)
+        training, rate, options, _ = training_series(options, 30.0)
+        none = quiet_run(NONE_SPEC, options, training, rate)
+        for mode, pred in modes.items():
+            for cname, spec in GATE_CONFIGS.items():
+                r = quiet_run(spec, options, training, rate, prediction=pred)
+                red[(mode, cname)].append([reduction_pct(none[f"mean_abs_d{a}_cm"],
+                                                         r[f"mean_abs_d{a}_cm"]) for a in "xy"])
+    for (mode, cname), v in red.items():
+        m = np.mean(v, axis=0)
+        print(f"  {mode:<22}{cname:<12}{m[0]:6.1f} {m[1]:6.1f}")
 
 
 def replay(args):
@@ -461,6 +483,8 @@ def main_(argv=None):
     ap.add_argument("--predictors", default="ar,ar-ols,ar-burg,ar-diff,kalman-cv")
     ap.add_argument("--demean", action="store_true",
                     help="gate: also the gated fits with the mean removed (the convention choice)")
+    ap.add_argument("--sim", action="store_true",
+                    help="gate: also the AR(11) simulator (--duration s, --seeds seeds)")
     ap.add_argument("--workers", type=int, default=None,
                     help="search: Dask worker processes (default: the cores)")
     ap.add_argument("--sessions", nargs="*", help="replay: these sessions, not recordings/")
