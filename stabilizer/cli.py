@@ -136,6 +136,7 @@ def run(o: dict) -> int:
     write_outputs(runs, o["log_path"], o["plot_path"], source)
     fitted = report.fitted_text(o["predictor_path"], len(training), fitted_on,
                                 needs_fit or fit_on is not None)
+    fitted += report.gate_text(ex.chosen_run(runs))
     echo_runs(runs, f"stabilize: {options.duration_s:g} s, {source}, {fitted}", o["compare"],
               o["as_json"])
     return 0

@@ -35,12 +35,12 @@ class PredictorChoiceError(ValueError):
 
 STABILIZE_DEMEAN = False
 """The loop's mean convention: the paper's (deviations from the first sample, constant 0),
-chosen by measurement (benchmarks/stabilize_bench.py `gate`, real recordings, each fitted
-on the other five, ideal camera, 5 seeds): with the mean removed, the gated AR's reduction
-on the held-out arm raises falls (a raise leaves and comes back to the rest pose the run
-starts from, which the paper's convention reverts to; a training mean is a level the
-wearer is not at), and the shrugs gain nothing. `predict` removes the mean by default: its
-figures are open-loop k-step errors on stationary segments, not a loop started at rest."""
+chosen by measurement (benchmarks/stabilize_bench.py gate --demean: the real recordings, each
+fitted on the other five, ideal camera, 5 seeds): with the mean removed the gated AR kept
+9-36 % less of its reduction on the held-out arm raises and --preview went above none on the
+shrugs (y 1.03-1.12x). A raise leaves the rest pose the run starts from and comes back to it,
+which the paper's convention reverts to; a training mean is a level the wearer is not at.
+`predict` removes the mean by default: its figures are open-loop k-step errors."""
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,17 @@ def fitted_text(predictor_file: Path | None, n_training: int, fit_on: Path | str
     return f"predictor fitted on {n_training} samples" + (f" of {fit_on}" if fit_on else "")
 
 
+def gate_text(run: dict) -> str:
+    """How the run's predictor was gated, for the header ('' for none and the oracle)."""
+    pred = run.get("prediction")
+    if pred is None:
+        return ""
+    if pred["gate"] is None:
+        return ", no online gate" + (", paper's mean convention" if pred["demean"] is False
+                                     else "")
+    return f", online gate ({pred['gate']['mode']}, tau {pred['gate']['tau_s']:g} s)"
+
+
 def table(runs: list[dict], header: str) -> str:
     """Human Table-4 style text."""
     lines = [header, "",

@@ -157,6 +157,8 @@ def test_default_is_gated_and_paper_is_the_bare_paper_fit(capsys):
     assert paper["mean_abs_dx_cm"] == pytest.approx(m["mean_abs_dx_cm"], rel=1e-12)
     assert paper["mean_abs_dy_cm"] == pytest.approx(m["mean_abs_dy_cm"], rel=1e-12)
     assert default["mean_abs_dx_cm"] != paper["mean_abs_dx_cm"]
+    assert "online gate (mix toward hold" in run(capsys, *args[:-1])[1].splitlines()[0]
+    assert "no online gate" in run(capsys, *args[:-1], "--paper")[1].splitlines()[0]
 
 
 def test_oracle_and_none_are_never_gated_and_files_follow_the_flag(tmp_path):
