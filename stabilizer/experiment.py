@@ -6,7 +6,10 @@ use it; the text it prints is stabilizer.report's.
 One timebase: every period here is the backend's `frame_period_s` (the simulator's camera
 rate, a replayed session's nominal rate, the live camera's). The predictor's training data
 is sampled at that rate, and a predictor fitted at another rate is refused
-(stabilizer.predictors.build_predictor), never silently run at the wrong rate.
+(stabilizer.predictors.build_predictor), never silently run at the wrong rate. The
+predictor runs inside the online skill gate unless Setup.prediction says otherwise
+(stabilizer.predictors.PredictionOptions; `--no-gate`, `--paper`). A recorded disturbance
+too short to fit on is run whole with a predictor fitted on FALLBACK_FIT.
 """
 
 from __future__ import annotations
