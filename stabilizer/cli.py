@@ -121,7 +121,7 @@ def run(o: dict) -> int:
     fit_on = o["fit_on"] if o["predictor_path"] is None else None
     needs_fit = (o["predict_name"] not in ("none", "oracle") and o["predictor_path"] is None
                  and fit_on is None)
-    training, rate_hz, options, score_from_s, fitted_on = ex.prepare(
+    training, rate_hz, options, score_from_s, note = ex.prepare(
         options, needs_fit, o["fit_s"], fit_on, replay)
     prediction = (PredictionOptions.paper() if o["paper"]
                   else PredictionOptions(gate=o["gate"]))
@@ -131,10 +131,12 @@ def run(o: dict) -> int:
     user, specs = ex.run_specs(o["predict_name"], o["horizon"], o["preview"], o["mpc"],
                                o["compare"])
     runs = ex.run_all(user, specs, setup, o["record_dir"], o["force"])
+    for warning in note.warnings:
+        click.echo(f"stabilize: {warning}", err=True)
     source = report.source_text(options, o["replay_path"],
                                 0 if replay is None else len(replay.tracked.t_s))
     write_outputs(runs, o["log_path"], o["plot_path"], source)
-    fitted = report.fitted_text(o["predictor_path"], len(training), fitted_on,
+    fitted = report.fitted_text(o["predictor_path"], len(training), note.fitted_on,
                                 needs_fit or fit_on is not None)
     fitted += report.gate_text(ex.chosen_run(runs))
     echo_runs(runs, f"stabilize: {options.duration_s:g} s, {source}, {fitted}", o["compare"],

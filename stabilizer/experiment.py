@@ -327,30 +327,40 @@ def _split(options: BackendOptions, fit_s: float | None, replay: Replay | None):
     return training_series(options, fit_s)
 
 
+@dataclass(frozen=True)
+class FitNote:
+    """What prepare() tells the user: what the predictor was fitted on (None: the
+    disturbance itself) and one-line warnings, said once the runs have succeeded (a bad
+    input later on stays a single line)."""
+
+    fitted_on: str | None = None
+    warnings: tuple[str, ...] = ()
+
+
 def _split_or_fallback(options: BackendOptions, fit_s: float | None, default_fit: bool,
                        replay: Replay | None):
-    """(training, rate, run options, scored from, fitted on): a recorded disturbance too
-    short for the default fit (a third of it, default_fit) is run and scored whole, the
-    predictor fitted on FALLBACK_FIT at its camera rate, said in one line on stderr."""
+    """(training, rate, run options, scored from, FitNote): a recorded disturbance too short
+    for the default fit (a third of it, default_fit) is run and scored whole, the predictor
+    fitted on FALLBACK_FIT at its camera rate, and the note says so."""
     try:
-        return (*_split(options, fit_s, replay), None)
+        return (*_split(options, fit_s, replay), FitNote())
     except BackendError as exc:
         if not default_fit:
             raise
         _, _, run, score_from_s = _split(options, 0.0, replay)   # too short even to score
         training, rate, _, _ = training_series(replace(run, motion="ar11"), None)
-        print(f"stabilize: {exc}; the predictor is fitted instead on {len(training)} samples "
-              f"of {FALLBACK_FIT} at {rate:g} Hz and the whole run is scored", file=sys.stderr)
-        return training, rate, run, score_from_s, FALLBACK_FIT
+        return training, rate, run, score_from_s, FitNote(FALLBACK_FIT, (
+            f"{exc}; the predictor is fitted instead on {len(training)} samples of "
+            f"{FALLBACK_FIT} at {rate:g} Hz and the whole run is scored",))
 
 
-def _say_if_cut(requested_s: float, run: BackendOptions, score_from_s: float) -> None:
-    """One line on stderr when the recorded motion ends before --duration seconds scored."""
+def cut_warning(requested_s: float, run: BackendOptions, score_from_s: float) -> str | None:
+    """The warning when a recorded motion ends before --duration seconds are scored."""
     scored_s = run.duration_s - score_from_s
     if scored_s < requested_s - 1e-6:
-        print(f"stabilize: the motion ends after {run.duration_s:.2f} s: the run stops there "
-              f"({scored_s:.2f} s scored), not after --duration {requested_s:g} s",
-              file=sys.stderr)
+        return (f"the motion ends after {run.duration_s:.2f} s: the run stops there "
+                f"({scored_s:.2f} s scored), not after --duration {requested_s:g} s")
+    return None
 
 
 def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
@@ -376,22 +386,24 @@ def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
 
 def prepare(options: BackendOptions, needs_fit: bool, fit_s: float | None,
             fit_on: Path | None, replay: Replay | None):
-    """(training xy, training rate, run options, scored from, what the predictor is fitted
-    on: None for the disturbance itself) of an experiment: from the replayed session, the
-    synthetic or recorded --motion (stabilizer.backends), --fit-on, or FALLBACK_FIT when the
-    recorded disturbance is too short for the default fit."""
+    """(training xy, training rate, run options, scored from, FitNote) of an experiment:
+    from the replayed session, the synthetic or recorded --motion (stabilizer.backends),
+    --fit-on, or FALLBACK_FIT when the recorded disturbance is too short for the default
+    fit; the note also warns when a recorded motion is shorter than --duration."""
     requested_s = options.duration_s
     default_fit = needs_fit and fit_s is None
     fit_s = fit_s if needs_fit else 0.0
     with setup_errors():
-        training, rate, options, score_from_s, fitted_on = _split_or_fallback(
+        training, rate, options, score_from_s, note = _split_or_fallback(
             options, fit_s, default_fit, replay)
-    if options.motion_xy_m is not None:
-        _say_if_cut(requested_s, options, score_from_s)
+    cut = None if options.motion_xy_m is None else cut_warning(requested_s, options,
+                                                                score_from_s)
+    if cut is not None:
+        note = replace(note, warnings=(*note.warnings, cut))
     if fit_on is not None:
         training, rate = fit_series(fit_on, options.scale, options.camera_rate_hz)
-        fitted_on = str(fit_on)
-    return training, rate, options, score_from_s, fitted_on
+        note = replace(note, fitted_on=str(fit_on))
+    return training, rate, options, score_from_s, note
 
 
 def evaluate_session(path: Path, tracked: TrackedSession) -> tuple[dict, np.ndarray]:
