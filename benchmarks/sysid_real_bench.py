@@ -18,9 +18,12 @@ Each figure is printed beside its target with PASS/FAIL:
    100 records' design; and on records of five identical 60-degree steps with the slew
    limit active (which the linear model lacks), the share of steps whose own interval
    contains the whole-record estimate >= 80 %.
-3. Fit time against record length (5-160 s at 1 kHz, one up/down pulse per 4 s): CPU of
+3. Fit time against record length (2-160 s at 1 kHz, one up/down pulse per 4 s): CPU of
    ``identify`` in process; it must grow at most linearly (CPU per record second at the
-   longest record <= 1.2 x that at the shortest, and at each doubling of the length).
+   longest record <= 1.2 x that at the shortest, and at each step up in length).  The short
+   records (2 and 5 s, too short to decimate) are fitted on a regular-grid resampling; on
+   10 seeds (3 with --quick) their delay spread (std over seeds) and misfit (1 - NRMSE
+   fit) must be within 10 % of the exact irregular-grid fit's (``resample=False``).
 
 CPU figures are the portable ones on a loaded machine; wall times are printed beside them.
 """
@@ -192,32 +195,67 @@ def coverage(seeds: int, step_seeds: int) -> None:
     print(f"   (part 2: {time.process_time() - c0:.0f} s CPU)")
 
 
-def scaling(durations: tuple[float, ...], seeds: int) -> None:
+def _short_accuracy(durations: tuple[float, ...], seeds: int) -> None:
+    """Delay spread and fit of the regular-grid resampling against the exact irregular path."""
+    print(f"   accuracy on the short records ({seeds} seeds each): resampled onto the regular "
+          "grid vs the exact per-interval discretisation (identify(resample=False))")
+    for dur in durations:
+        got = {True: ([], [], []), False: ([], [], [])}
+        for seed in range(seeds):
+            t, u, y = servo_record(3000 + seed, duration_s=dur, n_steps=max(1, round(dur / 4)))
+            for resample, (delays, fits, cpu) in got.items():
+                c0 = time.process_time()
+                try:
+                    m = identify(t, u, y, n_poles=3, resample=resample)
+                except IdentificationFailed as exc:
+                    print(f"   {dur:g} s seed {seed} resample={resample}: failed: {exc}")
+                    continue
+                finally:
+                    cpu.append(time.process_time() - c0)
+                delays.append(m.delay_s)
+                fits.append(m.fit_nrmse)
+        (d_new, f_new, c_new), (d_old, f_old, c_old) = got[True], got[False]
+        spread = np.std(d_new) / np.std(d_old)
+        misfit = (1 - np.mean(f_new)) / (1 - np.mean(f_old))
+        shift = abs(np.mean(d_new) - np.mean(d_old)) / np.std(d_old)
+        ok = len(d_new) == len(d_old) == seeds and spread <= 1.1 and misfit <= 1.1
+        print(f"   {dur:5.0f} s: delay mean {1e3 * np.mean(d_new):.2f} vs "
+              f"{1e3 * np.mean(d_old):.2f} ms (shift {shift:.2f} std), std {1e3 * np.std(d_new):.3f} vs "
+              f"{1e3 * np.std(d_old):.3f} ms (ratio {spread:.2f}), 1 - fit {1 - np.mean(f_new):.4f}"
+              f" vs {1 - np.mean(f_old):.4f} (ratio {misfit:.2f}), CPU median "
+              f"{np.median(c_new):.2f} vs {np.median(c_old):.2f} s   (target: both ratios <= 1.1)"
+              f" {_verdict(ok)}")
+
+
+def scaling(durations: tuple[float, ...], seeds: int, accuracy_seeds: int) -> None:
     print(f"\n3. fit time against record length (1 kHz, one pulse per 4 s, slew and "
           f"quantisation as in 1), CPU of identify() in process, median of {seeds} seeds")
     per_s = []
     for dur in durations:
-        cpu = []
+        cpu, wall = [], []
         for seed in range(seeds):
             t, u, y = servo_record(3000 + seed, duration_s=dur, n_steps=max(1, round(dur / 4)))
-            c0 = time.process_time()
+            c0, w0 = time.process_time(), time.perf_counter()
             try:
-                identify(t, u, y, n_poles=3)
+                m = identify(t, u, y, n_poles=3)
             except IdentificationFailed as exc:
                 print(f"   {dur:g} s seed {seed}: failed: {exc}")
             cpu.append(time.process_time() - c0)
+            wall.append(time.perf_counter() - w0)
         med = float(np.median(cpu))
         per_s.append(med / dur)
         print(f"   {dur:5.0f} s, {t.size:6d} samples: CPU {med:5.2f} s  "
-              f"({1e3 * med / dur:5.1f} ms per record second)")
+              f"({1e3 * med / dur:5.1f} ms per record second; wall {np.median(wall):5.2f} s; "
+              f"bins of {m.decimation} samples)")
     ratio = per_s[-1] / per_s[0]
     print(f"   CPU per record second, longest / shortest: {ratio:.2f}   (target <= 1.2: at most "
           f"linear growth) {_verdict(ratio <= 1.2)}")
     doubling = [b / a for a, b in zip(per_s[:-1], per_s[1:], strict=True)]
-    print("   CPU per record second, each doubling of the record: "
+    print("   CPU per record second, each step up in length: "
           + " ".join(f"{r:.2f}" for r in doubling)
-          + f"   (<= 1.2 each: doubling the record at most doubles the CPU, with 20 % margin) "
-          f"{_verdict(max(doubling) <= 1.2)}")
+          + f"   (<= 1.2 each: a longer record costs at most proportionally more, with 20 % "
+          f"margin) {_verdict(max(doubling) <= 1.2)}")
+    _short_accuracy(tuple(d for d in durations if d <= 5.0), accuracy_seeds)
 
 
 @click.command()
@@ -234,7 +272,7 @@ def main(quick: bool, part: str, coverage_runs: int, step_records: int) -> None:
     if part in ("all", "2"):
         coverage(10 if quick else coverage_runs, 2 if quick else step_records)
     if part in ("all", "3"):
-        scaling((5.0, 10.0, 20.0, 40.0, 80.0, 160.0), 1 if quick else 3)
+        scaling((2.0, 5.0, 10.0, 20.0, 40.0, 80.0, 160.0), 1 if quick else 3, 3 if quick else 10)
     print(f"\n(total {time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s "
           f"CPU in process, {_child_cpu_s():.0f} s CPU in CLI children)")
 

@@ -8,6 +8,11 @@ camera_rate_hz=None) -> Model``
   default deviations from that rest point are identified (``rest_offsets``: u[0] and the
   mean of y before the first command change are subtracted).  Pass
   ``subtract_rest=False`` for records that start from zero state with u[0] != 0 (PRBS).
+- Long step records are fitted on block averages (``block_average``) whose bin length a
+  cheap delay-free pilot fit chooses (``pilot_factor``); a record too short to decimate
+  whose stamps only jitter is fitted on the regular grid of its median period
+  (``resample_regular``: the held command exact, the output interpolated), ~70x cheaper
+  per sample than the exact per-interval discretisation that ``resample=False`` keeps.
 - ``delay``: ``"auto"`` (grid + Gauss–Newton over [0, max_delay_s], with a 95 % interval),
   ``None`` (no delay) or a fixed delay in seconds.
 - ``dynamics``: a ``Model`` or ``(poles, zeros)`` from an earlier fit: only the gain and
@@ -23,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from sysid.delay import IdentificationFailed, check_model, estimate_delay, unit_gain_shape
-from sysid.filters import Held
+from sysid.filters import Held, is_regular
 from sysid.model_file import Model
 from sysid.srivc import SrivcResult, nrmse_fit, simulate, srivc
 from sysid.stepinfo import horizon_steps, step_info
@@ -93,16 +98,75 @@ def block_average(t, u, y, factor: int) -> tuple[np.ndarray, Held, np.ndarray]:
     return centres, Held(t[change], u[change]), means
 
 
-def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid, rest_s):
+MAX_RESAMPLE_GAP = 2.0
+"""Largest sample interval (median periods) that counts as jitter, not a dropout, for
+``resample_regular``: no grid point is then more than this far from a measured sample."""
+
+
+def resample_regular(t, u, y) -> tuple[np.ndarray, Held, np.ndarray]:
+    """Irregular stamps onto the regular grid of the median period: (grid, command, y at it).
+
+    The command keeps its exact switch stamps (``Held``); only the measured output is
+    interpolated, linearly (the FOH the filter bank assumes for it anyway), so the error is
+    h^2 y''/8, second order in the period.  A regular grid runs the filter bank through
+    ``lfilter`` instead of one batched matrix exponential per sample interval.
+    """
+    t = np.asarray(t, float)
+    u = np.asarray(u, float)
+    h = float(np.median(np.diff(t)))
+    grid = t[0] + h * np.arange(int(np.floor((t[-1] - t[0]) / h * (1 + 1e-12))) + 1)
+    change = np.concatenate([[0], np.nonzero(np.diff(u) != 0)[0] + 1])
+    return grid, Held(t[change], u[change]), np.interp(grid, t, np.asarray(y, float))
+
+
+def _resamplable(t) -> bool:
+    """Irregular stamps with jitter only (no interval over ``MAX_RESAMPLE_GAP`` periods)."""
+    h = np.diff(t)
+    return t.size > 2 and not is_regular(t) and float(np.max(h)) <= MAX_RESAMPLE_GAP * float(
+        np.median(h))
+
+
+def pilot_factor(t, u, y, n_poles, n_zeros, factor: int) -> int:
+    """Bin length (samples) that resolves the fastest pole of a cheap delay-free fit.
+
+    The fit runs on ``factor``-sample bins; if its fastest pole p has |p| h > MAX_POLE_STEP
+    the bins shrink so that |p| h = MAX_POLE_STEP / 2 (the same rule as the refit in
+    ``_fit_decimated``), so a long record is fitted at the right resolution first time.
+    A failed pilot keeps ``factor`` (the refit rule still applies after the real fit).
+    """
+    tb, ub, yb = block_average(t, u, y, factor)
+    try:
+        res = srivc(tb, ub, yb, n_poles, n_zeros, 0.0, max_iter=20, tol=1e-6)
+    except (np.linalg.LinAlgError, ValueError):
+        return factor
+    poles = res.poles
+    if not np.all(np.isfinite(poles)) or not res.stable:
+        return factor
+    step = float(np.max(np.abs(poles))) * float(np.median(np.diff(tb)))
+    if step <= MAX_POLE_STEP:
+        return factor
+    return max(int(factor * MAX_POLE_STEP / 2 / step), 1)
+
+
+def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid, rest_s,
+                   resample=True):
     """``_fit`` on the coarsest block average that keeps the fastest pole resolved, finer on
-    failure; (``_fit``'s tuple, decimation factor)."""
+    failure; a record too short to decimate is resampled onto a regular grid when its stamps
+    only jitter.  (``_fit``'s tuple, decimation factor, True when fitted off the samples)."""
     factor = t.size // DECIMATE_ABOVE
     if factor < MIN_BIN or np.count_nonzero(np.diff(u)) > MAX_HELD_SWITCHES:
         factor = 1
+    elif dynamics is None:
+        factor = pilot_factor(t, u, y, n_poles, n_zeros, factor)
+        factor = factor if factor >= MIN_BIN else 1
     t_full, u_full, y_full = t, u, y
     while True:
         if factor > 1:
             t, u, y = block_average(t_full, u_full, y_full, factor)
+        elif resample and _resamplable(t_full):
+            t, u, y = resample_regular(t_full, u_full, y_full)
+        else:
+            t, u, y = t_full, u_full, y_full
         try:
             out = _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid, rest_s)
         except IdentificationFailed:
@@ -113,7 +177,7 @@ def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_gr
         h_block = float(np.median(np.diff(t)))
         fastest = float(np.max(np.abs(out[0].poles)))
         if factor == 1 or fastest * h_block <= MAX_POLE_STEP:
-            return out, factor
+            return out, factor, t is not t_full
         factor = int(factor * MAX_POLE_STEP / 2 / (fastest * h_block))
         factor = factor if factor >= MIN_BIN else 1
 
@@ -131,6 +195,7 @@ def identify(
     min_fit: float = 0.5,
     n_grid: int = 40,
     subtract_rest: bool = True,
+    resample: bool = True,
 ) -> Model:
     """Identify e^(-tau s) B(s)/A(s) from a step record; see the module docstring."""
     t = np.asarray(t, float)
@@ -148,10 +213,10 @@ def identify(
         )
         n_poles, n_zeros = len(poles), len(zeros)
     t_full, u_full, y_full = t, u, y
-    out, factor = _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid,
-                                 rest_s)
+    out, factor, off_samples = _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s,
+                                              dynamics, n_grid, rest_s, resample)
     res, tau, ci, cov, names, converged, dstd, ident = out
-    if factor > 1:  # report the fit of the decimated model on the full record
+    if off_samples:  # report the fit of the decimated/resampled model on the full record
         x, _ = simulate(res.num, res.den, t_full, u_full, tau)
         res = SrivcResult(num=res.num, den=res.den, covariance=res.covariance,
                           iterations=res.iterations, converged=res.converged,
