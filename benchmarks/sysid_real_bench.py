@@ -220,7 +220,8 @@ def _short_accuracy(durations: tuple[float, ...], seeds: int) -> None:
         shift = abs(np.mean(d_new) - np.mean(d_old)) / np.std(d_old)
         ok = len(d_new) == len(d_old) == seeds and spread <= 1.1 and misfit <= 1.1
         print(f"   {dur:5.0f} s: delay mean {1e3 * np.mean(d_new):.2f} vs "
-              f"{1e3 * np.mean(d_old):.2f} ms (shift {shift:.2f} std), std {1e3 * np.std(d_new):.3f} vs "
+              f"{1e3 * np.mean(d_old):.2f} ms (shift {shift:.2f} std), "
+              f"std {1e3 * np.std(d_new):.3f} vs "
               f"{1e3 * np.std(d_old):.3f} ms (ratio {spread:.2f}), 1 - fit {1 - np.mean(f_new):.4f}"
               f" vs {1 - np.mean(f_old):.4f} (ratio {misfit:.2f}), CPU median "
               f"{np.median(c_new):.2f} vs {np.median(c_old):.2f} s   (target: both ratios <= 1.1)"
