@@ -12,7 +12,15 @@ from sysid import identify
 from sysid.cli import command
 from sysid.delay import coloured_covariance, residual_ar
 from sysid.filters import SCAN_BLOCK, Held, bank_zoh, expm_batch, linear_scan
-from sysid.identify import block_average, rest_offsets, rest_until
+from sysid.identify import (
+    DECIMATE_ABOVE,
+    MAX_POLE_STEP,
+    block_average,
+    pilot_factor,
+    resample_regular,
+    rest_offsets,
+    rest_until,
+)
 from sysid.paper import DOF1_DEN, DOF3_DEN
 from sysid.stepinfo import step_info
 from sysid.synth import (
@@ -155,3 +163,44 @@ def test_unidentifiable_delay_is_warned_on_stderr_and_in_json(tmp_path):
     d = json.loads(res.stdout)
     assert d["delay_identifiable"] is False and "not identifiable" in d["delay_warning"]
     assert "warning: delay not identifiable" in res.stderr
+
+
+def test_resample_regular_interpolates_only_the_output():
+    rng = np.random.default_rng(3)
+    t = np.sort(np.arange(3001) * 1e-3 + rng.uniform(-3e-4, 3e-4, 3001))
+    t[0] = 0.0
+    u = np.where(t >= t[777], 1.5, 0.0)
+    grid, held, yl = resample_regular(t, u, 2.0 - 4.0 * t)
+    h = float(np.median(np.diff(t)))
+    assert np.allclose(np.diff(grid), h, rtol=1e-12, atol=0) and grid[-1] <= t[-1]
+    assert grid[-1] > t[-1] - h
+    assert np.max(np.abs(yl - (2.0 - 4.0 * grid))) < 1e-12  # a line is interpolated exactly
+    assert list(held.t_s) == [t[0], t[777]] and list(held.levels) == [0.0, 1.5]
+    _, _, ys = resample_regular(t, u, np.sin(3.0 * t))
+    # linear interpolation error <= gap^2 max|y''| / 8, gaps <= h + 0.6 ms
+    assert np.max(np.abs(ys - np.sin(3.0 * grid))) <= (h + 6e-4) ** 2 * 9.0 / 8
+
+
+def test_short_irregular_record_is_fitted_on_the_grid_to_the_truth():
+    t, u, y = servo_record(5, duration_s=2.0, n_steps=1, slew_per_s=np.inf, quantum=0.0)
+    assert t.size > DECIMATE_ABOVE  # too short to decimate: the resampled full-rate path
+    m = identify(t, u, y, n_poles=3)
+    assert m.decimation == 1 and m.n_samples == t.size
+    assert m.delay_ci_s[0] <= 0.010 <= m.delay_ci_s[1]
+    want = np.sort_complex(np.roots(SERVO_DEN))
+    assert np.max(np.abs(np.sort_complex(m.poles) - want) / np.abs(want)) < 0.05
+    assert m.fit_nrmse > 0.98  # reported on the measured samples, not on the grid
+
+
+def test_pilot_picks_a_bin_that_resolves_the_true_fastest_pole():
+    t, u, y = servo_record(2, duration_s=40.0, n_steps=10, slew_per_s=np.inf, quantum=0.0)
+    u0, y0 = rest_offsets(u, y)
+    first = t.size // DECIMATE_ABOVE
+    h = float(np.median(np.diff(t)))
+    fastest = float(np.max(np.abs(np.roots(SERVO_DEN))))
+    assert fastest * first * h > MAX_POLE_STEP  # the length-only rule is too coarse here
+    f = pilot_factor(t, u - u0, y - y0, 3, 0, first)
+    assert MAX_POLE_STEP / 4 <= fastest * f * h <= MAX_POLE_STEP
+    m = identify(t, u, y, n_poles=3)
+    assert m.decimation == f  # right first time: the fitted poles accept the pilot's bins
+    assert m.delay_ci_s[0] <= 0.010 <= m.delay_ci_s[1]
