@@ -103,6 +103,13 @@ MAX_RESAMPLE_GAP = 2.0
 ``resample_regular``: no grid point is then more than this far from a measured sample."""
 
 
+MAX_RESAMPLE_POLE_STEP = 0.05
+"""Largest |fastest pole| x period accepted for a fit on ``resample_regular``'s grid (else the
+exact samples): the interpolation error (|p| h)^2 / 8 of a mode stays under 3e-4 of its size,
+against (|p| h)^4-small for ``block_average``'s quadratic, hence the finer bound than
+``MAX_POLE_STEP``."""
+
+
 def resample_regular(t, u, y) -> tuple[np.ndarray, Held, np.ndarray]:
     """Irregular stamps onto the regular grid of the median period: (grid, command, y at it).
 
@@ -161,23 +168,32 @@ def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_gr
         factor = factor if factor >= MIN_BIN else 1
     t_full, u_full, y_full = t, u, y
     while True:
+        resampled = factor == 1 and resample and _resamplable(t_full)
         if factor > 1:
             t, u, y = block_average(t_full, u_full, y_full, factor)
-        elif resample and _resamplable(t_full):
+        elif resampled:
             t, u, y = resample_regular(t_full, u_full, y_full)
         else:
             t, u, y = t_full, u_full, y_full
         try:
             out = _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid, rest_s)
         except IdentificationFailed:
+            if resampled:  # the exact samples have the last word
+                resample = False
+                continue
             if factor == 1:
                 raise
             factor = factor // 4 if factor // 4 >= MIN_BIN else 1  # failed: retry finer
             continue
         h_block = float(np.median(np.diff(t)))
         fastest = float(np.max(np.abs(out[0].poles)))
+        if resampled:
+            if fastest * h_block <= MAX_RESAMPLE_POLE_STEP:
+                return out, 1, True
+            resample = False  # too coarse for linear interpolation: the exact samples
+            continue
         if factor == 1 or fastest * h_block <= MAX_POLE_STEP:
-            return out, factor, t is not t_full
+            return out, factor, factor > 1
         factor = int(factor * MAX_POLE_STEP / 2 / (fastest * h_block))
         factor = factor if factor >= MIN_BIN else 1
 

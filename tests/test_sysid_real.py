@@ -15,6 +15,7 @@ from sysid.filters import SCAN_BLOCK, Held, bank_zoh, expm_batch, linear_scan
 from sysid.identify import (
     DECIMATE_ABOVE,
     MAX_POLE_STEP,
+    _resamplable,
     block_average,
     pilot_factor,
     resample_regular,
@@ -204,3 +205,15 @@ def test_pilot_picks_a_bin_that_resolves_the_true_fastest_pole():
     m = identify(t, u, y, n_poles=3)
     assert m.decimation == f  # right first time: the fitted poles accept the pilot's bins
     assert m.delay_ci_s[0] <= 0.010 <= m.delay_ci_s[1]
+
+
+def test_coarse_irregular_record_keeps_the_exact_samples():
+    # 26 Hz camera stamps: |p| h ~ 0.4, too coarse to interpolate the output linearly
+    t, u, y = step_record(DOF3_DEN, rate_hz=26.0, duration_s=3.0, steps=((0.5, 1.0),),
+                          delay_s=0.0765, noise_std=0.02, jitter_s=0.004, seed=4)
+    a, b = identify(t, u, y), identify(t, u, y, resample=False)
+    assert a.delay_s == b.delay_s and np.array_equal(a.den, b.den)
+    # a dropout is not jitter: no grid point may sit far from a measured sample
+    t2, u2, y2 = servo_record(1, duration_s=2.0, n_steps=1, slew_per_s=np.inf)
+    keep = (t2 < 0.3) | (t2 > 0.31)
+    assert not _resamplable(t2[keep]) and _resamplable(t2)
