@@ -36,6 +36,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from predict.paper import PAPER_RATE_HZ
+from sim.as_built import AsBuilt, backlash, distorted_plane, tag_positions
 from sim.camera import PinholeCamera, TagRenderer
 from sim.dynamixel import MX28, MX64, SimDynamixel
 from sim.motion import Trajectory, motion_from_spec
@@ -89,6 +90,8 @@ class SimConfig:
     start_pan_rad: float = START_PAN_RAD
     start_ext_motor_rad: float = START_EXT_MOTOR_RAD
     """Profile velocity registers (pan, ext) written at start; 0 = unlimited (Table 2)."""
+    as_built: AsBuilt | None = None
+    """The arm's true geometry and unmodelled effects (sim.as_built); None: the drawing's."""
 
     def __post_init__(self):
         if self.camera not in ("render", "ideal"):
@@ -177,6 +180,13 @@ class SimBackend:
             servo["max_position_limit"] = hi
             servo["profile_velocity"] = pv
             servo["torque_enable"] = int(cfg.torque_on)
+        built = cfg.as_built
+        self._pan_offset = 0.0 if built is None else built.pan_offset_rad
+        self._play = 0.0 if built is None else built.backlash_rad
+        self._radius = PINION_RADIUS_M if built is None else built.pinion_radius_m
+        self._d3_zero = EXTENSION_RANGE_M[0] + (0.0 if built is None else built.ext_zero_m)
+        self._link_motor = self.pan.theta - PAN_MAP.zero_shaft_rad
+        """The motor-side pan angle the link follows (lags the motor within the backlash)."""
         self.world = World(self._base[0], self._pan_now(), self._d3_now())
         self._n = 0
         self._load_pan = 0.0
@@ -204,10 +214,10 @@ class SimBackend:
         return self._n * self._dt
 
     def _pan_now(self) -> float:
-        return self.pan.theta - PAN_MAP.zero_shaft_rad
+        return self._link_motor + self._pan_offset
 
     def _d3_now(self) -> float:
-        return EXTENSION_RANGE_M[0] + PINION_RADIUS_M * (self.ext.theta - EXT_MAP.zero_shaft_rad)
+        return self._d3_zero + self._radius * (self.ext.theta - EXT_MAP.zero_shaft_rad)
 
     def advance_to(self, t_s: float) -> None:
         """Run physics steps until the simulated time reaches t_s (rounded up to a step;
@@ -220,8 +230,9 @@ class SimBackend:
         truth = self.truth
         tex, tey, tp, td = truth.ee_x, truth.ee_y, truth.pan_rad, truth.d3_m
         pan_zero, ext_zero = PAN_MAP.zero_shaft_rad, EXT_MAP.zero_shaft_rad
-        d3_min = EXTENSION_RANGE_M[0]
-        r = PINION_RADIUS_M
+        d3_min, r = self._d3_zero, self._radius
+        pan_off, play = self._pan_offset, self._play
+        link = self._link_motor
         while self._n < target:
             # bus events at the current instant come first: a goal sent now makes this tick
             if self._n >= self._next_tick_n:
@@ -232,9 +243,11 @@ class SimBackend:
             n = n0 + 1
             pan.step(dt, self._load_pan)
             ext.step(dt, self._load_ext)
+            motor = pan.theta - pan_zero
+            link = backlash(link, motor, play) if play else motor
             load_pan, force, ee_x, ee_y, ang, d3w = world.step(
                 dt, (bx[n0], by[n0]), (bx[n], by[n]), (bax[n], bay[n]),
-                pan.theta - pan_zero,
+                link + pan_off,
                 d3_min + r * (ext.theta - ext_zero))
             self._load_pan = load_pan
             self._load_ext = force * r
@@ -243,6 +256,7 @@ class SimBackend:
             tey[n] = ee_y
             tp[n] = ang
             td[n] = d3w
+        self._link_motor = link
         truth.n = self._n + 1
 
     # ---- bus
@@ -379,14 +393,17 @@ class SimCamera:
         be used: it advances the world itself)."""
         b = self.backend
         backend = SimpleNamespace(cfg=b.cfg, truth=replace(b.truth), _base=b._base)
-        return SimpleNamespace(backend=backend, renderer=self.renderer, _rng=self._rng)
+        return SimpleNamespace(backend=backend, renderer=self.renderer, _rng=self._rng,
+                               tags=self.tags)
 
     def frame_at(self, k: int, t_cap: float) -> Frame:
         """Frame k as captured at t_cap (the truth log must already reach t_cap + exposure)."""
         cfg = self.backend.cfg
         truth = self.backend.truth
         if self.renderer is None:
-            base, ee, _ = truth.at(t_cap)
+            base, ee, pan = truth.at(t_cap)
+            if cfg.as_built is not None:
+                base, ee = (v[0] for v in self.tags(base, ee, pan))
             noise = self._rng.normal(0.0, cfg.ideal_noise_m, 4)
             return Frame(k, t_cap, None, Observation(t_cap, base + noise[:2], ee + noise[2:]))
         n_sub = 1
@@ -401,10 +418,22 @@ class SimCamera:
         times = (np.array([t_cap]) if n_sub == 1 else
                  t_cap + cfg.exposure_s * ((np.arange(n_sub) + 0.5) / n_sub - 0.5))
         base, ee, pan = truth.at(times)
+        if cfg.as_built is not None:
+            base, ee = self.tags(base, ee, pan)
         poses = [[(cfg.base_tag_id, base[i, 0], base[i, 1], 0.0),
                   (cfg.ee_tag_id, ee[i, 0], ee[i, 1], pan[i] - START_PAN_RAD)]
                  for i in range(n_sub)]
         return Frame(k, t_cap, self.renderer.render(poses))
+
+
+    def tags(self, base_xy_m, ee_xy_m, link_rad) -> tuple[np.ndarray, np.ndarray]:
+        """As-built arm: where the camera shows the base and end-effector tags (N,2) for the
+        true pivot, end-effector point and link angle (tag offsets, then lens distortion)."""
+        built = self.backend.cfg.as_built
+        base, ee = tag_positions(built, base_xy_m, ee_xy_m, link_rad)
+        h, k = self.model.plane_to_px(), self.model.camera_matrix
+        return (distorted_plane(base, h, k, built.distortion_k1),
+                distorted_plane(ee, h, k, built.distortion_k1))
 
 
 def make_sim(cfg: SimConfig | None = None) -> SimBackend:

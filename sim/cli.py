@@ -23,6 +23,21 @@ MAX_DURATION_S = 3600.0
 """Longest simulated run a command accepts (an hour of 26 Hz frames is already 94k frames)."""
 
 
+def _as_built(seed: int | None):
+    """The seeded as-built arm of --as-built SEED (sim.as_built), or None: the drawing's."""
+    if seed is None:
+        return None
+    from sim.as_built import as_built
+
+    return as_built(seed)
+
+
+as_built_option = click.option(
+    "--as-built", "as_built_seed", type=clikit.NON_NEGATIVE_INT, default=None, metavar="SEED",
+    help="simulate a seeded as-built arm (horn, tag, pinion and extension-zero errors, "
+         "backlash, lens distortion; sim.as_built) instead of the drawing's")
+
+
 @click.group(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG),
              help="Simulator of the wearable arm: step tests and recorded camera sessions.")
 def cli() -> None:
@@ -103,10 +118,11 @@ def step(joint, amplitude, sensor, duration_s, seed, rate, camera_mode, profile_
 @click.option("--no-blur", is_flag=True, help="render without motion blur")
 @click.option("--noise", type=FiniteFloat(0.0, 50.0), default=2.0, show_default=True,
               help="sensor noise, grey levels (std)")
+@as_built_option
 @clikit.force_option
 @clikit.json_option
-def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, noise, force,
-           as_json):
+def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, noise,
+           as_built_seed, force, as_json):
     from tqdm import tqdm
 
     from sim.backend import SimConfig
@@ -134,7 +150,7 @@ def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, no
             raise BadInput(f"--output {exc}") from None
     try:
         cfg = SimConfig(motion=motion, seed=seed, camera="render", duration_s=duration_s,
-                        blur=not no_blur, noise_grey=noise)
+                        blur=not no_blur, noise_grey=noise, as_built=_as_built(as_built_seed))
         bar = tqdm(total=round(duration_s, 1), unit="sim s", file=sys.stderr,
                    disable=not sys.stderr.isatty())
         with bar:
@@ -157,6 +173,64 @@ def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, no
             click.echo(f"{k:12s} {v}")
     if faults:
         raise FailedCheck(f"servo fault during the run: {faults[0]}")
+
+
+@cli.command(help="Record an arm-calibration sweep: the servos visit a seeded grid of pan / "
+                  "extension poses and hold each while the camera records (for "
+                  "stabilize-calibrate --arm).", epilog=clikit.epilog(PROG))
+@click.option("-o", "--output", "--record", "output", type=click.Path(path_type=Path),
+              required=True, help="session directory to create")
+@click.option("--poses", "n_poses", type=click.IntRange(1, 2000), default=40, show_default=True,
+              help="number of poses (Latin hypercube over pan +/-0.6 rad and the extension)")
+@as_built_option
+@clikit.seed_option()
+@click.option("--settle", "settle_s", type=FiniteFloat(0.25, 10.0), default=None,
+              help="seconds each pose is held before its frames count [default: 1.0]")
+@click.option("--frames-per-pose", type=click.IntRange(2, 100), default=None,
+              help="frames kept per pose [default: 5]")
+@click.option("--noise", type=FiniteFloat(0.0, 50.0), default=2.0, show_default=True,
+              help="sensor noise, grey levels (std)")
+@clikit.force_option
+@clikit.json_option
+def sweep(output, n_poses, as_built_seed, seed, settle_s, frames_per_pose, noise, force,
+          as_json):
+    from tqdm import tqdm
+
+    from sim.backend import SimConfig
+    from sim.runs import SWEEP_FRAMES_PER_POSE, SWEEP_SETTLE_S, record_sweep
+    from stabilizer.arm_calibration import sweep_poses
+    from stabilizer.session_meta import SessionError
+    from stabilizer.session_writer import check_replaceable
+
+    clikit.check_output(output, force, "--output", directory=True)
+    if output.exists():
+        try:
+            check_replaceable(output)
+        except SessionError as exc:
+            raise BadInput(f"--output {exc}") from None
+    poses = sweep_poses(n_poses, seed)
+    cfg = SimConfig(motion="none", seed=seed, camera="render", blur=False, noise_grey=noise,
+                    as_built=_as_built(as_built_seed))
+    bar = tqdm(total=n_poses, unit="pose", file=sys.stderr, disable=not sys.stderr.isatty())
+    try:
+        with bar:
+            sim = record_sweep(output, cfg, poses, force,
+                               SWEEP_SETTLE_S if settle_s is None else settle_s,
+                               SWEEP_FRAMES_PER_POSE if frames_per_pose is None
+                               else frames_per_pose, lambda k: bar.update(k - bar.n))
+    except (SessionError, ValueError) as exc:
+        raise BadInput(str(exc)) from None
+    faults = sorted({s.fault for s in sim.bus_log if s.fault})
+    summary = {"output": str(output), "poses": n_poses, "frames": len(sim.camera.capture_t_s),
+               "duration_s": round(sim.t_s, 3), "seed": seed, "as_built": as_built_seed,
+               "faults": faults}
+    if as_json:
+        click.echo(json.dumps(summary))
+    else:
+        for k, v in summary.items():
+            click.echo(f"{k:12s} {v}")
+    if faults:
+        raise FailedCheck(f"servo fault during the sweep: {faults[0]}")
 
 
 cli.add_command(emulate)

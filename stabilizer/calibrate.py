@@ -94,8 +94,8 @@ def _first_frame(source: str) -> np.ndarray:
 
 
 @click.command(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG))
-@click.argument("source")
-@click.option("--tag", "tags", multiple=True, required=True, metavar="ID:X,Y",
+@click.argument("source", required=False)
+@click.option("--tag", "tags", multiple=True, metavar="ID:X,Y",
               help="A tag of known centre position in the plane (m); at least 4, 5+ checks.")
 @click.option("--family", default="tag36h11", show_default=True)
 @click.option("--base-id", type=NON_NEGATIVE_INT, default=0, show_default=True,
@@ -106,13 +106,39 @@ def _first_frame(source: str) -> np.ndarray:
               help="Black-square side of the arm's tags (m).")
 @click.option("--rate", "rate_hz", type=POSITIVE_FLOAT, default=26.0, show_default=True,
               help="Nominal camera rate (Hz) written to the calibration.")
-@click.option("--out", "out_path", type=click.Path(path_type=Path), required=True,
+@click.option("--out", "out_path", type=click.Path(path_type=Path),
               help="Calibration JSON (session.json fields) for stabilize --calibration.")
+@click.option("--arm", "arm_session", type=click.Path(path_type=Path), default=None,
+              metavar="SESSION",
+              help="Instead: calibrate the arm's build (horn, base tag, pinion, extension "
+                   "zero) from a recorded sweep session (sim sweep); see --save.")
+@click.option("--save", "save_path", type=click.Path(path_type=Path), default=None,
+              help="--arm: write the arm calibration (arm.json) for stabilize --arm-calibration.")
+@click.option("--residual", type=click.Choice(["none", "forest"]), default="none",
+              show_default=True, help="--arm: also fit a residual forest (sysid.kincal.forest).")
+@click.option("--free", "free_params", multiple=True, metavar="NAME",
+              help="--arm: also identify a parameter held by default (ee_tag_along_m, "
+                   "ee_tag_lateral_m).")
+@click.option("--draws", type=clikit.POSITIVE_INT, default=None,
+              help="--arm: Monte Carlo draws of the end-effector uncertainty [default: 10000].")
+@clikit.seed_option()
 @clikit.force_option
 @clikit.json_option
-def command(source, tags, family, base_id, ee_id, tag_size_m, rate_hz, out_path, force,
-            as_json):
-    """Fit the plane homography from a frame (SOURCE: image, video file or camera index)."""
+def command(source, tags, family, base_id, ee_id, tag_size_m, rate_hz, out_path, arm_session,
+            save_path, residual, free_params, draws, seed, force, as_json):
+    """Fit the plane homography from a frame (SOURCE: image, video file or camera index), or
+    with --arm SESSION the arm's build from a recorded sweep."""
+    if arm_session is not None:
+        if source is not None or tags or out_path is not None:
+            raise BadInput("--arm SESSION takes no SOURCE, --tag or --out (it writes --save)")
+        from stabilizer.arm_cli import calibrate_arm_command
+
+        return calibrate_arm_command(arm_session, save_path, residual, free_params, draws,
+                                     seed, force, as_json)
+    if source is None or not tags or out_path is None:
+        raise BadInput("give SOURCE, at least 4 --tag ID:X,Y and --out (or --arm SESSION)")
+    if save_path is not None or residual != "none" or free_params or draws is not None:
+        raise BadInput("--save, --residual, --free and --draws go with --arm SESSION")
     clikit.check_output(out_path, force, "--out")
     known = dict(_parse_tag(t) for t in tags)
     try:

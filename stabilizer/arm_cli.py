@@ -1,0 +1,94 @@
+"""`stabilize-calibrate --arm SESSION`: the arm calibration of a recorded sweep, its report
+(human table or --json) and the file `stabilize --arm-calibration` reads
+(stabilizer.arm_calibration)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+import clikit
+from stabilizer import arm_calibration as ac
+from stabilizer.arm_model import PARAM_NAMES
+from stabilizer.replay import ReplayError, track_session
+from stabilizer.session_meta import SessionError
+from sysid.kincal.propagate import MC_DRAWS
+
+
+def calibrate_arm_command(session_path: Path, save_path: Path | None, residual: str,
+                          free_params: tuple[str, ...], draws: int | None, seed: int,
+                          force: bool, as_json: bool) -> int:
+    """Track the sweep, calibrate, propagate, report and save."""
+    from stabilizer.mcap_import import open_session
+
+    save = clikit.check_output(save_path, force, "--save")
+    unknown = [n for n in free_params if n not in PARAM_NAMES]
+    if unknown:
+        raise ac.ArmCalibrationError(f"--free {unknown[0]}: not an arm parameter "
+                                     f"({', '.join(PARAM_NAMES)})")
+    try:
+        session = open_session(session_path)
+        tracked = track_session(session)
+    except (SessionError, ReplayError) as exc:
+        raise ac.ArmCalibrationError(str(exc)) from None
+    poses = ac.still_poses(session.motors, tracked, session.truth, str(session_path))
+    fixed = tuple(n for n in ac.MEASURED_ON_PART if n not in free_params)
+    cal = ac.calibrate_arm(poses, fixed)
+    mc = ac.monte_carlo(cal, poses.pan_rad, poses.ext_motor_rad,
+                        MC_DRAWS if draws is None else draws, seed)
+    out = ac.report(cal, poses, str(session_path), mc)
+    if residual == "forest":
+        out["residual"] = ac.residual_forest(poses, cal, seed)
+    if save is not None:
+        clikit.write_atomic(save, json.dumps(out, indent=1))
+    if as_json:
+        shown = {k: v for k, v in out.items() if k not in ("cov", "residual_cov_m2")}
+        if "residual" in shown:
+            shown["residual"] = {k: v for k, v in shown["residual"].items()
+                                 if k not in ("q", "residual_mm")}
+        click.echo(json.dumps(shown))
+    else:
+        click.echo(human(out, save))
+    return 0
+
+
+def _si(value: float, unit: str) -> str:
+    """A parameter in mm or mrad (the pinion radius in mm)."""
+    return f"{value * 1e3:+9.3f} {'mrad' if unit == 'rad' else 'mm'}"
+
+
+def human(r: dict, save: Path | None) -> str:
+    """The report as text: parameters with std, identifiability, fit, uncertainty, truth."""
+    lines = [f"arm calibration from {r['session']}: {r['n_poses']} still poses "
+             f"({r['frames_per_pose']:.1f} frames each), fit RMS {r['fit_rms_mm']:.3f} mm, "
+             f"condition number {r['condition_number']:.1f}",
+             "parameter              nominal        value          std"]
+    for p in r["parameters"]:
+        std = "fixed" if p["fixed"] else _si(p["std"], p["unit"]).replace("+", " ")
+        lines.append(f"{p['name']:<18} {_si(p['nominal'], p['unit'])} {_si(p['value'], p['unit'])}"
+                     f" {std:>14}")
+    lines.append(f"identifiable: {', '.join(r['identifiable'])}; fixed: "
+                 f"{', '.join(r['unidentifiable']) or 'none'}")
+    for c in r["correlations"]:
+        lines.append(f"strong correlation {c['a']} ~ {c['b']}: r = {c['r']:+.3f}")
+    u = r.get("uncertainty")
+    if u:
+        lines.append(f"end-effector uncertainty ({u['draws']} draws, seed {u['seed']}), x / y: "
+                     f"u {u['u_m'][0] * 1e3:.3f} / {u['u_m'][1] * 1e3:.3f} mm (linearised "
+                     f"{u['u_linearised_m'][0] * 1e3:.3f} / {u['u_linearised_m'][1] * 1e3:.3f}),"
+                     f" U {u['U_m'][0] * 1e3:.3f} / {u['U_m'][1] * 1e3:.3f} mm at "
+                     f"{100 * u['level']:.0f} %")
+    t = r.get("truth")
+    if t:
+        lines.append(f"truth (simulator): end-effector error nominal {t['nominal_mean_mm']:.3f} "
+                     f"mm mean -> calibrated {t['calibrated_mean_mm']:.3f} mm (sweep poses)")
+    f = r.get("residual")
+    if f:
+        lines.append(f"residual forest: RMS {f['residual_rms_mm']:.3f} -> "
+                     f"{f['after_forest_rms_mm']:.3f} mm on held-out poses, R^2 "
+                     f"{f['test']['r2']:.3f} (not applied by the loop)")
+    if save is not None:
+        lines.append(f"wrote {save}")
+    return "\n".join(lines)
