@@ -109,11 +109,11 @@ class ArmModel:
     def end_effector_from_tags(self, ee_tag_xy_m, base_tag_xy_m) -> np.ndarray | None:
         """The end-effector point from the two tags (its tag's offset removed), None when a
         tag is missing. The link direction comes from the tags, not from the encoders."""
-        if ee_tag_xy_m is None or base_tag_xy_m is None:
-            return None
         p = self.params
-        if p[5] == 0.0 and p[6] == 0.0:
-            return np.asarray(ee_tag_xy_m, float)
+        if ee_tag_xy_m is None or (p[5] == 0.0 and p[6] == 0.0):
+            return ee_tag_xy_m
+        if base_tag_xy_m is None:
+            return None
         d = np.asarray(ee_tag_xy_m, float) - self.pivot(base_tag_xy_m)
         along = np.sqrt(max(float(d @ d) - p[6] ** 2, 0.0))
         link = float(np.arctan2(d[1], d[0]) - np.arctan2(p[6], along))

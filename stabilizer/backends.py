@@ -54,6 +54,8 @@ class BackendOptions:
     camera_rate_hz: float = PAPER_RATE_HZ
     """The simulated camera's rate (Hz): the paper's 26 Hz, or a replayed session's nominal
     rate; the predictor's training data is sampled at it. A live camera has its own rate."""
+    as_built: int | None = None
+    """Simulator: the seed of an as-built arm (sim.as_built); None: the drawing's arm."""
 
 
 class PassThroughTracker:
@@ -95,6 +97,8 @@ class Backend:
     ee_true_m: Callable[[], np.ndarray] | None = None
     ee_target_xy_m: tuple[float, float] | None = None
     """Hold the end-effector here (m); None: the nominal start pose from the first base."""
+    ee_true_at: Callable[[np.ndarray], np.ndarray] | None = None
+    """Simulator: the true end-effector (N,2, m) at past times (s)."""
 
     def recording(self, frames: Iterator[Frame], target: Path, force: bool) -> Iterator[Frame]:
         """Pass frames through while writing them (and truth, motors) as a session; the
@@ -120,6 +124,7 @@ class Backend:
 
 def _sim_backend(options: BackendOptions) -> Backend:
     """The embedded simulator (sim.backend)."""
+    from sim.as_built import as_built
     from sim.backend import SimConfig, make_sim
     from sim.motion import MotionError, motion_from_spec, series_motion
 
@@ -134,7 +139,9 @@ def _sim_backend(options: BackendOptions) -> Backend:
     sim = make_sim(SimConfig(motion=motion, camera=options.camera, seed=options.seed,
                              duration_s=options.duration_s,
                              profile_velocity=PROFILE_VELOCITY_LIMITS,
-                             camera_rate_hz=options.camera_rate_hz))
+                             camera_rate_hz=options.camera_rate_hz,
+                             as_built=None if options.as_built is None
+                             else as_built(options.as_built)))
     meta = sim.session_metadata()
     meta = meta if isinstance(meta, SessionMeta) else SessionMeta.from_dict(meta)
     if options.camera == "ideal":
@@ -146,7 +153,8 @@ def _sim_backend(options: BackendOptions) -> Backend:
     return Backend(frames=sim.camera.frames, tracker=tracker, arm=sim.arm,
                    frame_period_s=period, n_frames=int(options.duration_s / period),
                    base_true_m=sim.base_true_m, metadata=meta,
-                   ee_true_m=getattr(sim, "ee_true_m", None))
+                   ee_true_m=getattr(sim, "ee_true_m", None),
+                   ee_true_at=lambda t_s: sim.truth.at(t_s)[1])
 
 
 def _dynamixel_backend(options: BackendOptions) -> Backend:

@@ -19,6 +19,8 @@ import clikit
 from clikit import BadInput
 from stabilizer import experiment as ex
 from stabilizer import report
+from stabilizer.arm_calibration import load_arm_calibration
+from stabilizer.arm_model import NOMINAL_ARM
 from stabilizer.backends import BackendOptions
 from stabilizer.csv_table import format_csv
 from stabilizer.dynamixel_backend import BusFault
@@ -86,6 +88,10 @@ def check_combinations(o: dict) -> None:
         raise BadInput("--evaluate needs --replay SESSION")
     if o["horizon"] is None and o["model_path"] is None:
         raise BadInput("--horizon auto needs --model MODEL.json (its delay_s)")
+    if o["as_built"] is not None and o["backend"] != "sim":
+        raise BadInput("--as-built is a simulator option (--backend sim)")
+    if o["arm_calibration"] is not None and (o["preview"] or o["mpc"]):
+        raise BadInput("--arm-calibration works with the eq.-1 IK; not with --preview or --mpc")
 
 
 def backend_options(o: dict) -> BackendOptions:
@@ -93,7 +99,8 @@ def backend_options(o: dict) -> BackendOptions:
     return BackendOptions(kind=o["backend"], motion=o["motion"], seed=o["seed"],
                           camera=o["camera"], duration_s=o["duration_s"], scale=o["scale"],
                           port=o["port"], baud=o["baud"], ids=tuple(o["ids"]),
-                          camera_device=o["camera_device"], calibration=o["calibration"])
+                          camera_device=o["camera_device"], calibration=o["calibration"],
+                          as_built=o["as_built"])
 
 
 def evaluate(path: Path, tracked, as_json: bool, plot_path: Path | None) -> int:
@@ -123,8 +130,12 @@ def run(o: dict) -> int:
                  and fit_on is None)
     training, rate_hz, options, score_from_s = ex.prepare(options, needs_fit, o["fit_s"],
                                                           fit_on, replay)
+    arm = NOMINAL_ARM if o["arm_calibration"] is None else \
+        load_arm_calibration(o["arm_calibration"])
     setup = ex.Setup(options, training, rate_hz, models, o["hold_timeout_s"],
-                     (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s)
+                     (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s, arm=arm,
+                     true_error=options.kind == "sim" and (o["as_built"] is not None
+                                                           or o["arm_calibration"] is not None))
     user, specs = ex.run_specs(o["predict_name"], o["horizon"], o["preview"], o["mpc"],
                                o["compare"])
     runs = ex.run_all(user, specs, setup, o["record_dir"], o["force"])
@@ -210,6 +221,12 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
 @click.option("--calibration", type=click.Path(path_type=Path), default=None,
               help="dynamixel: plane calibration JSON (stabilize-calibrate) or a "
                    "session.json, for --camera-device INDEX|PATH")
+@click.option("--as-built", "as_built", type=clikit.NON_NEGATIVE_INT, default=None,
+              metavar="SEED", help="sim: a seeded as-built arm (sim.as_built); errors are then "
+              "measured on the true end-effector")
+@click.option("--arm-calibration", "arm_calibration", type=click.Path(path_type=Path),
+              default=None, help="arm calibration (stabilize-calibrate --arm --save) for IK, "
+              "target and measured end-effector; sim: errors on the true end-effector")
 @click.option("--compare", is_flag=True,
               help="run none, the chosen predictor and oracle on the identical disturbance")
 @click.option("--replay", "replay_path", type=click.Path(path_type=Path),

@@ -22,6 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from clikit import BadInput, FailedCheck
+from stabilizer.arm_model import NOMINAL_ARM, ArmModel
 from stabilizer.backends import (
     BackendError,
     BackendOptions,
@@ -115,6 +116,9 @@ class Setup:
     drop: tuple[float, int] = (0.0, 1)
     predictor_file: Path | None = None
     score_from_s: float = 0.0
+    arm: ArmModel = NOMINAL_ARM
+    true_error: bool = False
+    """Score the simulator's true end-effector, not the camera's (as-built arm, calibration)."""
 
 
 def progress_bar(total: int, label: str):
@@ -156,7 +160,7 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
     predictor = _predictor(spec, setup, horizon, backend)
     config = LoopConfig(horizon, setup.hold_timeout_s,
                         shaper=_shaper(spec, setup.models, backend.frame_period_s),
-                        ee_target_xy_m=backend.ee_target_xy_m)
+                        ee_target_xy_m=backend.ee_target_xy_m, arm=setup.arm)
     frames = backend.frames()
     if record is not None:
         frames = backend.recording(frames, record, force)
@@ -169,11 +173,27 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
         bar.close()
         backend.arm.close()
     wall_s = time.perf_counter() - start
+    if setup.true_error and backend.ee_true_at is not None:
+        true_errors(log, backend.ee_true_at)
     out = summarise(spec, horizon, log, wall_s, setup.score_from_s)
+    if setup.true_error:
+        out["error_source"] = "truth" if backend.ee_true_at is not None else "camera"
+        out["arm_kinematics"] = setup.arm.source
     bus_stats = getattr(arm, "round_trip_stats_ms", None)
     if bus_stats is not None:
         out["bus"] = bus_stats()
     return out
+
+
+def true_errors(log: LoopLog, ee_true_at) -> None:
+    """Replace the log's end-effector errors by the simulator's true end-effector minus the
+    target, at every tick's capture time (the camera sees tags, not the end-effector)."""
+    if log.target_xy_m is None or not log.rows:
+        return
+    err = ee_true_at(log.array()[:, 0]) - log.target_xy_m
+    i = LOG_COLUMNS.index("err_dx")
+    assert LOG_COLUMNS[i:] == ("err_dx", "err_dy")
+    log.rows = [row[:i] + (float(e[0]), float(e[1])) for row, e in zip(log.rows, err)]
 
 
 def _counted(frames, bar):

@@ -17,8 +17,9 @@ from typing import Protocol, TextIO
 import numpy as np
 
 from predict.base import StreamingPredictor
+from stabilizer.arm_model import NOMINAL_ARM, ArmModel
 from stabilizer.interfaces import Actuators, Frame, Tracker
-from stabilizer.kinematics import START_PAN_RAD, JointGoal, clamp_goal, goal_for, start_end_effector
+from stabilizer.kinematics import START_PAN_RAD, JointGoal, clamp_goal
 
 LOG_COLUMNS = (
     "t", "base_x", "base_y", "ee_x", "ee_y",
@@ -57,6 +58,8 @@ class LoopConfig:
     hold_timeout_s: float = 0.5
     ee_target_xy_m: tuple[float, float] | None = None
     shaper: GoalShaper | None = None
+    arm: ArmModel = NOMINAL_ARM
+    """Kinematics of IK, target and measured end-effector (--arm-calibration)."""
 
 
 @dataclass
@@ -128,7 +131,7 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
         if base_seen:
             last_base_t, last_base = t, np.asarray(obs.base_xy_m, float)
             if target is None:
-                target = start_end_effector(last_base)
+                target = config.arm.start_end_effector(last_base)
 
         lost = last_base_t is None or t - last_base_t > config.hold_timeout_s
         if lost and not holding and last_base_t is not None:
@@ -147,8 +150,8 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
             if config.shaper is not None:
                 raw = config.shaper.shape(predicted, target, previous_pan, config.horizon)
             else:
-                raw = JointGoal(goal_for(p_pan, target, previous_pan).pan_rad,
-                                goal_for(p_ext, target, previous_pan).ext_motor_rad)
+                raw = JointGoal(config.arm.goal_for(p_pan, target, previous_pan).pan_rad,
+                                config.arm.goal_for(p_ext, target, previous_pan).ext_motor_rad)
             goal, clamped = clamp_goal(raw)
             if np.isfinite(goal.pan_rad) and np.isfinite(goal.ext_motor_rad):
                 actuators.send(goal)
@@ -158,8 +161,10 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
             event(f"actuator fault at t={t:.2f} s: {state.fault}")
         fault = state.fault
 
-        err = (np.asarray(obs.ee_xy_m, float) - target
-               if _finite(obs.ee_xy_m) and target is not None else np.full(2, np.nan))
+        ee = config.arm.end_effector_from_tags(obs.ee_xy_m, obs.base_xy_m if base_seen
+                                               else last_base)
+        err = (np.asarray(ee, float) - target
+               if _finite(ee) and target is not None else np.full(2, np.nan))
         sent = last_goal if last_goal is not None else JointGoal(np.nan, np.nan)
         log.rows.append((t, *_or_nan(obs.base_xy_m), *_or_nan(obs.ee_xy_m), *pred_pan, *pred_ext,
                          sent.pan_rad, sent.ext_motor_rad, float(clamped), float(holding),
