@@ -189,12 +189,19 @@ class ArmCalibration:
                 if abs(r[i, j]) > threshold]
 
 
+REQUIRED = tuple(n for n in PARAM_NAMES if n not in MEASURED_ON_PART)
+"""Every one of these moves the end-effector: a sweep that cannot identify one of them (no pan
+or no extension motion) gives no calibration."""
+
+
 def calibrate_arm(poses: SweepPoses, fixed: tuple[str, ...] = MEASURED_ON_PART,
-                  cond_limit: float = COND_LIMIT) -> ArmCalibration:
+                  cond_limit: float = COND_LIMIT,
+                  required: tuple[str, ...] = REQUIRED) -> ArmCalibration:
     """LM over the identifiable build parameters (the rest held at the drawing's values).
 
-    BadInput: too few poses; FailedCheck: ill-conditioned sweep, no convergence, or tags that
-    do not fit the arm model (MAX_FIT_RMS_M)."""
+    BadInput: too few poses; FailedCheck: a required parameter unidentifiable, an
+    ill-conditioned sweep, no convergence, or tags that do not fit the arm model
+    (MAX_FIT_RMS_M)."""
     unknown = [n for n in fixed if n not in PARAM_NAMES]
     if unknown:
         raise ArmCalibrationError(f"no parameter(s) {', '.join(unknown)} in the arm model")
@@ -205,6 +212,10 @@ def calibrate_arm(poses: SweepPoses, fixed: tuple[str, ...] = MEASURED_ON_PART,
     keep, _, cond = identifiability(js[:, free], RANK_TOL)
     keep = free[keep]
     drop = np.setdiff1d(np.arange(len(PARAM_NAMES)), keep)
+    lost = [PARAM_NAMES[i] for i in drop if PARAM_NAMES[i] in required]
+    if lost:
+        raise FailedCheck(f"the sweep does not identify {', '.join(lost)} (pivoted QR): sweep "
+                          "pan and extension over their ranges")
     need = int(np.ceil((len(keep) + 3) / 2))
     if len(poses) < need:
         raise ArmCalibrationError(f"{len(poses)} still poses are too few for {len(keep)} "

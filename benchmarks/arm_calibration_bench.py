@@ -1,0 +1,122 @@
+"""Wearable-arm calibration benchmark (issue 11 item 6): five simulated as-built arms, each
+calibrated from a 40-pose sweep (`sim sweep` + `stabilize-calibrate --arm`), scored on a
+held-out sweep against the simulator's true end-effector, then the closed loop with the
+nominal and with the calibrated kinematics (errors on the true end-effector).
+
+Run from the project root:  python benchmarks/arm_calibration_bench.py [--seeds 5]
+About 2 CPU-minutes per seed (rendered sweeps, AprilTag tracking, four closed-loop runs).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sim.as_built import as_built  # noqa: E402
+from sim.backend import SimConfig  # noqa: E402
+from sim.runs import record_sweep  # noqa: E402
+from stabilizer.arm_calibration import (  # noqa: E402
+    calibrate_arm,
+    ee_errors_m,
+    report,
+    still_poses,
+    sweep_poses,
+)
+from stabilizer.arm_model import NOMINAL_PARAMS, PARAM_NAMES  # noqa: E402
+from stabilizer.replay import track_session  # noqa: E402
+from stabilizer.session_reader import read_session  # noqa: E402
+
+TARGET_CALIBRATED_MM = 0.3
+TRAIN_POSES = 40
+HELD_OUT_POSES = 20
+HELD_OUT_SEED_OFFSET = 1000
+"""Held-out sweeps use other poses (seed + this) on the same build."""
+LOOPS = {"still": ["--motion", "none", "--predict", "none", "--duration", "10"],
+         "ar11": ["--duration", "20"]}
+"""Closed loops: the wearer still (only the kinematics err) and the paper's AR(11) wearer."""
+
+
+def sweep(path: Path, build_seed: int, seed: int, n: int):
+    """Record a sweep of the as-built arm and return its still poses."""
+    cfg = SimConfig(motion="none", seed=seed, camera="render", blur=False,
+                    as_built=as_built(build_seed))
+    record_sweep(path, cfg, sweep_poses(n, seed), force=True)
+    session = read_session(path)
+    return still_poses(session.motors, track_session(session), session.truth, str(path))
+
+
+def true_params(build_seed: int) -> np.ndarray:
+    """The seeded build in the arm model's parameter order (independent truth)."""
+    d = as_built(build_seed).as_dict()
+    return np.array([d["base_tag_x_m"], d["base_tag_y_m"], d["pan_offset_rad"], d["ext_zero_m"],
+                     d["pinion_radius_m"], 0.0, d["ee_tag_lateral_m"]])
+
+
+def loop(args: list[str]) -> dict:
+    """One `stabilize --json` run."""
+    out = subprocess.run([sys.executable, "-m", "stabilizer.cli", *args, "--json"],
+                         capture_output=True, text=True, cwd=ROOT, check=True)
+    return json.loads(out.stdout)
+
+
+@click.command()
+@click.option("--seeds", default=5, show_default=True)
+def main(seeds: int) -> None:
+    t0, c0 = time.perf_counter(), time.process_time()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for s in range(seeds):
+            train = sweep(Path(tmp) / f"train{s}", s, s, TRAIN_POSES)
+            held = sweep(Path(tmp) / f"held{s}", s, s + HELD_OUT_SEED_OFFSET, HELD_OUT_POSES)
+            cal = calibrate_arm(train)
+            arm = Path(tmp) / f"arm{s}.json"
+            arm.write_text(json.dumps(report(cal, train, "bench", None)))
+            truth = true_params(s)
+            idx = [PARAM_NAMES.index(n) for n in cal.identifiable]
+            z = (cal.params[idx] - truth[idx]) / cal.std[idx]
+            row = {"seed": s, "poses": len(train), "held_out": len(held),
+                   "nominal_mm": float(ee_errors_m(NOMINAL_PARAMS, held).mean() * 1e3),
+                   "calibrated_mm": float(ee_errors_m(cal.params, held).mean() * 1e3),
+                   "true_params_mm": float(ee_errors_m(truth, held).mean() * 1e3),
+                   "max_abs_z": float(np.max(np.abs(z))), "condition": cal.condition_number}
+            for name, extra in LOOPS.items():
+                base = ["--as-built", str(s), "--seed", str(s), *extra]
+                nom, calib = loop(base), loop([*base, "--arm-calibration", str(arm)])
+                assert nom["error_source"] == calib["error_source"] == "truth"
+                for a in "xy":
+                    row[f"{name}_nominal_d{a}_mm"] = nom[f"mean_abs_d{a}_cm"] * 10
+                    row[f"{name}_calibrated_d{a}_mm"] = calib[f"mean_abs_d{a}_cm"] * 10
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    mean = lambda k: float(np.mean([r[k] for r in rows]))  # noqa: E731
+    print(f"\nas-built arms, seeds 0..{seeds - 1}: end-effector error on held-out poses "
+          "(base tag + encoders through the model, against truth.csv)")
+    print(f"  nominal kinematics     {mean('nominal_mm'):.3f} mm mean")
+    print(f"  calibrated (40 poses)  {mean('calibrated_mm'):.3f} mm mean  target <= "
+          f"{TARGET_CALIBRATED_MM} mm  "
+          f"{'PASS' if mean('calibrated_mm') <= TARGET_CALIBRATED_MM else 'FAIL'}")
+    print(f"  true build parameters  {mean('true_params_mm'):.3f} mm mean (the floor: encoder "
+          "ticks, backlash, lens distortion, tracker noise)")
+    print(f"  worst |z| of the identified parameters against the seeded truth: "
+          f"{max(r['max_abs_z'] for r in rows):.2f}")
+    for name in LOOPS:
+        for a in "xy":
+            n, c = mean(f"{name}_nominal_d{a}_mm"), mean(f"{name}_calibrated_d{a}_mm")
+            print(f"  closed loop {name:<5} mean |d{a}|: nominal {n:.3f} mm, --arm-calibration "
+                  f"{c:.3f} mm  not worse: {'PASS' if c <= n else 'FAIL'}")
+    print(f"time: {time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU "
+          "(this process; the closed loops run in subprocesses)")
+
+
+if __name__ == "__main__":
+    main()
