@@ -105,8 +105,8 @@ def main(seeds: int) -> None:
     print(f"  calibrated (40 poses)  {mean('calibrated_mm'):.3f} mm mean  target <= "
           f"{TARGET_CALIBRATED_MM} mm  "
           f"{'PASS' if mean('calibrated_mm') <= TARGET_CALIBRATED_MM else 'FAIL'}")
-    print(f"  true build parameters  {mean('true_params_mm'):.3f} mm mean (the floor: encoder "
-          "ticks, backlash, lens distortion, tracker noise)")
+    print(f"  the seeded build's own parameters {mean('true_params_mm'):.3f} mm mean (they do "
+          "not absorb the lens distortion at the base tag as the fitted ones do)")
     print(f"  worst |z| of the identified parameters against the seeded truth: "
           f"{max(r['max_abs_z'] for r in rows):.2f}")
     for name in LOOPS:

@@ -26,6 +26,7 @@ from stabilizer.kinematics import (
     EE_OFFSET_M,
     EXTENSION_RANGE_M,
     PINION_RADIUS_M,
+    START_EXT_MOTOR_RAD,
     START_PAN_RAD,
     JointGoal,
     start_end_effector,
@@ -93,8 +94,11 @@ class ArmModel:
         return np.asarray(base_tag_xy_m, float) - self.params[:2]
 
     def start_end_effector(self, base_tag_xy_m) -> np.ndarray:
-        """The target of the start pose: the drawing's start point from the true pivot."""
-        return start_end_effector(self.pivot(base_tag_xy_m))
+        """Where the end-effector is in the start pose (the loop's target): the model's forward
+        kinematics of the start joints (the drawing's: eq. 1 with d3 mid-range)."""
+        if np.array_equal(self.params, NOMINAL_PARAMS):
+            return start_end_effector(base_tag_xy_m)
+        return end_effector_m(self.params, base_tag_xy_m, START_PAN_RAD, START_EXT_MOTOR_RAD)
 
     def goal_for(self, base_tag_xy_m, ee_target_xy_m,
                  previous_pan_rad: float = START_PAN_RAD) -> JointGoal:

@@ -186,11 +186,14 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
 
 
 def true_errors(log: LoopLog, ee_true_at) -> None:
-    """Replace the log's end-effector errors by the simulator's true end-effector minus the
-    target, at every tick's capture time (the camera sees tags, not the end-effector)."""
-    if log.target_xy_m is None or not log.rows:
+    """Replace the log's end-effector errors by the simulator's true end-effector relative to
+    its true position at the first tick (the start pose; docs/design.md conventions), at every
+    tick's capture time: the camera sees tags, not the end-effector, and a loop with wrong
+    kinematics holds the end-effector still somewhere else than where it started."""
+    if not log.rows:
         return
-    err = ee_true_at(log.array()[:, 0]) - log.target_xy_m
+    t = log.array()[:, 0]
+    err = ee_true_at(t) - ee_true_at(t[:1])[0]
     i = LOG_COLUMNS.index("err_dx")
     assert LOG_COLUMNS[i:] == ("err_dx", "err_dy")
     log.rows = [row[:i] + (float(e[0]), float(e[1])) for row, e in zip(log.rows, err)]
