@@ -96,6 +96,8 @@ def main(seeds: int) -> None:
                 for a in "xy":
                     row[f"{name}_nominal_d{a}_mm"] = nom[f"mean_abs_d{a}_cm"] * 10
                     row[f"{name}_calibrated_d{a}_mm"] = calib[f"mean_abs_d{a}_cm"] * 10
+                row[f"{name}_nominal_target_mm"] = nom["target_error_mm"]
+                row[f"{name}_calibrated_target_mm"] = calib["target_error_mm"]
             rows.append(row)
             print(json.dumps(row), flush=True)
     mean = lambda k: float(np.mean([r[k] for r in rows]))  # noqa: E731
@@ -109,11 +111,15 @@ def main(seeds: int) -> None:
           "not absorb the lens distortion at the base tag as the fitted ones do)")
     print(f"  worst |z| of the identified parameters against the seeded truth: "
           f"{max(r['max_abs_z'] for r in rows):.2f}")
+    print("closed loop (true end-effector; Table 4: relative to its true start position)")
     for name in LOOPS:
         for a in "xy":
             n, c = mean(f"{name}_nominal_d{a}_mm"), mean(f"{name}_calibrated_d{a}_mm")
-            print(f"  closed loop {name:<5} mean |d{a}|: nominal {n:.3f} mm, --arm-calibration "
+            print(f"  {name:<5} mean |d{a}|: nominal {n:.3f} mm, --arm-calibration "
                   f"{c:.3f} mm  not worse: {'PASS' if c <= n else 'FAIL'}")
+        n, c = mean(f"{name}_nominal_target_mm"), mean(f"{name}_calibrated_target_mm")
+        print(f"  {name:<5} mean distance from the loop's target: nominal {n:.3f} mm, "
+              f"--arm-calibration {c:.3f} mm")
     print(f"time: {time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU "
           "(this process; the closed loops run in subprocesses)")
 

@@ -173,30 +173,36 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
         bar.close()
         backend.arm.close()
     wall_s = time.perf_counter() - start
+    off_target = None
     if setup.true_error and backend.ee_true_at is not None:
-        true_errors(log, backend.ee_true_at)
+        off_target = true_errors(log, backend.ee_true_at)
     out = summarise(spec, horizon, log, wall_s, setup.score_from_s)
     if setup.true_error:
-        out["error_source"] = "truth" if backend.ee_true_at is not None else "camera"
+        out["error_source"] = "truth" if off_target is not None else "camera"
         out["arm_kinematics"] = setup.arm.source
+    if off_target is not None:
+        scored = log.array()[:, 0] >= setup.score_from_s
+        out["target_error_mm"] = float(np.nanmean(np.hypot(*off_target[scored].T)) * 1e3)
     bus_stats = getattr(arm, "round_trip_stats_ms", None)
     if bus_stats is not None:
         out["bus"] = bus_stats()
     return out
 
 
-def true_errors(log: LoopLog, ee_true_at) -> None:
+def true_errors(log: LoopLog, ee_true_at) -> np.ndarray | None:
     """Replace the log's end-effector errors by the simulator's true end-effector relative to
     its true position at the first tick (the start pose; docs/design.md conventions), at every
     tick's capture time: the camera sees tags, not the end-effector, and a loop with wrong
-    kinematics holds the end-effector still somewhere else than where it started."""
-    if not log.rows:
-        return
-    t = log.array()[:, 0]
-    err = ee_true_at(t) - ee_true_at(t[:1])[0]
+    kinematics holds the end-effector still somewhere else than where it started. Returns the
+    true end-effector minus the loop's target (N,2, m): how far it is from where it is held."""
+    if not log.rows or log.target_xy_m is None:
+        return None
+    ee = ee_true_at(log.array()[:, 0])
+    err = ee - ee[0]
     i = LOG_COLUMNS.index("err_dx")
     assert LOG_COLUMNS[i:] == ("err_dx", "err_dy")
     log.rows = [row[:i] + (float(e[0]), float(e[1])) for row, e in zip(log.rows, err)]
+    return ee - log.target_xy_m
 
 
 def _counted(frames, bar):
