@@ -31,9 +31,10 @@ from stabilizer.arm_calibration import (  # noqa: E402
     report,
     still_poses,
     sweep_poses,
+    track_still,
 )
 from stabilizer.arm_model import NOMINAL_PARAMS, PARAM_NAMES  # noqa: E402
-from stabilizer.replay import track_session  # noqa: E402
+from stabilizer.arm_sweep import SweepDriver  # noqa: E402
 from stabilizer.session_reader import read_session  # noqa: E402
 
 TARGET_CALIBRATED_MM = 0.3
@@ -50,9 +51,10 @@ def sweep(path: Path, build_seed: int, seed: int, n: int):
     """Record a sweep of the as-built arm and return its still poses."""
     cfg = SimConfig(motion="none", seed=seed, camera="render", blur=False,
                     as_built=as_built(build_seed))
-    record_sweep(path, cfg, sweep_poses(n, seed), force=True)
+    record_sweep(path, cfg, SweepDriver(sweep_poses(n, seed), 1.0 / cfg.camera_rate_hz),
+                 force=True)
     session = read_session(path)
-    return still_poses(session.motors, track_session(session), session.truth, str(path))
+    return still_poses(session.motors, track_still(session), session.truth, str(path))
 
 
 def true_params(build_seed: int) -> np.ndarray:

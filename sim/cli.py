@@ -184,10 +184,11 @@ def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, no
               help="number of poses (Latin hypercube over pan +/-0.6 rad and the extension)")
 @as_built_option
 @clikit.seed_option()
-@click.option("--settle", "settle_s", type=FiniteFloat(0.25, 10.0), default=None,
-              help="seconds each pose is held before its frames count [default: 1.0]")
-@click.option("--frames-per-pose", type=click.IntRange(2, 100), default=None,
-              help="frames kept per pose [default: 5]")
+@click.option("--settle", "settle_s", type=FiniteFloat(0.25, 10.0), default=0.5,
+              show_default=True, help="seconds each pose is held after the encoders reach it, "
+                                      "before its frames count")
+@click.option("--frames-per-pose", type=click.IntRange(2, 100), default=5, show_default=True,
+              help="frames kept per pose")
 @click.option("--noise", type=FiniteFloat(0.0, 50.0), default=2.0, show_default=True,
               help="sensor noise, grey levels (std)")
 @clikit.force_option
@@ -197,8 +198,9 @@ def sweep(output, n_poses, as_built_seed, seed, settle_s, frames_per_pose, noise
     from tqdm import tqdm
 
     from sim.backend import SimConfig
-    from sim.runs import SWEEP_FRAMES_PER_POSE, SWEEP_SETTLE_S, record_sweep
+    from sim.runs import record_sweep
     from stabilizer.arm_calibration import sweep_poses
+    from stabilizer.arm_sweep import SweepDriver
     from stabilizer.session_meta import SessionError
     from stabilizer.session_writer import check_replaceable
 
@@ -211,13 +213,11 @@ def sweep(output, n_poses, as_built_seed, seed, settle_s, frames_per_pose, noise
     poses = sweep_poses(n_poses, seed)
     cfg = SimConfig(motion="none", seed=seed, camera="render", blur=False, noise_grey=noise,
                     as_built=_as_built(as_built_seed))
+    driver = SweepDriver(poses, 1.0 / cfg.camera_rate_hz, settle_s, frames_per_pose)
     bar = tqdm(total=n_poses, unit="pose", file=sys.stderr, disable=not sys.stderr.isatty())
     try:
         with bar:
-            sim = record_sweep(output, cfg, poses, force,
-                               SWEEP_SETTLE_S if settle_s is None else settle_s,
-                               SWEEP_FRAMES_PER_POSE if frames_per_pose is None
-                               else frames_per_pose, lambda k: bar.update(k - bar.n))
+            sim = record_sweep(output, cfg, driver, force, lambda k: bar.update(k - bar.n))
     except (SessionError, ValueError) as exc:
         raise BadInput(str(exc)) from None
     faults = sorted({s.fault for s in sim.bus_log if s.fault})

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from sim.backend import SimBackend, SimConfig, make_sim
+from stabilizer.arm_sweep import SweepDriver
 from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP
 from stabilizer.kinematics import (
     EXT_MOTOR_RANGE_RAD,
@@ -178,37 +179,24 @@ def record_session(out: Path, cfg: SimConfig, hold_motors: bool, step: tuple[str
     return sim
 
 
-SWEEP_SETTLE_S = 1.0
-"""A sweep holds each pose this long before the frames it keeps (the servos overshoot and
-creep for ~0.8 s with unlimited profile velocity; stabilizer.arm_calibration needs STILL_S of
-standstill)."""
-SWEEP_FRAMES_PER_POSE = 5
 
-
-def record_sweep(out: Path, cfg: SimConfig, poses: np.ndarray, force: bool,
-                 settle_s: float = SWEEP_SETTLE_S, frames_per_pose: int = SWEEP_FRAMES_PER_POSE,
+def record_sweep(out: Path, cfg: SimConfig, driver: SweepDriver, force: bool,
                  progress: Callable[[int], None] | None = None) -> SimBackend:
-    """An arm-calibration sweep (stabilizer.arm_calibration): drive the servos to each
-    (pan, DoF-3 motor) goal of `poses`, hold it for settle_s plus frames_per_pose frames, and
-    record the session (video, frames.csv, motors.csv at the bus samples, truth.csv)."""
-    period = 1.0 / cfg.camera_rate_hz
-    dwell_s = settle_s + (frames_per_pose + 0.5) * period
-    cfg.duration_s = len(poses) * dwell_s + 0.5
+    """An arm-calibration sweep (stabilizer.arm_sweep) on the simulator, recorded as a session
+    (video, frames.csv, motors.csv at the 50 Hz bus samples, truth.csv)."""
+    cfg.duration_s = driver.max_duration_s()
     cfg.motion, cfg.torque_on = "none", True
     sim = make_sim(cfg)
-    meta = sim.session_metadata(notes=f"sim sweep: {len(poses)} poses, settle {settle_s:g} s, "
-                                      f"{frames_per_pose} frames each, seed {cfg.seed}.")
+    meta = sim.session_metadata(notes=f"sim sweep: {len(driver.poses)} poses, settle "
+                                      f"{driver.settle_s:g} s, {driver.frames_per_pose} "
+                                      f"frames each, seed {cfg.seed}.")
+    visited: list[int] = []
     with SessionWriter(out, meta, force=force) as writer:
-        k, next_s = 0, 0.0
-        for _ in record_frames(sim.camera.frames(), writer,
-                               truth_at=lambda t_s: sim.truth.at(t_s)[:2]):
-            if sim.t_s >= next_s:
-                if k == len(poses):
-                    break
-                sim.arm.send(JointGoal(float(poses[k, 0]), float(poses[k, 1])))
-                k, next_s = k + 1, sim.t_s + dwell_s
-                if progress is not None:
-                    progress(k)
+        frames = record_frames(sim.camera.frames(), writer,
+                               truth_at=lambda t_s: sim.truth.at(t_s)[:2])
+        for _ in driver.drive(frames, sim.arm, visited):
+            if progress is not None:
+                progress(len(visited))
         for s in sim.bus_log[1:]:
             writer.add_motors(s.t_s, s.goal_pan, s.present_pan, s.goal_ext, s.present_ext)
     return sim

@@ -107,6 +107,51 @@ class SweepPoses:
         return self.ee_tag_xy_m - self.base_tag_xy_m
 
 
+def still_goals(motors: dict[str, np.ndarray], t_s: np.ndarray) -> list[tuple | None]:
+    """Per capture time, the (pan, ext) goal being held if both joints stood still for STILL_S
+    before it (motors.csv), else None."""
+    mt = motors["t"]
+    cols = [motors[c] for c in ("goal_pan", "present_pan", "goal_ext", "present_ext")]
+    tol = STILL_TICKS * RAD_PER_TICK + 1e-9
+    out: list[tuple | None] = []
+    for t in t_s:
+        i = int(np.searchsorted(mt, t, side="right")) - 1
+        j = int(np.searchsorted(mt, t - STILL_S, side="left"))
+        if i < 0 or j < 0 or mt[i] - mt[j] < STILL_S - 0.03:
+            out.append(None)
+            continue
+        still = all(np.ptp(c[j:i + 1]) <= tol for c in cols)
+        out.append((float(cols[0][i]), float(cols[2][i])) if still else None)
+    return out
+
+
+def track_still(session) -> TrackedSession:
+    """Track the tags in the frames a sweep held still only (the rest stay NaN): the moves are
+    most of a sweep's video and tell the calibration nothing."""
+    from stabilizer.replay import observe_all, tracker_for_session
+
+    if session.motors is None:
+        raise ArmCalibrationError(f"{session.path}: no motors.csv; an arm sweep needs the "
+                                  "encoder readings (record it with `sim sweep` or "
+                                  "`stabilize --arm-sweep`)")
+    keep = np.array([g is not None for g in still_goals(session.motors, session.frame_t_s)])
+    if not keep.any():
+        raise ArmCalibrationError(f"{session.path}: the joints never stood still for "
+                                  f"{STILL_S:g} s: not a sweep")
+    tracker = tracker_for_session(session)
+    obs = observe_all((f for f in session.frames() if keep[f.index]), tracker)
+    base = np.full((len(keep), 2), np.nan)
+    ee = np.full((len(keep), 2), np.nan)
+    idx = np.flatnonzero(keep)
+    for k, o in zip(idx, obs):
+        if o.base_xy_m is not None:
+            base[k] = o.base_xy_m
+        if o.ee_xy_m is not None:
+            ee[k] = o.ee_xy_m
+    return TrackedSession(np.asarray(session.frame_t_s, float), base, ee,
+                          frozenset(i for o in obs for i in o.seen_ids))
+
+
 def still_poses(motors: dict[str, np.ndarray] | None, tracked: TrackedSession,
                 truth: dict[str, np.ndarray] | None = None, name: str = "session") -> SweepPoses:
     """Group the frames captured while both joints stood still into poses: per pose the
@@ -116,17 +161,8 @@ def still_poses(motors: dict[str, np.ndarray] | None, tracked: TrackedSession,
                                   "readings (record it with `sim sweep` or with the servos on)")
     mt = motors["t"]
     cols = [motors[c] for c in ("goal_pan", "present_pan", "goal_ext", "present_ext")]
-    tol = STILL_TICKS * RAD_PER_TICK + 1e-9
     seen = np.all(np.isfinite(tracked.base_xy_m), 1) & np.all(np.isfinite(tracked.ee_xy_m), 1)
-    goal: list[tuple | None] = []
-    for t in tracked.t_s:
-        i = int(np.searchsorted(mt, t, side="right")) - 1
-        j = int(np.searchsorted(mt, t - STILL_S, side="left"))
-        if i < 0 or j < 0 or mt[i] - mt[j] < STILL_S - 0.03:
-            goal.append(None)
-            continue
-        still = all(np.ptp(c[j:i + 1]) <= tol for c in cols)
-        goal.append((float(cols[0][i]), float(cols[2][i])) if still else None)
+    goal = still_goals(motors, tracked.t_s)
     groups: list[list[int]] = []
     for k, key in enumerate(goal):
         if key is None or not seen[k]:

@@ -8,12 +8,14 @@ import json
 from pathlib import Path
 
 import click
+import numpy as np
 
 import clikit
 from stabilizer import arm_calibration as ac
 from stabilizer.arm_model import PARAM_NAMES
-from stabilizer.replay import ReplayError, track_session
+from stabilizer.replay import ReplayError
 from stabilizer.session_meta import SessionError
+from stabilizer.session_writer import SessionWriter, record_frames
 from sysid.kincal.propagate import MC_DRAWS
 
 
@@ -30,7 +32,7 @@ def calibrate_arm_command(session_path: Path, save_path: Path | None, residual: 
                                      f"({', '.join(PARAM_NAMES)})")
     try:
         session = open_session(session_path)
-        tracked = track_session(session)
+        tracked = ac.track_still(session)
     except (SessionError, ReplayError) as exc:
         raise ac.ArmCalibrationError(str(exc)) from None
     poses = ac.still_poses(session.motors, tracked, session.truth, str(session_path))
@@ -92,3 +94,54 @@ def human(r: dict, save: Path | None) -> str:
     if save is not None:
         lines.append(f"wrote {save}")
     return "\n".join(lines)
+
+
+def arm_sweep_command(options, n_poses: int, seed: int, record: Path | None, force: bool,
+                      as_json: bool) -> int:
+    """`stabilize --arm-sweep N --record DIR`: drive the backend's servos (simulator or real)
+    over an N-pose sweep (stabilizer.arm_sweep) and record it for --arm."""
+    from dataclasses import replace
+
+    from stabilizer.arm_sweep import SweepDriver
+    from stabilizer.backends import BackendError, make_backend
+
+    if record is None:
+        raise clikit.BadInput("--arm-sweep N needs --record DIR (the session to calibrate from)")
+    poses = ac.sweep_poses(n_poses, seed)
+    try:
+        probe = make_backend(replace(options, duration_s=1.0))
+        probe.arm.close()
+        driver = SweepDriver(poses, probe.frame_period_s)
+        backend = make_backend(replace(options, duration_s=driver.max_duration_s()))
+    except BackendError as exc:
+        raise clikit.BadInput(str(exc)) from None
+    if backend.metadata is None:
+        raise clikit.BadInput("this backend cannot record sessions")
+    visited: list[int] = []
+
+    def motors_after(frame):
+        state = backend.arm.read()
+        goal = poses[visited[-1]] if visited else (np.nan, np.nan)
+        return goal[0], state.pan_rad, goal[1], state.ext_motor_rad
+
+    truth_at = None
+    if backend.base_true_m is not None and backend.ee_true_at is not None:
+        def truth_at(t_s):
+            return backend.base_true_m(t_s), backend.ee_true_at(t_s)
+    try:
+        # the writer commits when the sweep ends (the frame source may run on)
+        with SessionWriter(record, backend.metadata, force=force) as writer:
+            frames = record_frames(backend.frames(), writer, truth_at, motors_after)
+            n_frames = sum(1 for _ in driver.drive(frames, backend.arm, visited))
+    except SessionError as exc:
+        raise clikit.BadInput(str(exc)) from None
+    finally:
+        backend.arm.close()
+    out = {"record": str(record), "poses": n_poses, "visited": len(visited),
+           "frames": n_frames, "seed": seed}
+    click.echo(json.dumps(out) if as_json else
+               f"sweep of {len(visited)}/{n_poses} poses, {n_frames} frames -> {record}; "
+               f"calibrate with: stabilize-calibrate --arm {record} --save arm.json")
+    if len(visited) < n_poses:
+        raise clikit.FailedCheck(f"the camera stopped after {len(visited)} of {n_poses} poses")
+    return 0

@@ -117,6 +117,10 @@ def evaluate(path: Path, tracked, as_json: bool, plot_path: Path | None) -> int:
 def run(o: dict) -> int:
     """The command's body over its validated options."""
     check_combinations(o)
+    if o["arm_sweep"] is not None:
+        from stabilizer.arm_cli import arm_sweep_command
+        return arm_sweep_command(backend_options(o), o["arm_sweep"], o["seed"], o["record_dir"],
+                                 o["force"], o["as_json"])
     models = ex.load_models(o["model_path"], o["pan_model_path"])
     options = backend_options(o)
     replay = None
@@ -227,6 +231,9 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
 @click.option("--arm-calibration", "arm_calibration", type=click.Path(path_type=Path),
               default=None, help="arm calibration (stabilize-calibrate --arm --save) for IK, "
               "target and measured end-effector; sim: errors on the true end-effector")
+@click.option("--arm-sweep", "arm_sweep", type=click.IntRange(1, 2000), default=None,
+              metavar="N", help="instead: drive the servos over an N-pose calibration sweep "
+              "and --record it (for stabilize-calibrate --arm; sim: add --motion none)")
 @click.option("--compare", is_flag=True,
               help="run none, the chosen predictor and oracle on the identical disturbance")
 @click.option("--replay", "replay_path", type=click.Path(path_type=Path),
