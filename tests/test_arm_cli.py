@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from sim.as_built import as_built
@@ -91,3 +92,23 @@ def test_bad_inputs_exit_2_with_one_line(sweep_dir, tmp_path, capsys):
         assert code == 2 and err.count("\n") == 1 and out == "", (args, err)
     assert "not an arm calibration file" in run(capsys, stabilize_main, "--duration", 2,
                                                 "--arm-calibration", not_arm)[2]
+
+
+def test_stabilize_drives_a_sweep_on_its_backend(tmp_path, capsys):
+    rec = tmp_path / "sweep"
+    code, out, err = run(capsys, stabilize_main, "--arm-sweep", 6, "--motion", "none",
+                         "--as-built", BUILD, "--seed", 4, "--record", rec, "--json")
+    assert code == 0, err
+    assert json.loads(out)["visited"] == 6
+    from stabilizer.arm_calibration import still_poses, sweep_poses, track_still
+    from stabilizer.session_reader import read_session
+
+    session = read_session(rec)
+    poses = still_poses(session.motors, track_still(session), session.truth)
+    goals = sweep_poses(6, 4)
+    assert len(poses) >= 5
+    # every still pose is one of the sweep's goals, read back by the encoders within ticks
+    dist = np.abs(poses.pan_rad[:, None] - goals[None, :, 0]).min(axis=1)
+    assert np.all(dist < 5 * 2 * np.pi / 4096)
+    code, out, err = run(capsys, stabilize_main, "--arm-sweep", 6, "--duration", 2)
+    assert code == 2 and "--record" in err
