@@ -24,6 +24,7 @@ from scipy.stats import norm
 
 from clikit import BadInput, FailedCheck, InputFileError
 from stabilizer.arm_model import (
+    NOMINAL_ARM,
     NOMINAL_PARAMS,
     PARAM_NAMES,
     PARAM_UNITS,
@@ -382,6 +383,11 @@ def report(cal: ArmCalibration, poses: SweepPoses, session: str, mc: dict | None
                                 "simulator's truth.csv, on the sweep's own poses"}
     out.update(cal.extra)
     return out
+
+
+def arm_model(path: str | Path | None) -> ArmModel:
+    """The loop's kinematics: the drawing's (None) or a calibration file's."""
+    return NOMINAL_ARM if path is None else load_arm_calibration(path)
 
 
 def load_arm_calibration(path: str | Path) -> ArmModel:

@@ -56,6 +56,15 @@ class BackendOptions:
     rate; the predictor's training data is sampled at it. A live camera has its own rate."""
     as_built: int | None = None
     """Simulator: the seed of an as-built arm (sim.as_built); None: the drawing's arm."""
+    arm_calibration: Path | None = None
+    """The arm's calibrated build (stabilize-calibrate --arm) for the loop's kinematics."""
+
+    @property
+    def true_error(self) -> bool:
+        """Score the simulator's true end-effector, not the camera's tag (as-built arm or a
+        calibrated build: the tags are not the end-effector)."""
+        return self.kind == "sim" and (self.as_built is not None
+                                       or self.arm_calibration is not None)
 
 
 class PassThroughTracker:

@@ -20,7 +20,6 @@ from clikit import BadInput
 from stabilizer import experiment as ex
 from stabilizer import report
 from stabilizer.arm_calibration import load_arm_calibration
-from stabilizer.arm_model import NOMINAL_ARM
 from stabilizer.backends import BackendOptions
 from stabilizer.csv_table import format_csv
 from stabilizer.dynamixel_backend import BusFault
@@ -90,8 +89,11 @@ def check_combinations(o: dict) -> None:
         raise BadInput("--horizon auto needs --model MODEL.json (its delay_s)")
     if o["as_built"] is not None and o["backend"] != "sim":
         raise BadInput("--as-built is a simulator option (--backend sim)")
-    if o["arm_calibration"] is not None and (o["preview"] or o["mpc"]):
-        raise BadInput("--arm-calibration works with the eq.-1 IK; not with --preview or --mpc")
+    if o["arm_calibration"] is not None:
+        if o["preview"] or o["mpc"]:
+            raise BadInput("--arm-calibration works with the eq.-1 IK; not with --preview or "
+                           "--mpc")
+        load_arm_calibration(o["arm_calibration"])      # refuse a file that does not fit now
 
 
 def backend_options(o: dict) -> BackendOptions:
@@ -100,7 +102,7 @@ def backend_options(o: dict) -> BackendOptions:
                           camera=o["camera"], duration_s=o["duration_s"], scale=o["scale"],
                           port=o["port"], baud=o["baud"], ids=tuple(o["ids"]),
                           camera_device=o["camera_device"], calibration=o["calibration"],
-                          as_built=o["as_built"])
+                          as_built=o["as_built"], arm_calibration=o["arm_calibration"])
 
 
 def evaluate(path: Path, tracked, as_json: bool, plot_path: Path | None) -> int:
@@ -134,12 +136,8 @@ def run(o: dict) -> int:
                  and fit_on is None)
     training, rate_hz, options, score_from_s = ex.prepare(options, needs_fit, o["fit_s"],
                                                           fit_on, replay)
-    arm = NOMINAL_ARM if o["arm_calibration"] is None else \
-        load_arm_calibration(o["arm_calibration"])
     setup = ex.Setup(options, training, rate_hz, models, o["hold_timeout_s"],
-                     (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s, arm=arm,
-                     true_error=options.kind == "sim" and (o["as_built"] is not None
-                                                           or o["arm_calibration"] is not None))
+                     (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s)
     user, specs = ex.run_specs(o["predict_name"], o["horizon"], o["preview"], o["mpc"],
                                o["compare"])
     runs = ex.run_all(user, specs, setup, o["record_dir"], o["force"])

@@ -22,7 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from clikit import BadInput, FailedCheck
-from stabilizer.arm_model import NOMINAL_ARM, ArmModel
+from stabilizer.arm_calibration import arm_model
 from stabilizer.backends import (
     BackendError,
     BackendOptions,
@@ -116,9 +116,6 @@ class Setup:
     drop: tuple[float, int] = (0.0, 1)
     predictor_file: Path | None = None
     score_from_s: float = 0.0
-    arm: ArmModel = NOMINAL_ARM
-    true_error: bool = False
-    """Score the simulator's true end-effector, not the camera's (as-built arm, calibration)."""
 
 
 def progress_bar(total: int, label: str):
@@ -158,9 +155,10 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
                                   seed=setup.options.seed + 7)
     horizon = resolve_horizon(spec, setup.models, backend.frame_period_s)
     predictor = _predictor(spec, setup, horizon, backend)
-    config = LoopConfig(horizon, setup.hold_timeout_s,
+    arm_kinematics = arm_model(setup.options.arm_calibration)
+    config = LoopConfig(horizon, setup.hold_timeout_s, arm_kinematics,
                         shaper=_shaper(spec, setup.models, backend.frame_period_s),
-                        ee_target_xy_m=backend.ee_target_xy_m, arm=setup.arm)
+                        ee_target_xy_m=backend.ee_target_xy_m)
     frames = backend.frames()
     if record is not None:
         frames = backend.recording(frames, record, force)
@@ -174,18 +172,18 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
         backend.arm.close()
     wall_s = time.perf_counter() - start
     off_target = None
-    if setup.true_error and backend.ee_true_at is not None:
+    if setup.options.true_error and backend.ee_true_at is not None:
         off_target = true_errors(log, backend.ee_true_at)
     out = summarise(spec, horizon, log, wall_s, setup.score_from_s)
-    if setup.true_error:
-        out["error_source"] = "truth" if off_target is not None else "camera"
-        out["arm_kinematics"] = setup.arm.source
-    if off_target is not None:
-        scored = log.array()[:, 0] >= setup.score_from_s
-        out["target_error_mm"] = float(np.nanmean(np.hypot(*off_target[scored].T)) * 1e3)
     bus_stats = getattr(arm, "round_trip_stats_ms", None)
     if bus_stats is not None:
         out["bus"] = bus_stats()
+    if setup.options.true_error:
+        out["error_source"] = "truth" if off_target is not None else "camera"
+        out["arm_kinematics"] = arm_kinematics.source
+    if off_target is not None:
+        scored = log.array()[:, 0] >= setup.score_from_s
+        out["target_error_mm"] = float(np.nanmean(np.hypot(*off_target[scored].T)) * 1e3)
     return out
 
 

@@ -56,10 +56,10 @@ class LoopConfig:
 
     horizon: Horizon = Horizon(2, 2)
     hold_timeout_s: float = 0.5
-    ee_target_xy_m: tuple[float, float] | None = None
-    shaper: GoalShaper | None = None
     arm: ArmModel = NOMINAL_ARM
     """Kinematics of IK, target and measured end-effector (--arm-calibration)."""
+    ee_target_xy_m: tuple[float, float] | None = None
+    shaper: GoalShaper | None = None
 
 
 @dataclass
@@ -116,6 +116,8 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
     last_base = None
     holding = False
     fault = None
+    # the kinematics in use: the drawing's, or a calibrated build (--arm-calibration)
+    goal_for, start_end_effector = config.arm.goal_for, config.arm.start_end_effector
 
     def event(text: str) -> None:
         log.events.append(text)
@@ -131,7 +133,7 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
         if base_seen:
             last_base_t, last_base = t, np.asarray(obs.base_xy_m, float)
             if target is None:
-                target = config.arm.start_end_effector(last_base)
+                target = start_end_effector(last_base)
 
         lost = last_base_t is None or t - last_base_t > config.hold_timeout_s
         if lost and not holding and last_base_t is not None:
@@ -150,8 +152,8 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
             if config.shaper is not None:
                 raw = config.shaper.shape(predicted, target, previous_pan, config.horizon)
             else:
-                raw = JointGoal(config.arm.goal_for(p_pan, target, previous_pan).pan_rad,
-                                config.arm.goal_for(p_ext, target, previous_pan).ext_motor_rad)
+                raw = JointGoal(goal_for(p_pan, target, previous_pan).pan_rad,
+                                goal_for(p_ext, target, previous_pan).ext_motor_rad)
             goal, clamped = clamp_goal(raw)
             if np.isfinite(goal.pan_rad) and np.isfinite(goal.ext_motor_rad):
                 actuators.send(goal)
