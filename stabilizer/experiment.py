@@ -149,14 +149,14 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
     with setup_errors():
         backend = make_backend(setup.options)
     arm = backend.arm
+    kinematics = arm_model(setup.options.arm_calibration)
     tracker = backend.tracker
     if setup.drop[0] > 0:
         tracker = DroppingTracker(tracker, setup.drop[0], setup.drop[1],
                                   seed=setup.options.seed + 7)
     horizon = resolve_horizon(spec, setup.models, backend.frame_period_s)
     predictor = _predictor(spec, setup, horizon, backend)
-    arm_kinematics = arm_model(setup.options.arm_calibration)
-    config = LoopConfig(horizon, setup.hold_timeout_s, arm_kinematics,
+    config = LoopConfig(horizon, setup.hold_timeout_s,
                         shaper=_shaper(spec, setup.models, backend.frame_period_s),
                         ee_target_xy_m=backend.ee_target_xy_m)
     frames = backend.frames()
@@ -166,7 +166,8 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
     start = time.perf_counter()
     try:
         with setup_errors():
-            log = run_loop(_counted(frames, bar), tracker, predictor, backend.arm, config)
+            log = run_loop(_counted(frames, bar), tracker, predictor, backend.arm,
+                           replace(config, arm=kinematics))
     finally:
         bar.close()
         backend.arm.close()
@@ -180,7 +181,7 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
         out["bus"] = bus_stats()
     if setup.options.true_error:
         out["error_source"] = "truth" if off_target is not None else "camera"
-        out["arm_kinematics"] = arm_kinematics.source
+        out["arm_kinematics"] = kinematics.source
     if off_target is not None:
         scored = log.array()[:, 0] >= setup.score_from_s
         out["target_error_mm"] = float(np.nanmean(np.hypot(*off_target[scored].T)) * 1e3)

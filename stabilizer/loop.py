@@ -109,6 +109,8 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
              actuators: Actuators, config: LoopConfig = LoopConfig(),
              say: TextIO | None = sys.stderr) -> LoopLog:
     """Run the stabilizer over `frames` until they end; return the per-tick log."""
+    # the kinematics in use: the drawing's, or a calibrated build (--arm-calibration)
+    goal_for, start_end_effector = config.arm.goal_for, config.arm.start_end_effector
     log = LoopLog()
     target = None if config.ee_target_xy_m is None else np.asarray(config.ee_target_xy_m, float)
     last_goal: JointGoal | None = None
@@ -116,8 +118,6 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
     last_base = None
     holding = False
     fault = None
-    # the kinematics in use: the drawing's, or a calibrated build (--arm-calibration)
-    goal_for, start_end_effector = config.arm.goal_for, config.arm.start_end_effector
 
     def event(text: str) -> None:
         log.events.append(text)
