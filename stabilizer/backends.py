@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from predict.paper import N_TRAIN, PAPER_RATE_HZ
+from stabilizer.arm_calibration import arm_model
+from stabilizer.arm_model import ArmModel
 from stabilizer.dynamixel_table import PROFILE_VELOCITY_LIMITS
 from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
 from stabilizer.session_meta import SessionMeta
@@ -58,6 +60,10 @@ class BackendOptions:
     """Simulator: the seed of an as-built arm (sim.as_built); None: the drawing's arm."""
     arm_calibration: Path | None = None
     """The arm's calibrated build (stabilize-calibrate --arm) for the loop's kinematics."""
+
+    def arm_kinematics(self) -> ArmModel:
+        """The loop's kinematics: the drawing's, or the calibrated build of arm_calibration."""
+        return arm_model(self.arm_calibration)
 
     @property
     def true_error(self) -> bool:

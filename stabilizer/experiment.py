@@ -22,7 +22,6 @@ import numpy as np
 from tqdm import tqdm
 
 from clikit import BadInput, FailedCheck
-from stabilizer.arm_calibration import arm_model
 from stabilizer.backends import (
     BackendError,
     BackendOptions,
@@ -149,7 +148,7 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
     with setup_errors():
         backend = make_backend(setup.options)
     arm = backend.arm
-    kinematics = arm_model(setup.options.arm_calibration)
+    kinematics = setup.options.arm_kinematics()
     tracker = backend.tracker
     if setup.drop[0] > 0:
         tracker = DroppingTracker(tracker, setup.drop[0], setup.drop[1],
