@@ -28,12 +28,13 @@ from sim.runs import record_sweep  # noqa: E402
 from stabilizer.arm_calibration import (  # noqa: E402
     calibrate_arm,
     ee_errors_m,
+    monte_carlo,
     report,
     still_poses,
     sweep_poses,
     track_still,
 )
-from stabilizer.arm_model import NOMINAL_PARAMS, PARAM_NAMES  # noqa: E402
+from stabilizer.arm_model import NOMINAL_PARAMS, PARAM_NAMES, end_effector_m  # noqa: E402
 from stabilizer.arm_sweep import SweepDriver  # noqa: E402
 from stabilizer.session_reader import read_session  # noqa: E402
 
@@ -83,6 +84,10 @@ def main(seeds: int) -> None:
             cal = calibrate_arm(train)
             arm = Path(tmp) / f"arm{s}.json"
             arm.write_text(json.dumps(report(cal, train, "bench", None)))
+            mc = monte_carlo(cal, held.pan_rad, held.ext_motor_rad, seed=s)
+            e = end_effector_m(cal.params, held.base_tag_xy_m, held.pan_rad,
+                               held.ext_motor_rad) - held.true_ee_xy_m
+            inside = np.abs(e) <= mc["k_normal"] * np.array(mc["u_total_m"])
             truth = true_params(s)
             idx = [PARAM_NAMES.index(n) for n in cal.identifiable]
             z = (cal.params[idx] - truth[idx]) / cal.std[idx]
@@ -90,7 +95,11 @@ def main(seeds: int) -> None:
                    "nominal_mm": float(ee_errors_m(NOMINAL_PARAMS, held).mean() * 1e3),
                    "calibrated_mm": float(ee_errors_m(cal.params, held).mean() * 1e3),
                    "true_params_mm": float(ee_errors_m(truth, held).mean() * 1e3),
-                   "max_abs_z": float(np.max(np.abs(z))), "condition": cal.condition_number}
+                   "max_abs_z": float(np.max(np.abs(z))), "condition": cal.condition_number,
+                   "u_param_mm": [v * 1e3 for v in mc["u_m"]],
+                   "u_total_mm": [v * 1e3 for v in mc["u_total_m"]],
+                   "held_out_rms_mm": np.sqrt(np.mean(e ** 2, axis=0) * 1e6).tolist(),
+                   "inside_95": int(inside.sum()), "axis_cases": int(inside.size)}
             for name, extra in LOOPS.items():
                 base = ["--as-built", str(s), "--seed", str(s), *extra]
                 nom, calib = loop(base), loop([*base, "--arm-calibration", str(arm)])
@@ -111,6 +120,12 @@ def main(seeds: int) -> None:
           f"{'PASS' if mean('calibrated_mm') <= TARGET_CALIBRATED_MM else 'FAIL'}")
     print(f"  the seeded build's own parameters {mean('true_params_mm'):.3f} mm mean (they do "
           "not absorb the lens distortion at the base tag as the fitted ones do)")
+    cover = sum(r["inside_95"] for r in rows) / sum(r["axis_cases"] for r in rows)
+    print(f"  95 % coverage of the held-out true end-effector per axis by u_total (parameters "
+          f"+ fit residual): {100 * cover:.1f} % (u_param alone "
+          f"{np.mean([r['u_param_mm'] for r in rows]):.3f} mm, u_total "
+          f"{np.mean([r['u_total_mm'] for r in rows]):.3f} mm, held-out RMS "
+          f"{np.mean([r['held_out_rms_mm'] for r in rows]):.3f} mm)")
     print(f"  worst |z| of the identified parameters against the seeded truth: "
           f"{max(r['max_abs_z'] for r in rows):.2f}")
     print("closed loop (true end-effector; Table 4: relative to its true start position)")

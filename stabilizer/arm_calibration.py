@@ -305,7 +305,9 @@ def monte_carlo(cal: ArmCalibration, pan_rad, ext_motor_rad, draws: int = MC_DRA
                 seed: int = 0) -> dict:
     """Uncertainty of the end-effector relative to the base tag from the parameter covariance:
     per axis (x, y) the Monte Carlo standard uncertainty u, the expanded U = k u of the
-    central LEVEL interval and the linearised u (J Sigma J^T), RMS over the poses (m)."""
+    central LEVEL interval and the linearised u (J Sigma J^T), RMS over the poses (m); and
+    u_total with the fit's residual (what a new pose carries: encoder ticks, backlash, lens
+    distortion, tracker noise - the per-pose tag-offset scatter)."""
     rng = np.random.default_rng(seed)
     w, v = np.linalg.eigh(cal.cov)
     factor = v * np.sqrt(np.clip(w, 0.0, None))
@@ -322,7 +324,9 @@ def monte_carlo(cal: ArmCalibration, pan_rad, ext_motor_rad, draws: int = MC_DRA
     return {"draws": draws, "seed": seed, "level": LEVEL, "u_m": rms(u),
             "U_m": (np.mean(k, axis=0) * np.array(rms(u))).tolist(),
             "k": np.mean(k, axis=0).tolist(), "u_linearised_m": rms(lin),
-            "u_residual_m": res_u.tolist(), "k_normal": float(norm.ppf(0.5 + LEVEL / 2))}
+            "u_residual_m": res_u.tolist(),
+            "u_total_m": np.hypot(rms(u), res_u).tolist(),
+            "k_normal": float(norm.ppf(0.5 + LEVEL / 2))}
 
 
 def _ee_jacobian(params: np.ndarray, pan, ext, h: float = 1e-7) -> np.ndarray:

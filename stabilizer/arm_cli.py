@@ -81,7 +81,8 @@ def human(r: dict, save: Path | None) -> str:
                      f"u {u['u_m'][0] * 1e3:.3f} / {u['u_m'][1] * 1e3:.3f} mm (linearised "
                      f"{u['u_linearised_m'][0] * 1e3:.3f} / {u['u_linearised_m'][1] * 1e3:.3f}),"
                      f" U {u['U_m'][0] * 1e3:.3f} / {u['U_m'][1] * 1e3:.3f} mm at "
-                     f"{100 * u['level']:.0f} %")
+                     f"{100 * u['level']:.0f} %; with the fit residual u "
+                     f"{u['u_total_m'][0] * 1e3:.3f} / {u['u_total_m'][1] * 1e3:.3f} mm")
     t = r.get("truth")
     if t:
         lines.append(f"truth (simulator): end-effector error nominal {t['nominal_mean_mm']:.3f} "
