@@ -1,4 +1,5 @@
-"""`sim` command line: step tests (`sim step`) and recorded camera sessions (`sim record`).
+"""`sim` command line: step tests (`sim step`), recorded camera sessions (`sim record`) and
+arm-calibration sweeps (`sim sweep`, optionally of a seeded as-built arm).
 
 Exit codes (docs/design.md, `clikit.errors`): 0 ok, 2 bad input or usage (one line on
 stderr), 3 the run finished but failed its own checks (e.g. a servo fault during the run),
@@ -39,7 +40,8 @@ as_built_option = click.option(
 
 
 @click.group(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG),
-             help="Simulator of the wearable arm: step tests and recorded camera sessions.")
+             help="Simulator of the wearable arm: step tests, recorded camera sessions and "
+                  "arm-calibration sweeps.")
 def cli() -> None:
     pass
 

@@ -5,6 +5,9 @@ Procedure: lay at least four tags of the tracker's family flat at the height the
 move in, measure their centres in the plane frame (x right, y forward, metres), capture one
 frame, run `stabilize-calibrate FRAME --tag ID:X,Y ...`. With five or more tags the fit is
 over-determined and its residual is checked; a bad residual exits 3 (`clikit.errors`).
+
+`stabilize-calibrate --arm SESSION --save arm.json` calibrates the arm's build from a recorded
+sweep instead (stabilizer.arm_cli, stabilizer.arm_calibration).
 """
 
 from __future__ import annotations
@@ -111,7 +114,8 @@ def _first_frame(source: str) -> np.ndarray:
 @click.option("--arm", "arm_session", type=click.Path(path_type=Path), default=None,
               metavar="SESSION",
               help="Instead: calibrate the arm's build (horn, base tag, pinion, extension "
-                   "zero) from a recorded sweep session (sim sweep); see --save.")
+                   "zero) from a recorded sweep session (sim sweep, stabilize --arm-sweep); "
+                   "see --save.")
 @click.option("--save", "save_path", type=click.Path(path_type=Path), default=None,
               help="--arm: write the arm calibration (arm.json) for stabilize --arm-calibration.")
 @click.option("--residual", type=click.Choice(["none", "forest"]), default="none",
