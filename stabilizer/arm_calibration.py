@@ -159,7 +159,8 @@ def still_poses(motors: dict[str, np.ndarray] | None, tracked: TrackedSession,
     encoders and the median of the tags over its frames (both tags seen)."""
     if motors is None:
         raise ArmCalibrationError(f"{name}: no motors.csv; an arm sweep needs the encoder "
-                                  "readings (record it with `sim sweep` or with the servos on)")
+                                  "readings (record it with `sim sweep` or "
+                                  "`stabilize --arm-sweep`)")
     mt = motors["t"]
     cols = [motors[c] for c in ("goal_pan", "present_pan", "goal_ext", "present_ext")]
     seen = np.all(np.isfinite(tracked.base_xy_m), 1) & np.all(np.isfinite(tracked.ee_xy_m), 1)
