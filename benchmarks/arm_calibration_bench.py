@@ -44,8 +44,21 @@ HELD_OUT_POSES = 20
 HELD_OUT_SEED_OFFSET = 1000
 """Held-out sweeps use other poses (seed + this) on the same build."""
 LOOPS = {"still": ["--motion", "none", "--predict", "none", "--duration", "10"],
+         "shift": ["--motion", "{shift}", "--predict", "none", "--duration", "13"],
          "ar11": ["--duration", "20"]}
-"""Closed loops: the wearer still (only the kinematics err) and the paper's AR(11) wearer."""
+"""Closed loops: the wearer still (the start pose is held with either kinematics), the wearer
+shifting slowly by (4, -3) cm and holding (the lag is small: the pose-dependent kinematic
+error shows), and the paper's AR(11) wearer (the lag dominates)."""
+
+
+def shift_motion(path: Path) -> Path:
+    """t,x,y of a smooth 6 s shift of the base by (4, -3) cm after 1 s, then a hold."""
+    t = np.arange(0.0, 14.0, 0.01)
+    s = np.clip((t - 1.0) / 6.0, 0.0, 1.0)
+    s = s * s * (3 - 2 * s)
+    np.savetxt(path, np.c_[t, 0.04 * s, -0.03 * s], delimiter=",", header="t,x,y",
+               comments="", fmt="%.6f")
+    return path
 
 
 def sweep(path: Path, build_seed: int, seed: int, n: int):
@@ -78,6 +91,7 @@ def main(seeds: int) -> None:
     t0, c0 = time.perf_counter(), time.process_time()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        shift = shift_motion(Path(tmp) / "shift.csv")
         for s in range(seeds):
             train = sweep(Path(tmp) / f"train{s}", s, s, TRAIN_POSES)
             held = sweep(Path(tmp) / f"held{s}", s, s + HELD_OUT_SEED_OFFSET, HELD_OUT_POSES)
@@ -101,7 +115,8 @@ def main(seeds: int) -> None:
                    "held_out_rms_mm": np.sqrt(np.mean(e ** 2, axis=0) * 1e6).tolist(),
                    "inside_95": int(inside.sum()), "axis_cases": int(inside.size)}
             for name, extra in LOOPS.items():
-                base = ["--as-built", str(s), "--seed", str(s), *extra]
+                base = ["--as-built", str(s), "--seed", str(s),
+                        *(a.format(shift=shift) for a in extra)]
                 nom, calib = loop(base), loop([*base, "--arm-calibration", str(arm)])
                 assert nom["error_source"] == calib["error_source"] == "truth"
                 for a in "xy":
