@@ -13,6 +13,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -35,10 +36,15 @@ from sysid.kincal.data import load_ipa, split  # noqa: E402
 from sysid.kincal.forest import (  # noqa: E402
     SEED001_TEST_SHARE,
     FlatForest,
+    ForestSpec,
+    cv_forest,
     fit_forest,
     format_seed001_table,
+    scores,
     seed001_table,
 )
+from sysid.kincal.select import N_FOLDS, cv_folds, select_options  # noqa: E402
+from sysid.kincal.smooth import backfit  # noqa: E402
 from sysid.kincal.synth import as_built, measure, random_joints  # noqa: E402
 
 IPA = ROOT.parent / "shared" / "data" / "robot_accuracy" / "ipa"
@@ -51,6 +57,13 @@ manufacturing tolerances and the 1 mm ~ 1 mrad scale of the identifiability anal
 FIELD_MM = 0.2
 """Amplitude of the synthetic as-built UR10's smooth unmodelled field (declared a priori)."""
 GRAVITY = FitOptions(gravity=True)
+HYBRID = FitOptions(gravity=True, harmonics=2)
+"""The hybrid of the seed-001 comparison, declared a priori (no selection on that split)."""
+HYBRID_FOREST = ForestSpec("et", 1.0)
+"""Its forest: extremely randomised trees (smooth error fields, docstring of ForestSpec)."""
+HARMONIC_CHOICES = (0, 1, 2)
+"""Joint-angle harmonic orders the cross-validation inside each training set chooses from
+(with the gravity terms always on)."""
 
 
 def _hdr(text: str) -> None:
@@ -93,38 +106,46 @@ def synthetic_recovery(seeds: int) -> None:
                f"{z.std():.3f} (target 0.7-1.3: {_mark(0.7 <= z.std() <= 1.3)})")
 
 
-def _one(poses, spec, seed, options, forest=True, n_jobs=1):
-    """Nominal / calibrated / forest test means (mm) of one split; None where the fit fails."""
+def _one(poses, spec, seed, prior, forest=True, n_jobs=1):
+    """Nominal / calibrated / forest test means (mm) of one split, the error model and the
+    forest chosen by cross-validation inside the training half; None where the fit fails."""
     tr, te = split(poses, spec, seed)
     train = poses.take(tr)
     nom = registered_chain(robots.UR10, train)
     e_nom = errors_mm(fk(nom, nom.nominal, poses.q[te]), poses.xyz_mm[te])["mean_mm"]
+    kind = spec.partition(":")[0]
+    candidates = [FitOptions(gravity=True, harmonics=h, prior_sigma=prior)
+                  for h in HARMONIC_CHOICES]
     try:
+        options, _ = select_options(robots.UR10, train, candidates, kind, seed=seed)
         cal = calibrate(robots.UR10, train, options)
     except CalibrationFailed as exc:
-        return e_nom, None, None, str(exc), None
+        return e_nom, None, None, str(exc), None, None
     pred = cal.predict(poses.q[te])
     e_cal = errors_mm(pred, poses.xyz_mm[te])
-    e_f = None
+    e_f, choice = None, f"h{options.harmonics}"
     if forest:
         keep = np.setdiff1d(np.arange(len(train)), cal.outliers)
-        f = fit_forest(train.q[keep], train.xyz_mm[keep] - cal.predict(train.q[keep]), seed,
-                       n_jobs)
+        kept = train.take(keep)
+        resid = kept.xyz_mm - cal.predict(kept.q)
+        fspec, _ = cv_forest(kept.q, resid, cv_folds(kept, kind, seed=seed), seed, n_jobs)
+        f = fit_forest(kept.q, resid, seed, n_jobs, fspec)
         e_f = errors_mm(pred + f.predict(poses.q[te]), poses.xyz_mm[te])["mean_mm"]
-    return e_nom, e_cal, e_f, "", cal
+        choice += f" {fspec.kind}{fspec.max_features:g}"
+    return e_nom, e_cal, e_f, "", cal, choice
 
 
 def real_data(data, seeds: int, n_jobs: int) -> None:
-    _hdr(f"Real data (geometric + gravity; forest of 100 trees on the residual), test means "
-         f"over {seeds} seeds")
+    _hdr(f"Real data (geometric + gravity + harmonics of order h; forest of 100 trees on the "
+         f"residual; h and the forest chosen by {N_FOLDS}-fold CV inside each training set), "
+         f"test means over {seeds} seeds")
     cases = [("B", "random:0.5", None, 0.36, 0.21), ("D", "random:0.5", None, 0.30, 0.23),
              ("D", "random:0.5", PRIOR_SIGMA, 0.30, 0.23),
              ("A", "grouped:0.5", None, 0.37, 0.19),
              ("D", "chrono:0.5", None, None, None),
              ("D", "chrono:0.5", PRIOR_SIGMA, 0.75, None)]
     for name, spec, prior, t_cal, t_f in cases:
-        options = FitOptions(gravity=True, prior_sigma=prior)
-        rows = [_one(data[name], spec, s, options, forest=t_f is not None, n_jobs=n_jobs)
+        rows = [_one(data[name], spec, s, prior, forest=t_f is not None, n_jobs=n_jobs)
                 for s in range(seeds if not spec.startswith("chrono") else 1)]
         label = f"{name} {spec:<12} prior {prior if prior else '-':<4}"
         nominal = np.mean([r[0] for r in rows])
@@ -138,7 +159,8 @@ def real_data(data, seeds: int, n_jobs: int) -> None:
         cond = np.mean([r[4].condition_number for r in rows])
         text = (f"{label}: nominal {nominal:.3f} -> calibrated {cal_mean:.3f} mm "
                 f"(max {cal_max:.2f}, cond {cond:.0f}, {len(rows[0][4].identifiable)} of "
-                f"{len(rows[0][4].chain.params)} identifiable)")
+                f"{len(rows[0][4].chain.params)} identifiable; CV chose "
+                f"{', '.join(r[5] for r in rows)})")
         if t_cal is not None:
             text += f" target <= {t_cal}: {_mark(cal_mean <= t_cal)}"
         click.echo(text)
@@ -150,25 +172,40 @@ def real_data(data, seeds: int, n_jobs: int) -> None:
 
 
 def seed001_protocol(data, seeds: int, n_jobs: int) -> None:
-    _hdr("Seed 001's protocol: RF100 vs MLP 6-150-75-3 on the nominal error, 80/20 random")
+    _hdr("Seed 001's protocol: RF100 vs MLP 6-150-75-3 on the nominal error, 80/20 random; "
+         "beside them the hybrid (gravity + harmonics calibration plus a forest on its residual, "
+         "predicting the same nominal error)")
     for name in ("B", "D"):
         poses = data[name]
-        r2 = []
+        r2, r2_h = [], []
         for seed in range(seeds):
             tr, te = split(poses, f"random:{1 - SEED001_TEST_SHARE}", seed)
-            nom = registered_chain(robots.UR10, poses.take(tr))
+            train = poses.take(tr)
+            nom = registered_chain(robots.UR10, train)
             err = poses.xyz_mm - fk(nom, nom.nominal, poses.q)
+            # the hybrid: its prediction of the nominal error is calibrated - nominal + forest
+            # D needs the prior as in the real-data figures (its cubes excite too little)
+            cal = calibrate(robots.UR10, train, replace(
+                HYBRID, prior_sigma=None if name == "B" else PRIOR_SIGMA))
+            keep = np.setdiff1d(np.arange(len(tr)), cal.outliers)
+            resid = train.xyz_mm[keep] - cal.predict(train.q[keep])
+            f = fit_forest(train.q[keep], resid, seed, n_jobs, HYBRID_FOREST)
+            hyb = cal.predict(poses.q) + f.predict(poses.q) - fk(nom, nom.nominal, poses.q)
+            hybrid = {"train": scores(err[tr], hyb[tr]), "test": scores(err[te], hyb[te])}
+            r2_h.append(hybrid["test"]["r2"])
             if seed == 0:
                 table = seed001_table(poses.q[tr], err[tr], poses.q[te], err[te], seed, n_jobs)
+                table["Hybrid"] = hybrid
                 click.echo(f"series {name}, seed 0 (Table-2 layout):")
                 click.echo(format_seed001_table(table))
                 r2.append(table["GCE-Forest"]["test"]["r2"])
             else:
-                from sysid.kincal.forest import scores
                 f = fit_forest(poses.q[tr], err[tr], seed, n_jobs)
                 r2.append(scores(err[te], f.predict(poses.q[te]))["r2"])
-        click.echo(f"series {name}: forest test R^2 over {seeds} seeds: mean {np.mean(r2):.4f} "
-                   f"(min {min(r2):.4f}) target >= 0.92: {_mark(np.mean(r2) >= 0.92)}")
+        click.echo(f"series {name}: test R^2 over {seeds} seeds: GCE-Forest (seed 001 as "
+                   f"published) mean {np.mean(r2):.4f} (min {min(r2):.4f}); hybrid mean "
+                   f"{np.mean(r2_h):.4f} (min {min(r2_h):.4f}); target >= 0.92: GCE-Forest "
+                   f"{_mark(np.mean(r2) >= 0.92)}, hybrid {_mark(np.mean(r2_h) >= 0.92)}")
 
 
 def monte_carlo(data, seeds: int, options: FitOptions = GRAVITY, detail: bool = True) -> None:
@@ -231,31 +268,48 @@ def compensation(n_jobs: int) -> None:
     forest = fit_forest(train.q[keep], train.xyz_mm[keep] - cal.predict(train.q[keep]), 0,
                         n_jobs)
     flat = FlatForest.from_sklearn(forest)
+    # the smooth field backfitted with the geometry, a forest on what both leave
+    cal_s, field = backfit(robots.UR10, train)
+    keep_s = np.setdiff1d(np.arange(len(train)), cal_s.outliers)
+    rest = train.xyz_mm[keep_s] - cal_s.predict(train.q[keep_s]) - field.predict(
+        train.q[keep_s])
+    flat_s = FlatForest.from_sklearn(fit_forest(train.q[keep_s], rest, 0, n_jobs))
+
+    def smooth_residual(q):
+        return field.predict(q) + flat_s.predict(q)
+
     q_cmd = random_joints(200, 6, 14, span_rad=2.5)
     nominal = registered_chain(robots.UR10, train)
     target = fk(nominal, nominal.nominal, q_cmd)  # where the nominal model says q_cmd goes
     before = np.linalg.norm(robot.position(q_cmd) - target, axis=1)
     fast = compile_chain(cal.chain, cal.params)  # once per calibration, not per target
+    fast_s = compile_chain(cal_s.chain, cal_s.params)
     geo = compensate(fast, q_cmd, target)
-    t0 = time.perf_counter()
     hyb = compensate(fast, q_cmd, target, flat.predict)
+    t0, c0 = time.perf_counter(), time.process_time()
+    smo = compensate(fast_s, q_cmd, target, smooth_residual)
     batch_us = 1e6 * (time.perf_counter() - t0) / len(q_cmd)
-    singles = []
+    batch_cpu_us = 1e6 * (time.process_time() - c0) / len(q_cmd)
+    singles, singles_cpu = [], []
     for i in range(50):
-        t1 = time.perf_counter()
-        compensate(fast, q_cmd[i:i + 1], target[i:i + 1], flat.predict)
+        t1, c1 = time.perf_counter(), time.process_time()
+        compensate(fast_s, q_cmd[i:i + 1], target[i:i + 1], smooth_residual)
         singles.append(time.perf_counter() - t1)
-    for label, res in (("calibrated model only", geo), ("calibrated + forest", hyb)):
+        singles_cpu.append(time.process_time() - c1)
+    for label, res in (("calibrated model only", geo), ("calibrated + forest", hyb),
+                       ("backfitted + smooth field + forest", smo)):
         e = np.linalg.norm(robot.position(res.q) - target, axis=1)
-        click.echo(f"{label:<22}: landed on the truth mean {e.mean():.4f}, p95 "
+        click.echo(f"{label:<35}: landed on the truth mean {e.mean():.4f}, p95 "
                    f"{np.percentile(e, 95):.4f}, max {e.max():.4f} mm "
-                   f"({res.iterations} iterations)")
-    e = np.linalg.norm(robot.position(hyb.q) - target, axis=1)
+                   f"({res.iterations} iterations, model miss max {res.miss_mm.max():.1e} mm)")
+    e = np.linalg.norm(robot.position(smo.q) - target, axis=1)
     click.echo(f"uncompensated: mean {before.mean():.3f} mm; target: within 0.05 mm "
                f"(max {e.max():.4f}: {_mark(e.max() <= 0.05)}; mean {e.mean():.4f})")
     med = 1e6 * float(np.median(singles))
-    click.echo(f"time per target: {batch_us:.0f} us in a batch of 200, {med:.0f} us for one "
-               f"target alone (median of 50; target < 1000 us: {_mark(med < 1000)})")
+    med_cpu = 1e6 * float(np.median(singles_cpu))
+    click.echo(f"time per target: {batch_us:.0f} us [{batch_cpu_us:.0f} us CPU] in a batch of "
+               f"200, {med:.0f} us [{med_cpu:.0f} us CPU] for one target alone (median of 50; "
+               f"target < 1000 us: {_mark(med < 1000)})")
 
 
 def cli_timings() -> None:
@@ -302,21 +356,30 @@ def cli_timings() -> None:
 @click.command()
 @click.option("--seeds", default=5, show_default=True, help="Seeds (splits) per figure.")
 @click.option("--n-jobs", default=1, show_default=True, help="Forest threads.")
-def main(seeds: int, n_jobs: int) -> None:
+@click.option("--only", "only", multiple=True,
+              type=click.Choice(["fk", "synthetic", "real", "seed001", "mc", "compensation",
+                                 "cli"]), help="Run only these sections (default: all).")
+def main(seeds: int, n_jobs: int, only) -> None:
     """Print every acceptance figure of the kinematic-calibration issue."""
     if not IPA.is_dir():
         raise click.ClickException(f"data set not found at {IPA}")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     data = {k: load_ipa(IPA / v) for k, v in FILES.items()}
-    fk_vs_commanded(data)
-    synthetic_recovery(seeds)
-    real_data(data, seeds, n_jobs)
-    seed001_protocol(data, seeds, n_jobs)
-    monte_carlo(data, seeds)
-    monte_carlo(data, seeds, FitOptions(), detail=False)
-    compensation(n_jobs)
-    cli_timings()
-    click.echo(f"\n(total {time.perf_counter() - t0:.0f} s)")
+    sections = {
+        "fk": lambda: fk_vs_commanded(data),
+        "synthetic": lambda: synthetic_recovery(seeds),
+        "real": lambda: real_data(data, seeds, n_jobs),
+        "seed001": lambda: seed001_protocol(data, seeds, n_jobs),
+        "mc": lambda: (monte_carlo(data, seeds),
+                       monte_carlo(data, seeds, FitOptions(), detail=False)),
+        "compensation": lambda: compensation(n_jobs),
+        "cli": cli_timings,
+    }
+    for name, run in sections.items():
+        if not only or name in only:
+            run()
+    click.echo(f"\n(total {time.perf_counter() - t0:.0f} s wall, "
+               f"{time.process_time() - c0:.0f} s CPU of this process)")
 
 
 if __name__ == "__main__":

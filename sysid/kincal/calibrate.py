@@ -44,6 +44,8 @@ class FitOptions:
     """Model and fit options."""
 
     gravity: bool = False
+    harmonics: int = 0
+    """Orders of the sin/cos joint-angle harmonics on every revolute joint (0: none)."""
     prior_sigma: float | None = None
     """Ridge prior: parameter deviations ~ N(0, prior_sigma^2) in mm / mrad (None: no prior)."""
     reject_outliers: bool = True
@@ -113,9 +115,10 @@ def kabsch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     return out
 
 
-def registered_chain(table: RobotTable, poses: PoseSet, gravity: bool = False) -> Chain:
+def registered_chain(table: RobotTable, poses: PoseSet, gravity: bool = False,
+                     harmonics: int = 0) -> Chain:
     """The nominal chain with its base0 set to the rigid registration onto the measurements."""
-    chain = build_chain(table, gravity=gravity)
+    chain = build_chain(table, gravity=gravity, harmonics=harmonics)
     return chain.with_base0(kabsch(fk(chain, chain.nominal, poses.q), poses.xyz_mm))
 
 
@@ -133,6 +136,7 @@ def identifiability(js: np.ndarray, rank_tol: float = RANK_TOL):
 def _solve(chain, q, meas, keep, scale, z0, prior_sigma, sigma_mm):
     """LM over the scaled deviations z of the kept parameters (prior rows when given)."""
     nominal = chain.nominal
+    sigma_rows = np.broadcast_to(np.asarray(sigma_mm, float), meas.shape).reshape(-1, 1)
 
     def unpack(z):
         p = nominal.copy()
@@ -140,12 +144,12 @@ def _solve(chain, q, meas, keep, scale, z0, prior_sigma, sigma_mm):
         return p
 
     def fun(z):
-        r = ((fk(chain, unpack(z), q) - meas) / sigma_mm).ravel()
+        r = (fk(chain, unpack(z), q) - meas).ravel() / sigma_rows[:, 0]
         return r if prior_sigma is None else np.concatenate([r, z / prior_sigma])
 
     def jac(z):
         _, jp, _ = jacobians(chain, unpack(z), q, joints=False)
-        j = jp.reshape(-1, len(nominal))[:, keep] * scale[keep] / sigma_mm
+        j = jp.reshape(-1, len(nominal))[:, keep] * scale[keep] / sigma_rows
         return j if prior_sigma is None else np.vstack([j, np.eye(len(keep)) / prior_sigma])
 
     res = least_squares(fun, z0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12)
@@ -161,9 +165,10 @@ def calibrate(table: RobotTable, poses: PoseSet, options: FitOptions = FitOption
     given, or when LM does not converge; DataError when there are too few poses.
     """
     if base0 is None:
-        chain = registered_chain(table, poses, options.gravity)
+        chain = registered_chain(table, poses, options.gravity, options.harmonics)
     else:
-        chain = build_chain(table, gravity=options.gravity).with_base0(base0)
+        chain = build_chain(table, gravity=options.gravity,
+                            harmonics=options.harmonics).with_base0(base0)
     n_par = len(chain.params)
     unknown = [n for n in options.fixed if n not in chain.names]
     if unknown:

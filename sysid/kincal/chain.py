@@ -19,10 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 
 KINDS = ("tx", "ty", "tz", "rx", "ry", "rz")
-GROUPS = ("length", "offset", "twist", "zero", "beta", "base", "tool", "gravity")
+GROUPS = ("length", "offset", "twist", "zero", "beta", "base", "tool", "gravity", "harmonic")
 """Parameter groups of seed 002 Table 1 (link length a, joint offset d, twist alpha, zero
-position theta) plus the parallel-joint beta, the base and tool transforms and the
-gravity-deflection coefficients."""
+position theta) plus the parallel-joint beta, the base and tool transforms, the
+gravity-deflection coefficients and the joint-angle harmonics (encoder eccentricity and gear
+transmission error)."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,13 @@ class Chain:
     the unit load, -1 for the tool point)."""
     gravity_params: tuple[int, ...] = ()
     """Parameter index of each gravity coefficient."""
+    harmonic_terms: tuple[tuple[int, int, int], ...] = ()
+    """Per joint-angle harmonic: (revolute joint element k, order h, 0 for sin / 1 for cos): the
+    element's angle gains ``c sin(h q)`` or ``c cos(h q)`` of its own joint reading q, the
+    first-order model of an eccentric encoder or a gear's transmission error (Whitney, Lozinski
+    and Rourke 1986, J. Dyn. Sys. Meas. Control 108(1); docs/reference.md §9)."""
+    harmonic_params: tuple[int, ...] = ()
+    """Parameter index of each harmonic coefficient (rad)."""
 
     @property
     def names(self) -> list[str]:
@@ -66,7 +74,8 @@ class Chain:
     def with_base0(self, base0: np.ndarray) -> Chain:
         """The same chain with another fixed base pre-transform (e.g. a tracker registration)."""
         return Chain(self.elems, self.params, self.nominal, self.n_joints,
-                     np.asarray(base0, float), self.gravity_terms, self.gravity_params)
+                     np.asarray(base0, float), self.gravity_terms, self.gravity_params,
+                     self.harmonic_terms, self.harmonic_params)
 
     def unit_scale(self) -> np.ndarray:
         """Scale of each parameter so that 1 mrad counts as 1 mm (docs/reference.md §9)."""
@@ -104,7 +113,20 @@ def _values(chain: Chain, params: np.ndarray, q: np.ndarray, tau: np.ndarray | N
     if tau is not None:
         for t, (k, _) in enumerate(chain.gravity_terms):
             vals[k] += by_param[chain.gravity_params[t]] * tau[:, t]
+    for t, (k, h, kind) in enumerate(chain.harmonic_terms):
+        vals[k] += by_param[chain.harmonic_params[t]] * harmonic_basis(qt[chain.elems[k].joint],
+                                                                      h, kind)
     return vals
+
+
+def harmonic_basis(q_rad: np.ndarray, order: int, kind: int) -> np.ndarray:
+    """sin(order q) (kind 0) or cos(order q) (kind 1)."""
+    return np.sin(order * q_rad) if kind == 0 else np.cos(order * q_rad)
+
+
+def harmonic_slope(q_rad: np.ndarray, order: int, kind: int) -> np.ndarray:
+    """d/dq of harmonic_basis."""
+    return order * (np.cos(order * q_rad) if kind == 0 else -np.sin(order * q_rad))
 
 
 def _frames(chain: Chain, vals: np.ndarray, keep: bool):
@@ -204,6 +226,13 @@ def jacobians(chain: Chain, params: np.ndarray, q: np.ndarray, joints: bool = Tr
             if dtau is None:
                 dtau = _dtau_dq(chain, q)
             jq += col[:, :, None] * params[g] * dtau[:, None, t, :]
+    for t, (k, h, kind) in enumerate(chain.harmonic_terms):
+        col = np.cross(axes[k].T, p - origins[k].T)
+        j = chain.elems[k].joint
+        c = chain.harmonic_params[t]
+        jp[:, :, c] += col * harmonic_basis(q[:, j], h, kind)[:, None]
+        if joints:
+            jq[:, :, j] += col * (params[c] * harmonic_slope(q[:, j], h, kind))[:, None]
     return p, jp, jq
 
 
@@ -256,9 +285,11 @@ def _parallel(alpha_rad: float) -> bool:
 
 
 def build_chain(table: RobotTable, *, base: bool = True, tool: bool = True,
-                gravity: bool = False) -> Chain:
+                gravity: bool = False, harmonics: int = 0) -> Chain:
     """The parameterised chain of a DH table: every geometric parameter, beta terms where
-    consecutive axes are parallel, a 6-parameter base and a 3-parameter tool point."""
+    consecutive axes are parallel, a 6-parameter base and a 3-parameter tool point; optional
+    gravity-deflection terms and sin/cos harmonics of orders 1..harmonics on every revolute
+    joint."""
     if table.convention not in ("std", "mdh"):
         raise ValueError(f"unknown DH convention {table.convention!r} (std or mdh)")
     elems: list[Elem] = []
@@ -322,12 +353,23 @@ def build_chain(table: RobotTable, *, base: bool = True, tool: bool = True,
                 nominal.append(0.0)
                 terms.append((k, load))
                 gravity_params.append(len(params) - 1)
+    harmonic_terms: list[tuple[int, int, int]] = []
+    harmonic_params: list[int] = []
+    for k in joint_elems:
+        joint_name = params[elems[k].param].name
+        for h in range(1, harmonics + 1):
+            for kind, fn in enumerate(("sin", "cos")):
+                params.append(Param(f"h_{joint_name}_{fn}{h}", "harmonic", "rad"))
+                nominal.append(0.0)
+                harmonic_terms.append((k, h, kind))
+                harmonic_params.append(len(params) - 1)
     base0 = np.eye(4)
     if not base:
         c, s = np.cos(table.base_rz_rad), np.sin(table.base_rz_rad)
         base0[:2, :2] = [[c, -s], [s, c]]
     return Chain(tuple(elems), tuple(params), np.array(nominal), table.n_joints, base0,
-                 tuple(terms), tuple(gravity_params))
+                 tuple(terms), tuple(gravity_params), tuple(harmonic_terms),
+                 tuple(harmonic_params))
 
 
 GRAVITY_SHARE = 0.25
@@ -383,6 +425,8 @@ class FastChain:
     """(joint deflected, load joint or -1 for the tool, coefficient) per gravity term."""
     nominal: FastChain | None = None
     """The nominal chain (its gravity moments drive the deflections)."""
+    harmonics: tuple[tuple[int, int, int, float], ...] = ()
+    """(joint, order, 0 sin / 1 cos, coefficient rad) per joint-angle harmonic."""
 
     def frames(self, q: np.ndarray, deflection: np.ndarray | None = None):
         """Tool points (N,3) and the joint axes and origins (n_joints, N, 3)."""
@@ -406,12 +450,18 @@ class FastChain:
         return T[:, :, 3], axes, origins
 
     def deflections(self, q: np.ndarray) -> np.ndarray | None:
-        """Gravity deflection of every joint (N, n_joints), from the nominal geometry."""
-        if not self.gravity:
+        """Gravity deflection (from the nominal geometry) plus the harmonic angle error of every
+        joint (N, n_joints)."""
+        if not self.gravity and not self.harmonics:
             return None
+        q = np.atleast_2d(q)
+        out = np.zeros(q.shape)
+        for j, h, kind, coeff in self.harmonics:
+            out[:, j] += coeff * harmonic_basis(q[:, j], h, kind)
+        if not self.gravity:
+            return out
         p, axes, origins = self.nominal.frames(q)
         g = np.array([0.0, 0.0, -1.0])
-        out = np.zeros(np.atleast_2d(q).shape)
         for j, load, coeff in self.gravity:
             point = p if load < 0 else origins[load]
             out[:, j] += coeff * 1e-3 * np.einsum("ni,ni->n", axes[j],
@@ -448,4 +498,6 @@ def compile_chain(chain: Chain, params: np.ndarray, _nominal: bool = False) -> F
     if gravity and not _nominal:
         bare = Chain(chain.elems, chain.params, chain.nominal, chain.n_joints, np.eye(4))
         nominal = compile_chain(bare, chain.nominal, _nominal=True)
-    return FastChain(np.array(consts), np.array(prismatic), gravity, nominal)
+    harmonics = tuple((joint_elem[k], h, kind, float(params[chain.harmonic_params[t]]))
+                      for t, (k, h, kind) in enumerate(chain.harmonic_terms))
+    return FastChain(np.array(consts), np.array(prismatic), gravity, nominal, harmonics)

@@ -7,6 +7,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 
 import click
 import numpy as np
@@ -39,7 +40,12 @@ from sysid.kincal.data import (
     split,
 )
 from sysid.kincal.robots import load_robot
+from sysid.kincal.smooth import backfit
 
+MODELS = {"geometric": FitOptions(), "geometric+gravity": FitOptions(gravity=True),
+          "geometric+harmonics": FitOptions(harmonics=2),
+          "geometric+gravity+harmonics": FitOptions(gravity=True, harmonics=2)}
+"""--model choices: the error-model terms on top of the geometry."""
 TRAIN_Q_KEPT = 50
 """Training joint vectors kept in cal.json for the default Monte Carlo and the report's
 sensitivity (seed 002 calibrates and propagates over 50 poses)."""
@@ -115,10 +121,13 @@ def _train_test(poses, test_files, split_spec, fmt, table, seed, warnings):
               show_default=True, help="ipa laser-tracker file or q1..qn,x,y,z CSV (rad, mm).")
 @click.option("--robot", default="ur10", show_default=True,
               help="ur10, ur5, kr4, wearable, wearable-pan-ext or a robot JSON file.")
-@click.option("--model", type=click.Choice(["geometric", "geometric+gravity"]),
-              default="geometric", show_default=True, help="Gravity-deflection terms or not.")
-@click.option("--residual", type=click.Choice(["none", "forest"]), default="none",
-              show_default=True, help="Random forest on the calibration residual (hybrid).")
+@click.option("--model", type=click.Choice(list(MODELS)), default="geometric",
+              show_default=True,
+              help="Gravity-deflection terms, joint-angle harmonics (orders 1-2) or neither.")
+@click.option("--residual", type=click.Choice(["none", "forest", "smooth+forest"]),
+              default="none", show_default=True,
+              help="Random forest on the calibration residual (hybrid); smooth+forest: a "
+                   "Fourier field in the joints backfitted with the geometry, then the forest.")
 @click.option("--split", "split_spec", default=None,
               help="random:F, grouped:F (by pose) or chrono:F: train share F of DATA.")
 @click.option("--test", "test_files", multiple=True, type=click.Path(dir_okay=False),
@@ -141,9 +150,13 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     poses = _load(data, fmt, table.n_joints)
     _checked(poses, table, "DATA")
     train_set, test_set = _train_test(poses, test_files, split_spec, fmt, table, seed, warnings)
-    options = FitOptions(gravity=model == "geometric+gravity", prior_sigma=prior_sigma)
+    options = replace(MODELS[model], prior_sigma=prior_sigma)
     t0 = time.perf_counter()
-    cal = calibrate(table, train_set, options)
+    smooth = None
+    if residual == "smooth+forest":
+        cal, smooth = backfit(table, train_set, options)
+    else:
+        cal = calibrate(table, train_set, options)
     scored = test_set if test_set is not None else train_set
     nominal_chain = registered_chain(table, train_set)
     pred_nom = fk(nominal_chain, nominal_chain.nominal, scored.q)
@@ -151,9 +164,11 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     keep = np.setdiff1d(np.arange(len(train_set)), cal.outliers)
     res_data = None
     pred_comp = None
-    if residual == "forest":
+    if residual != "none":
         res = train_set.xyz_mm[keep] - cal.predict(train_set.q[keep])
-        res_data = model_file.ResidualData(train_set.q[keep], res, seed)
+        if smooth is not None:
+            res = res - smooth.predict(train_set.q[keep])
+        res_data = model_file.ResidualData(train_set.q[keep], res, seed, smooth)
     out = model_file.CalFile(cal, res_data)
     if res_data is not None:
         pred_comp = out.predict(scored.q)
@@ -310,8 +325,7 @@ def compensate_cmd(cal_file, targets, output, frame, force, as_json):
     if frame == "robot":
         base = cal.chain.base0
         goal = goal @ base[:3, :3].T + base[:3, 3]
-    flat = f.flat_forest()
-    residual = None if flat is None else flat.predict
+    residual = f.residual_function()
     fast = compile_chain(cal.chain, cal.params)
     t0 = time.perf_counter()
     result = compensate(fast, poses.q, goal, residual)

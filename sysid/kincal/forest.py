@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.ensemble import RandomForestRegressor
+from sklearn.ensemble import ExtraTreesRegressor, RandomForestRegressor
 from sklearn.metrics import mean_absolute_error, mean_squared_error, r2_score
 from sklearn.neural_network import MLPRegressor
 from sklearn.preprocessing import StandardScaler
@@ -22,15 +22,50 @@ SEED001_TEST_SHARE = 0.2
 """Seed 001 §4.3.2: 80/20 split with a fixed random seed."""
 
 
-def make_forest(seed: int, n_jobs: int = 1) -> RandomForestRegressor:
-    """The seed-001 forest: 100 trees, everything else scikit-learn's defaults."""
-    return RandomForestRegressor(n_estimators=N_TREES, random_state=seed, n_jobs=n_jobs)
+@dataclass(frozen=True)
+class ForestSpec:
+    """Which forest: 'rf' (bootstrap, best split: seed 001) or 'et' (extremely randomised
+    trees, Geurts, Ernst and Wehenkel 2006, Machine Learning 63: random split points, a
+    smoother average for smooth error fields) and the share of features tried per split."""
+
+    kind: str = "rf"
+    max_features: float = 1.0
 
 
-def fit_forest(q: np.ndarray, error_mm: np.ndarray, seed: int, n_jobs: int = 1
-               ) -> RandomForestRegressor:
+SEED001_SPEC = ForestSpec()
+FOREST_CANDIDATES = (ForestSpec("rf", 1.0), ForestSpec("rf", 0.5), ForestSpec("et", 1.0),
+                     ForestSpec("et", 0.5))
+"""The residual-forest variants the cross-validation inside a training set chooses from."""
+
+
+def make_forest(seed: int, n_jobs: int = 1, spec: ForestSpec = SEED001_SPEC):
+    """A forest of N_TREES trees (seed 001 §4.2) of the given kind, other settings
+    scikit-learn's defaults."""
+    if spec.kind not in ("rf", "et"):
+        raise ValueError(f"unknown forest kind {spec.kind!r} (rf or et)")
+    model = RandomForestRegressor if spec.kind == "rf" else ExtraTreesRegressor
+    return model(n_estimators=N_TREES, random_state=seed, n_jobs=n_jobs,
+                 max_features=spec.max_features)
+
+
+def fit_forest(q: np.ndarray, error_mm: np.ndarray, seed: int, n_jobs: int = 1,
+               spec: ForestSpec = SEED001_SPEC):
     """A forest from joint vectors (N,n) to errors (N,3) mm."""
-    return make_forest(seed, n_jobs).fit(np.asarray(q), np.asarray(error_mm))
+    return make_forest(seed, n_jobs, spec).fit(np.asarray(q), np.asarray(error_mm))
+
+
+def cv_forest(q: np.ndarray, error_mm: np.ndarray, folds, seed: int, n_jobs: int = 1,
+              candidates=FOREST_CANDIDATES) -> tuple[ForestSpec, dict]:
+    """The candidate with the least mean validation error |e - f(q)| (mm) over folds, a list of
+    (fit rows, validation rows) inside the training set: (spec, {spec: mean error})."""
+    q, error_mm = np.asarray(q), np.asarray(error_mm)
+    score = {}
+    for spec in candidates:
+        errs = [np.linalg.norm(error_mm[va] - fit_forest(q[fi], error_mm[fi], seed, n_jobs,
+                                                         spec).predict(q[va]), axis=1)
+                for fi, va in folds]
+        score[spec] = float(np.mean(np.concatenate(errs)))
+    return min(score, key=score.get), score
 
 
 @dataclass(frozen=True)
@@ -78,9 +113,14 @@ class FlatForest:
         node = np.broadcast_to(base, (n_trees, n)).copy()  # flat indices of the roots
         xf = x.ravel()
         cols = (np.arange(n) * x.shape[1])[None, :]
-        for _ in range(self.depth):
+        for level in range(self.depth):
             go_left = xf[cols + feature[node]] <= threshold[node]
-            node = base + np.where(go_left, left[node], right[node])
+            nxt = base + np.where(go_left, left[node], right[node])
+            # leaves point to themselves: stop once every path has reached one (most paths are
+            # far shorter than the deepest tree), checked every few levels to keep it cheap
+            if level % 4 == 3 and np.array_equal(nxt, node):
+                break
+            node = nxt
         return self.value.reshape(n_trees * m, -1)[node].mean(axis=0)
 
 

@@ -15,6 +15,7 @@ from clikit import InputFileError
 from sysid.kincal.calibrate import Calibration, FitOptions
 from sysid.kincal.chain import build_chain
 from sysid.kincal.robots import RobotFileError, table_from_dict, table_to_dict
+from sysid.kincal.smooth import SmoothField
 
 FORMAT = "kincal-calibration/1"
 
@@ -26,6 +27,9 @@ class ResidualData:
     q: np.ndarray
     residual_mm: np.ndarray
     seed: int
+    smooth: object = None
+    """A SmoothField backfitted with the geometry (the forest then models what it leaves), or
+    None."""
 
 
 @dataclass
@@ -56,10 +60,25 @@ class CalFile:
             self._flat = FlatForest.from_sklearn(self.forest())
         return self._flat
 
+    def residual_function(self):
+        """q -> learned residual (N,3) mm for the compensation (smooth field plus flat forest),
+        or None."""
+        flat = self.flat_forest()
+        if flat is None:
+            return None
+        smooth = self.residual.smooth
+        if smooth is None:
+            return flat.predict
+        return lambda q: smooth.predict(q) + flat.predict(q)
+
     def predict(self, q: np.ndarray) -> np.ndarray:
         """Calibrated position plus the learned residual where there is one (mm)."""
         p = self.cal.predict(q)
-        return p if self.residual is None else p + self.forest().predict(np.atleast_2d(q))
+        if self.residual is None:
+            return p
+        q = np.atleast_2d(q)
+        p = p + self.forest().predict(q)
+        return p if self.residual.smooth is None else p + self.residual.smooth.predict(q)
 
 
 def to_dict(f: CalFile) -> dict:
@@ -69,6 +88,7 @@ def to_dict(f: CalFile) -> dict:
         "format": FORMAT,
         "robot": table_to_dict(c.table),
         "model": "geometric+gravity" if c.options.gravity else "geometric",
+        "harmonics": c.options.harmonics,
         "prior_sigma": c.options.prior_sigma,
         "base0": c.chain.base0.tolist(),
         "names": c.chain.names,
@@ -90,7 +110,10 @@ def to_dict(f: CalFile) -> dict:
         "report": f.report,
         "residual": None if f.residual is None else {
             "kind": "forest", "seed": f.residual.seed, "q": f.residual.q.tolist(),
-            "residual_mm": f.residual.residual_mm.tolist()},
+            "residual_mm": f.residual.residual_mm.tolist(),
+            "smooth": None if f.residual.smooth is None else {
+                "orders": f.residual.smooth.orders, "coef": f.residual.smooth.coef.tolist(),
+                "intercept": f.residual.smooth.intercept.tolist()}},
     }
     return out
 
@@ -112,8 +135,9 @@ def load(path: str | Path) -> CalFile:
     try:
         table = table_from_dict(d["robot"])
         options = FitOptions(gravity=d["model"] == "geometric+gravity",
-                             prior_sigma=d["prior_sigma"])
-        chain = build_chain(table, gravity=options.gravity).with_base0(np.array(d["base0"]))
+                             harmonics=int(d.get("harmonics", 0)), prior_sigma=d["prior_sigma"])
+        chain = build_chain(table, gravity=options.gravity,
+                            harmonics=options.harmonics).with_base0(np.array(d["base0"]))
         if chain.names != d["names"]:
             raise InputFileError(path, "parameter names do not match the robot table")
         thr = d["outlier_threshold_mm"]
@@ -124,9 +148,13 @@ def load(path: str | Path) -> CalFile:
                           tuple(d["outliers"]), float("inf") if thr is None else float(thr),
                           options)
         r = d.get("residual")
+        sm = None if r is None else r.get("smooth")
+        smooth = None if sm is None else SmoothField(np.array(sm["coef"], float),
+                                                     np.array(sm["intercept"], float),
+                                                     int(sm["orders"]))
         residual = None if r is None else ResidualData(np.array(r["q"], float),
                                                        np.array(r["residual_mm"], float),
-                                                       int(r["seed"]))
+                                                       int(r["seed"]), smooth)
         train_q = None if d.get("train_q") is None else np.array(d["train_q"], float)
     except (KeyError, TypeError, ValueError, RobotFileError) as exc:
         if isinstance(exc, InputFileError):

@@ -39,11 +39,13 @@ class AsBuilt:
 
 
 def as_built(table: RobotTable, seed: int, length_mm: float = 0.5, angle_rad: float = 5e-4,
-             field_amplitude_mm: float = 0.0, gravity: bool = False) -> AsBuilt:
-    """Uniform errors of +/-length_mm and +/-angle_rad on every parameter, the robot placed in
-    a measurement frame some metres away, and an optional smooth field."""
+             field_amplitude_mm: float = 0.0, gravity: bool = False, harmonics: int = 0
+             ) -> AsBuilt:
+    """Uniform errors of +/-length_mm and +/-angle_rad on every parameter (the joint-angle
+    harmonics too, when asked for), the robot placed in a measurement frame some metres away,
+    and an optional smooth field."""
     rng = np.random.default_rng(seed)
-    chain = build_chain(table, gravity=gravity)
+    chain = build_chain(table, gravity=gravity, harmonics=harmonics)
     scale = np.array([length_mm if p.unit == "mm" else angle_rad for p in chain.params])
     params = chain.nominal + rng.uniform(-1.0, 1.0, len(scale)) * scale
     frame = np.eye(4)
