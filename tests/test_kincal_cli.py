@@ -128,3 +128,33 @@ def test_ill_conditioned_fit_exits_3_and_writes_nothing(tmp_path, capsys, robot)
                                  "--save", str(cal)])
     assert code == 0, err
     assert cal.exists()
+
+
+@pytest.mark.parametrize("residual", ["forest-cv", "smooth+forest"])
+def test_fit_auto_model_and_residual_variants_round_trip(tmp_path, capsys, robot, residual):
+    poses = measure(robot, random_joints(240, 6, 21), 0.02, 22)
+    data = _write(tmp_path / "poses.csv", poses.q, poses.xyz_mm)
+    cal = str(tmp_path / "cal.json")
+    code, out, err = _run(capsys, ["fit", data, "--format", "csv", "--model", "auto",
+                                   "--residual", residual, "--split", "random:0.7",
+                                   "--save", cal, "--json"])
+    assert code == 0, err
+    r = json.loads(out)
+    assert r["model"] in r["model_cv_mm"] and len(r["model_cv_mm"]) == 4
+    assert r["model_cv_mm"][r["model"]] == min(r["model_cv_mm"].values())
+    if residual == "forest-cv":
+        assert min(r["forest_cv_mm"].values()) > 0
+    assert r["compensated"]["mean_mm"] < r["nominal"]["mean_mm"]
+    # the saved file predicts what the fit scored: reload and score the same test poses
+    from sysid.kincal import model_file
+    f = model_file.load(cal)
+    assert f.cal.options.harmonics == (2 if "harmonics" in r["model"] else 0)
+    assert (f.residual.smooth is not None) == (residual == "smooth+forest")
+    q_cmd = random_joints(10, 6, 23, span_rad=2.0)
+    targets = _write(tmp_path / "targets.csv", q_cmd, robot.position(q_cmd) + 0.3)
+    code, out, err = _run(capsys, ["compensate", cal, targets, "-o", str(tmp_path / "j.csv"),
+                                   "--frame", "measurement", "--json"])
+    assert code == 0, err
+    got = np.loadtxt(tmp_path / "j.csv", delimiter=",", skiprows=1)
+    landed = robot.position(got[:, :6])
+    assert np.linalg.norm(landed - (robot.position(q_cmd) + 0.3), axis=1).mean() < 0.1

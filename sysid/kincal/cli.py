@@ -40,6 +40,7 @@ from sysid.kincal.data import (
     split,
 )
 from sysid.kincal.robots import load_robot
+from sysid.kincal.select import cv_folds, select_options
 from sysid.kincal.smooth import backfit
 
 MODELS = {"geometric": FitOptions(), "geometric+gravity": FitOptions(gravity=True),
@@ -121,13 +122,16 @@ def _train_test(poses, test_files, split_spec, fmt, table, seed, warnings):
               show_default=True, help="ipa laser-tracker file or q1..qn,x,y,z CSV (rad, mm).")
 @click.option("--robot", default="ur10", show_default=True,
               help="ur10, ur5, kr4, wearable, wearable-pan-ext or a robot JSON file.")
-@click.option("--model", type=click.Choice(list(MODELS)), default="geometric",
+@click.option("--model", type=click.Choice([*MODELS, "auto"]), default="geometric",
               show_default=True,
-              help="Gravity-deflection terms, joint-angle harmonics (orders 1-2) or neither.")
-@click.option("--residual", type=click.Choice(["none", "forest", "smooth+forest"]),
+              help="Gravity-deflection terms, joint-angle harmonics (orders 1-2), neither, or "
+                   "auto: the one with the least cross-validated error inside the training set.")
+@click.option("--residual", type=click.Choice(["none", "forest", "forest-cv", "smooth+forest"]),
               default="none", show_default=True,
-              help="Random forest on the calibration residual (hybrid); smooth+forest: a "
-                   "Fourier field in the joints backfitted with the geometry, then the forest.")
+              help="Random forest on the calibration residual (hybrid, seed 001's forest); "
+                   "forest-cv: forest, extra trees or boosted trees by cross-validation inside "
+                   "the training set; smooth+forest: a Fourier field in the joints backfitted "
+                   "with the geometry, then the forest.")
 @click.option("--split", "split_spec", default=None,
               help="random:F, grouped:F (by pose) or chrono:F: train share F of DATA.")
 @click.option("--test", "test_files", multiple=True, type=click.Path(dir_okay=False),
@@ -150,8 +154,19 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     poses = _load(data, fmt, table.n_joints)
     _checked(poses, table, "DATA")
     train_set, test_set = _train_test(poses, test_files, split_spec, fmt, table, seed, warnings)
-    options = replace(MODELS[model], prior_sigma=prior_sigma)
+    # cross-validation folds inside the training set follow the split (never leak), else
+    # grouped by commanded point (equal to random folds when no point repeats)
+    fold_kind = split_spec.partition(":")[0] if split_spec else "grouped"
     t0 = time.perf_counter()
+    chosen = {}
+    if model == "auto":
+        best, scored = select_options(table, train_set, [replace(o, prior_sigma=prior_sigma)
+                                                         for o in MODELS.values()],
+                                      fold_kind, seed=seed)
+        model = next(name for name, o in MODELS.items()
+                     if replace(o, prior_sigma=prior_sigma) == best)
+        chosen["model_cv_mm"] = {name: s for name, (_, s) in zip(MODELS, scored)}
+    options = replace(MODELS[model], prior_sigma=prior_sigma)
     smooth = None
     if residual == "smooth+forest":
         cal, smooth = backfit(table, train_set, options)
@@ -165,10 +180,18 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     res_data = None
     pred_comp = None
     if residual != "none":
+        from sysid.kincal.forest import SEED001_SPEC, cv_forest  # scikit-learn when needed
         res = train_set.xyz_mm[keep] - cal.predict(train_set.q[keep])
         if smooth is not None:
             res = res - smooth.predict(train_set.q[keep])
-        res_data = model_file.ResidualData(train_set.q[keep], res, seed, smooth)
+        spec = (SEED001_SPEC.kind, SEED001_SPEC.max_features)
+        if residual == "forest-cv":
+            kept = train_set.take(keep)
+            best_f, scores = cv_forest(kept.q, res, cv_folds(kept, fold_kind, seed=seed), seed)
+            spec = (best_f.kind, best_f.max_features)
+            chosen["forest_cv_mm"] = {f"{s.kind}:{s.max_features:g}": v
+                                      for s, v in scores.items()}
+        res_data = model_file.ResidualData(train_set.q[keep], res, seed, smooth, *spec)
     out = model_file.CalFile(cal, res_data)
     if res_data is not None:
         pred_comp = out.predict(scored.q)
@@ -190,7 +213,7 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
         "outliers": {"count": len(cal.outliers), "rows": list(cal.outliers),
                      "threshold_mm": cal.outlier_threshold_mm
                      if math.isfinite(cal.outlier_threshold_mm) else None},
-        "prior_sigma": prior_sigma, "seconds": elapsed,
+        "prior_sigma": prior_sigma, "seconds": elapsed, **chosen,
         "per_pose_mm": {"nominal": np.linalg.norm(pred_nom - scored.xyz_mm, axis=1).tolist(),
                         "calibrated": np.linalg.norm(pred_cal - scored.xyz_mm, axis=1).tolist()},
     }

@@ -24,25 +24,57 @@ SEED001_TEST_SHARE = 0.2
 
 @dataclass(frozen=True)
 class ForestSpec:
-    """Which forest: 'rf' (bootstrap, best split: seed 001) or 'et' (extremely randomised
+    """Which tree ensemble: 'rf' (bootstrap, best split: seed 001), 'et' (extremely randomised
     trees, Geurts, Ernst and Wehenkel 2006, Machine Learning 63: random split points, a
-    smoother average for smooth error fields) and the share of features tried per split."""
+    smoother average for smooth error fields) or 'gb' (gradient-boosted trees per axis,
+    Friedman 2001, Annals of Statistics 29(5): each tree fits what the others leave, so an
+    additive joint-by-joint error is built up term by term where an average of deep trees
+    blurs it); max_features: the share of features tried per split (rf and et)."""
 
     kind: str = "rf"
     max_features: float = 1.0
 
 
+GB_ITERATIONS = 300
+"""Boosting iterations per axis (scikit-learn's learning rate 0.1 and 31 leaves per tree)."""
+
+
+class BoostedTrees:
+    """Gradient-boosted trees, one HistGradientBoostingRegressor per output axis."""
+
+    def __init__(self, seed: int):
+        self.seed = seed
+        self.models_: list = []
+
+    def fit(self, q: np.ndarray, error_mm: np.ndarray) -> BoostedTrees:
+        """Fit one booster per column of error_mm (N,3)."""
+        from sklearn.ensemble import HistGradientBoostingRegressor
+        self.models_ = [HistGradientBoostingRegressor(max_iter=GB_ITERATIONS,
+                                                      early_stopping=False,
+                                                      random_state=self.seed
+                                                      ).fit(q, error_mm[:, i])
+                        for i in range(error_mm.shape[1])]
+        return self
+
+    def predict(self, q: np.ndarray) -> np.ndarray:
+        """Predicted errors (N,3) mm."""
+        q = np.atleast_2d(q)
+        return np.column_stack([m.predict(q) for m in self.models_])
+
+
 SEED001_SPEC = ForestSpec()
 FOREST_CANDIDATES = (ForestSpec("rf", 1.0), ForestSpec("rf", 0.5), ForestSpec("et", 1.0),
-                     ForestSpec("et", 0.5))
+                     ForestSpec("et", 0.5), ForestSpec("gb", 1.0))
 """The residual-forest variants the cross-validation inside a training set chooses from."""
 
 
 def make_forest(seed: int, n_jobs: int = 1, spec: ForestSpec = SEED001_SPEC):
     """A forest of N_TREES trees (seed 001 §4.2) of the given kind, other settings
     scikit-learn's defaults."""
-    if spec.kind not in ("rf", "et"):
-        raise ValueError(f"unknown forest kind {spec.kind!r} (rf or et)")
+    if spec.kind not in ("rf", "et", "gb"):
+        raise ValueError(f"unknown forest kind {spec.kind!r} (rf, et or gb)")
+    if spec.kind == "gb":
+        return BoostedTrees(seed)
     model = RandomForestRegressor if spec.kind == "rf" else ExtraTreesRegressor
     return model(n_estimators=N_TREES, random_state=seed, n_jobs=n_jobs,
                  max_features=spec.max_features)
@@ -78,10 +110,15 @@ class FlatForest:
     threshold: np.ndarray
     value: np.ndarray
     depth: int
+    boosted: bool = False
+    """Sum of the trees plus offset (boosting, float64 features) instead of their mean."""
+    offset: np.ndarray | None = None
 
     @classmethod
-    def from_sklearn(cls, forest: RandomForestRegressor) -> FlatForest:
+    def from_sklearn(cls, forest) -> FlatForest:
         """Copy the node arrays of every tree (leaves point to themselves)."""
+        if isinstance(forest, BoostedTrees):
+            return cls._from_boosted(forest)
         trees = [t.tree_ for t in forest.estimators_]
         m = max(t.node_count for t in trees)
         n_out = trees[0].value.shape[1]
@@ -101,10 +138,39 @@ class FlatForest:
         depth = max(t.max_depth for t in trees)
         return cls(left, right, feature, threshold, value, depth)
 
+    @classmethod
+    def _from_boosted(cls, boosted: BoostedTrees) -> FlatForest:
+        """The boosters' trees, each writing its leaf value into its own axis."""
+        trees = [(axis, pred[0].nodes) for axis, m in enumerate(boosted.models_)
+                 for pred in m._predictors]
+        m = max(len(nodes) for _, nodes in trees)
+        n_out = len(boosted.models_)
+        left = np.tile(np.arange(m), (len(trees), 1))
+        right = left.copy()
+        feature = np.zeros((len(trees), m), np.int64)
+        threshold = np.zeros((len(trees), m))
+        value = np.zeros((len(trees), m, n_out))
+        depth = 0
+        for i, (axis, nodes) in enumerate(trees):
+            n = len(nodes)
+            leaf = nodes["is_leaf"].astype(bool)
+            left[i, :n] = np.where(leaf, np.arange(n), nodes["left"])
+            right[i, :n] = np.where(leaf, np.arange(n), nodes["right"])
+            feature[i, :n] = np.where(leaf, 0, nodes["feature_idx"])
+            threshold[i, :n] = np.where(leaf, np.inf, nodes["num_threshold"])
+            value[i, :n, axis] = np.where(leaf, nodes["value"], 0.0)
+            depth = max(depth, int(nodes["depth"].max()))
+        offset = np.array([float(np.ravel(mm._baseline_prediction)[0])
+                           for mm in boosted.models_])
+        return cls(left, right, feature, threshold, value, depth, True, offset)
+
     def predict(self, x: np.ndarray) -> np.ndarray:
         """Mean over trees of the leaf values for rows x (N, n_features) -> (N, n_out)."""
-        # scikit-learn compares float32 features with its thresholds: do the same
-        x = np.atleast_2d(x).astype(np.float32).astype(np.float64)
+        # scikit-learn's forests compare float32 features with their thresholds: do the same
+        # (its boosters compare float64)
+        x = np.atleast_2d(x).astype(np.float64)
+        if not self.boosted:
+            x = x.astype(np.float32).astype(np.float64)
         n_trees, m = self.left.shape
         n = x.shape[0]
         left, right = self.left.ravel(), self.right.ravel()
@@ -121,7 +187,8 @@ class FlatForest:
             if level % 4 == 3 and np.array_equal(nxt, node):
                 break
             node = nxt
-        return self.value.reshape(n_trees * m, -1)[node].mean(axis=0)
+        leaves = self.value.reshape(n_trees * m, -1)[node]
+        return leaves.sum(axis=0) + self.offset if self.boosted else leaves.mean(axis=0)
 
 
 def scores(y_true: np.ndarray, y_pred: np.ndarray) -> dict:

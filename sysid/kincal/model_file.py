@@ -30,6 +30,9 @@ class ResidualData:
     smooth: object = None
     """A SmoothField backfitted with the geometry (the forest then models what it leaves), or
     None."""
+    kind: str = "rf"
+    max_features: float = 1.0
+    """The tree ensemble (forest.ForestSpec's fields: rf, et or gb)."""
 
 
 @dataclass
@@ -48,9 +51,10 @@ class CalFile:
         if self.residual is None:
             return None
         if self._forest is None:
-            from sysid.kincal.forest import fit_forest  # scikit-learn only when needed
-            self._forest = fit_forest(self.residual.q, self.residual.residual_mm,
-                                      self.residual.seed)
+            from sysid.kincal.forest import ForestSpec, fit_forest  # scikit-learn if needed
+            r = self.residual
+            self._forest = fit_forest(r.q, r.residual_mm, r.seed,
+                                      spec=ForestSpec(r.kind, r.max_features))
         return self._forest
 
     def flat_forest(self):
@@ -110,6 +114,7 @@ def to_dict(f: CalFile) -> dict:
         "report": f.report,
         "residual": None if f.residual is None else {
             "kind": "forest", "seed": f.residual.seed, "q": f.residual.q.tolist(),
+            "forest": f.residual.kind, "max_features": f.residual.max_features,
             "residual_mm": f.residual.residual_mm.tolist(),
             "smooth": None if f.residual.smooth is None else {
                 "orders": f.residual.smooth.orders, "coef": f.residual.smooth.coef.tolist(),
@@ -154,7 +159,9 @@ def load(path: str | Path) -> CalFile:
                                                      int(sm["orders"]))
         residual = None if r is None else ResidualData(np.array(r["q"], float),
                                                        np.array(r["residual_mm"], float),
-                                                       int(r["seed"]), smooth)
+                                                       int(r["seed"]), smooth,
+                                                       str(r.get("forest", "rf")),
+                                                       float(r.get("max_features", 1.0)))
         train_q = None if d.get("train_q") is None else np.array(d["train_q"], float)
     except (KeyError, TypeError, ValueError, RobotFileError) as exc:
         if isinstance(exc, InputFileError):

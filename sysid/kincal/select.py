@@ -58,5 +58,8 @@ def select_options(table: RobotTable, poses: PoseSet, candidates, kind: str,
     scored = [(o, cv_error_mm(table, poses, o, folds)) for o in candidates]
     best = min(scored, key=lambda t: t[1])
     if not np.isfinite(best[1]):
+        # every candidate fails on its folds: the simplest one's failure on all the poses is
+        # the message (or, if it fits there, that no model survives the folds)
+        calibrate(table, poses, candidates[0])
         raise CalibrationFailed("no candidate model survives the cross-validation folds")
     return best[0], scored
