@@ -211,7 +211,7 @@ def seed001_protocol(data, seeds: int, n_jobs: int) -> None:
 def monte_carlo(data, seeds: int, options: FitOptions = GRAVITY, detail: bool = True) -> None:
     model = "geometric+gravity" if options.gravity else "geometric"
     _hdr(f"Monte Carlo (seed 002): B, 50 calibration poses, the rest held out ({model})")
-    cover, cover_p, ratios = [], [], []
+    cover, cover_g, cover_p, ratios = [], [], [], []
     for seed in range(seeds):
         poses = data["B"]
         tr, te = split(poses, f"random:{50 / len(poses)}", seed)
@@ -229,9 +229,13 @@ def monte_carlo(data, seeds: int, options: FitOptions = GRAVITY, detail: bool = 
         # ratio above) plus the residual covariance, in the robot frame
         cov_te = propagate.linearised_cov(cal, poses.q[te], frame)
         res = frame[:3, :3].T @ cal.residual_cov_mm2 @ frame[:3, :3]
+        # the ellipsoid's radius from the 50 calibration poses' leave-one-out distances
+        r2 = propagate.conformal_radius2(cal, q_cal, poses.xyz_mm[tr])
         c = propagate.coverage(cov_te, res, propagate.to_frame(frame, cal.predict(poses.q[te])),
-                               propagate.to_frame(frame, poses.xyz_mm[te]), dof=cal.dof)
+                               propagate.to_frame(frame, poses.xyz_mm[te]), dof=cal.dof,
+                               radius2=r2)
         cover.append(c["with_residual"]["ellipsoid"])
+        cover_g.append(c["with_residual"]["ellipsoid_gaussian"])
         cover_p.append(c["parameters"]["ellipsoid"])
         if seed == 0 and detail:
             click.echo(f"seed 0: 10,000 draws over {len(q_cal)} poses in {mc_s:.2f} s "
@@ -252,8 +256,12 @@ def monte_carlo(data, seeds: int, options: FitOptions = GRAVITY, detail: bool = 
     click.echo(f"95 % coverage of held-out poses, parameter covariance alone: "
                f"{100 * np.mean(cover_p):.1f} % (per seed "
                f"{', '.join(f'{100 * v:.1f}' for v in cover_p)})")
+    click.echo(f"95 % coverage with the residual variance, Gaussian radius 3 F(3, dof): "
+               f"{100 * np.mean(cover_g):.1f} % (per seed "
+               f"{', '.join(f'{100 * v:.1f}' for v in cover_g)})")
     m = 100 * np.mean(cover)
-    click.echo(f"95 % coverage with the residual variance: {m:.1f} % (per seed "
+    click.echo(f"95 % coverage with the residual variance, radius from the calibration poses' "
+               f"leave-one-out distances (jackknife conformal): {m:.1f} % (per seed "
                f"{', '.join(f'{100 * v:.1f}' for v in cover)}) target 93-97 %: "
                f"{_mark(93 <= m <= 97)}")
 

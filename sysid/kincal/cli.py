@@ -226,6 +226,7 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     kept = train_set.q if len(train_set) <= TRAIN_Q_KEPT else train_set.q[
         np.sort(rng.choice(len(train_set), TRAIN_Q_KEPT, replace=False))]
     out.train_q = kept
+    out.coverage_radius2 = propagate.conformal_radius2(cal, train_set.q, train_set.xyz_mm)
     if save_path is not None:
         write_atomic(save_path, model_file.dumps(out))
     for message in warnings:
@@ -301,7 +302,8 @@ def mc(cal_file, poses_file, draws, seed, as_json):
         # the covariance is the calibrated model's: score its prediction, not the hybrid's
         pred = cal.predict(q)
         out["coverage"] = propagate.coverage(cov_mc, res_cov, propagate.to_frame(frame, pred),
-                                             propagate.to_frame(frame, measured), dof=cal.dof)
+                                             propagate.to_frame(frame, measured), dof=cal.dof,
+                                             radius2=f.coverage_radius2)
     if as_json:
         click.echo(_dump(out))
         return 0

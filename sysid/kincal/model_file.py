@@ -43,6 +43,9 @@ class CalFile:
     residual: ResidualData | None = None
     report: dict = field(default_factory=dict)
     train_q: np.ndarray | None = None
+    coverage_radius2: float | None = None
+    """Squared radius of the 95 % prediction ellipsoid from the training poses' leave-one-out
+    distances (propagate.conformal_radius2), or None (Gaussian radius)."""
     _flat: object = None
     _forest: object = None
 
@@ -111,6 +114,7 @@ def to_dict(f: CalFile) -> dict:
         "outlier_threshold_mm": c.outlier_threshold_mm if np.isfinite(c.outlier_threshold_mm)
         else None,
         "train_q": None if f.train_q is None else f.train_q.tolist(),
+        "coverage_radius2": f.coverage_radius2,
         "report": f.report,
         "residual": None if f.residual is None else {
             "kind": "forest", "seed": f.residual.seed, "q": f.residual.q.tolist(),
@@ -167,4 +171,6 @@ def load(path: str | Path) -> CalFile:
         if isinstance(exc, InputFileError):
             raise
         raise InputFileError(path, f"bad calibration file ({exc})") from exc
-    return CalFile(cal, residual, d.get("report", {}), train_q)
+    r2 = d.get("coverage_radius2")
+    return CalFile(cal, residual, d.get("report", {}), train_q,
+                   None if r2 is None else float(r2))

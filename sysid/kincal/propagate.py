@@ -108,12 +108,15 @@ def format_table3(rows: list[dict]) -> str:
 
 
 def coverage(cov_param: np.ndarray, residual_cov: np.ndarray, predicted: np.ndarray,
-             measured: np.ndarray, level: float = LEVEL, dof: int | None = None) -> dict:
+             measured: np.ndarray, level: float = LEVEL, dof: int | None = None,
+             radius2: float | None = None) -> dict:
     """Share of held-out poses inside the LEVEL region: 3-D ellipsoid and per axis, with the
     parameter covariance alone and with the unmodelled residual covariance added. With dof
     (the fit's residual degrees of freedom, the variance being estimated) the regions are
     those of Student's t: 3 F(3, dof) for the ellipsoid, t(dof) per axis; else chi2 and
-    normal."""
+    normal. With radius2 (conformal_radius2 of the training poses) the ellipsoid with the
+    residual has that squared Mahalanobis radius instead ('ellipsoid_gaussian' keeps the
+    Gaussian one)."""
     e = np.asarray(measured) - np.asarray(predicted)
     if dof is None:
         r2, half = chi2.ppf(level, 3), norm.ppf(0.5 + level / 2)
@@ -126,7 +129,41 @@ def coverage(cov_param: np.ndarray, residual_cov: np.ndarray, predicted: np.ndar
         z = np.abs(e) / np.sqrt(np.clip(np.diagonal(total, axis1=1, axis2=2), 1e-300, None))
         out[label] = {"ellipsoid": float(np.mean(d2 <= r2)),
                       "per_axis": [float(np.mean(z[:, i] <= half)) for i in range(3)]}
+        if label == "with_residual" and radius2 is not None:
+            out[label]["ellipsoid_gaussian"] = out[label]["ellipsoid"]
+            out[label]["ellipsoid"] = float(np.mean(d2 <= radius2))
+            out[label]["radius2"] = float(radius2)
     return out
+
+
+def loo_mahalanobis2(cal: Calibration, q: np.ndarray, measured_mm: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis distance of every training pose's leave-one-out residual under the
+    predictive covariance J Sigma J^T + residual covariance (N,): the linearised jackknife,
+    e_(i) = (I - H_ii)^-1 e_i with H_ii the pose's 3x3 block of the (ridge) hat matrix; the
+    rejected outliers did not take part in the fit, so theirs is their plain residual."""
+    keep = [cal.chain.names.index(n) for n in cal.identifiable]
+    _, jp, _ = jacobians(cal.chain, cal.params, q, joints=False)
+    j = jp[:, :, keep]
+    sub = cal.cov[np.ix_(keep, keep)]
+    e = np.asarray(measured_mm) - cal.predict(q)
+    rows = np.setdiff1d(np.arange(len(q)), cal.outliers)
+    s2 = float(np.sum(e[rows] ** 2) / max(e[rows].size - len(keep), 1))
+    jsj = np.einsum("nip,pq,njq->nij", j, sub, j)
+    hat = jsj / s2  # cov = s2 (J^T J + prior)^-1, so J cov J^T / s2 is the hat block
+    hat[list(cal.outliers)] = 0.0
+    e_loo = np.linalg.solve(np.eye(3) - hat, e[..., None])[..., 0]
+    return np.einsum("ni,nij,nj->n", e_loo, np.linalg.inv(jsj + cal.residual_cov_mm2), e_loo)
+
+
+def conformal_radius2(cal: Calibration, q: np.ndarray, measured_mm: np.ndarray,
+                      level: float = LEVEL) -> float:
+    """Squared radius of the LEVEL prediction ellipsoid from the training poses' own
+    leave-one-out distances (jackknife conformal prediction, Barber, Candes, Ramdas and
+    Tibshirani 2021, Annals of Statistics 49(1): the ceil((n+1) level)-th smallest of n):
+    free of the Gaussian assumption the tracker residuals (heavy-tailed, systematic) break."""
+    d2 = np.sort(loo_mahalanobis2(cal, q, measured_mm))
+    k = int(np.ceil((len(d2) + 1) * level))
+    return float(d2[min(k, len(d2)) - 1])
 
 
 def sensitivity(cal: Calibration, q: np.ndarray) -> list[dict]:
