@@ -63,7 +63,10 @@ HYBRID_FOREST = ForestSpec("et", 1.0)
 """Its forest: extremely randomised trees (smooth error fields, docstring of ForestSpec)."""
 HARMONIC_CHOICES = (0, 1, 2)
 """Joint-angle harmonic orders the cross-validation inside each training set chooses from
-(with the gravity terms always on)."""
+(with the gravity terms always on: the arm carries its own weight)."""
+PRIOR_FACTORS = (0.1, 0.3, 1.0, 3.0)
+"""Where a case has a prior, the cross-validation also chooses its sigma among these multiples
+of PRIOR_SIGMA."""
 
 
 def _hdr(text: str) -> None:
@@ -114,8 +117,9 @@ def _one(poses, spec, seed, prior, forest=True, n_jobs=1):
     nom = registered_chain(robots.UR10, train)
     e_nom = errors_mm(fk(nom, nom.nominal, poses.q[te]), poses.xyz_mm[te])["mean_mm"]
     kind = spec.partition(":")[0]
-    candidates = [FitOptions(gravity=True, harmonics=h, prior_sigma=prior)
-                  for h in HARMONIC_CHOICES]
+    priors = [prior] if prior is None else [prior * f for f in PRIOR_FACTORS]
+    candidates = [FitOptions(gravity=True, harmonics=h, prior_sigma=p)
+                  for h in HARMONIC_CHOICES for p in priors]
     try:
         options, _ = select_options(robots.UR10, train, candidates, kind, seed=seed)
         cal = calibrate(robots.UR10, train, options)
@@ -124,6 +128,8 @@ def _one(poses, spec, seed, prior, forest=True, n_jobs=1):
     pred = cal.predict(poses.q[te])
     e_cal = errors_mm(pred, poses.xyz_mm[te])
     e_f, choice = None, f"h{options.harmonics}"
+    if prior is not None:
+        choice += f" prior {options.prior_sigma:g}"
     if forest:
         keep = np.setdiff1d(np.arange(len(train)), cal.outliers)
         kept = train.take(keep)
@@ -147,7 +153,7 @@ def real_data(data, seeds: int, n_jobs: int) -> None:
     for name, spec, prior, t_cal, t_f in cases:
         rows = [_one(data[name], spec, s, prior, forest=t_f is not None, n_jobs=n_jobs)
                 for s in range(seeds if not spec.startswith("chrono") else 1)]
-        label = f"{name} {spec:<12} prior {prior if prior else '-':<4}"
+        label = f"{name} {spec:<12} prior {'CV' if prior else '-':<4}"
         nominal = np.mean([r[0] for r in rows])
         failed = [r for r in rows if r[1] is None]
         if failed:

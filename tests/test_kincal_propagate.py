@@ -63,3 +63,36 @@ def test_sensitivity_ranks_the_group_that_carries_the_error():
     assert rows[0]["group"] == "length"
     ranking = propagate.ranking_per_axis(rows)
     assert all(order[0] == "length" for order in ranking.values())
+
+
+def test_linearised_jackknife_residual_equals_the_refit_one():
+    # the leave-one-out distance of a pose: refit without it (independent truth) vs the hat
+    from sysid.kincal.calibrate import FitOptions
+    robot = as_built(robots.UR10, 4)
+    poses = measure(robot, random_joints(60, 6, 5), 0.05, 6)
+    opts = FitOptions(reject_outliers=False)
+    cal = calibrate(robots.UR10, poses, opts)
+    d2 = propagate.loo_mahalanobis2(cal, poses.q, poses.xyz_mm)
+    total = propagate.linearised_cov(cal, poses.q) + cal.residual_cov_mm2
+    for i in (0, 17, 42):
+        rest = np.delete(np.arange(60), i)
+        refit = calibrate(robots.UR10, poses.take(rest), opts, cal.chain.base0)
+        e = poses.xyz_mm[i] - refit.predict(poses.q[i:i + 1])[0]
+        assert np.isclose(d2[i], e @ np.linalg.inv(total[i]) @ e, rtol=0.05)
+
+
+def test_conformal_radius_covers_heavy_tailed_held_out_errors():
+    # Student-t (3 dof) tracker errors: the jackknife radius still covers ~95 %
+    robot = as_built(robots.UR10, 5)
+    rng = np.random.default_rng(9)
+    q_train, q_test = random_joints(80, 6, 10), random_joints(3000, 6, 11)
+    m_train = robot.position(q_train) + 0.03 * rng.standard_t(3, (80, 3))
+    m_test = robot.position(q_test) + 0.03 * rng.standard_t(3, (3000, 3))
+    from sysid.kincal.data import PoseSet, grid_groups
+    cal = calibrate(robots.UR10, PoseSet(q_train, m_train, grid_groups(q_train * 1e3)))
+    r2 = propagate.conformal_radius2(cal, q_train, m_train)
+    c = propagate.coverage(propagate.linearised_cov(cal, q_test), cal.residual_cov_mm2,
+                           cal.predict(q_test), m_test, dof=cal.dof, radius2=r2)
+    assert 0.92 <= c["with_residual"]["ellipsoid"] <= 0.98
+    assert c["with_residual"]["radius2"] == r2
+    assert "ellipsoid_gaussian" in c["with_residual"]

@@ -16,7 +16,7 @@ from scipy.optimize import least_squares
 from scipy.stats import chi2
 
 from clikit import FailedCheck
-from sysid.kincal.chain import Chain, RobotTable, build_chain, fk, jacobians
+from sysid.kincal.chain import Chain, RobotTable, build_chain, fk, gravity_torques, jacobians
 from sysid.kincal.data import DataError, PoseSet
 
 RANK_TOL = 1e-7
@@ -137,6 +137,7 @@ def _solve(chain, q, meas, keep, scale, z0, prior_sigma, sigma_mm):
     """LM over the scaled deviations z of the kept parameters (prior rows when given)."""
     nominal = chain.nominal
     sigma_rows = np.broadcast_to(np.asarray(sigma_mm, float), meas.shape).reshape(-1, 1)
+    tau = gravity_torques(chain, q)  # nominal geometry's moments: fixed during the fit
 
     def unpack(z):
         p = nominal.copy()
@@ -144,11 +145,11 @@ def _solve(chain, q, meas, keep, scale, z0, prior_sigma, sigma_mm):
         return p
 
     def fun(z):
-        r = (fk(chain, unpack(z), q) - meas).ravel() / sigma_rows[:, 0]
+        r = (fk(chain, unpack(z), q, tau) - meas).ravel() / sigma_rows[:, 0]
         return r if prior_sigma is None else np.concatenate([r, z / prior_sigma])
 
     def jac(z):
-        _, jp, _ = jacobians(chain, unpack(z), q, joints=False)
+        _, jp, _ = jacobians(chain, unpack(z), q, joints=False, tau=tau)
         j = jp.reshape(-1, len(nominal))[:, keep] * scale[keep] / sigma_rows
         return j if prior_sigma is None else np.vstack([j, np.eye(len(keep)) / prior_sigma])
 

@@ -199,12 +199,15 @@ def fk_frames(chain: Chain, params: np.ndarray, q: np.ndarray) -> np.ndarray:
     return _homogeneous(_frames(chain, vals, keep=False)[0])
 
 
-def jacobians(chain: Chain, params: np.ndarray, q: np.ndarray, joints: bool = True):
+def jacobians(chain: Chain, params: np.ndarray, q: np.ndarray, joints: bool = True,
+              tau: np.ndarray | None = None):
     """Positions (N,3), d p / d params (N,3,P) (analytic) and d p / d q (N,3,n_joints)
-    (analytic; with gravity terms, the deflection's own joint dependence by differences)."""
+    (analytic; with gravity terms, the deflection's own joint dependence by differences);
+    tau: precomputed gravity_torques(chain, q)."""
     q = np.atleast_2d(np.asarray(q, float))
     params = np.asarray(params, float)
-    tau = gravity_torques(chain, q)
+    if tau is None:
+        tau = gravity_torques(chain, q)
     vals = _values(chain, params, q, tau)
     F, axes, origins = _frames(chain, vals, keep=True)
     p = F[3].T.copy()

@@ -8,6 +8,7 @@ ipa format (docs/reference.md §9): ``;``-separated, decimal commas; joints in r
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -80,6 +81,9 @@ def _columns(path, header, rows, names, decimal_comma=False) -> np.ndarray:
     if missing:
         raise DataError(f"{path}: missing column(s) {', '.join(missing)}")
     idx = [header.index(n) for n in names]
+    out = _fast_columns(rows, idx, decimal_comma)
+    if out is not None:
+        return out
     try:
         out = np.array([[float(r[i].replace(",", ".") if decimal_comma else r[i]) for i in idx]
                         for r in rows])
@@ -89,6 +93,21 @@ def _columns(path, header, rows, names, decimal_comma=False) -> np.ndarray:
         raise DataError(f"{path}: no data rows")
     if not np.all(np.isfinite(out)):
         raise DataError(f"{path}: NaN or infinite values in {', '.join(names)}")
+    return out
+
+
+def _fast_columns(rows, idx, decimal_comma) -> np.ndarray | None:
+    """The columns idx as floats by numpy's parser when every row is well formed and finite
+    (a large file's common case), else None: the checked per-value path names the problem."""
+    try:
+        text = "\n".join(";".join(r[i] for i in idx) for r in rows)
+        if decimal_comma:
+            text = text.replace(",", ".")
+        out = np.loadtxt(io.StringIO(text), delimiter=";", ndmin=2, dtype=float)
+    except (ValueError, IndexError):
+        return None
+    if out.shape != (len(rows), len(idx)) or not np.all(np.isfinite(out)):
+        return None
     return out
 
 

@@ -63,9 +63,10 @@ class BoostedTrees:
 
 
 SEED001_SPEC = ForestSpec()
-FOREST_CANDIDATES = (ForestSpec("rf", 1.0), ForestSpec("rf", 0.5), ForestSpec("et", 1.0),
-                     ForestSpec("et", 0.5), ForestSpec("gb", 1.0))
-"""The residual-forest variants the cross-validation inside a training set chooses from."""
+FOREST_CANDIDATES = (ForestSpec("rf", 0.5), ForestSpec("et", 1.0), ForestSpec("gb", 1.0))
+"""The residual-model variants the cross-validation inside a training set chooses from (one
+per family: seed 001's forest with half the joints per split, which beat all six on the
+grid's folds, extra trees, boosting; a longer list costs a fit per fold each)."""
 
 
 def make_forest(seed: int, n_jobs: int = 1, spec: ForestSpec = SEED001_SPEC):
