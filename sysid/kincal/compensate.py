@@ -38,15 +38,15 @@ class Compensation:
 def _newton(chain: FastChain, q: np.ndarray, target: np.ndarray, r: np.ndarray,
             tol_mm: float, budget: int) -> tuple[int, np.ndarray]:
     """Damped Newton steps on the rows of q (in place) that still miss target - r by tol_mm
-    or more, at most budget of them; returns the steps taken and every row's miss (mm)
-    (converged rows drop out, so a batch costs what its slowest rows need)."""
+    or more, at most budget of them; returns the steps taken and every row's miss vector
+    (N,3) mm (converged rows drop out, so a batch costs what its slowest rows need)."""
     rows = np.arange(len(q))
     steps = 0
-    miss = np.empty(len(q))
+    miss = np.empty_like(target)
     while True:
         p, jq = chain.position_and_jacobian(q[rows])
         e = target[rows] - p - r[rows]
-        miss[rows] = np.linalg.norm(e, axis=1)
+        miss[rows] = e
         bad = np.abs(e).max(axis=1) >= tol_mm
         if not bad.any() or steps >= budget:
             return steps, miss
@@ -78,12 +78,13 @@ def compensate(chain: FastChain, q_start: np.ndarray, target_mm: np.ndarray,
     while residual is not None and passes < max_passes:
         r_new = residual(q)
         moved = np.abs(r_new - r).max()
-        r = r_new
         passes += 1
+        # the miss against the learned error at the returned joints: q has not moved since
+        # the miss was computed, only r has
+        miss = miss - (r_new - r)
+        r = r_new
         if moved < residual_tol_mm:
-            # the miss against the learned error where it was last evaluated, here
-            miss = np.linalg.norm(target - chain.position_and_jacobian(q)[0] - r, axis=1)
             break
         steps, miss = _newton(chain, q, target, r, tol_mm, max_iterations)
         it += steps
-    return Compensation(q, miss, it, passes)
+    return Compensation(q, np.linalg.norm(miss, axis=1), it, passes)
