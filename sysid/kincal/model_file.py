@@ -15,6 +15,7 @@ from clikit import InputFileError
 from sysid.kincal.calibrate import Calibration, FitOptions
 from sysid.kincal.chain import build_chain
 from sysid.kincal.robots import RobotFileError, table_from_dict, table_to_dict
+from sysid.kincal.smooth import SmoothField
 
 FORMAT = "kincal-calibration/1"
 
@@ -26,6 +27,12 @@ class ResidualData:
     q: np.ndarray
     residual_mm: np.ndarray
     seed: int
+    smooth: object = None
+    """A SmoothField backfitted with the geometry (the forest then models what it leaves), or
+    None."""
+    kind: str = "rf"
+    max_features: float = 1.0
+    """The tree ensemble (forest.ForestSpec's fields: rf, et or gb)."""
 
 
 @dataclass
@@ -36,6 +43,9 @@ class CalFile:
     residual: ResidualData | None = None
     report: dict = field(default_factory=dict)
     train_q: np.ndarray | None = None
+    coverage_radius2: float | None = None
+    """Squared radius of the 95 % prediction ellipsoid from the training poses' leave-one-out
+    distances (propagate.conformal_radius2), or None (Gaussian radius)."""
     _flat: object = None
     _forest: object = None
 
@@ -44,9 +54,10 @@ class CalFile:
         if self.residual is None:
             return None
         if self._forest is None:
-            from sysid.kincal.forest import fit_forest  # scikit-learn only when needed
-            self._forest = fit_forest(self.residual.q, self.residual.residual_mm,
-                                      self.residual.seed)
+            from sysid.kincal.forest import ForestSpec, fit_forest  # scikit-learn if needed
+            r = self.residual
+            self._forest = fit_forest(r.q, r.residual_mm, r.seed,
+                                      spec=ForestSpec(r.kind, r.max_features))
         return self._forest
 
     def flat_forest(self):
@@ -56,10 +67,25 @@ class CalFile:
             self._flat = FlatForest.from_sklearn(self.forest())
         return self._flat
 
+    def residual_function(self):
+        """q -> learned residual (N,3) mm for the compensation (smooth field plus flat forest),
+        or None."""
+        flat = self.flat_forest()
+        if flat is None:
+            return None
+        smooth = self.residual.smooth
+        if smooth is None:
+            return flat.predict
+        return lambda q: smooth.predict(q) + flat.predict(q)
+
     def predict(self, q: np.ndarray) -> np.ndarray:
         """Calibrated position plus the learned residual where there is one (mm)."""
         p = self.cal.predict(q)
-        return p if self.residual is None else p + self.forest().predict(np.atleast_2d(q))
+        if self.residual is None:
+            return p
+        q = np.atleast_2d(q)
+        p = p + self.forest().predict(q)
+        return p if self.residual.smooth is None else p + self.residual.smooth.predict(q)
 
 
 def to_dict(f: CalFile) -> dict:
@@ -69,6 +95,7 @@ def to_dict(f: CalFile) -> dict:
         "format": FORMAT,
         "robot": table_to_dict(c.table),
         "model": "geometric+gravity" if c.options.gravity else "geometric",
+        "harmonics": c.options.harmonics,
         "prior_sigma": c.options.prior_sigma,
         "base0": c.chain.base0.tolist(),
         "names": c.chain.names,
@@ -87,10 +114,15 @@ def to_dict(f: CalFile) -> dict:
         "outlier_threshold_mm": c.outlier_threshold_mm if np.isfinite(c.outlier_threshold_mm)
         else None,
         "train_q": None if f.train_q is None else f.train_q.tolist(),
+        "coverage_radius2": f.coverage_radius2,
         "report": f.report,
         "residual": None if f.residual is None else {
             "kind": "forest", "seed": f.residual.seed, "q": f.residual.q.tolist(),
-            "residual_mm": f.residual.residual_mm.tolist()},
+            "forest": f.residual.kind, "max_features": f.residual.max_features,
+            "residual_mm": f.residual.residual_mm.tolist(),
+            "smooth": None if f.residual.smooth is None else {
+                "orders": f.residual.smooth.orders, "coef": f.residual.smooth.coef.tolist(),
+                "intercept": f.residual.smooth.intercept.tolist()}},
     }
     return out
 
@@ -112,8 +144,9 @@ def load(path: str | Path) -> CalFile:
     try:
         table = table_from_dict(d["robot"])
         options = FitOptions(gravity=d["model"] == "geometric+gravity",
-                             prior_sigma=d["prior_sigma"])
-        chain = build_chain(table, gravity=options.gravity).with_base0(np.array(d["base0"]))
+                             harmonics=int(d.get("harmonics", 0)), prior_sigma=d["prior_sigma"])
+        chain = build_chain(table, gravity=options.gravity,
+                            harmonics=options.harmonics).with_base0(np.array(d["base0"]))
         if chain.names != d["names"]:
             raise InputFileError(path, "parameter names do not match the robot table")
         thr = d["outlier_threshold_mm"]
@@ -124,12 +157,20 @@ def load(path: str | Path) -> CalFile:
                           tuple(d["outliers"]), float("inf") if thr is None else float(thr),
                           options)
         r = d.get("residual")
+        sm = None if r is None else r.get("smooth")
+        smooth = None if sm is None else SmoothField(np.array(sm["coef"], float),
+                                                     np.array(sm["intercept"], float),
+                                                     int(sm["orders"]))
         residual = None if r is None else ResidualData(np.array(r["q"], float),
                                                        np.array(r["residual_mm"], float),
-                                                       int(r["seed"]))
+                                                       int(r["seed"]), smooth,
+                                                       str(r.get("forest", "rf")),
+                                                       float(r.get("max_features", 1.0)))
         train_q = None if d.get("train_q") is None else np.array(d["train_q"], float)
     except (KeyError, TypeError, ValueError, RobotFileError) as exc:
         if isinstance(exc, InputFileError):
             raise
         raise InputFileError(path, f"bad calibration file ({exc})") from exc
-    return CalFile(cal, residual, d.get("report", {}), train_q)
+    r2 = d.get("coverage_radius2")
+    return CalFile(cal, residual, d.get("report", {}), train_q,
+                   None if r2 is None else float(r2))
