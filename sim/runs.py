@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from sim.backend import SimBackend, SimConfig, make_sim
+from stabilizer.arm_sweep import SweepDriver
 from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP
 from stabilizer.kinematics import (
     EXT_MOTOR_RANGE_RAD,
@@ -173,6 +174,29 @@ def record_session(out: Path, cfg: SimConfig, hold_motors: bool, step: tuple[str
                 sent = True
             if progress is not None:
                 progress(frame.t_s)
+        for s in sim.bus_log[1:]:
+            writer.add_motors(s.t_s, s.goal_pan, s.present_pan, s.goal_ext, s.present_ext)
+    return sim
+
+
+
+def record_sweep(out: Path, cfg: SimConfig, driver: SweepDriver, force: bool,
+                 progress: Callable[[int], None] | None = None) -> SimBackend:
+    """An arm-calibration sweep (stabilizer.arm_sweep) on the simulator, recorded as a session
+    (video, frames.csv, motors.csv at the 50 Hz bus samples, truth.csv)."""
+    cfg.duration_s = driver.max_duration_s()
+    cfg.motion, cfg.torque_on = "none", True
+    sim = make_sim(cfg)
+    meta = sim.session_metadata(notes=f"sim sweep: {len(driver.poses)} poses, settle "
+                                      f"{driver.settle_s:g} s, {driver.frames_per_pose} "
+                                      f"frames each, seed {cfg.seed}.")
+    visited: list[int] = []
+    with SessionWriter(out, meta, force=force) as writer:
+        frames = record_frames(sim.camera.frames(), writer,
+                               truth_at=lambda t_s: sim.truth.at(t_s)[:2])
+        for _ in driver.drive(frames, sim.arm, visited):
+            if progress is not None:
+                progress(len(visited))
         for s in sim.bus_log[1:]:
             writer.add_motors(s.t_s, s.goal_pan, s.present_pan, s.goal_ext, s.present_ext)
     return sim
