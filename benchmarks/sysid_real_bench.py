@@ -218,11 +218,14 @@ def _short_accuracy(durations: tuple[float, ...], seeds: int) -> None:
         spread = np.std(d_new) / np.std(d_old)
         misfit = (1 - np.mean(f_new)) / (1 - np.mean(f_old))
         shift = abs(np.mean(d_new) - np.mean(d_old)) / np.std(d_old)
+        paired = (np.sqrt(np.mean((np.array(d_new) - np.array(d_old)) ** 2)) / np.std(d_old)
+                  if len(d_new) == len(d_old) else np.nan)
         ok = len(d_new) == len(d_old) == seeds and spread <= 1.1 and misfit <= 1.1
         print(f"   {dur:5.0f} s: delay mean {1e3 * np.mean(d_new):.2f} vs "
               f"{1e3 * np.mean(d_old):.2f} ms (shift {shift:.2f} std), "
               f"std {1e3 * np.std(d_new):.3f} vs "
-              f"{1e3 * np.std(d_old):.3f} ms (ratio {spread:.2f}), 1 - fit {1 - np.mean(f_new):.4f}"
+              f"{1e3 * np.std(d_old):.3f} ms (ratio {spread:.2f}; same-seed RMS difference "
+              f"{paired:.2f} std), 1 - fit {1 - np.mean(f_new):.4f}"
               f" vs {1 - np.mean(f_old):.4f} (ratio {misfit:.2f}), CPU median "
               f"{np.median(c_new):.2f} vs {np.median(c_old):.2f} s   (target: both ratios <= 1.1)"
               f" {_verdict(ok)}")
