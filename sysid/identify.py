@@ -11,8 +11,9 @@ camera_rate_hz=None) -> Model``
 - Long step records are fitted on block averages (``block_average``) whose bin length a
   cheap delay-free pilot fit chooses (``pilot_factor``); a record too short to decimate
   whose stamps only jitter is fitted on the regular grid of its median period
-  (``resample_regular``: the held command exact, the output interpolated), ~70x cheaper
-  per sample than the exact per-interval discretisation that ``resample=False`` keeps.
+  (``resample_regular``: the held command exact, the output interpolated) where its poles
+  allow (``MAX_RESAMPLE_POLE_STEP``): the filter bank then runs through ``lfilter``, many
+  times cheaper than the exact per-interval discretisation, which ``resample=False`` keeps.
 - ``delay``: ``"auto"`` (grid + Gauss–Newton over [0, max_delay_s], with a 95 % interval),
   ``None`` (no delay) or a fixed delay in seconds.
 - ``dynamics``: a ``Model`` or ``(poles, zeros)`` from an earlier fit: only the gain and
