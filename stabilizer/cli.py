@@ -124,9 +124,10 @@ def run(o: dict) -> int:
     training, rate_hz, options, score_from_s = ex.prepare(options, needs_fit, o["fit_s"],
                                                           fit_on, replay)
     setup = ex.Setup(options, training, rate_hz, models, o["hold_timeout_s"],
-                     (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s)
+                     (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s,
+                     ex.load_error_models(o["error_model_paths"]))
     user, specs = ex.run_specs(o["predict_name"], o["horizon"], o["preview"], o["mpc"],
-                               o["compare"])
+                               o["compare"], bool(o["error_model_paths"]))
     runs = ex.run_all(user, specs, setup, o["record_dir"], o["force"])
     source = report.source_text(options, o["replay_path"],
                                 0 if replay is None else len(replay.tracked.t_s))
@@ -186,6 +187,13 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
               help="fitted predictor file (predict --save) at the camera's rate; default: "
                    "fitted on a separate motion-only realisation (ar11) or the first --fit-s "
                    "seconds")
+@click.option("--error-model", "error_model_paths", multiple=True,
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="learned error feedforward (`errmodel train --error loop --save`): aim at "
+                   "the target minus the predicted residual; on top of --predict and "
+                   "--preview/--mpc, so the file must be trained on sessions of this same "
+                   "configuration (refused otherwise). Repeat for stages, each trained with "
+                   "the ones before it in the loop")
 @click.option("--motion", default="ar11", show_default=True,
               help="disturbance: ar11 (paper Table 3) or a motion CSV (t,x,y) / .trc file")
 @click.option("--scale", "scale", type=ScaleType(), default="1", show_default=True,

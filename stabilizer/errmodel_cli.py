@@ -41,13 +41,16 @@ from predict.window import (
     windows,
 )
 from stabilizer.error_model import (
-    FEATURES,
+    ERRORS,
     PURPOSE,
     TARGETS,
     WIDTH,
     ErrorModel,
     SessionDataError,
+    features_for,
+    recorded_controller,
     session_windows,
+    validation_shrink,
 )
 from stabilizer.session_meta import SessionError
 from stabilizer.session_reader import read_session
@@ -126,6 +129,18 @@ def _sessions(paths) -> list:
         raise BadInput(str(exc)) from None
 
 
+def _loop_meta(sessions) -> dict:
+    """The camera rate (Hz) and recorded controller the sessions share (BadInput otherwise)."""
+    rates = sorted({float(s.meta.nominal_rate_hz) for s in sessions})
+    if len(rates) > 1:
+        raise BadInput(f"sessions at different camera rates {rates} Hz; the horizon is in frames")
+    ctrl = {recorded_controller(s.meta.notes) for s in sessions}
+    if len(ctrl) > 1:
+        raise BadInput("sessions recorded under different controllers: "
+                       + "; ".join(sorted(str(c) for c in ctrl)))
+    return {"rate_hz": rates[0], "controller": ctrl.pop()}
+
+
 def _train_and_report(X, Y, features, targets, horizon, kinds, seed, config, meta, save, plot,
                       as_json, units, extra: dict) -> None:
     if len(X) < 20:
@@ -140,6 +155,10 @@ def _train_and_report(X, Y, features, targets, horizon, kinds, seed, config, met
         _check_finite(p, kind)
         preds[kind], fitted[kind] = p, m
         out["models"][kind] = {"table": mae_table(Y[te], p, targets), "training": m.training}
+        if meta.get("purpose") == PURPOSE:  # the feedforward's shrink, from validation only
+            _, va, _ = chrono_split(len(X), tuple(config.get("split", (0.7, 0.15, 0.15))))
+            m.meta["shrink"] = [float(g) for g in validation_shrink(Y[va], m.predict(X[va]))]
+            out["models"][kind]["shrink"] = m.meta["shrink"]
     if save:
         clikit.write_atomic(save, fitted[kinds[0]].dumps())
         out["saved"] = str(save)
@@ -245,18 +264,25 @@ def cli():
               help="Predict the error this many camera frames ahead.")
 @click.option("--width", type=clikit.POSITIVE_INT, default=WIDTH, show_default=True,
               help="Window length (frames).")
+@click.option("--error", type=click.Choice(ERRORS), default="tracking", show_default=True,
+              help="tracking: ee - FK(base, goal) (seed 000's label); loop: ee - target, the "
+                   "residual `stabilize --error-model` cancels (sessions of one controller)")
 @_with(_common)
-def train_cmd(sessions, horizon, width, model, epochs, threads, seed, save, plot, as_json,
-              force):
+def train_cmd(sessions, horizon, width, error, model, epochs, threads, seed, save, plot,
+              as_json, force):
     """Fit on recorded SESSIONS (motors.csv + truth.csv), in the given order, split 70/15/15."""
     save, plot, kinds = _outputs_and_kinds(save, plot, force, model)
+    read = _sessions(sessions)
     try:
-        X, Y = session_windows(_sessions(sessions), width, horizon)
+        X, Y = session_windows(read, width, horizon, error)
     except SessionDataError as exc:
         raise BadInput(str(exc)) from None
-    _train_and_report(X, Y, FEATURES, TARGETS, horizon, kinds, seed, _config(epochs, threads),
-                      {"purpose": PURPOSE, "sessions": [str(s) for s in sessions]}, save, plot,
-                      as_json, "m", {"inputs": [str(s) for s in sessions]})
+    meta = {"purpose": PURPOSE, "error": error, **_loop_meta(read),
+            "sessions": [str(s) for s in sessions]}
+    _train_and_report(X, Y, features_for(error), TARGETS, horizon, kinds, seed,
+                      _config(epochs, threads), meta, save, plot, as_json, "m",
+                      {"inputs": [str(s) for s in sessions], "error": error,
+                       "controller": meta["controller"]})
 
 
 @cli.command("eval", epilog=clikit.epilog(PROG))
@@ -268,11 +294,11 @@ def eval_cmd(model_file, sessions, plot, as_json, force):
     plot = clikit.check_output(plot, force, "--plot")
     m = _load_model(model_file, PURPOSE)
     try:
-        ErrorModel(m)
-        X, Y = session_windows(_sessions(sessions), m.width, m.horizon)
+        error = ErrorModel(m).error
+        X, Y = session_windows(_sessions(sessions), m.width, m.horizon, error)
     except (SessionDataError, FeatureMismatch) as exc:
         raise BadInput(str(exc)) from None
-    _eval(m, X, Y, FEATURES, TARGETS, as_json, plot, "m",
+    _eval(m, X, Y, features_for(error), TARGETS, as_json, plot, "m",
           {"model": str(model_file), "inputs": [str(s) for s in sessions]})
 
 

@@ -12,13 +12,33 @@ tracking error) - from the bus samples at or before the frame (zero-order hold, 
 plus the base's velocity from the camera. LiveFeatures builds them one frame at a time; the
 training windows are built by the same code, so training and the closed loop agree.
 
+Two errors (ERRORS), both plane metres at the frame times:
+- `tracking`: e_i = ee_i - FK(base_i, goal_i) above, the seed's target-vs-actual label
+  (Tables 1-2 offline). It is NOT what the loop can feed forward: under --predict the goal
+  is aimed at the base k frames ahead, so e_i holds the servo lag the predictor (and
+  --preview / --mpc) already lead by, and cancelling it would count that lag twice.
+- `loop`: r_i = ee_i - target, the residual of the controller that recorded the session
+  (target: the loop's default, the start pose over the first frame's base; the camera's
+  measurement of that base differs by the tracker's sub-mm error). This is what
+  `stabilize --error-model` cancels, so a loop model belongs to one controller
+  configuration: the recording notes it (controller_note) and the model file keeps it.
+  Its features (LOOP_FEATURES) are the base's displacement from the first frame, velocity
+  and acceleration only: motor features would carry the correction itself back into the
+  model (the goals and joints follow it), a feedback loop that in the first trial (goals
+  and joints as inputs, ar k=2, 30 s) drove mean |dx| from 3.6 to 50 cm. From the base
+  history the controller's residual is a fixed function (the controller is fixed), and the
+  feedforward stays open loop.
+
 `ErrorModel.predict_error(window)` is the pure per-tick call: a (width, F) window of feature
 rows -> the predicted error (dx, dy) at frame i + horizon; the goal correction is its
-negative (aim the end-effector target at target - predicted error).
+negative times the shrink validated at training (aim the end-effector target at
+target + correction).
 """
 
 from __future__ import annotations
 
+import hashlib
+import re
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,15 +46,21 @@ from pathlib import Path
 import numpy as np
 
 from predict.window import FeatureMismatch, WindowModel, windows
-from stabilizer.kinematics import fk_planar, motor_to_reach
+from stabilizer.kinematics import fk_planar, motor_to_reach, start_end_effector
+from sysid.model_file import same_rate
 
 JOINT_FEATURES = ("goal", "goal_vel", "goal_acc", "present", "present_vel", "lag")
 FEATURES = (*(f"{j}_{f}" for j in ("pan", "ext") for f in JOINT_FEATURES),
             "base_vx", "base_vy")
+LOOP_FEATURES = ("base_dx", "base_dy", "base_vx", "base_vy", "base_ax", "base_ay")
+"""Loop-error features: base - first base (m), its velocity and acceleration."""
 TARGETS = ("dx", "dy")
 WIDTH = 21
 """Frames of history: 0.8 s at 26 Hz, the span of the seed's 100 steps at 125 Hz."""
 PURPOSE = "session-error"
+ERRORS = ("tracking", "loop")
+"""The two session errors of the module docstring; a model file without `error` is tracking."""
+_NOTE = re.compile(r"stabilize loop \[([^\]]*)\]")
 
 
 class SessionDataError(ValueError):
@@ -72,8 +98,64 @@ class LiveFeatures:
         return np.concatenate([*per, bv])
 
 
-def session_arrays(session) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(frame times, (N, F) features, (N, 2) errors) of a read session with motors and truth."""
+class ErrorModelMismatch(ValueError):
+    """An error model used with a loop it was not trained for (error, rate, controller)."""
+
+
+def controller_label(predict: str, horizon_pan: int, horizon_ext: int, shaper: str,
+                     feedforward: tuple[str, ...] = ()) -> str:
+    """The controller configuration a loop error model belongs to: predictor, horizon
+    (frames), goal shaper (none, preview, mpc) and the error models already in the loop."""
+    ff = "+".join(feedforward) or "none"
+    return f"predict={predict} horizon={horizon_pan},{horizon_ext} shaper={shaper} ff={ff}"
+
+
+def controller_note(label: str) -> str:
+    """The text a recording adds to its session notes (recorded_controller reads it)."""
+    return f"stabilize loop [{label}]"
+
+
+def recorded_controller(notes: str) -> str | None:
+    """The controller label a session's notes record, or None (not recorded by the loop)."""
+    found = _NOTE.findall(notes or "")
+    return found[-1] if found else None
+
+
+class BaseFeatures:
+    """LOOP_FEATURES one camera frame at a time (displacement from the first base seen)."""
+
+    def __init__(self) -> None:
+        self._first: np.ndarray | None = None
+        self._prev: tuple | None = None
+
+    def row(self, t_s: float, base_xy_m) -> np.ndarray:
+        b = np.asarray(base_xy_m, float)
+        if self._first is None and np.isfinite(b).all():
+            self._first = b
+        d = b - (self._first if self._first is not None else np.nan)
+        if self._prev is None:
+            v = a = np.zeros(2)
+        else:
+            t0, d0, v0 = self._prev
+            if not t_s > t0:
+                raise ValueError(f"frame times must increase (t {t_s} after {t0})")
+            v = (d - d0) / (t_s - t0)
+            a = (v - v0) / (t_s - t0)
+        self._prev = (t_s, d, v)
+        return np.concatenate([d, v, a])
+
+
+def features_for(error: str) -> tuple[str, ...]:
+    """The feature names of an error's models."""
+    return LOOP_FEATURES if error == "loop" else FEATURES
+
+
+def session_arrays(session, error: str = "tracking"
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(frame times, (N, F) features, (N, 2) errors) of a read session with motors and truth;
+    error: tracking or loop (module docstring)."""
+    if error not in ERRORS:
+        raise ValueError(f"unknown error {error!r}; choose from {', '.join(ERRORS)}")
     if session.motors is None:
         raise SessionDataError(f"{session.path}: no motors.csv (the error model needs it)")
     if session.truth is None:
@@ -82,25 +164,29 @@ def session_arrays(session) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = tr["t"]
     idx = np.searchsorted(m["t"], t, side="right") - 1
     ok = idx >= 0
-    live = LiveFeatures()
-    feats = np.full((len(t), len(FEATURES)), np.nan)
+    target = start_end_effector((tr["base_x"][0], tr["base_y"][0]))
+    live, base_live = LiveFeatures(), BaseFeatures()
+    feats = np.full((len(t), len(features_for(error))), np.nan)
     err = np.full((len(t), 2), np.nan)
     for i in np.flatnonzero(ok):
         k = idx[i]
         goal = (m["goal_pan"][k], m["goal_ext"][k])
         present = (m["present_pan"][k], m["present_ext"][k])
         base = (tr["base_x"][i], tr["base_y"][i])
-        feats[i] = live.row(float(t[i]), goal, present, base)
-        fk = fk_planar(base, goal[0], motor_to_reach(goal[1]))
-        err[i] = (tr["ee_x"][i] - fk[0], tr["ee_y"][i] - fk[1])
+        feats[i] = (base_live.row(float(t[i]), base) if error == "loop"
+                    else live.row(float(t[i]), goal, present, base))
+        ref = fk_planar(base, goal[0], motor_to_reach(goal[1])) if error == "tracking" \
+            else target
+        err[i] = (tr["ee_x"][i] - ref[0], tr["ee_y"][i] - ref[1])
     return t, feats, err
 
 
-def session_windows(sessions, width: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+def session_windows(sessions, width: int, horizon: int, error: str = "tracking"
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """Windows and errors `horizon` frames ahead, sessions concatenated in the given order."""
     Xs, Ys = [], []
     for s in sessions:
-        _, f, e = session_arrays(s)
+        _, f, e = session_arrays(s, error)
         X, Y, _ = windows(f, e, width, horizon)
         Xs.append(X)
         Ys.append(Y)
@@ -112,12 +198,14 @@ class ErrorModel:
     """A fitted window model of the session error, with the per-tick API."""
 
     model: WindowModel
+    source: str = ""
+    """Where it was read from (named in messages)."""
 
     def __post_init__(self) -> None:
         if self.model.meta.get("purpose") != PURPOSE:
             raise FeatureMismatch(f"not a session error model (purpose "
                                   f"{self.model.meta.get('purpose')!r}, expected {PURPOSE!r})")
-        self.model.check_features(FEATURES)
+        self.model.check_features(features_for(self.error))
 
     @property
     def width(self) -> int:
@@ -127,33 +215,108 @@ class ErrorModel:
     def horizon(self) -> int:
         return self.model.horizon
 
+    @property
+    def error(self) -> str:
+        return self.model.meta.get("error", "tracking")
+
+    @property
+    def shrink(self) -> np.ndarray:
+        """Per-axis factor on the correction (validation_shrink at training; 1 if absent)."""
+        return np.asarray(self.model.meta.get("shrink", [1.0] * len(TARGETS)), float)
+
+    @property
+    def fingerprint(self) -> str:
+        """12 hex digits of the model file's SHA-256 (the same model: the same bytes)."""
+        return hashlib.sha256(self.model.dumps().encode()).hexdigest()[:12]
+
     def predict_error(self, window: np.ndarray) -> np.ndarray:
         """(width, F) feature rows, newest last -> predicted error (dx, dy) m, horizon frames
         after the newest row. Pure: no state."""
         return self.model.predict_one(window)
 
     def correction(self, window: np.ndarray) -> np.ndarray:
-        """The offset (m) to add to the end-effector target: minus the predicted error."""
-        return -self.predict_error(window)
+        """The offset (m) to add to the end-effector target: minus the predicted error,
+        shrunk by its validated skill."""
+        return -self.shrink * self.predict_error(window)
+
+    def check_loop(self, rate_hz: float, controller: str) -> str | None:
+        """Raise ErrorModelMismatch unless this model may feed forward in a loop at rate_hz
+        under `controller` (controller_label); a warning when it does not say its controller."""
+        if self.error != "loop":
+            raise ErrorModelMismatch(
+                f"a {self.error!r} error model: it holds the lag the predictor already leads "
+                "by; the loop needs one trained with `errmodel train --error loop`")
+        trained_hz = self.model.meta.get("rate_hz")
+        if trained_hz is None or not same_rate(float(trained_hz), rate_hz):
+            raise ErrorModelMismatch(f"trained on {trained_hz} Hz camera frames; this loop runs "
+                                     f"at {rate_hz:g} Hz (its horizon is in frames)")
+        trained = self.model.meta.get("controller")
+        if trained is None:
+            return ("its sessions do not record their controller; it may have been trained "
+                    "on another configuration")
+        if trained != controller:
+            raise ErrorModelMismatch(f"trained on sessions of the loop [{trained}], not of "
+                                     f"this one [{controller}]")
+        return None
 
     @classmethod
     def read(cls, path: Path) -> ErrorModel:
-        return cls(WindowModel.loads(Path(path).read_text()))
+        return cls(WindowModel.loads(Path(path).read_text()), str(path))
+
+
+def loop_feedforward(models: tuple[ErrorModel, ...], rate_hz: float, predict: str,
+                     horizon_pan: int, horizon_ext: int, shaper: str
+                     ) -> tuple[ErrorFeedforward | None, str, list[str]]:
+    """(the feedforward of the stages, or None without models; the loop's controller label
+    with them, for its recording; warnings). Stage j must have been trained under this
+    controller with stages 0..j-1 in the loop (ErrorModelMismatch otherwise)."""
+    warnings = []
+    fps = tuple(m.fingerprint for m in models)
+    for j, m in enumerate(models):
+        try:
+            w = m.check_loop(rate_hz, controller_label(predict, horizon_pan, horizon_ext,
+                                                       shaper, fps[:j]))
+        except ErrorModelMismatch as exc:
+            raise ErrorModelMismatch(f"--error-model {m.source}: {exc}") from None
+        if w:
+            warnings.append(f"--error-model {m.source}: {w}")
+    label = controller_label(predict, horizon_pan, horizon_ext, shaper, fps)
+    return (ErrorFeedforward(*models) if models else None), label, warnings
+
+
+def validation_shrink(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
+    """Per-axis least-squares factor g in [0, 1] minimising |y - g pred|^2 on held-out windows:
+    a model without skill on an axis feeds nothing forward there."""
+    y, pred = np.asarray(y, float), np.asarray(pred, float)
+    den = np.sum(pred * pred, axis=0)
+    g = np.divide(np.sum(y * pred, axis=0), den, out=np.zeros(y.shape[1]), where=den > 0)
+    return np.clip(g, 0.0, 1.0)
 
 
 class ErrorFeedforward:
-    """Streaming helper for the loop: push one frame's motor and base state, get the
-    correction once a full window is in (zeros before)."""
+    """Streaming helper for the loop: push one frame's motor and base state, get the summed
+    correction of the models (stages, each trained with the ones before it in the loop) once
+    their windows are full (zeros before). A frame without a finite row (base not seen)
+    restarts the window: training windows are contiguous too."""
 
-    def __init__(self, model: ErrorModel):
-        self.model = model
-        self.features = LiveFeatures()
-        self.rows: deque[np.ndarray] = deque(maxlen=model.width)
+    def __init__(self, *models: ErrorModel):
+        self.models = models
+        self.features = {"tracking": LiveFeatures(), "loop": BaseFeatures()}
+        n = max(m.width for m in models)
+        self.rows: dict[str, deque[np.ndarray]] = {e: deque(maxlen=n) for e in ERRORS}
 
     def update(self, t_s: float, goal, present, base_xy_m) -> np.ndarray:
-        row = self.features.row(t_s, goal, present, base_xy_m)
-        if np.isfinite(row).all():
-            self.rows.append(row)
-        if len(self.rows) < self.model.width:
-            return np.zeros(2)
-        return self.model.correction(np.asarray(self.rows))
+        for error, rows in self.rows.items():
+            f = self.features[error]
+            row = f.row(t_s, base_xy_m) if error == "loop" else \
+                f.row(t_s, goal, present, base_xy_m)
+            if np.isfinite(row).all():
+                rows.append(row)
+            else:
+                rows.clear()
+        c = np.zeros(2)
+        for m in self.models:
+            rows = self.rows[m.error]
+            if len(rows) >= m.width:
+                c += m.correction(np.asarray(rows)[-m.width:])
+        return c

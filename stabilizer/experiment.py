@@ -22,6 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from clikit import BadInput, FailedCheck
+from predict.window import FeatureMismatch, LearnedUnavailable, require_torch
 from stabilizer.backends import (
     BackendError,
     BackendOptions,
@@ -30,6 +31,7 @@ from stabilizer.backends import (
     recorded_split,
     training_series,
 )
+from stabilizer.error_model import ErrorModel, ErrorModelMismatch, controller_note, loop_feedforward
 from stabilizer.faults import DroppingTracker
 from stabilizer.loop import LOG_COLUMNS, Horizon, LoopConfig, LoopLog, run_loop
 from stabilizer.mcap_import import MCAP_SUFFIX, open_session
@@ -54,7 +56,7 @@ def setup_errors() -> Iterator[None]:
     try:
         yield
     except (BackendError, SessionError, ReplayError, TrackerConfigError, PredictorChoiceError,
-            ModelFileError) as exc:
+            ModelFileError, ErrorModelMismatch, LearnedUnavailable) as exc:
         raise BadInput(str(exc)) from None
 
 
@@ -67,6 +69,8 @@ class RunSpec:
     horizon: Horizon | None
     preview: bool
     mpc: bool = False
+    feedforward: bool = False
+    """Setup.error_models in the loop (--error-model)."""
 
 
 NONE_SPEC = RunSpec("none", Horizon(0, 0), False)
@@ -115,6 +119,23 @@ class Setup:
     drop: tuple[float, int] = (0.0, 1)
     predictor_file: Path | None = None
     score_from_s: float = 0.0
+    error_models: tuple[ErrorModel, ...] = ()
+
+
+def load_error_models(paths) -> tuple[ErrorModel, ...]:
+    """--error-model files (stabilizer.error_model), in stage order; unreadable: BadInput."""
+    models = []
+    for path in paths:
+        try:
+            m = ErrorModel.read(path)
+            if m.model.kind != "linear":
+                require_torch()
+        except OSError as exc:
+            raise BadInput(f"--error-model {path}: cannot read ({exc.strerror or exc})") from None
+        except (FeatureMismatch, LearnedUnavailable, ValueError) as exc:
+            raise BadInput(f"--error-model {path}: {exc}") from None
+        models.append(m)
+    return tuple(models)
 
 
 def progress_bar(total: int, label: str):
@@ -154,11 +175,21 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
                                   seed=setup.options.seed + 7)
     horizon = resolve_horizon(spec, setup.models, backend.frame_period_s)
     predictor = _predictor(spec, setup, horizon, backend)
+    with setup_errors():
+        ff, controller, warnings = loop_feedforward(
+            setup.error_models if spec.feedforward else (), 1.0 / backend.frame_period_s,
+            spec.predict, horizon.pan, horizon.ext,
+            "mpc" if spec.mpc else "preview" if spec.preview else "none")
+    for w in warnings:
+        print(f"stabilize: warning: {w}", file=sys.stderr)
     config = LoopConfig(horizon, setup.hold_timeout_s,
                         shaper=_shaper(spec, setup.models, backend.frame_period_s),
-                        ee_target_xy_m=backend.ee_target_xy_m)
+                        ee_target_xy_m=backend.ee_target_xy_m, feedforward=ff)
     frames = backend.frames()
     if record is not None:
+        if backend.metadata is not None:  # the controller a loop error model is trained for
+            notes = " ".join(filter(None, (backend.metadata.notes, controller_note(controller))))
+            backend.metadata = replace(backend.metadata, notes=notes)
         frames = backend.recording(frames, record, force)
     bar = progress_bar(backend.n_frames, spec.predict)
     start = time.perf_counter()
@@ -199,7 +230,8 @@ def summarise(spec: RunSpec, horizon: Horizon, log: LoopLog, wall_s: float,
            "clamped_setpoints": int(log.column("clamped").sum()),
            "realtime_factor": duration / wall_s if wall_s > 0 else float("inf"),
            "horizon_pan": horizon.pan, "horizon_ext": horizon.ext,
-           "preview": spec.preview, "mpc": spec.mpc, "samples": m["samples"],
+           "preview": spec.preview, "mpc": spec.mpc, "error_model": spec.feedforward,
+           "samples": m["samples"],
            "extension_saturated": extension_saturated(log.column("goal_ext")),
            "holding_ticks": int(log.column("holding").sum()), "scored_from_s": score_from_s,
            "events": log.events}
@@ -208,10 +240,11 @@ def summarise(spec: RunSpec, horizon: Horizon, log: LoopLog, wall_s: float,
 
 
 def run_specs(predict: str, horizon: Horizon | None, preview: bool, mpc: bool,
-              compare: bool) -> tuple[RunSpec, list[RunSpec]]:
+              compare: bool, feedforward: bool = False) -> tuple[RunSpec, list[RunSpec]]:
     """(the user's configuration, every configuration to run): with compare, none and the
-    oracle around it (each once)."""
-    user = NONE_SPEC if predict == "none" else RunSpec(predict, horizon, preview, mpc)
+    oracle around it (each once; the error models only in the user's)."""
+    user = NONE_SPEC if predict == "none" and not feedforward else \
+        RunSpec(predict, horizon, preview, mpc, feedforward)
     if not compare:
         return user, [user]
     specs = [NONE_SPEC, user, RunSpec("oracle", horizon, preview, mpc)]
@@ -234,12 +267,13 @@ def run_all(user: RunSpec, specs: list[RunSpec], setup: Setup, record: Path | No
 
 def run_label(run: dict) -> str:
     """Short name of a run's configuration: `ar k=2 preview`, `ar mpc`, `none`."""
+    ff = " +error-model" if run.get("error_model") else ""
     if run.get("mpc"):
-        return run["predict"] + " mpc"
+        return run["predict"] + " mpc" + ff
     h = run["horizon"]
     h = f"{h[0]},{h[1]}" if isinstance(h, list) else str(h)
     name = run["predict"] + ("" if run["predict"] == "none" else f" k={h}")
-    return name + (" preview" if run.get("preview") else "")
+    return name + (" preview" if run.get("preview") else "") + ff
 
 
 def chosen_run(runs: list[dict]) -> dict:

@@ -1,6 +1,7 @@
 """The closed loop of docs/design.md, as one function over the interfaces:
 frame -> tracker -> predictor (k frames ahead, per joint) -> eq. 1 IK -> clamp (counted)
--> actuators -> log of every tick.
+-> actuators -> log of every tick. With a feedforward (--error-model) the IK aims at the
+target plus the correction it returned from the previous tick's goal, joint state and base.
 
 Faults: a frame without the base tag makes the predictor coast (it is told the frame was
 dropped); after `hold_timeout_s` without the base the loop holds the last goal and says so;
@@ -49,6 +50,15 @@ class GoalShaper(Protocol):
               previous_pan_rad: float, horizon: Horizon) -> JointGoal: ...
 
 
+class Feedforward(Protocol):
+    """Learned error feedforward (--error-model, stabilizer.error_model.ErrorFeedforward):
+    one tick's goal sent, joint state read (rad) and measured base (m; NaN when not seen)
+    -> the offset (m) to add to the end-effector target from the next tick on."""
+
+    def update(self, t_s: float, goal: tuple[float, float], present: tuple[float, float],
+               base_xy_m) -> np.ndarray: ...
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     """Horizon in frames per joint, hold timeout (s), optional fixed end-effector target."""
@@ -57,6 +67,7 @@ class LoopConfig:
     hold_timeout_s: float = 0.5
     ee_target_xy_m: tuple[float, float] | None = None
     shaper: GoalShaper | None = None
+    feedforward: Feedforward | None = None
 
 
 @dataclass
@@ -113,6 +124,7 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
     last_base = None
     holding = False
     fault = None
+    correction = np.zeros(2)
 
     def event(text: str) -> None:
         log.events.append(text)
@@ -144,11 +156,12 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
             previous_pan = START_PAN_RAD if last_goal is None else last_goal.pan_rad
             p_pan, p_ext = predicted(config.horizon.pan), predicted(config.horizon.ext)
             pred_pan, pred_ext = _or_nan(p_pan), _or_nan(p_ext)
+            aim = target + correction
             if config.shaper is not None:
-                raw = config.shaper.shape(predicted, target, previous_pan, config.horizon)
+                raw = config.shaper.shape(predicted, aim, previous_pan, config.horizon)
             else:
-                raw = JointGoal(goal_for(p_pan, target, previous_pan).pan_rad,
-                                goal_for(p_ext, target, previous_pan).ext_motor_rad)
+                raw = JointGoal(goal_for(p_pan, aim, previous_pan).pan_rad,
+                                goal_for(p_ext, aim, previous_pan).ext_motor_rad)
             goal, clamped = clamp_goal(raw)
             if np.isfinite(goal.pan_rad) and np.isfinite(goal.ext_motor_rad):
                 actuators.send(goal)
@@ -157,6 +170,11 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
         if state.fault != fault and state.fault:
             event(f"actuator fault at t={t:.2f} s: {state.fault}")
         fault = state.fault
+        if config.feedforward is not None and last_goal is not None:
+            c = config.feedforward.update(t, (last_goal.pan_rad, last_goal.ext_motor_rad),
+                                          (state.pan_rad, state.ext_motor_rad),
+                                          _or_nan(obs.base_xy_m))
+            correction = np.asarray(c, float) if _finite(c) else np.zeros(2)
 
         err = (np.asarray(obs.ee_xy_m, float) - target
                if _finite(obs.ee_xy_m) and target is not None else np.full(2, np.nan))

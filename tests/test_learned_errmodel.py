@@ -9,7 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-from stabilizer.error_model import FEATURES, ErrorFeedforward, ErrorModel, session_arrays
+from stabilizer.error_model import (
+    FEATURES,
+    ErrorFeedforward,
+    ErrorModel,
+    session_arrays,
+    validation_shrink,
+)
 from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, fk_planar, motor_to_reach
 from stabilizer.session_meta import SessionMeta
 from stabilizer.session_reader import read_session
@@ -115,7 +121,18 @@ def test_feedforward_is_minus_the_predicted_error(sessions, tmp_path):
         rows.append(f[i])
         if i < em.width - 1:
             assert np.array_equal(c, np.zeros(2))
-    np.testing.assert_allclose(c, -em.predict_error(np.asarray(rows[-em.width:])), atol=1e-12)
+    assert em.shrink.shape == (2,) and ((em.shrink >= 0) & (em.shrink <= 1)).all()
+    np.testing.assert_allclose(c, -em.shrink * em.predict_error(np.asarray(rows[-em.width:])),
+                               atol=1e-12)
+
+
+def test_validation_shrink_is_the_least_squares_factor_clipped():
+    rng = np.random.default_rng(0)
+    pred = rng.standard_normal((200, 2))
+    y = np.c_[0.5 * pred[:, 0], -pred[:, 1]]  # half the skill on x, anti-skill on y
+    np.testing.assert_allclose(validation_shrink(y, pred), [0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(validation_shrink(3 * pred, pred), [1.0, 1.0])
+    assert (validation_shrink(y, np.zeros_like(y)) == 0).all()
 
 
 def test_learned_motion_predictor_file_round_trip(tmp_path):
