@@ -155,3 +155,114 @@ def test_learned_motion_predictor_file_round_trip(tmp_path):
     assert np.isnan(q.predict(q.max_horizon + 1)).all()
     with pytest.raises(ValueError, match="no fitted model"):
         load_predictor({**p.to_dict(), "model": None})
+
+
+class _StillWorld:
+    """A base at rest, ideal camera, servos that reach their goal by the next frame."""
+
+    def __init__(self, n, base=(0.01, -0.02)):
+        self.n, self.base = n, np.asarray(base, float)
+        self.pan, self.ext = START_PAN_RAD, START_EXT_MOTOR_RAD
+
+    def frames(self):
+        from stabilizer.interfaces import Frame, Observation
+
+        for i in range(self.n):
+            t = i / RATE
+            ee = fk_planar(self.base, self.pan, motor_to_reach(self.ext))
+            yield Frame(i, t, None, Observation(t, self.base, ee))
+
+    def send(self, goal):
+        self.pan, self.ext = goal.pan_rad, goal.ext_motor_rad
+
+    def read(self):
+        from stabilizer.interfaces import JointState
+
+        return JointState(0.0, self.pan, self.ext)
+
+    def close(self):
+        pass
+
+
+class _ConstantFeedforward:
+    def __init__(self, c):
+        self.c, self.calls = np.asarray(c, float), []
+
+    def update(self, t_s, goal, present, base_xy_m):
+        self.calls.append((t_s, goal, present, tuple(base_xy_m)))
+        return self.c
+
+
+def test_loop_aims_at_target_plus_the_feedforward_correction():
+    from predict.base import make_predictor
+    from stabilizer.loop import LoopConfig, run_loop
+
+    world, ff = _StillWorld(12), _ConstantFeedforward([0.01, -0.005])
+
+    class Tracker:
+        def observe(self, frame):
+            return frame.observation
+
+    log = run_loop(world.frames(), Tracker(), make_predictor("hold", horizon=2), world,
+                   LoopConfig(feedforward=ff), say=None)
+    err = np.c_[log.column("err_dx"), log.column("err_dy")]
+    np.testing.assert_allclose(err[2:], np.tile([0.01, -0.005], (10, 1)), atol=1e-12)
+    np.testing.assert_allclose(err[:1], 0, atol=1e-12)  # no correction before the first goal
+    t, goal, present, base = ff.calls[3]
+    assert t == 3 / RATE and base == (0.01, -0.02)
+    assert goal == (log.column("goal_pan")[3], log.column("goal_ext")[3]) == present
+
+
+def test_loop_error_is_ee_minus_the_start_target(sessions):
+    from stabilizer.error_model import LOOP_FEATURES
+    from stabilizer.kinematics import start_end_effector
+
+    d, _ = sessions
+    s = read_session(d / "s1")
+    t, f, e = session_arrays(s, "loop")
+    tr = s.truth
+    want = np.c_[tr["ee_x"], tr["ee_y"]] - start_end_effector((tr["base_x"][0], tr["base_y"][0]))
+    ok = np.isfinite(e).all(axis=1)
+    np.testing.assert_allclose(e[ok], want[ok], atol=1e-12)
+    assert f.shape[1] == len(LOOP_FEATURES)
+    np.testing.assert_allclose(f[ok, 0], tr["base_x"][ok] - tr["base_x"][0], atol=1e-12)
+    i = np.flatnonzero(ok)[5]
+    np.testing.assert_allclose(f[i, 2], (tr["base_x"][i] - tr["base_x"][i - 1])
+                               / (t[i] - t[i - 1]), rtol=1e-9)
+
+
+def _stabilize(*args):
+    return subprocess.run([sys.executable, "-m", "stabilizer.cli", *map(str, args)],
+                          capture_output=True, text=True)
+
+
+def test_stabilize_error_model_records_checks_and_refuses(tmp_path):
+    from stabilizer.error_model import controller_label, recorded_controller
+
+    rec = tmp_path / "rec"
+    r = _stabilize("--duration", 4, "--seed", 3, "--record", rec, "--json")
+    assert r.returncode == 0, r.stderr
+    label = controller_label("ar", 2, 2, "none")
+    assert recorded_controller(read_session(rec).meta.notes) == label
+    m = tmp_path / "loop.json"
+    r = _cli("train", rec, "--error", "loop", "--model", "linear", "--save", m, "--json")
+    assert r.returncode == 0, r.stderr
+    meta = json.loads(m.read_text())["meta"]
+    assert meta["controller"] == label and meta["rate_hz"] == RATE and meta["error"] == "loop"
+    r = _stabilize("--duration", 3, "--seed", 4, "--camera", "ideal", "--error-model", m,
+                   "--json")
+    assert r.returncode == 0, r.stderr
+    js = json.loads(r.stdout)
+    assert js["error_model"] is True and np.isfinite(js["mean_abs_dx_cm"])
+    tracking = tmp_path / "tracking.json"
+    assert _cli("train", rec, "--model", "linear", "--save", tracking).returncode == 0
+    (tmp_path / "bad.json").write_text("{}")
+    for args, words in ((("--preview", "--error-model", m), ("shaper=preview", "shaper=none")),
+                        (("--horizon", "3", "--error-model", m), ("horizon=3,3",)),
+                        (("--error-model", m, "--error-model", m), ("ff=",)),  # no stage 2
+                        (("--error-model", tracking), ("--error loop",)),
+                        (("--error-model", tmp_path / "bad.json"), ("bad.json",)),
+                        (("--error-model", tmp_path / "none.json"), ("none.json",))):
+        r = _stabilize("--duration", 2, "--camera", "ideal", *args)
+        assert r.returncode == 2 and r.stderr.count("\n") == 1, (args, r.stderr)
+        assert all(w in r.stderr for w in words), (args, r.stderr)
