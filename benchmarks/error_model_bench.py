@@ -5,12 +5,16 @@ train loop-error models on simulated sessions of some seeds, test on held-out se
 For each configuration (the paper's `ar --horizon 2`, and `ar --horizon 2 --preview`):
 1. record `stabilize --record` sessions of the TRAIN seeds (that configuration, no model);
 2. the configuration alone on the TEST seeds (the reference);
-3. `errmodel train --error loop` on the TRAIN sessions for each horizon in HORIZONS (frames
-   ahead of the last row; the correction it returns is applied from the next tick on, and
-   the servo answers after its delay, so ceil(tau_d / T) + 1 is the principled one), with
-   the validated shrink and with the shrink forced to 1, each run on the TEST seeds;
-4. a second iteration: TRAIN sessions recorded WITH the first model in the loop, a second
-   stage trained on them, both in the loop on the TEST seeds.
+3. `errmodel train --error loop` on the TRAIN sessions for each horizon in HORIZONS: 2 (the
+   predictor's k; too short) and `servo` (stabilizer.error_model.servo_horizons: the
+   correction returned at a tick is aimed from the next one and the servo follows after its
+   delay plus group delay, 4 frames for dx / pan, 9 for dy / extension at 26 Hz), with the
+   validated shrink and, for servo, the shrink forced to 1; each run on the TEST seeds;
+4. a second iteration: TRAIN sessions recorded WITH the servo-horizon model in the loop, a
+   second stage trained on them, both in the loop on the TEST seeds.
+
+Sessions are recorded with the rendered camera (a recording needs images); the TEST runs use
+the ideal camera (4x faster; with and without the model alike).
 
     .venv/bin/python benchmarks/error_model_bench.py [--sessions DIR] [--kind linear]
 
@@ -33,7 +37,8 @@ import numpy as np
 TRAIN = (1, 2, 3)
 TEST = (11, 12, 13)
 DURATION_S = 60.0
-HORIZONS = (2, 3)
+HORIZONS = ("2", "servo")
+TEST_CAMERA = ("--camera", "ideal")
 CONFIGS = {"ar k=2": ("--predict", "ar", "--horizon", "2"),
            "ar k=2 preview": ("--predict", "ar", "--horizon", "2", "--preview")}
 
@@ -49,7 +54,8 @@ def _run(module: str, *args) -> str:
 
 def stabilize(config, seed: int, models=(), record: Path | None = None) -> dict:
     """One `stabilize --json` run of a configuration on one seed."""
-    args = [*config, "--duration", DURATION_S, "--seed", seed, "--json"]
+    args = [*config, "--duration", DURATION_S, "--seed", seed, "--json",
+            *(TEST_CAMERA if record is None else ())]
     for m in models:
         args += ["--error-model", m]
     if record is not None:
@@ -75,7 +81,8 @@ def train(sessions, horizon: int, kind: str, save: Path) -> dict:
         js = _run("stabilizer.errmodel_cli", "train", *sessions, "--error", "loop", "--model",
                   kind, "--horizon", horizon, "--save", save, "--json")
         report.write_text(js)
-    return json.loads(report.read_text())["models"][kind]
+    js = json.loads(report.read_text())
+    return {**js["models"][kind], "horizons": js["horizons"]}
 
 
 def unshrunk(model: Path) -> Path:
@@ -111,7 +118,8 @@ def main(sessions, kind):
     folder.mkdir(parents=True, exist_ok=True)
     w0, c0 = time.perf_counter(), time.process_time()
     print(f"stabilize --error-model, sim closed loop: train seeds {list(TRAIN)}, test seeds "
-          f"{list(TEST)}, {DURATION_S:g} s each, rendered camera; {kind} loop-error models; "
+          f"{list(TEST)}, {DURATION_S:g} s each (recorded: rendered camera, tested: ideal); "
+          f"{kind} loop-error models; "
           "mean over the test seeds (change against the configuration alone)")
     for name, config in CONFIGS.items():
         tag = name.replace(" ", "_").replace("=", "")
@@ -124,16 +132,17 @@ def main(sessions, kind):
             m = folder / f"{tag}_{kind}_h{h}.json"
             rep = train(base, h, kind, m)
             mean = rep["table"]["mean"]["improvement_pct"]
-            print(f"    h={h}: offline test-part MAE {mean:+.1f} %, shrink "
+            print(f"    h={h} (frames {rep['horizons']}): offline test-part MAE {mean:+.1f} %, "
+                  "shrink "
                   f"{rep['shrink'][0]:.2f} / {rep['shrink'][1]:.2f}")
             print(line(f"+error-model h={h}", score(config, [m]), ref))
-            print(line(f"+error-model h={h}, shrink 1", score(config, [unshrunk(m)]), ref))
-            if h == max(HORIZONS):
+            if h == "servo":
+                print(line(f"+error-model h={h}, shrink 1", score(config, [unshrunk(m)]), ref))
                 first = m
         second = recorded(folder, f"{tag}_ff1", config, [first])
         m2 = folder / f"{tag}_{kind}_stage2.json"
-        rep = train(second, max(HORIZONS), kind, m2)
-        print(f"    stage 2 (sessions with h={max(HORIZONS)} in the loop): offline "
+        rep = train(second, "servo", kind, m2)
+        print(f"    stage 2 (sessions with stage 1 in the loop): offline "
               f"{rep['table']['mean']['improvement_pct']:+.1f} %, shrink "
               f"{rep['shrink'][0]:.2f} / {rep['shrink'][1]:.2f}")
         print(line("+error-model stage 1 + stage 2", score(config, [first, m2]), ref))

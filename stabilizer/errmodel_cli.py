@@ -49,6 +49,7 @@ from stabilizer.error_model import (
     SessionDataError,
     features_for,
     recorded_controller,
+    servo_horizons,
     session_windows,
     validation_shrink,
 )
@@ -57,6 +58,23 @@ from stabilizer.session_reader import read_session
 
 PROG = "errmodel"
 NIST_PURPOSE = "nist-pose-error"
+
+
+class HorizonsType(click.ParamType):
+    """`K`, `K_DX,K_DY` (frames >= 0; a pair per axis) or `servo`."""
+
+    name = "horizon"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, tuple) or value == "servo":
+            return value
+        try:
+            parts = tuple(int(p) for p in str(value).split(","))
+        except ValueError:
+            self.fail(f"must be K, K_DX,K_DY or servo, got {value!r}", param, ctx)
+        if len(parts) not in (1, 2) or min(parts) < 0:
+            self.fail(f"must be frames >= 0 (K or K_DX,K_DY), got {value!r}", param, ctx)
+        return (parts[0], parts[-1])
 
 
 def _progress_bar(kind: str):
@@ -260,8 +278,10 @@ def cli():
 
 @cli.command("train", epilog=clikit.epilog(PROG))
 @click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--horizon", "-k", type=clikit.NON_NEGATIVE_INT, default=2, show_default=True,
-              help="Predict the error this many camera frames ahead.")
+@click.option("--horizon", "-k", type=HorizonsType(), default="2", show_default=True,
+              help="Frames ahead: K, K_DX,K_DY per axis, or servo (the loop error's "
+                   "principled lead, stabilizer.error_model.servo_horizons, at the sessions' "
+                   "camera rate)")
 @click.option("--width", type=clikit.POSITIVE_INT, default=WIDTH, show_default=True,
               help="Window length (frames).")
 @click.option("--error", type=click.Choice(ERRORS), default="tracking", show_default=True,
@@ -273,15 +293,18 @@ def train_cmd(sessions, horizon, width, error, model, epochs, threads, seed, sav
     """Fit on recorded SESSIONS (motors.csv + truth.csv), in the given order, split 70/15/15."""
     save, plot, kinds = _outputs_and_kinds(save, plot, force, model)
     read = _sessions(sessions)
+    if horizon == "servo":
+        horizon = servo_horizons(_loop_meta(read)["rate_hz"])
     try:
         X, Y = session_windows(read, width, horizon, error)
     except SessionDataError as exc:
         raise BadInput(str(exc)) from None
-    meta = {"purpose": PURPOSE, "error": error, **_loop_meta(read),
+    meta = {"purpose": PURPOSE, "error": error, **_loop_meta(read), "horizons": list(horizon),
             "sessions": [str(s) for s in sessions]}
-    _train_and_report(X, Y, features_for(error), TARGETS, horizon, kinds, seed,
+    _train_and_report(X, Y, features_for(error), TARGETS, max(horizon), kinds, seed,
                       _config(epochs, threads), meta, save, plot, as_json, "m",
                       {"inputs": [str(s) for s in sessions], "error": error,
+                       "horizons": list(horizon),
                        "controller": meta["controller"]})
 
 
@@ -294,8 +317,9 @@ def eval_cmd(model_file, sessions, plot, as_json, force):
     plot = clikit.check_output(plot, force, "--plot")
     m = _load_model(model_file, PURPOSE)
     try:
-        error = ErrorModel(m).error
-        X, Y = session_windows(_sessions(sessions), m.width, m.horizon, error)
+        em = ErrorModel(m)
+        error = em.error
+        X, Y = session_windows(_sessions(sessions), m.width, em.horizons, error)
     except (SessionDataError, FeatureMismatch) as exc:
         raise BadInput(str(exc)) from None
     _eval(m, X, Y, features_for(error), TARGETS, as_json, plot, "m",

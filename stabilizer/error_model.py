@@ -47,6 +47,7 @@ import numpy as np
 
 from predict.window import FeatureMismatch, WindowModel, windows
 from stabilizer.kinematics import fk_planar, motor_to_reach, start_end_effector
+from stabilizer.preview import EXT_MODEL, PAN_MODEL, ClosedLoopModel
 from sysid.model_file import same_rate
 
 JOINT_FEATURES = ("goal", "goal_vel", "goal_acc", "present", "present_vel", "lag")
@@ -181,16 +182,29 @@ def session_arrays(session, error: str = "tracking"
     return t, feats, err
 
 
-def session_windows(sessions, width: int, horizon: int, error: str = "tracking"
+def session_windows(sessions, width: int, horizon, error: str = "tracking"
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Windows and errors `horizon` frames ahead, sessions concatenated in the given order."""
+    """Windows and errors `horizon` frames ahead (K, or (K_dx, K_dy) per axis), sessions
+    concatenated in the given order."""
+    h = np.broadcast_to(np.asarray(horizon, int), (len(TARGETS),))
     Xs, Ys = [], []
     for s in sessions:
         _, f, e = session_arrays(s, error)
-        X, Y, _ = windows(f, e, width, horizon)
-        Xs.append(X)
-        Ys.append(Y)
+        X, _, ends = windows(f, e, width, int(h.max()))
+        Y = np.column_stack([e[ends + h[j], j] for j in range(len(TARGETS))])
+        ok = np.isfinite(Y).all(axis=1)
+        Xs.append(X[ok])
+        Ys.append(Y[ok])
     return np.concatenate(Xs), np.concatenate(Ys)
+
+
+def servo_horizons(rate_hz: float, pan: ClosedLoopModel = PAN_MODEL,
+                   ext: ClosedLoopModel = EXT_MODEL) -> tuple[int, int]:
+    """Loop-error horizons (dx: pan, dy: extension; the arm points along +y) in frames: a
+    correction returned at a tick is aimed from the next one, and the servo follows a slow
+    aim change after its delay plus its low-frequency group delay A1 / A0 (docs/reference.md
+    §2): 1 + round((tau_d + A1 / A0) * rate)."""
+    return tuple(1 + int(round((m.delay_s + m.group_delay_s) * rate_hz)) for m in (pan, ext))
 
 
 @dataclass
@@ -214,6 +228,11 @@ class ErrorModel:
     @property
     def horizon(self) -> int:
         return self.model.horizon
+
+    @property
+    def horizons(self) -> tuple[int, ...]:
+        """Frames ahead per target (dx, dy); one horizon for both unless trained per axis."""
+        return tuple(self.model.meta.get("horizons", [self.model.horizon] * len(TARGETS)))
 
     @property
     def error(self) -> str:

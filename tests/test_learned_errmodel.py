@@ -266,3 +266,20 @@ def test_stabilize_error_model_records_checks_and_refuses(tmp_path):
         r = _stabilize("--duration", 2, "--camera", "ideal", *args)
         assert r.returncode == 2 and r.stderr.count("\n") == 1, (args, r.stderr)
         assert all(w in r.stderr for w in words), (args, r.stderr)
+
+
+def test_per_axis_horizons_and_the_servo_lead(sessions):
+    from stabilizer.error_model import servo_horizons, session_windows
+    from stabilizer.preview import ClosedLoopModel
+
+    slow = ClosedLoopModel(1.0, 1.0, 0.10, 0.5, delay_s=0.05)  # group delay 0.1 s + 0.05 s
+    fast = ClosedLoopModel(1.0, 1.0, 0.02, 0.5)
+    assert servo_horizons(20.0, fast, slow) == (1 + 0, 1 + 3)
+    d, _ = sessions
+    s = read_session(d / "s1")
+    _, f, e = session_arrays(s, "loop")
+    X, Y = session_windows([s], 5, (1, 4), "loop")
+    # the first full window ends at row 4 (rows 0..4 finite): dx from row 5, dy from row 8
+    np.testing.assert_array_equal(X[0], f[0:5])
+    assert Y[0, 0] == e[5, 0] and Y[0, 1] == e[8, 1]
+    assert len(X) == len(f) - 5 + 1 - 4
