@@ -2,6 +2,7 @@
 acceptance figure except the closed-loop `stabilize --error-model` one, in one run.
 
 1. Determinism: the same seed twice -> byte-identical model files and predictions.
+(The closed-loop `stabilize --error-model` figure is benchmarks/error_model_bench.py.)
 2. Synthetic window problem (backlash + first-order lag on random joint motion): the share
    of the explainable variance recovered by linear, MLP, Transformer (target >= 90 %, beat
    linear).
@@ -128,7 +129,8 @@ def compensation(folder: Path, threads: int) -> None:
                   f"{m.training['best_epoch']}")
     print("  seed 000 (UR5 logs): mean MAE improvement Transformer 39.93 % (Table 2), "
           "MLP 16.71 % (Table 1)")
-    print("  closed loop `stabilize --error-model`: NOT measured (flag not wired in this branch)")
+    print("  closed loop `stabilize --error-model`: benchmarks/error_model_bench.py (the loop "
+          "error, not this tracking error)")
 
     one = read_session(session(folder, 1, TRAIN[1]))
     X1, Y1 = session_windows([one], WIDTH, HORIZON)

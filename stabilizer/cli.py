@@ -111,6 +111,7 @@ def run(o: dict) -> int:
     """The command's body over its validated options."""
     check_combinations(o)
     models = ex.load_models(o["model_path"], o["pan_model_path"])
+    error_models = ex.load_error_models(o["error_model_paths"])
     options = backend_options(o)
     replay = None
     if o["replay_path"] is not None:
@@ -125,7 +126,7 @@ def run(o: dict) -> int:
                                                           fit_on, replay)
     setup = ex.Setup(options, training, rate_hz, models, o["hold_timeout_s"],
                      (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s,
-                     ex.load_error_models(o["error_model_paths"]))
+                     error_models)
     user, specs = ex.run_specs(o["predict_name"], o["horizon"], o["preview"], o["mpc"],
                                o["compare"], bool(o["error_model_paths"]))
     runs = ex.run_all(user, specs, setup, o["record_dir"], o["force"])
