@@ -283,7 +283,9 @@ def chosen_run(runs: list[dict]) -> dict:
 
 def comparison(runs: list[dict]) -> dict:
     """Reductions of the chosen configuration against none, and the gap closed to oracle."""
-    by = {r["predict"]: r for r in runs}
+    by: dict[str, dict] = {}
+    for r in runs:  # the first run of a name: none before `none --error-model`
+        by.setdefault(r["predict"], r)
     none, chosen = by["none"], chosen_run(runs)
     out = {f"reduction_{a}_pct": reduction_pct(none[f"mean_abs_d{a}_cm"],
                                                chosen[f"mean_abs_d{a}_cm"]) for a in "xy"}
