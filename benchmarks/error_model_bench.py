@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -116,7 +117,7 @@ def line(name: str, xy, ref=None) -> str:
 def main(sessions, kind):
     folder = sessions or Path(tempfile.gettempdir()) / "error_model_bench"
     folder.mkdir(parents=True, exist_ok=True)
-    w0, c0 = time.perf_counter(), time.process_time()
+    w0 = time.perf_counter()
     print(f"stabilize --error-model, sim closed loop: train seeds {list(TRAIN)}, test seeds "
           f"{list(TEST)}, {DURATION_S:g} s each (recorded: rendered camera, tested: ideal); "
           f"{kind} loop-error models; "
@@ -146,8 +147,9 @@ def main(sessions, kind):
               f"{rep['table']['mean']['improvement_pct']:+.1f} %, shrink "
               f"{rep['shrink'][0]:.2f} / {rep['shrink'][1]:.2f}")
         print(line("+error-model stage 1 + stage 2", score(config, [first, m2]), ref))
-    print(f"total wall {time.perf_counter() - w0:.0f} s, this process's CPU "
-          f"{time.process_time() - c0:.0f} s (the runs are subprocesses)")
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    print(f"total wall {time.perf_counter() - w0:.0f} s, CPU of the runs "
+          f"{ch.ru_utime + ch.ru_stime:.0f} s")
 
 
 if __name__ == "__main__":

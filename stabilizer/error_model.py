@@ -27,7 +27,9 @@ Two errors (ERRORS), both plane metres at the frame times:
   model (the goals and joints follow it), a feedback loop that in the first trial (goals
   and joints as inputs, ar k=2, 30 s) drove mean |dx| from 3.6 to 50 cm. From the base
   history the controller's residual is a fixed function (the controller is fixed), and the
-  feedforward stays open loop.
+  feedforward stays open loop. Its horizon, per axis, is the servo's lead (servo_horizons):
+  a correction is aimed from the next tick and the servo follows it late, so the predictor's
+  k = 2 is too short (benchmarks/error_model_bench.py measures both).
 
 `ErrorModel.predict_error(window)` is the pure per-tick call: a (width, F) window of feature
 rows -> the predicted error (dx, dy) at frame i + horizon; the goal correction is its
