@@ -106,11 +106,15 @@ class ErrorModelMismatch(ValueError):
 
 
 def controller_label(predict: str, horizon_pan: int, horizon_ext: int, shaper: str,
-                     feedforward: tuple[str, ...] = ()) -> str:
-    """The controller configuration a loop error model belongs to: predictor, horizon
-    (frames), goal shaper (none, preview, mpc) and the error models already in the loop."""
+                     feedforward: tuple[str, ...] = (), gate: bool = True,
+                     demean: bool = True) -> str:
+    """The controller configuration a loop error model belongs to: predictor, its online
+    gate and mean convention (stabilizer.predictors.PredictionOptions), horizon (frames),
+    goal shaper (none, preview, mpc) and the error models already in the loop."""
     ff = "+".join(feedforward) or "none"
-    return f"predict={predict} horizon={horizon_pan},{horizon_ext} shaper={shaper} ff={ff}"
+    return (f"predict={predict} gate={'on' if gate else 'off'} "
+            f"demean={'yes' if demean else 'no'} horizon={horizon_pan},{horizon_ext} "
+            f"shaper={shaper} ff={ff}")
 
 
 def controller_note(label: str) -> str:
@@ -285,23 +289,22 @@ class ErrorModel:
         return cls(WindowModel.loads(Path(path).read_text()), str(path))
 
 
-def loop_feedforward(models: tuple[ErrorModel, ...], rate_hz: float, predict: str,
-                     horizon_pan: int, horizon_ext: int, shaper: str
+def loop_feedforward(models: tuple[ErrorModel, ...], rate_hz: float, **controller
                      ) -> tuple[ErrorFeedforward | None, str, list[str]]:
     """(the feedforward of the stages, or None without models; the loop's controller label
-    with them, for its recording; warnings). Stage j must have been trained under this
-    controller with stages 0..j-1 in the loop (ErrorModelMismatch otherwise)."""
+    (controller_label of `controller`) with them, for its recording; warnings). Stage j must
+    have been trained under this controller with stages 0..j-1 in the loop
+    (ErrorModelMismatch otherwise)."""
     warnings = []
     fps = tuple(m.fingerprint for m in models)
     for j, m in enumerate(models):
         try:
-            w = m.check_loop(rate_hz, controller_label(predict, horizon_pan, horizon_ext,
-                                                       shaper, fps[:j]))
+            w = m.check_loop(rate_hz, controller_label(**controller, feedforward=fps[:j]))
         except ErrorModelMismatch as exc:
             raise ErrorModelMismatch(f"--error-model {m.source}: {exc}") from None
         if w:
             warnings.append(f"--error-model {m.source}: {w}")
-    label = controller_label(predict, horizon_pan, horizon_ext, shaper, fps)
+    label = controller_label(**controller, feedforward=fps)
     return (ErrorFeedforward(*models) if models else None), label, warnings
 
 

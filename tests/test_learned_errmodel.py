@@ -238,11 +238,13 @@ def _stabilize(*args):
 
 def test_stabilize_error_model_records_checks_and_refuses(tmp_path):
     from stabilizer.error_model import controller_label, recorded_controller
+    from stabilizer.predictors import PredictionOptions
 
     rec = tmp_path / "rec"
     r = _stabilize("--duration", 4, "--seed", 3, "--record", rec, "--json")
     assert r.returncode == 0, r.stderr
-    label = controller_label("ar", 2, 2, "none")
+    default = PredictionOptions()
+    label = controller_label("ar", 2, 2, "none", gate=default.gate, demean=default.demean)
     assert recorded_controller(read_session(rec).meta.notes) == label
     m = tmp_path / "loop.json"
     r = _cli("train", rec, "--error", "loop", "--model", "linear", "--save", m, "--json")
@@ -259,6 +261,7 @@ def test_stabilize_error_model_records_checks_and_refuses(tmp_path):
     (tmp_path / "bad.json").write_text("{}")
     for args, words in ((("--preview", "--error-model", m), ("shaper=preview", "shaper=none")),
                         (("--horizon", "3", "--error-model", m), ("horizon=3,3",)),
+                        (("--no-gate", "--error-model", m), ("gate=off", "gate=on")),
                         (("--error-model", m, "--error-model", m), ("ff=",)),  # no stage 2
                         (("--error-model", tracking), ("--error loop",)),
                         (("--error-model", tmp_path / "bad.json"), ("bad.json",)),

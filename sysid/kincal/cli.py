@@ -7,6 +7,7 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 
 import click
 import numpy as np
@@ -39,7 +40,13 @@ from sysid.kincal.data import (
     split,
 )
 from sysid.kincal.robots import load_robot
+from sysid.kincal.select import cv_folds, select_options
+from sysid.kincal.smooth import backfit
 
+MODELS = {"geometric": FitOptions(), "geometric+gravity": FitOptions(gravity=True),
+          "geometric+harmonics": FitOptions(harmonics=2),
+          "geometric+gravity+harmonics": FitOptions(gravity=True, harmonics=2)}
+"""--model choices: the error-model terms on top of the geometry."""
 TRAIN_Q_KEPT = 50
 """Training joint vectors kept in cal.json for the default Monte Carlo and the report's
 sensitivity (seed 002 calibrates and propagates over 50 poses)."""
@@ -115,10 +122,16 @@ def _train_test(poses, test_files, split_spec, fmt, table, seed, warnings):
               show_default=True, help="ipa laser-tracker file or q1..qn,x,y,z CSV (rad, mm).")
 @click.option("--robot", default="ur10", show_default=True,
               help="ur10, ur5, kr4, wearable, wearable-pan-ext or a robot JSON file.")
-@click.option("--model", type=click.Choice(["geometric", "geometric+gravity"]),
-              default="geometric", show_default=True, help="Gravity-deflection terms or not.")
-@click.option("--residual", type=click.Choice(["none", "forest"]), default="none",
-              show_default=True, help="Random forest on the calibration residual (hybrid).")
+@click.option("--model", type=click.Choice([*MODELS, "auto"]), default="geometric",
+              show_default=True,
+              help="Gravity-deflection terms, joint-angle harmonics (orders 1-2), neither, or "
+                   "auto: the one with the least cross-validated error inside the training set.")
+@click.option("--residual", type=click.Choice(["none", "forest", "forest-cv", "smooth+forest"]),
+              default="none", show_default=True,
+              help="Random forest on the calibration residual (hybrid, seed 001's forest); "
+                   "forest-cv: forest, extra trees or boosted trees by cross-validation inside "
+                   "the training set; smooth+forest: a Fourier field in the joints backfitted "
+                   "with the geometry, then the forest.")
 @click.option("--split", "split_spec", default=None,
               help="random:F, grouped:F (by pose) or chrono:F: train share F of DATA.")
 @click.option("--test", "test_files", multiple=True, type=click.Path(dir_okay=False),
@@ -141,9 +154,24 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     poses = _load(data, fmt, table.n_joints)
     _checked(poses, table, "DATA")
     train_set, test_set = _train_test(poses, test_files, split_spec, fmt, table, seed, warnings)
-    options = FitOptions(gravity=model == "geometric+gravity", prior_sigma=prior_sigma)
+    # cross-validation folds inside the training set follow the split (never leak), else
+    # grouped by commanded point (equal to random folds when no point repeats)
+    fold_kind = split_spec.partition(":")[0] if split_spec else "grouped"
     t0 = time.perf_counter()
-    cal = calibrate(table, train_set, options)
+    chosen = {}
+    if model == "auto":
+        best, scored = select_options(table, train_set, [replace(o, prior_sigma=prior_sigma)
+                                                         for o in MODELS.values()],
+                                      fold_kind, seed=seed)
+        model = next(name for name, o in MODELS.items()
+                     if replace(o, prior_sigma=prior_sigma) == best)
+        chosen["model_cv_mm"] = {name: s for name, (_, s) in zip(MODELS, scored)}
+    options = replace(MODELS[model], prior_sigma=prior_sigma)
+    smooth = None
+    if residual == "smooth+forest":
+        cal, smooth = backfit(table, train_set, options)
+    else:
+        cal = calibrate(table, train_set, options)
     scored = test_set if test_set is not None else train_set
     nominal_chain = registered_chain(table, train_set)
     pred_nom = fk(nominal_chain, nominal_chain.nominal, scored.q)
@@ -151,9 +179,19 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     keep = np.setdiff1d(np.arange(len(train_set)), cal.outliers)
     res_data = None
     pred_comp = None
-    if residual == "forest":
+    if residual != "none":
+        from sysid.kincal.forest import SEED001_SPEC, cv_forest  # scikit-learn when needed
         res = train_set.xyz_mm[keep] - cal.predict(train_set.q[keep])
-        res_data = model_file.ResidualData(train_set.q[keep], res, seed)
+        if smooth is not None:
+            res = res - smooth.predict(train_set.q[keep])
+        spec = (SEED001_SPEC.kind, SEED001_SPEC.max_features)
+        if residual == "forest-cv":
+            kept = train_set.take(keep)
+            best_f, scores = cv_forest(kept.q, res, cv_folds(kept, fold_kind, seed=seed), seed)
+            spec = (best_f.kind, best_f.max_features)
+            chosen["forest_cv_mm"] = {f"{s.kind}:{s.max_features:g}": v
+                                      for s, v in scores.items()}
+        res_data = model_file.ResidualData(train_set.q[keep], res, seed, smooth, *spec)
     out = model_file.CalFile(cal, res_data)
     if res_data is not None:
         pred_comp = out.predict(scored.q)
@@ -175,7 +213,7 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
         "outliers": {"count": len(cal.outliers), "rows": list(cal.outliers),
                      "threshold_mm": cal.outlier_threshold_mm
                      if math.isfinite(cal.outlier_threshold_mm) else None},
-        "prior_sigma": prior_sigma, "seconds": elapsed,
+        "prior_sigma": prior_sigma, "seconds": elapsed, **chosen,
         "per_pose_mm": {"nominal": np.linalg.norm(pred_nom - scored.xyz_mm, axis=1).tolist(),
                         "calibrated": np.linalg.norm(pred_cal - scored.xyz_mm, axis=1).tolist()},
     }
@@ -188,6 +226,7 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     kept = train_set.q if len(train_set) <= TRAIN_Q_KEPT else train_set.q[
         np.sort(rng.choice(len(train_set), TRAIN_Q_KEPT, replace=False))]
     out.train_q = kept
+    out.coverage_radius2 = propagate.conformal_radius2(cal, train_set.q, train_set.xyz_mm)
     if save_path is not None:
         write_atomic(save_path, model_file.dumps(out))
     for message in warnings:
@@ -263,7 +302,8 @@ def mc(cal_file, poses_file, draws, seed, as_json):
         # the covariance is the calibrated model's: score its prediction, not the hybrid's
         pred = cal.predict(q)
         out["coverage"] = propagate.coverage(cov_mc, res_cov, propagate.to_frame(frame, pred),
-                                             propagate.to_frame(frame, measured), dof=cal.dof)
+                                             propagate.to_frame(frame, measured), dof=cal.dof,
+                                             radius2=f.coverage_radius2)
     if as_json:
         click.echo(_dump(out))
         return 0
@@ -310,8 +350,7 @@ def compensate_cmd(cal_file, targets, output, frame, force, as_json):
     if frame == "robot":
         base = cal.chain.base0
         goal = goal @ base[:3, :3].T + base[:3, 3]
-    flat = f.flat_forest()
-    residual = None if flat is None else flat.predict
+    residual = f.residual_function()
     fast = compile_chain(cal.chain, cal.params)
     t0 = time.perf_counter()
     result = compensate(fast, poses.q, goal, residual)
