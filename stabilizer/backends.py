@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from predict.paper import N_TRAIN, PAPER_RATE_HZ
+from stabilizer.arm_calibration import arm_model
+from stabilizer.arm_model import ArmModel
 from stabilizer.dynamixel_table import PROFILE_VELOCITY_LIMITS
 from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
 from stabilizer.session_meta import SessionMeta
@@ -54,6 +56,21 @@ class BackendOptions:
     camera_rate_hz: float = PAPER_RATE_HZ
     """The simulated camera's rate (Hz): the paper's 26 Hz, or a replayed session's nominal
     rate; the predictor's training data is sampled at it. A live camera has its own rate."""
+    as_built: int | None = None
+    """Simulator: the seed of an as-built arm (sim.as_built); None: the drawing's arm."""
+    arm_calibration: Path | None = None
+    """The arm's calibrated build (stabilize-calibrate --arm) for the loop's kinematics."""
+
+    def arm_kinematics(self) -> ArmModel:
+        """The loop's kinematics: the drawing's, or the calibrated build of arm_calibration."""
+        return arm_model(self.arm_calibration)
+
+    @property
+    def true_error(self) -> bool:
+        """Score the simulator's true end-effector, not the camera's tag (as-built arm or a
+        calibrated build: the tags are not the end-effector)."""
+        return self.kind == "sim" and (self.as_built is not None
+                                       or self.arm_calibration is not None)
 
 
 class PassThroughTracker:
@@ -95,6 +112,8 @@ class Backend:
     ee_true_m: Callable[[], np.ndarray] | None = None
     ee_target_xy_m: tuple[float, float] | None = None
     """Hold the end-effector here (m); None: the nominal start pose from the first base."""
+    ee_true_at: Callable[[np.ndarray], np.ndarray] | None = None
+    """Simulator: the true end-effector (N,2, m) at past times (s)."""
 
     def recording(self, frames: Iterator[Frame], target: Path, force: bool) -> Iterator[Frame]:
         """Pass frames through while writing them (and truth, motors) as a session; the
@@ -120,6 +139,7 @@ class Backend:
 
 def _sim_backend(options: BackendOptions) -> Backend:
     """The embedded simulator (sim.backend)."""
+    from sim.as_built import as_built
     from sim.backend import SimConfig, make_sim
     from sim.motion import MotionError, motion_from_spec, series_motion
 
@@ -134,7 +154,9 @@ def _sim_backend(options: BackendOptions) -> Backend:
     sim = make_sim(SimConfig(motion=motion, camera=options.camera, seed=options.seed,
                              duration_s=options.duration_s,
                              profile_velocity=PROFILE_VELOCITY_LIMITS,
-                             camera_rate_hz=options.camera_rate_hz))
+                             camera_rate_hz=options.camera_rate_hz,
+                             as_built=None if options.as_built is None
+                             else as_built(options.as_built)))
     meta = sim.session_metadata()
     meta = meta if isinstance(meta, SessionMeta) else SessionMeta.from_dict(meta)
     if options.camera == "ideal":
@@ -146,7 +168,8 @@ def _sim_backend(options: BackendOptions) -> Backend:
     return Backend(frames=sim.camera.frames, tracker=tracker, arm=sim.arm,
                    frame_period_s=period, n_frames=int(options.duration_s / period),
                    base_true_m=sim.base_true_m, metadata=meta,
-                   ee_true_m=getattr(sim, "ee_true_m", None))
+                   ee_true_m=getattr(sim, "ee_true_m", None),
+                   ee_true_at=lambda t_s: sim.truth.at(t_s)[1])
 
 
 def _dynamixel_backend(options: BackendOptions) -> Backend:

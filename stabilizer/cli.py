@@ -19,6 +19,7 @@ import clikit
 from clikit import BadInput
 from stabilizer import experiment as ex
 from stabilizer import report
+from stabilizer.arm_calibration import load_arm_calibration
 from stabilizer.backends import BackendOptions
 from stabilizer.csv_table import format_csv
 from stabilizer.dynamixel_backend import BusFault
@@ -86,6 +87,13 @@ def check_combinations(o: dict) -> None:
         raise BadInput("--evaluate needs --replay SESSION")
     if o["horizon"] is None and o["model_path"] is None:
         raise BadInput("--horizon auto needs --model MODEL.json (its delay_s)")
+    if o["as_built"] is not None and o["backend"] != "sim":
+        raise BadInput("--as-built is a simulator option (--backend sim)")
+    if o["arm_calibration"] is not None:
+        if o["preview"] or o["mpc"]:
+            raise BadInput("--arm-calibration works with the eq.-1 IK; not with --preview or "
+                           "--mpc")
+        load_arm_calibration(o["arm_calibration"])      # refuse a file that does not fit now
 
 
 def backend_options(o: dict) -> BackendOptions:
@@ -93,7 +101,8 @@ def backend_options(o: dict) -> BackendOptions:
     return BackendOptions(kind=o["backend"], motion=o["motion"], seed=o["seed"],
                           camera=o["camera"], duration_s=o["duration_s"], scale=o["scale"],
                           port=o["port"], baud=o["baud"], ids=tuple(o["ids"]),
-                          camera_device=o["camera_device"], calibration=o["calibration"])
+                          camera_device=o["camera_device"], calibration=o["calibration"],
+                          as_built=o["as_built"], arm_calibration=o["arm_calibration"])
 
 
 def evaluate(path: Path, tracked, as_json: bool, plot_path: Path | None) -> int:
@@ -110,6 +119,10 @@ def evaluate(path: Path, tracked, as_json: bool, plot_path: Path | None) -> int:
 def run(o: dict) -> int:
     """The command's body over its validated options."""
     check_combinations(o)
+    if o["arm_sweep"] is not None:
+        from stabilizer.arm_cli import arm_sweep_command
+        return arm_sweep_command(backend_options(o), o["arm_sweep"], o["seed"], o["record_dir"],
+                                 o["force"], o["as_json"])
     models = ex.load_models(o["model_path"], o["pan_model_path"])
     error_models = ex.load_error_models(o["error_model_paths"])
     options = backend_options(o)
@@ -231,6 +244,15 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
 @click.option("--calibration", type=click.Path(path_type=Path), default=None,
               help="dynamixel: plane calibration JSON (stabilize-calibrate) or a "
                    "session.json, for --camera-device INDEX|PATH")
+@click.option("--as-built", "as_built", type=clikit.NON_NEGATIVE_INT, default=None,
+              metavar="SEED", help="sim: a seeded as-built arm (sim.as_built); errors are then "
+              "measured on the true end-effector")
+@click.option("--arm-calibration", "arm_calibration", type=click.Path(path_type=Path),
+              default=None, help="arm calibration (stabilize-calibrate --arm --save) for IK, "
+              "target and measured end-effector; sim: errors on the true end-effector")
+@click.option("--arm-sweep", "arm_sweep", type=click.IntRange(1, 2000), default=None,
+              metavar="N", help="instead: drive the servos over an N-pose calibration sweep "
+              "and --record it (for stabilize-calibrate --arm; sim: add --motion none)")
 @click.option("--compare", is_flag=True,
               help="run none, the chosen predictor and oracle on the identical disturbance "
                    "(oracle: the same controller fed the true future base; not a bound)")

@@ -18,8 +18,9 @@ from typing import Protocol, TextIO
 import numpy as np
 
 from predict.base import StreamingPredictor
+from stabilizer.arm_model import NOMINAL_ARM, ArmModel
 from stabilizer.interfaces import Actuators, Frame, Tracker
-from stabilizer.kinematics import START_PAN_RAD, JointGoal, clamp_goal, goal_for, start_end_effector
+from stabilizer.kinematics import START_PAN_RAD, JointGoal, clamp_goal
 
 LOG_COLUMNS = (
     "t", "base_x", "base_y", "ee_x", "ee_y",
@@ -65,6 +66,8 @@ class LoopConfig:
 
     horizon: Horizon = Horizon(2, 2)
     hold_timeout_s: float = 0.5
+    arm: ArmModel = NOMINAL_ARM
+    """Kinematics of IK, target and measured end-effector (--arm-calibration)."""
     ee_target_xy_m: tuple[float, float] | None = None
     shaper: GoalShaper | None = None
     feedforward: Feedforward | None = None
@@ -117,6 +120,8 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
              actuators: Actuators, config: LoopConfig = LoopConfig(),
              say: TextIO | None = sys.stderr) -> LoopLog:
     """Run the stabilizer over `frames` until they end; return the per-tick log."""
+    # the kinematics in use: the drawing's, or a calibrated build (--arm-calibration)
+    goal_for, start_end_effector = config.arm.goal_for, config.arm.start_end_effector
     log = LoopLog()
     target = None if config.ee_target_xy_m is None else np.asarray(config.ee_target_xy_m, float)
     last_goal: JointGoal | None = None
@@ -176,8 +181,10 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
                                           _or_nan(obs.base_xy_m))
             correction = np.asarray(c, float) if _finite(c) else np.zeros(2)
 
-        err = (np.asarray(obs.ee_xy_m, float) - target
-               if _finite(obs.ee_xy_m) and target is not None else np.full(2, np.nan))
+        ee = config.arm.end_effector_from_tags(obs.ee_xy_m, obs.base_xy_m if base_seen
+                                               else last_base)
+        err = (np.asarray(ee, float) - target
+               if _finite(ee) and target is not None else np.full(2, np.nan))
         sent = last_goal if last_goal is not None else JointGoal(np.nan, np.nan)
         log.rows.append((t, *_or_nan(obs.base_xy_m), *_or_nan(obs.ee_xy_m), *pred_pan, *pred_ext,
                          sent.pan_rad, sent.ext_motor_rad, float(clamped), float(holding),

@@ -1,0 +1,160 @@
+"""Wearable-arm calibration benchmark (issue 11 item 6): five simulated as-built arms, each
+calibrated from a 40-pose sweep (`sim sweep` + `stabilize-calibrate --arm`), scored on a
+held-out sweep against the simulator's true end-effector, then the closed loop with the
+nominal and with the calibrated kinematics (errors on the true end-effector).
+
+Run from the project root:  python benchmarks/arm_calibration_bench.py [--seeds 5]
+About 2 CPU-minutes per seed (rendered sweeps, AprilTag tracking, four closed-loop runs).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import click
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sim.as_built import as_built  # noqa: E402
+from sim.backend import SimConfig  # noqa: E402
+from sim.runs import record_sweep  # noqa: E402
+from stabilizer.arm_calibration import (  # noqa: E402
+    calibrate_arm,
+    ee_errors_m,
+    monte_carlo,
+    report,
+    still_poses,
+    sweep_poses,
+    track_still,
+)
+from stabilizer.arm_model import NOMINAL_PARAMS, PARAM_NAMES, end_effector_m  # noqa: E402
+from stabilizer.arm_sweep import SweepDriver  # noqa: E402
+from stabilizer.session_reader import read_session  # noqa: E402
+
+TARGET_CALIBRATED_MM = 0.3
+TRAIN_POSES = 40
+HELD_OUT_POSES = 20
+HELD_OUT_SEED_OFFSET = 1000
+"""Held-out sweeps use other poses (seed + this) on the same build."""
+LOOPS = {"still": ["--motion", "none", "--predict", "none", "--duration", "10"],
+         "shift": ["--motion", "{shift}", "--predict", "none", "--duration", "13"],
+         "ar11": ["--duration", "20"]}
+"""Closed loops: the wearer still (the start pose is held with either kinematics), the wearer
+shifting slowly by (4, -3) cm and holding (the lag is small: the pose-dependent kinematic
+error shows), and the paper's AR(11) wearer (the lag dominates)."""
+
+
+def shift_motion(path: Path) -> Path:
+    """t,x,y of a smooth 6 s shift of the base by (4, -3) cm after 1 s, then a hold."""
+    t = np.arange(0.0, 14.0, 0.01)
+    s = np.clip((t - 1.0) / 6.0, 0.0, 1.0)
+    s = s * s * (3 - 2 * s)
+    np.savetxt(path, np.c_[t, 0.04 * s, -0.03 * s], delimiter=",", header="t,x,y",
+               comments="", fmt="%.6f")
+    return path
+
+
+def sweep(path: Path, build_seed: int, seed: int, n: int):
+    """Record a sweep of the as-built arm and return its still poses."""
+    cfg = SimConfig(motion="none", seed=seed, camera="render", blur=False,
+                    as_built=as_built(build_seed))
+    record_sweep(path, cfg, SweepDriver(sweep_poses(n, seed), 1.0 / cfg.camera_rate_hz),
+                 force=True)
+    session = read_session(path)
+    return still_poses(session.motors, track_still(session), session.truth, str(path))
+
+
+def true_params(build_seed: int) -> np.ndarray:
+    """The seeded build in the arm model's parameter order (independent truth)."""
+    d = as_built(build_seed).as_dict()
+    return np.array([d["base_tag_x_m"], d["base_tag_y_m"], d["pan_offset_rad"], d["ext_zero_m"],
+                     d["pinion_radius_m"], 0.0, d["ee_tag_lateral_m"]])
+
+
+def loop(args: list[str]) -> dict:
+    """One `stabilize --json` run."""
+    out = subprocess.run([sys.executable, "-m", "stabilizer.cli", *args, "--json"],
+                         capture_output=True, text=True, cwd=ROOT, check=True)
+    return json.loads(out.stdout)
+
+
+@click.command()
+@click.option("--seeds", default=5, show_default=True)
+def main(seeds: int) -> None:
+    t0, c0 = time.perf_counter(), time.process_time()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        shift = shift_motion(Path(tmp) / "shift.csv")
+        for s in range(seeds):
+            train = sweep(Path(tmp) / f"train{s}", s, s, TRAIN_POSES)
+            held = sweep(Path(tmp) / f"held{s}", s, s + HELD_OUT_SEED_OFFSET, HELD_OUT_POSES)
+            cal = calibrate_arm(train)
+            arm = Path(tmp) / f"arm{s}.json"
+            arm.write_text(json.dumps(report(cal, train, "bench", None)))
+            mc = monte_carlo(cal, held.pan_rad, held.ext_motor_rad, seed=s)
+            e = end_effector_m(cal.params, held.base_tag_xy_m, held.pan_rad,
+                               held.ext_motor_rad) - held.true_ee_xy_m
+            inside = np.abs(e) <= mc["k_normal"] * np.array(mc["u_total_m"])
+            truth = true_params(s)
+            idx = [PARAM_NAMES.index(n) for n in cal.identifiable]
+            z = (cal.params[idx] - truth[idx]) / cal.std[idx]
+            row = {"seed": s, "poses": len(train), "held_out": len(held),
+                   "nominal_mm": float(ee_errors_m(NOMINAL_PARAMS, held).mean() * 1e3),
+                   "calibrated_mm": float(ee_errors_m(cal.params, held).mean() * 1e3),
+                   "true_params_mm": float(ee_errors_m(truth, held).mean() * 1e3),
+                   "max_abs_z": float(np.max(np.abs(z))), "condition": cal.condition_number,
+                   "u_param_mm": [v * 1e3 for v in mc["u_m"]],
+                   "u_total_mm": [v * 1e3 for v in mc["u_total_m"]],
+                   "held_out_rms_mm": np.sqrt(np.mean(e ** 2, axis=0) * 1e6).tolist(),
+                   "inside_95": int(inside.sum()), "axis_cases": int(inside.size)}
+            for name, extra in LOOPS.items():
+                base = ["--as-built", str(s), "--seed", str(s),
+                        *(a.format(shift=shift) for a in extra)]
+                nom, calib = loop(base), loop([*base, "--arm-calibration", str(arm)])
+                assert nom["error_source"] == calib["error_source"] == "truth"
+                for a in "xy":
+                    row[f"{name}_nominal_d{a}_mm"] = nom[f"mean_abs_d{a}_cm"] * 10
+                    row[f"{name}_calibrated_d{a}_mm"] = calib[f"mean_abs_d{a}_cm"] * 10
+                row[f"{name}_nominal_target_mm"] = nom["target_error_mm"]
+                row[f"{name}_calibrated_target_mm"] = calib["target_error_mm"]
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    mean = lambda k: float(np.mean([r[k] for r in rows]))  # noqa: E731
+    print(f"\nas-built arms, seeds 0..{seeds - 1}: end-effector error on held-out poses "
+          "(base tag + encoders through the model, against truth.csv)")
+    print(f"  nominal kinematics     {mean('nominal_mm'):.3f} mm mean")
+    print(f"  calibrated (40 poses)  {mean('calibrated_mm'):.3f} mm mean  target <= "
+          f"{TARGET_CALIBRATED_MM} mm  "
+          f"{'PASS' if mean('calibrated_mm') <= TARGET_CALIBRATED_MM else 'FAIL'}")
+    print(f"  the seeded build's own parameters {mean('true_params_mm'):.3f} mm mean (they do "
+          "not absorb the lens distortion at the base tag as the fitted ones do)")
+    cover = sum(r["inside_95"] for r in rows) / sum(r["axis_cases"] for r in rows)
+    print(f"  95 % coverage of the held-out true end-effector per axis by u_total (parameters "
+          f"+ fit residual): {100 * cover:.1f} % (u_param alone "
+          f"{np.mean([r['u_param_mm'] for r in rows]):.3f} mm, u_total "
+          f"{np.mean([r['u_total_mm'] for r in rows]):.3f} mm, held-out RMS "
+          f"{np.mean([r['held_out_rms_mm'] for r in rows]):.3f} mm)")
+    print(f"  worst |z| of the identified parameters against the seeded truth: "
+          f"{max(r['max_abs_z'] for r in rows):.2f}")
+    print("closed loop (true end-effector; Table 4: relative to its true start position)")
+    for name in LOOPS:
+        for a in "xy":
+            n, c = mean(f"{name}_nominal_d{a}_mm"), mean(f"{name}_calibrated_d{a}_mm")
+            print(f"  {name:<5} mean |d{a}|: nominal {n:.3f} mm, --arm-calibration "
+                  f"{c:.3f} mm  not worse: {'PASS' if c <= n else 'FAIL'}")
+        n, c = mean(f"{name}_nominal_target_mm"), mean(f"{name}_calibrated_target_mm")
+        print(f"  {name:<5} mean distance from the loop's target: nominal {n:.3f} mm, "
+              f"--arm-calibration {c:.3f} mm")
+    print(f"time: {time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU "
+          "(this process; the closed loops run in subprocesses)")
+
+
+if __name__ == "__main__":
+    main()
