@@ -168,13 +168,18 @@ def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, no
                "duration_s": duration_s, "motion": sim.motion.source, "seed": seed,
                "size_bytes": sum(p.stat().st_size for p in output.iterdir()),
                "faults": faults}
+    _report(summary, faults, "the run", as_json)
+
+
+def _report(summary: dict, faults: list, during: str, as_json: bool) -> None:
+    """Print a recording's summary (JSON or one key a line); a servo fault fails the check."""
     if as_json:
         click.echo(json.dumps(summary))
     else:
         for k, v in summary.items():
             click.echo(f"{k:12s} {v}")
     if faults:
-        raise FailedCheck(f"servo fault during the run: {faults[0]}")
+        raise FailedCheck(f"servo fault during {during}: {faults[0]}")
 
 
 @cli.command(help="Record an arm-calibration sweep: the servos visit a seeded grid of pan / "
@@ -226,13 +231,7 @@ def sweep(output, n_poses, as_built_seed, seed, settle_s, frames_per_pose, noise
     summary = {"output": str(output), "poses": n_poses, "frames": len(sim.camera.capture_t_s),
                "duration_s": round(sim.t_s, 3), "seed": seed, "as_built": as_built_seed,
                "faults": faults}
-    if as_json:
-        click.echo(json.dumps(summary))
-    else:
-        for k, v in summary.items():
-            click.echo(f"{k:12s} {v}")
-    if faults:
-        raise FailedCheck(f"servo fault during the sweep: {faults[0]}")
+    _report(summary, faults, "the sweep", as_json)
 
 
 cli.add_command(emulate)

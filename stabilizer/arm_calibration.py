@@ -36,7 +36,13 @@ from stabilizer.arm_model import (
 from stabilizer.dynamixel_table import RAD_PER_TICK
 from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD, PINION_RADIUS_M, START_PAN_RAD
 from stabilizer.replay import TrackedSession
-from sysid.kincal.calibrate import COND_LIMIT, RANK_TOL, STRONG_CORRELATION, identifiability
+from sysid.kincal.calibrate import (
+    COND_LIMIT,
+    RANK_TOL,
+    STRONG_CORRELATION,
+    identifiability,
+    strong_correlations,
+)
 from sysid.kincal.propagate import LEVEL, MC_DRAWS
 
 FORMAT = "arm-calibration/1"
@@ -218,13 +224,7 @@ class ArmCalibration:
 
     def correlations(self, threshold: float = STRONG_CORRELATION) -> list[tuple[str, str, float]]:
         """Pairs of identified parameters with |r| > threshold."""
-        idx = [PARAM_NAMES.index(n) for n in self.identifiable]
-        sub = self.cov[np.ix_(idx, idx)]
-        d = np.sqrt(np.diag(sub))
-        r = sub / np.outer(d, d)
-        return [(PARAM_NAMES[idx[i]], PARAM_NAMES[idx[j]], float(r[i, j]))
-                for i in range(len(idx)) for j in range(i + 1, len(idx))
-                if abs(r[i, j]) > threshold]
+        return strong_correlations(self.cov, PARAM_NAMES, self.identifiable, threshold)
 
 
 REQUIRED = tuple(n for n in PARAM_NAMES if n not in MEASURED_ON_PART)

@@ -93,14 +93,21 @@ class Calibration:
 
     def correlations(self, threshold: float = STRONG_CORRELATION):
         """Pairs of identified parameters with |r| > threshold: (name_i, name_j, r)."""
-        names = self.chain.names
-        idx = [names.index(n) for n in self.identifiable]
-        sub = self.cov[np.ix_(idx, idx)]
-        d = np.sqrt(np.diag(sub))
-        r = sub / np.outer(d, d)
-        return [(names[idx[i]], names[idx[j]], float(r[i, j]))
-                for i in range(len(idx)) for j in range(i + 1, len(idx))
-                if abs(r[i, j]) > threshold]
+        return strong_correlations(self.cov, self.chain.names, self.identifiable, threshold)
+
+
+def strong_correlations(cov: np.ndarray, names, identified, threshold: float = STRONG_CORRELATION
+                        ) -> list[tuple[str, str, float]]:
+    """Pairs of identified parameters whose correlation r = C_ij / sqrt(C_ii C_jj) has
+    |r| > threshold: (name_i, name_j, r)."""
+    names = list(names)
+    idx = [names.index(n) for n in identified]
+    sub = cov[np.ix_(idx, idx)]
+    d = np.sqrt(np.diag(sub))
+    r = sub / np.outer(d, d)
+    return [(names[idx[i]], names[idx[j]], float(r[i, j]))
+            for i in range(len(idx)) for j in range(i + 1, len(idx))
+            if abs(r[i, j]) > threshold]
 
 
 def kabsch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
