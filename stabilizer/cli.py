@@ -124,6 +124,7 @@ def run(o: dict) -> int:
         return arm_sweep_command(backend_options(o), o["arm_sweep"], o["seed"], o["record_dir"],
                                  o["force"], o["as_json"])
     models = ex.load_models(o["model_path"], o["pan_model_path"])
+    error_models = ex.load_error_models(o["error_model_paths"])
     options = backend_options(o)
     replay = None
     if o["replay_path"] is not None:
@@ -140,9 +141,9 @@ def run(o: dict) -> int:
                   else PredictionOptions(gate=o["gate"]))
     setup = ex.Setup(options, training, rate_hz, models, o["hold_timeout_s"],
                      (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s,
-                     prediction=prediction)
+                     prediction=prediction, error_models=error_models)
     user, specs = ex.run_specs(o["predict_name"], o["horizon"], o["preview"], o["mpc"],
-                               o["compare"])
+                               o["compare"], bool(o["error_model_paths"]))
     runs = ex.run_all(user, specs, setup, o["record_dir"], o["force"])
     for warning in note.warnings:
         click.echo(f"stabilize: {warning}", err=True)
@@ -205,6 +206,13 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
               help="fitted predictor file (predict --save) at the camera's rate; default: "
                    "fitted on a separate motion-only realisation (ar11) or the first --fit-s "
                    "seconds")
+@click.option("--error-model", "error_model_paths", multiple=True,
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="learned error feedforward (`errmodel train --error loop --save`): aim at "
+                   "the target minus the predicted residual; on top of --predict and "
+                   "--preview/--mpc, so the file must be trained on sessions of this same "
+                   "configuration (refused otherwise). Repeat for stages, each trained with "
+                   "the ones before it in the loop")
 @click.option("--gate/--no-gate", default=True, show_default=True,
               help="online skill gate: per axis, shrink the prediction toward hold when its "
                    "recent k-step skill does not pay (predict.gate); --preview and --mpc "
