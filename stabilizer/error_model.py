@@ -107,14 +107,16 @@ class ErrorModelMismatch(ValueError):
 
 def controller_label(predict: str, horizon_pan: int, horizon_ext: int, shaper: str,
                      feedforward: tuple[str, ...] = (), gate: bool = True,
-                     demean: bool = True) -> str:
+                     demean: bool = True, calibrated: bool = False) -> str:
     """The controller configuration a loop error model belongs to: predictor, its online
     gate and mean convention (stabilizer.predictors.PredictionOptions), horizon (frames),
-    goal shaper (none, preview, mpc) and the error models already in the loop."""
+    goal shaper (none, preview, mpc), the error models already in the loop and, when the IK
+    uses a calibrated build (`--arm-calibration`), that fact (the drawing's is unlabelled, so
+    files trained before the arm calibration existed keep their label)."""
     ff = "+".join(feedforward) or "none"
     return (f"predict={predict} gate={'on' if gate else 'off'} "
             f"demean={'yes' if demean else 'no'} horizon={horizon_pan},{horizon_ext} "
-            f"shaper={shaper} ff={ff}")
+            f"shaper={shaper} ff={ff}" + (" kinematics=calibrated" if calibrated else ""))
 
 
 def controller_note(label: str) -> str:

@@ -196,7 +196,8 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
             setup.error_models if spec.feedforward else (), 1.0 / backend.frame_period_s,
             predict=spec.predict, horizon_pan=horizon.pan, horizon_ext=horizon.ext,
             shaper="mpc" if spec.mpc else "preview" if spec.preview else "none",
-            gate=setup.prediction.gate, demean=setup.prediction.demean)
+            gate=setup.prediction.gate, demean=setup.prediction.demean,
+            calibrated=setup.options.arm_calibration is not None)
     for w in warnings:
         print(f"stabilize: warning: {w}", file=sys.stderr)
     config = LoopConfig(horizon, setup.hold_timeout_s,

@@ -269,6 +269,14 @@ def test_stabilize_error_model_records_checks_and_refuses(tmp_path):
         r = _stabilize("--duration", 2, "--camera", "ideal", *args)
         assert r.returncode == 2 and r.stderr.count("\n") == 1, (args, r.stderr)
         assert all(w in r.stderr for w in words), (args, r.stderr)
+    # The calibrated IK (--arm-calibration) is another controller: a nominal model is refused.
+    from stabilizer.error_model import ErrorModel, ErrorModelMismatch, loop_feedforward
+
+    controller = dict(predict="ar", horizon_pan=2, horizon_ext=2, shaper="none",
+                      gate=default.gate, demean=default.demean)
+    assert loop_feedforward((ErrorModel.read(m),), RATE, **controller)[0] is not None
+    with pytest.raises(ErrorModelMismatch, match="kinematics=calibrated"):
+        loop_feedforward((ErrorModel.read(m),), RATE, **controller, calibrated=True)
 
 
 def test_per_axis_horizons_and_the_servo_lead(sessions):
