@@ -401,7 +401,10 @@ def load_arm_calibration(path: str | Path) -> ArmModel:
     path = Path(path)
     try:
         d = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except OSError as exc:
+        raise InputFileError(path, f"cannot read the arm calibration ({exc.strerror or exc})"
+                             ) from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputFileError(path, f"not an arm calibration file ({exc})") from None
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise InputFileError(path, f"not an arm calibration file (format is not {FORMAT}; "

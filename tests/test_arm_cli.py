@@ -92,6 +92,8 @@ def test_bad_inputs_exit_2_with_one_line(sweep_dir, tmp_path, capsys):
         assert code == 2 and err.count("\n") == 1 and out == "", (args, err)
     assert "not an arm calibration file" in run(capsys, stabilize_main, "--duration", 2,
                                                 "--arm-calibration", not_arm)[2]
+    assert "missing.json: cannot read the arm calibration (No such file" in run(
+        capsys, stabilize_main, "--duration", 2, "--arm-calibration", tmp_path / "missing.json")[2]
 
 
 def test_stabilize_drives_a_sweep_on_its_backend(tmp_path, capsys):
