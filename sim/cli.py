@@ -131,7 +131,7 @@ def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, no
     from sim.motion import MotionError
     from sim.runs import JOINTS, record_session
     from stabilizer.session_meta import SessionError
-    from stabilizer.session_writer import check_replaceable
+    from stabilizer.session_writer import check_session_output
 
     step = None
     if step_spec is not None:
@@ -144,12 +144,7 @@ def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, no
             raise BadInput(f"--step amplitude must be a finite number, got {amp!r}")
         if joint not in JOINTS:
             raise BadInput(f"--step joint must be one of {JOINTS}, got {joint!r}")
-    clikit.check_output(output, force, "--output", directory=True)
-    if output.exists():
-        try:
-            check_replaceable(output)
-        except SessionError as exc:
-            raise BadInput(f"--output {exc}") from None
+    check_session_output(output, force, "--output")
     try:
         cfg = SimConfig(motion=motion, seed=seed, camera="render", duration_s=duration_s,
                         blur=not no_blur, noise_grey=noise, as_built=_as_built(as_built_seed))
@@ -209,14 +204,9 @@ def sweep(output, n_poses, as_built_seed, seed, settle_s, frames_per_pose, noise
     from stabilizer.arm_calibration import sweep_poses
     from stabilizer.arm_sweep import SweepDriver
     from stabilizer.session_meta import SessionError
-    from stabilizer.session_writer import check_replaceable
+    from stabilizer.session_writer import check_session_output
 
-    clikit.check_output(output, force, "--output", directory=True)
-    if output.exists():
-        try:
-            check_replaceable(output)
-        except SessionError as exc:
-            raise BadInput(f"--output {exc}") from None
+    check_session_output(output, force, "--output")
     poses = sweep_poses(n_poses, seed)
     cfg = SimConfig(motion="none", seed=seed, camera="render", blur=False, noise_grey=noise,
                     as_built=_as_built(as_built_seed))

@@ -25,8 +25,7 @@ from stabilizer.csv_table import format_csv
 from stabilizer.dynamixel_backend import BusFault
 from stabilizer.loop import LOG_COLUMNS, Horizon
 from stabilizer.predictors import LOOP_PREDICTORS, PredictionOptions
-from stabilizer.session_meta import SessionError
-from stabilizer.session_writer import check_replaceable
+from stabilizer.session_writer import check_session_output
 
 MAX_DURATION_S = 86_400.0
 """Longest run accepted (a day); --duration 1e9 would only allocate until memory runs out."""
@@ -73,12 +72,7 @@ def check_combinations(o: dict) -> None:
     """The output paths, and the option combinations click cannot check one at a time."""
     clikit.check_output(o["log_path"], o["force"], "--log")
     clikit.check_output(o["plot_path"], o["force"], "--plot")
-    record = clikit.check_output(o["record_dir"], o["force"], "--record", directory=True)
-    if record is not None and record.exists():
-        try:  # --force replaces only a session this tool wrote, never the user's directory
-            check_replaceable(record)
-        except SessionError as exc:
-            raise BadInput(f"--record {exc}") from None
+    check_session_output(o["record_dir"], o["force"], "--record")
     if len(o["ids"]) != 2:
         raise BadInput(f"--ids must be two integers PAN,EXT, got {o['ids']}")
     if o["mpc"] and o["preview"]:

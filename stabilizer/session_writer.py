@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+import clikit
+from clikit import BadInput
 from stabilizer.csv_table import write_csv
 from stabilizer.interfaces import Frame
 from stabilizer.session_meta import (
@@ -60,6 +62,19 @@ def check_replaceable(target: Path) -> None:
     except (SessionError, ValueError, OSError) as exc:
         raise SessionError(f"{target}: its {SESSION_JSON} is not a valid session ({exc}); "
                            "refusing to replace it even with --force") from None
+
+
+def check_session_output(target: Path | None, force: bool, option: str) -> Path | None:
+    """A session directory given as `option` that may be written: clikit.check_output, and
+    with --force only a session this tool wrote is replaced, never the user's directory
+    (BadInput otherwise)."""
+    target = clikit.check_output(target, force, option, directory=True)
+    if target is not None and target.exists():
+        try:
+            check_replaceable(target)
+        except SessionError as exc:
+            raise BadInput(f"{option} {exc}") from None
+    return target
 
 
 class SessionWriter:
