@@ -89,14 +89,19 @@ def backlash(link_rad: float, motor_rad: float, play_rad: float) -> float:
     return min(max(link_rad, motor_rad - half), motor_rad + half)
 
 
+def base_tag_position(built: AsBuilt, base_xy_m: np.ndarray) -> np.ndarray:
+    """Where the base tag centre is (plane m, (N,2)) for the true pivot (N,2)."""
+    return np.atleast_2d(base_xy_m) + np.asarray(built.base_tag_xy_m)
+
+
 def tag_positions(built: AsBuilt, base_xy_m: np.ndarray, ee_xy_m: np.ndarray,
                   link_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Where the base and end-effector tag centres are (plane m, (N,2)) for the true pivot,
     end-effector point and link angle (N,)."""
-    base = np.atleast_2d(base_xy_m) + np.asarray(built.base_tag_xy_m)
     a = np.atleast_1d(link_rad)
     left = np.stack([-np.sin(a), np.cos(a)], -1)
-    return base, np.atleast_2d(ee_xy_m) + built.ee_tag_lateral_m * left
+    return (base_tag_position(built, base_xy_m),
+            np.atleast_2d(ee_xy_m) + built.ee_tag_lateral_m * left)
 
 
 def distorted_plane(xy_m: np.ndarray, plane_to_px: np.ndarray, camera_matrix: np.ndarray,

@@ -4,7 +4,8 @@ Dynamixels on a 50 Hz bus, the wearer's motion and an overhead camera.
 `make_sim(cfg)` gives a `SimBackend` with `.camera` (a FrameSource: iterating its frames
 advances the world to each frame's delivery time), `.arm` (Actuators: goals go out at the
 next bus tick, reads return the latest bus sample), `.base_true_m(t)` (the true base
-position at any time, future included, for the `oracle` predictor), `.ee_true_m()`, `.t_s`,
+position at any time, future included), `.base_tag_true_m(t)` (where the camera shows the base
+tag then, without noise: the `oracle` predictor's truth), `.ee_true_m()`, `.t_s`,
 `.session_metadata()` and a truth log.
 
 Delay budget (defaults). A camera-observed DoF-3 step identified by sysid against the
@@ -36,7 +37,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from predict.paper import PAPER_RATE_HZ
-from sim.as_built import AsBuilt, backlash, distorted_plane, tag_positions
+from sim.as_built import AsBuilt, backlash, base_tag_position, distorted_plane, tag_positions
 from sim.camera import PinholeCamera, TagRenderer
 from sim.dynamixel import MX28, MX64, SimDynamixel
 from sim.motion import Trajectory, motion_from_spec
@@ -299,6 +300,16 @@ class SimBackend:
         """True base position at any time t_s (past or future): the motion is known ahead."""
         return self.motion.position(t_s) + np.asarray(BASE_NOMINAL_XY_M)
 
+    def base_tag_true_m(self, t_s: float) -> np.ndarray:
+        """Where the camera shows the base tag at any time t_s, without its noise: what the
+        loop measures as the base and predicts (the `oracle` predictor's truth). The true base
+        for the drawing's arm; as built, its tag offset and the lens distortion on top."""
+        base = self.base_true_m(t_s)
+        built = self.cfg.as_built
+        if built is None:
+            return base
+        return self.camera.apparent(base_tag_position(built, base))[0]
+
     def ee_true_m(self) -> np.ndarray:
         """True end-effector position now."""
         return np.array([self.truth.ee_x[self._n], self.truth.ee_y[self._n]])
@@ -429,11 +440,14 @@ class SimCamera:
     def tags(self, base_xy_m, ee_xy_m, link_rad) -> tuple[np.ndarray, np.ndarray]:
         """As-built arm: where the camera shows the base and end-effector tags (N,2) for the
         true pivot, end-effector point and link angle (tag offsets, then lens distortion)."""
-        built = self.backend.cfg.as_built
-        base, ee = tag_positions(built, base_xy_m, ee_xy_m, link_rad)
-        h, k = self.model.plane_to_px(), self.model.camera_matrix
-        return (distorted_plane(base, h, k, built.distortion_k1),
-                distorted_plane(ee, h, k, built.distortion_k1))
+        base, ee = tag_positions(self.backend.cfg.as_built, base_xy_m, ee_xy_m, link_rad)
+        return self.apparent(base), self.apparent(ee)
+
+    def apparent(self, xy_m) -> np.ndarray:
+        """As-built arm: where the camera shows plane points (N,2) read through the session's
+        plane homography (its lens distortion, sim.as_built.distorted_plane)."""
+        return distorted_plane(xy_m, self.model.plane_to_px(), self.model.camera_matrix,
+                               self.backend.cfg.as_built.distortion_k1)
 
 
 def make_sim(cfg: SimConfig | None = None) -> SimBackend:

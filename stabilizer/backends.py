@@ -114,6 +114,10 @@ class Backend:
     """Hold the end-effector here (m); None: the nominal start pose from the first base."""
     ee_true_at: Callable[[np.ndarray], np.ndarray] | None = None
     """Simulator: the true end-effector (N,2, m) at past times (s)."""
+    base_tag_true_m: Callable[[float], np.ndarray] | None = None
+    """Simulator: where the camera shows the base tag at any time (s), without noise: the
+    base the loop measures, so the oracle's (base_true_m is the pivot; they differ on an
+    as-built arm by its tag offset and the lens distortion)."""
 
     def recording(self, frames: Iterator[Frame], target: Path, force: bool) -> Iterator[Frame]:
         """Pass frames through while writing them (and truth, motors) as a session; the
@@ -169,7 +173,8 @@ def _sim_backend(options: BackendOptions) -> Backend:
                    frame_period_s=period, n_frames=int(options.duration_s / period),
                    base_true_m=sim.base_true_m, metadata=meta,
                    ee_true_m=getattr(sim, "ee_true_m", None),
-                   ee_true_at=lambda t_s: sim.truth.at(t_s)[1])
+                   ee_true_at=lambda t_s: sim.truth.at(t_s)[1],
+                   base_tag_true_m=sim.base_tag_true_m)
 
 
 def _dynamixel_backend(options: BackendOptions) -> Backend:

@@ -168,7 +168,7 @@ def _predictor(spec: RunSpec, setup: Setup, horizon: Horizon, backend):
     with setup_errors():
         predictor = build_predictor(spec.predict, (horizon.pan, horizon.ext),
                                     setup.training_xy_m, setup.training_rate_hz,
-                                    backend.frame_period_s, base_true_m=backend.base_true_m,
+                                    backend.frame_period_s, base_true_m=backend.base_tag_true_m,
                                     predictor_file=setup.predictor_file,
                                     options=setup.prediction)
     if setup.predictor_file is not None and spec.predict not in ("none", "oracle") \

@@ -59,7 +59,9 @@ class PredictionOptions:
 
 class OraclePredictor:
     """The true base position k frames after the last update (simulator only; what a
-    perfect predictor feeds the same controller, not a bound on the loop's error)."""
+    perfect predictor feeds the same controller, not a bound on the loop's error): the base
+    as the camera shows it without noise (`sim.backend.SimBackend.base_tag_true_m`), the
+    quantity the loop measures and its IK takes."""
 
     name = "oracle"
 

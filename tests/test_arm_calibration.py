@@ -255,3 +255,51 @@ def test_a_zero_error_build_is_the_nominal_sim():
         runs.append((np.array([o.ee_xy_m for o in obs]), sim.truth.ee_x[:sim.truth.n].copy()))
     np.testing.assert_array_equal(runs[0][0], runs[1][0])
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
+
+
+def test_the_oracle_base_is_the_base_tag_the_camera_shows():
+    # The loop measures the base tag, not the pivot; the oracle must predict that. Truth: the
+    # seeded build's tag offset, and the rendered frames through the AprilTag tracker (the
+    # same wearer and seed on the drawing's arm takes out the tracker's own bias).
+    from stabilizer.backends import BackendOptions, make_backend
+
+    built = as_built(0)                                  # base tag (-2.2, +2.8) mm off
+    seen, oracle = [], []
+    for build in (0, None):
+        backend = make_backend(BackendOptions(motion="none", seed=0, duration_s=0.6,
+                                              as_built=build))
+        seen.append(np.mean([backend.tracker.observe(f).base_xy_m for f in backend.frames()],
+                            axis=0))
+        oracle.append(backend.base_tag_true_m(0.3))
+        pivot = backend.base_true_m(0.3)
+    np.testing.assert_allclose(seen[0] - seen[1], oracle[0] - oracle[1], atol=1.5e-4)
+    np.testing.assert_array_equal(oracle[1], pivot)      # the drawing's arm: the pivot
+    np.testing.assert_allclose(oracle[0] - pivot, built.base_tag_xy_m,
+                               atol=5e-4)                # + the lens distortion (<= 0.3 mm)
+    drawing = make_sim(SimConfig(motion="ar", seed=3, camera="ideal", duration_s=1.0))
+    for t in (0.0, 0.4, 2.5):                            # the future too
+        np.testing.assert_array_equal(drawing.base_tag_true_m(t), drawing.base_true_m(t))
+
+
+@pytest.mark.parametrize("kinematics", ["nominal", "true build"])
+def test_oracle_loop_holds_the_true_end_effector_of_an_as_built_arm(kinematics, tmp_path,
+                                                                     capsys):
+    # A still wearer and a perfect predictor: the end-effector must stay where it started
+    # (the simulator's true end-effector), whatever the kinematics; it moved by the tag
+    # offset (2.7 / 2.9 mm) when the oracle fed the pivot in place of the base tag.
+    from stabilizer.cli import main as stabilize_main
+
+    extra = []
+    if kinematics == "true build":
+        poses = synthetic_sweep(true_params(as_built(0)), 40, 1e-5, 0)
+        doc = report(calibrate_arm(poses), poses, "synthetic", None)
+        doc["params"] = true_params(as_built(0)).tolist()
+        (tmp_path / "arm.json").write_text(json.dumps(doc))
+        extra = ["--arm-calibration", str(tmp_path / "arm.json")]
+    code = stabilize_main(["--as-built", "0", "--seed", "0", "--motion", "none", "--predict",
+                           "oracle", "--duration", "3", "--json", *extra])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["error_source"] == "truth"
+    assert out["mean_abs_dx_cm"] < 0.05 and out["mean_abs_dy_cm"] < 0.05
+    if kinematics == "true build":
+        assert out["target_error_mm"] < 0.6             # the lens distortion at the base tag
