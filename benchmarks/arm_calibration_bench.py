@@ -1,10 +1,13 @@
 """Wearable-arm calibration benchmark (issue 11 item 6): five simulated as-built arms, each
 calibrated from a 40-pose sweep (`sim sweep` + `stabilize-calibrate --arm`), scored on a
 held-out sweep against the simulator's true end-effector, then the closed loop with the
-nominal and with the calibrated kinematics (errors on the true end-effector).
+nominal and with the calibrated kinematics (errors on the true end-effector), beside the
+seeded build's own parameters as a reference (what perfect kinematics give the same loop),
+with the paired per-seed differences. Why the AR(11) loop barely moves with the kinematics:
+benchmarks/arm_loop_attribution.py.
 
 Run from the project root:  python benchmarks/arm_calibration_bench.py [--seeds 5]
-About 2 CPU-minutes per seed (rendered sweeps, AprilTag tracking, four closed-loop runs).
+About 2 CPU-minutes per seed (rendered sweeps, AprilTag tracking, nine closed-loop runs).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from pathlib import Path
 
 import click
 import numpy as np
+from scipy.stats import t as student_t
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -49,6 +53,17 @@ LOOPS = {"still": ["--motion", "none", "--predict", "none", "--duration", "10"],
 """Closed loops: the wearer still (the start pose is held with either kinematics), the wearer
 shifting slowly by (4, -3) cm and holding (the lag is small: the pose-dependent kinematic
 error shows), and the paper's AR(11) wearer (the lag dominates)."""
+HOLD_FROM_S = 8.0
+"""The shift loop's hold, 1 s after the shift ends: the lag has settled, what is left is the
+kinematic error (and the camera's)."""
+KINEMATICS = ("nominal", "calibrated", "true")
+"""Each loop runs with the drawing's kinematics, the calibration, and the seeded build's own
+parameters (through the same --arm-calibration file format)."""
+NONINFERIORITY_MARGIN_MM = TARGET_CALIBRATED_MM
+"""The paired non-inferiority check's margin: a loop difference below the kinematic accuracy
+the calibration is asked to reach is not a kinematic degradation (printed in addition to the
+plain "not worse" comparison, never in its place)."""
+LEVEL = 0.95
 
 
 def shift_motion(path: Path) -> Path:
@@ -78,11 +93,36 @@ def true_params(build_seed: int) -> np.ndarray:
                      d["pinion_radius_m"], 0.0, d["ee_tag_lateral_m"]])
 
 
-def loop(args: list[str]) -> dict:
-    """One `stabilize --json` run."""
-    out = subprocess.run([sys.executable, "-m", "stabilizer.cli", *args, "--json"],
+def loop(args: list[str], log: Path | None = None) -> dict:
+    """One `stabilize --json` run; with log, its per-tick errors from HOLD_FROM_S on (the true
+    end-effector relative to its true start) as `hold_mean_abs_d{x,y}_mm`."""
+    extra = [] if log is None else ["--log", str(log), "--force"]
+    out = subprocess.run([sys.executable, "-m", "stabilizer.cli", *args, *extra, "--json"],
                          capture_output=True, text=True, cwd=ROOT, check=True)
-    return json.loads(out.stdout)
+    run = json.loads(out.stdout)
+    if log is not None:
+        ticks = np.genfromtxt(log, delimiter=",", names=True)
+        hold = ticks[ticks["t"] >= HOLD_FROM_S]
+        for a in "xy":
+            run[f"hold_mean_abs_d{a}_mm"] = float(np.mean(np.abs(hold[f"err_d{a}"])) * 1e3)
+    return run
+
+
+def true_build_file(path: Path, calibration: dict, build_seed: int) -> Path:
+    """A calibration file holding the seeded build's own parameters (the loop's reference)."""
+    path.write_text(json.dumps({**calibration, "params": true_params(build_seed).tolist()}))
+    return path
+
+
+def paired(calibrated: list[float], nominal: list[float]) -> dict:
+    """Paired per-seed differences calibrated - nominal: mean, standard error, the one-sided
+    LEVEL upper bound of the mean (Student t), and how many seeds each side wins."""
+    d = np.asarray(calibrated) - np.asarray(nominal)
+    se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else float("nan")
+    upper = float(d.mean() + student_t.ppf(LEVEL, len(d) - 1) * se) if len(d) > 1 \
+        else float("nan")
+    return {"diff": d.tolist(), "mean": float(d.mean()), "se": se, "upper": upper,
+            "better": int(np.sum(d < 0)), "worse": int(np.sum(d > 0))}
 
 
 @click.command()
@@ -114,16 +154,21 @@ def main(seeds: int) -> None:
                    "u_total_mm": [v * 1e3 for v in mc["u_total_m"]],
                    "held_out_rms_mm": np.sqrt(np.mean(e ** 2, axis=0) * 1e6).tolist(),
                    "inside_95": int(inside.sum()), "axis_cases": int(inside.size)}
+            files = {"nominal": [], "calibrated": ["--arm-calibration", str(arm)],
+                     "true": ["--arm-calibration", str(true_build_file(
+                         Path(tmp) / f"true{s}.json", json.loads(arm.read_text()), s))]}
             for name, extra in LOOPS.items():
                 base = ["--as-built", str(s), "--seed", str(s),
                         *(a.format(shift=shift) for a in extra)]
-                nom, calib = loop(base), loop([*base, "--arm-calibration", str(arm)])
-                assert nom["error_source"] == calib["error_source"] == "truth"
-                for a in "xy":
-                    row[f"{name}_nominal_d{a}_mm"] = nom[f"mean_abs_d{a}_cm"] * 10
-                    row[f"{name}_calibrated_d{a}_mm"] = calib[f"mean_abs_d{a}_cm"] * 10
-                row[f"{name}_nominal_target_mm"] = nom["target_error_mm"]
-                row[f"{name}_calibrated_target_mm"] = calib["target_error_mm"]
+                for kind in KINEMATICS:
+                    r = loop([*base, *files[kind]],
+                             Path(tmp) / "log.csv" if name == "shift" else None)
+                    assert r["error_source"] == "truth"
+                    for a in "xy":
+                        row[f"{name}_{kind}_d{a}_mm"] = r[f"mean_abs_d{a}_cm"] * 10
+                        if name == "shift":
+                            row[f"hold_{kind}_d{a}_mm"] = r[f"hold_mean_abs_d{a}_mm"]
+                    row[f"{name}_{kind}_target_mm"] = r["target_error_mm"]
             rows.append(row)
             print(json.dumps(row), flush=True)
     mean = lambda k: float(np.mean([r[k] for r in rows]))  # noqa: E731
@@ -143,15 +188,31 @@ def main(seeds: int) -> None:
           f"{np.mean([r['held_out_rms_mm'] for r in rows]):.3f} mm)")
     print(f"  worst |z| of the identified parameters against the seeded truth: "
           f"{max(r['max_abs_z'] for r in rows):.2f}")
-    print("closed loop (true end-effector; Table 4: relative to its true start position)")
-    for name in LOOPS:
+    print("closed loop (true end-effector; Table 4: relative to its true start position); "
+          "paired: calibrated - nominal per seed, mean +/- standard error, one-sided "
+          f"{100 * LEVEL:.0f} % upper bound against a {NONINFERIORITY_MARGIN_MM} mm margin")
+    for name in (n for loop_name in LOOPS
+                 for n in ((loop_name, "hold") if loop_name == "shift" else (loop_name,))):
+        label = f"shift from {HOLD_FROM_S:g} s (hold)" if name == "hold" else name
         for a in "xy":
-            n, c = mean(f"{name}_nominal_d{a}_mm"), mean(f"{name}_calibrated_d{a}_mm")
-            print(f"  {name:<5} mean |d{a}|: nominal {n:.3f} mm, --arm-calibration "
-                  f"{c:.3f} mm  not worse: {'PASS' if c <= n else 'FAIL'}")
-        n, c = mean(f"{name}_nominal_target_mm"), mean(f"{name}_calibrated_target_mm")
-        print(f"  {name:<5} mean distance from the loop's target: nominal {n:.3f} mm, "
-              f"--arm-calibration {c:.3f} mm")
+            k = {kind: f"{name}_{kind}_d{a}_mm" for kind in KINEMATICS}
+            n, c, t = (mean(k[kind]) for kind in KINEMATICS)
+            print(f"  {label:<5} mean |d{a}|: nominal {n:.3f} mm, --arm-calibration "
+                  f"{c:.3f} mm  not worse: {'PASS' if c <= n else 'FAIL'}  (the seeded "
+                  f"build's own parameters {t:.3f} mm)")
+            p = paired([r[k["calibrated"]] for r in rows], [r[k["nominal"]] for r in rows])
+            q = paired([r[k["calibrated"]] for r in rows], [r[k["true"]] for r in rows])
+            verdict = ("n/a" if not np.isfinite(p["upper"]) else "PASS"
+                       if p["upper"] <= NONINFERIORITY_MARGIN_MM else "FAIL")
+            print(f"        paired {' '.join(f'{v:+.3f}' for v in p['diff'])}: mean "
+                  f"{p['mean']:+.3f} +/- {p['se']:.3f} mm, calibrated better in "
+                  f"{p['better']}/{len(rows)}, worse in {p['worse']}/{len(rows)}; upper "
+                  f"bound {p['upper']:+.3f} mm  non-inferior: {verdict}; calibrated - "
+                  f"true build {q['mean']:+.3f} +/- {q['se']:.3f} mm")
+        if name != "hold":
+            n, c, t = (mean(f"{name}_{kind}_target_mm") for kind in KINEMATICS)
+            print(f"  {label:<5} mean distance from the loop's target: nominal {n:.3f} mm, "
+                  f"--arm-calibration {c:.3f} mm, true build {t:.3f} mm")
     print(f"time: {time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU "
           "(this process; the closed loops run in subprocesses)")
 
