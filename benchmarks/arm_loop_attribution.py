@@ -6,8 +6,9 @@ No sweeps: the --arm-calibration files hold the seeded truth (sim.as_built), so 
 difference is the kinematics' alone; errors on the true end-effector, same seeds and motion.
 
 What it shows (docs/design.md's eq.-1 IK; the target is the model's own start pose):
-  - the base-tag offset and the extension zero cancel between the target and the IK (the
-    loop is unchanged to the printed digits): only the horn offset and the pinion radius act;
+  - the base-tag offset cancels between the target and the IK (the loop is unchanged to
+    the printed digits), the extension zero too but for the encoder's tick rounding of the
+    goals: the horn offset and the pinion radius are what act;
   - the horn offset rotates the compensation of a base displacement, the pinion radius scales
     the extension's; either adds a few tenths of a mm, first order in the displacement, to a
     ~3 cm lag error, so mean |d| moves by its correlation with the lag error's sign;
