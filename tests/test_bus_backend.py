@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import stabilizer.dynamixel_table as dxt
-from sim.emulator import PtyEmulator, ScheduledFault, make_bus
+from sim.emulator import ScheduledFault
 from stabilizer.dynamixel_backend import (
     BusFault,
     DynamixelActuators,
@@ -29,22 +29,14 @@ from stabilizer.dynamixel_table import (
     profile_velocity_units,
 )
 from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, JointGoal
+from tests.bus_util import BAUD, emulated_bus, torque_enables
 from tests.emulator_proc import start_emulator
-
-BAUD = 1_000_000
-START = [PAN_MAP.to_tick(START_PAN_RAD), EXT_MAP.to_tick(START_EXT_MOTOR_RAD)]
 
 
 @pytest.fixture
 def emu():
-    bus = make_bus([1, 2], ["mx64", "mx28"], baud=BAUD, start_ticks=START)
-    with PtyEmulator(bus) as e:
+    with emulated_bus() as e:
         yield e
-
-
-def _torque(e) -> list[int]:
-    with e.lock:
-        return [d.register(dxt.ADDR_TORQUE_ENABLE, 1) for d in e.bus.devices.values()]
 
 
 def _reg(e, dxl_id, address, size=4) -> int:
@@ -97,7 +89,7 @@ def test_joint_maps_round_trip():
 
 def test_setup_and_closed_loop_over_the_bus(emu):
     with DynamixelActuators(emu.port, baud=BAUD) as act:
-        assert _torque(emu) == [1, 1]
+        assert torque_enables(emu) == [1, 1]
         pv = dxt.ADDR_PROFILE_VELOCITY
         assert _reg(emu, 1, pv) == 46 and _reg(emu, 2, pv) == 125
         assert (_reg(emu, 2, dxt.ADDR_MIN_POSITION_LIMIT),
@@ -113,7 +105,7 @@ def test_setup_and_closed_loop_over_the_bus(emu):
         assert state.ext_motor_rad == pytest.approx(goal.ext_motor_rad, abs=2 * np.pi / 4096 * 2)
         stats = act.round_trip_stats_ms()
         assert stats["ticks"] > 20 and 0 < stats["median_ms"] < 30
-    assert _torque(emu) == [0, 0]
+    assert torque_enables(emu) == [0, 0]
 
 
 def test_goal_outside_limits_is_clamped_before_the_wire(emu):
@@ -137,8 +129,8 @@ def test_few_bad_replies_are_retried(emu, kind, count, retries):
             act.send(JointGoal(START_PAN_RAD, START_EXT_MOTOR_RAD))
             act.read()
         # (a loaded machine can add a spurious timeout, never remove an injected one)
-        assert act.retried >= retries and act.fault is None and _torque(emu) == [1, 1]
-    assert _torque(emu) == [0, 0]
+        assert act.retried >= retries and act.fault is None and torque_enables(emu) == [1, 1]
+    assert torque_enables(emu) == [0, 0]
 
 
 @pytest.mark.parametrize("kind, reason", [
@@ -156,7 +148,7 @@ def test_persistent_bad_replies_stop_with_torque_off(emu, kind, reason):
             act.read()
     assert str(err.value) == reason and "\n" not in str(err.value)
     # Replies were lost, instructions were not: the broadcast torque-off reached both servos.
-    assert _torque(emu) == [0, 0]
+    assert torque_enables(emu) == [0, 0]
     assert act.unacknowledged_torque_off == [1, 2]
 
 
@@ -170,23 +162,23 @@ def test_overload_stops_at_once_with_torque_off(emu):
         act.read()
         pytest.fail("the alert bit in the sync read reply must stop the same tick")
     assert str(err.value) == "servo 2 (extension) hardware error: overload"
-    assert _torque(emu) == [0, 0]
+    assert torque_enables(emu) == [0, 0]
 
 
 def test_exception_in_user_code_turns_torque_off(emu):
     with pytest.raises(ZeroDivisionError), DynamixelActuators(emu.port, baud=BAUD) as act:
         act.send(JointGoal(START_PAN_RAD, START_EXT_MOTOR_RAD))
-        assert _torque(emu) == [1, 1]
+        assert torque_enables(emu) == [1, 1]
         _ = 1 / 0
-    assert _torque(emu) == [0, 0]
+    assert torque_enables(emu) == [0, 0]
 
 
-def test_wrong_model_or_missing_servo_refused_before_torque(emu):
+def test_wrong_model_or_missing_servo_refused_beforetorque_enables(emu):
     with pytest.raises(BusFault, match=r"servo 1 \(pan\) is model 311, expected mx28 \(30\)"):
         DynamixelActuators(emu.port, baud=BAUD, servos=default_servos((1, 2), ("mx28", "mx28")))
     with pytest.raises(BusFault, match=r"servo 3 \(extension\): no reply \(timeout\) to ping"):
         DynamixelActuators(emu.port, baud=BAUD, servos=default_servos((1, 3)))
-    assert _torque(emu) == [0, 0]
+    assert torque_enables(emu) == [0, 0]
     with pytest.raises(PortError, match="--port /nonexistent/tty: cannot open"):
         DynamixelActuators("/nonexistent/tty")  # bad input (exit 2), not a bus fault
 
@@ -208,10 +200,10 @@ def test_ctrl_c_and_sigterm_turn_torque_off(emu, sig):
                             stderr=subprocess.PIPE, text=True, cwd=os.getcwd())
     assert proc.stdout.readline().strip() == "running"
     time.sleep(0.2)
-    assert _torque(emu) == [1, 1]
+    assert torque_enables(emu) == [1, 1]
     proc.send_signal(sig)
     proc.communicate(timeout=10)
-    assert proc.returncode != 0 and _torque(emu) == [0, 0]
+    assert proc.returncode != 0 and torque_enables(emu) == [0, 0]
 
 
 def test_cli_scheduled_overload_ends_with_torque_off(tmp_path):

@@ -9,28 +9,18 @@ import termios
 
 import pytest
 
-import stabilizer.dynamixel_table as dxt
 from clikit import BadInput
-from sim.emulator import PtyEmulator, make_bus
 from stabilizer.dynamixel_backend import BusFault, DynamixelActuators, PortError
-from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP
 from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, JointGoal
+from tests.bus_util import BAUD, emulated_bus, torque_enables
 
-BAUD = 1_000_000
-START = [PAN_MAP.to_tick(START_PAN_RAD), EXT_MAP.to_tick(START_EXT_MOTOR_RAD)]
 GOAL = JointGoal(START_PAN_RAD, START_EXT_MOTOR_RAD)
 
 
 @pytest.fixture
 def emu():
-    bus = make_bus([1, 2], ["mx64", "mx28"], baud=BAUD, start_ticks=START)
-    with PtyEmulator(bus) as e:
+    with emulated_bus() as e:
         yield e
-
-
-def _torque(e) -> list[int]:
-    with e.lock:
-        return [d.register(dxt.ADDR_TORQUE_ENABLE, 1) for d in e.bus.devices.values()]
 
 
 @pytest.mark.parametrize("port", ["/dev/null", "/nonexistent/ttyUSB9"])
@@ -67,7 +57,7 @@ def test_port_vanishing_mid_run_torque_state_unknown(emu):
     assert msg.startswith("serial port I/O error") and "\n" not in msg
     assert "torque off NOT confirmed on servo(s) 1, 2" in msg
     assert act.unacknowledged_torque_off == [1, 2]
-    assert _torque(emu) == [1, 1]  # nothing reached the servos: the message says so
+    assert torque_enables(emu) == [1, 1]  # nothing reached the servos: the message says so
 
 
 def test_port_io_error_once_torque_off_confirmed(emu):
@@ -80,4 +70,4 @@ def test_port_io_error_once_torque_off_confirmed(emu):
         act.read()
     assert str(err.value) == "serial port I/O error ([Errno 5] Input/output error)"
     assert act.unacknowledged_torque_off == []
-    assert _torque(emu) == [0, 0]
+    assert torque_enables(emu) == [0, 0]

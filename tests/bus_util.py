@@ -1,0 +1,27 @@
+"""Shared helpers of the bus tests: the two-servo emulated bus at the start pose, on a pty."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import stabilizer.dynamixel_table as dxt
+from sim.emulator import PtyEmulator, make_bus
+from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP
+from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
+
+BAUD = 1_000_000
+START = [PAN_MAP.to_tick(START_PAN_RAD), EXT_MAP.to_tick(START_EXT_MOTOR_RAD)]
+
+
+@contextmanager
+def emulated_bus() -> Iterator[PtyEmulator]:
+    """The pan MX-64 (id 1) and extension MX-28 (id 2) at the start pose, served on a pty."""
+    with PtyEmulator(make_bus([1, 2], ["mx64", "mx28"], baud=BAUD, start_ticks=START)) as e:
+        yield e
+
+
+def torque_enables(e: PtyEmulator) -> list[int]:
+    """Torque Enable of every emulated servo, read under the emulator's lock."""
+    with e.lock:
+        return [d.register(dxt.ADDR_TORQUE_ENABLE, 1) for d in e.bus.devices.values()]
