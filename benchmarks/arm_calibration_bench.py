@@ -13,6 +13,7 @@ About 2 CPU-minutes per seed (rendered sweeps, AprilTag tracking, nine closed-lo
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -213,8 +214,10 @@ def main(seeds: int) -> None:
             n, c, t = (mean(f"{name}_{kind}_target_mm") for kind in KINEMATICS)
             print(f"  {label:<5} mean distance from the loop's target: nominal {n:.3f} mm, "
                   f"--arm-calibration {c:.3f} mm, true build {t:.3f} mm")
+    children = os.times()
     print(f"time: {time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU "
-          "(this process; the closed loops run in subprocesses)")
+          f"in this process + {children.children_user + children.children_system:.0f} s in "
+          "the closed loops' subprocesses")
 
 
 if __name__ == "__main__":

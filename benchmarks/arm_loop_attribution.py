@@ -24,6 +24,7 @@ About 40 CPU-seconds per seed (eight 20 s closed loops, rendered camera).
 from __future__ import annotations
 
 import json
+import os
 import sys
 import tempfile
 import time
@@ -101,8 +102,10 @@ def main(seeds: int) -> None:
             else "not all of one sign")
     print(f"\nall {seeds} builds: d mean|dy| / d extension gain "
           f"{' '.join(f'{v:+.2f}' for v in slopes)} mm per unit gain ({sign})")
+    children = os.times()
     print(f"time: {time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU "
-          "(this process; the closed loops run in subprocesses)")
+          f"in this process + {children.children_user + children.children_system:.0f} s in "
+          "the closed loops' subprocesses")
 
 
 if __name__ == "__main__":
