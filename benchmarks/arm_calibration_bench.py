@@ -7,7 +7,7 @@ with the paired per-seed differences. Why the AR(11) loop barely moves with the 
 benchmarks/arm_loop_attribution.py.
 
 Run from the project root:  python benchmarks/arm_calibration_bench.py [--seeds 5]
-About 2 CPU-minutes per seed (rendered sweeps, AprilTag tracking, nine closed-loop runs).
+About 80 CPU-seconds per seed (rendered sweeps, AprilTag tracking, nine closed-loop runs).
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ What it shows (docs/design.md's eq.-1 IK; the target is the model's own start po
     luck of its pinion tolerance, not a property of the calibration.
 
 Run from the project root:  python benchmarks/arm_loop_attribution.py [--seeds 5]
-About 40 CPU-seconds per seed (eight 20 s closed loops, rendered camera).
+Eight 20 s closed loops per seed (rendered camera): 5 min wall for 5 seeds on a loaded machine.
 """
 
 from __future__ import annotations
