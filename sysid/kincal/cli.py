@@ -126,12 +126,15 @@ def _train_test(poses, test_files, split_spec, fmt, table, seed, warnings):
               show_default=True,
               help="Gravity-deflection terms, joint-angle harmonics (orders 1-2), neither, or "
                    "auto: the one with the least cross-validated error inside the training set.")
-@click.option("--residual", type=click.Choice(["none", "forest", "forest-cv", "smooth+forest"]),
+@click.option("--residual",
+              type=click.Choice(["none", "forest", "gp", "forest-cv", "smooth+forest"]),
               default="none", show_default=True,
               help="Random forest on the calibration residual (hybrid, seed 001's forest); "
-                   "forest-cv: forest, extra trees or boosted trees by cross-validation inside "
-                   "the training set; smooth+forest: a Fourier field in the joints backfitted "
-                   "with the geometry, then the forest.")
+                   "gp: a Gaussian process on the joints' sin/cos (up to 2,000 training "
+                   "poses); forest-cv: forest, extra trees, boosted trees or (up to 2,000 "
+                   "poses) the Gaussian process by cross-validation inside the training set; "
+                   "smooth+forest: a Fourier field in the joints backfitted with the geometry, "
+                   "then the forest.")
 @click.option("--split", "split_spec", default=None,
               help="random:F, grouped:F (by pose) or chrono:F: train share F of DATA.")
 @click.option("--test", "test_files", multiple=True, type=click.Path(dir_okay=False),
@@ -180,18 +183,25 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     res_data = None
     pred_comp = None
     if residual != "none":
-        from sysid.kincal.forest import SEED001_SPEC, cv_forest  # scikit-learn when needed
+        from sysid.kincal import forest as fm  # scikit-learn when needed
         res = train_set.xyz_mm[keep] - cal.predict(train_set.q[keep])
         if smooth is not None:
             res = res - smooth.predict(train_set.q[keep])
-        spec = (SEED001_SPEC.kind, SEED001_SPEC.max_features)
+        revolute = tuple(bool(lk.joint == "R") for lk in table.links if lk.joint in "RP")
+        spec = fm.SEED001_SPEC
+        if residual == "gp":
+            if len(keep) > fm.GP_MAX_TRAIN:
+                raise BadInput(f"--residual gp: {len(keep)} training poses; the Gaussian "
+                               f"process is offered up to {fm.GP_MAX_TRAIN} (use forest)")
+            spec = fm.ForestSpec("gp", revolute=revolute)
         if residual == "forest-cv":
             kept = train_set.take(keep)
-            best_f, scores = cv_forest(kept.q, res, cv_folds(kept, fold_kind, seed=seed), seed)
-            spec = (best_f.kind, best_f.max_features)
+            spec, scores = fm.cv_forest(kept.q, res, cv_folds(kept, fold_kind, seed=seed), seed,
+                                        candidates=fm.residual_candidates(len(keep), revolute))
             chosen["forest_cv_mm"] = {f"{s.kind}:{s.max_features:g}": v
                                       for s, v in scores.items()}
-        res_data = model_file.ResidualData(train_set.q[keep], res, seed, smooth, *spec)
+        res_data = model_file.ResidualData(train_set.q[keep], res, seed, smooth, spec.kind,
+                                           spec.max_features, spec.revolute)
     out = model_file.CalFile(cal, res_data)
     if res_data is not None:
         pred_comp = out.predict(scored.q)

@@ -66,8 +66,10 @@ def concat(sets: list[PoseSet]) -> PoseSet:
 def _rows(path: Path, delimiter: str) -> tuple[list[str], list[list[str]]]:
     """Header and rows of a delimited text file."""
     try:
-        with path.open(newline="") as f:
-            rows = [r for r in csv.reader(f, delimiter=delimiter) if any(c.strip() for c in r)]
+        # the ipa hand-eye files end every line with a NUL byte: not part of any value
+        text = path.read_text().replace("\x00", "")
+        rows = [r for r in csv.reader(io.StringIO(text, newline=""), delimiter=delimiter)
+                if any(c.strip() for c in r)]
     except (OSError, UnicodeDecodeError) as exc:
         raise DataError(f"{path}: cannot read ({exc})") from exc
     if not rows:
@@ -132,6 +134,40 @@ def load_ipa(path: str | Path) -> PoseSet:
         std = _columns(path, header, rows, ("measurement_std_x", "measurement_std_y",
                                             "measurement_std_z"), True)
     return PoseSet(q, xyz, grid_groups(goal), str(path), goal, std)
+
+
+@dataclass(frozen=True)
+class HandEyeSet:
+    """The ipa hand-eye registration measurements (calibration_handeye.csv): per pose the
+    flange frame the controller reports in the robot base frame and the probe frame the
+    tracker measures, both 4x4 with translations in mm."""
+
+    flange_mm: np.ndarray
+    probe_mm: np.ndarray
+    source: str = ""
+
+
+def load_ipa_handeye(path: str | Path) -> HandEyeSet:
+    """One ipa calibration_handeye.csv: flange pose (m, quaternion x y z w) and the measured
+    probe pose (mm, intrinsic 'XYZ' Euler angles in degrees), as the data set's own reader
+    (dataset.py: get_R_F_trafo, get_LT_TM_trafo) builds them."""
+    from scipy.spatial.transform import Rotation
+    path = Path(path)
+    header, rows = _rows(path, ";")
+    if "flange_qw" not in header:
+        raise DataError(f"{path}: not an ipa hand-eye file (no flange_qw column)")
+    flange = _columns(path, header, rows, ("flange_x", "flange_y", "flange_z", "flange_qx",
+                                           "flange_qy", "flange_qz", "flange_qw"), True)
+    probe = _columns(path, header, rows, ("measurement_x", "measurement_y", "measurement_z",
+                                          "measurement_rx", "measurement_ry", "measurement_rz"),
+                     True)
+    n = len(rows)
+    f, p = np.tile(np.eye(4), (n, 1, 1)), np.tile(np.eye(4), (n, 1, 1))
+    f[:, :3, :3] = Rotation.from_quat(flange[:, 3:]).as_matrix()
+    f[:, :3, 3] = flange[:, :3] * 1e3
+    p[:, :3, :3] = Rotation.from_euler("XYZ", probe[:, 3:], degrees=True).as_matrix()
+    p[:, :3, 3] = probe[:, :3]
+    return HandEyeSet(f, p, str(path))
 
 
 def load_csv(path: str | Path, n_joints: int) -> PoseSet:

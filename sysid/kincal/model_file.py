@@ -1,7 +1,8 @@
 """The calibration file (cal.json): the robot table, the calibrated parameters with their
-covariance and identifiability, the fit's report and, for the hybrid, the residual forest's
+covariance and identifiability, the fit's report and, for the hybrid, the residual model's
 training set (the forest is rebuilt from it with its seed: scikit-learn forests are
-deterministic for a given random_state, and a JSON file stays portable across versions)."""
+deterministic for a given random_state, and a JSON file stays portable across versions; the
+Gaussian process is re-solved from it with its stored kernels, no optimiser run)."""
 
 from __future__ import annotations
 
@@ -32,7 +33,15 @@ class ResidualData:
     None."""
     kind: str = "rf"
     max_features: float = 1.0
-    """The tree ensemble (forest.ForestSpec's fields: rf, et or gb)."""
+    """The residual model (forest.ForestSpec's fields: rf, et, gb or gp)."""
+    revolute: tuple[bool, ...] | None = None
+    kernels: tuple | None = None
+    """The Gaussian process's fitted kernels (forest.GPKernel per axis), once known."""
+
+    def spec(self):
+        """The forest.ForestSpec of this residual model."""
+        from sysid.kincal.forest import ForestSpec
+        return ForestSpec(self.kind, self.max_features, self.revolute)
 
 
 @dataclass
@@ -54,17 +63,23 @@ class CalFile:
         if self.residual is None:
             return None
         if self._forest is None:
-            from sysid.kincal.forest import ForestSpec, fit_forest  # scikit-learn if needed
+            from sysid.kincal.forest import GaussianProcessField, fit_forest  # scikit-learn
             r = self.residual
-            self._forest = fit_forest(r.q, r.residual_mm, r.seed,
-                                      spec=ForestSpec(r.kind, r.max_features))
+            if r.kind == "gp":
+                self._forest = GaussianProcessField(r.seed, r.revolute, r.kernels).fit(
+                    r.q, r.residual_mm)
+            else:
+                self._forest = fit_forest(r.q, r.residual_mm, r.seed, spec=r.spec())
         return self._forest
 
     def flat_forest(self):
-        """The residual forest in flat arrays (fast single-target prediction), or None."""
+        """The residual model in its fast single-target form (flat arrays for a forest, the
+        Gaussian process as it is), or None."""
         if self._flat is None and self.forest() is not None:
-            from sysid.kincal.forest import FlatForest
-            self._flat = FlatForest.from_sklearn(self.forest())
+            from sysid.kincal.forest import FlatForest, GaussianProcessField
+            model = self.forest()
+            self._flat = (model if isinstance(model, GaussianProcessField)
+                          else FlatForest.from_sklearn(model))
         return self._flat
 
     def residual_function(self):
@@ -117,14 +132,33 @@ def to_dict(f: CalFile) -> dict:
         "coverage_radius2": f.coverage_radius2,
         "report": f.report,
         "residual": None if f.residual is None else {
-            "kind": "forest", "seed": f.residual.seed, "q": f.residual.q.tolist(),
+            "kind": "gp" if f.residual.kind == "gp" else "forest", "seed": f.residual.seed,
+            "q": f.residual.q.tolist(),
             "forest": f.residual.kind, "max_features": f.residual.max_features,
+            "revolute": None if f.residual.revolute is None else list(f.residual.revolute),
+            "gp_kernels": _gp_kernels(f),
             "residual_mm": f.residual.residual_mm.tolist(),
             "smooth": None if f.residual.smooth is None else {
                 "orders": f.residual.smooth.orders, "coef": f.residual.smooth.coef.tolist(),
                 "intercept": f.residual.smooth.intercept.tolist()}},
     }
     return out
+
+
+def _gp_kernels(f: CalFile) -> list | None:
+    """The Gaussian process's kernels per axis (fitted now if not yet), or None."""
+    if f.residual.kind != "gp":
+        return None
+    return [{"amplitude": k.amplitude, "length_scales": list(k.length_scales),
+             "noise": k.noise} for k in f.forest().kernels]
+
+
+def _kernels_from(items) -> tuple | None:
+    from sysid.kincal.forest import GPKernel
+    if items is None:
+        return None
+    return tuple(GPKernel(float(k["amplitude"]), tuple(float(v) for v in k["length_scales"]),
+                          float(k["noise"])) for k in items)
 
 
 def dumps(f: CalFile) -> str:
@@ -165,7 +199,10 @@ def load(path: str | Path) -> CalFile:
                                                        np.array(r["residual_mm"], float),
                                                        int(r["seed"]), smooth,
                                                        str(r.get("forest", "rf")),
-                                                       float(r.get("max_features", 1.0)))
+                                                       float(r.get("max_features", 1.0)),
+                                                       None if r.get("revolute") is None else
+                                                       tuple(bool(v) for v in r["revolute"]),
+                                                       _kernels_from(r.get("gp_kernels")))
         train_q = None if d.get("train_q") is None else np.array(d["train_q"], float)
     except (KeyError, TypeError, ValueError, RobotFileError) as exc:
         if isinstance(exc, InputFileError):
