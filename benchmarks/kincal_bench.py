@@ -32,17 +32,24 @@ from sysid.kincal.calibrate import (  # noqa: E402
 )
 from sysid.kincal.chain import build_chain, compile_chain, fk  # noqa: E402
 from sysid.kincal.compensate import compensate  # noqa: E402
-from sysid.kincal.data import load_ipa, split  # noqa: E402
+from sysid.kincal.data import load_ipa, load_ipa_handeye, split  # noqa: E402
 from sysid.kincal.forest import (  # noqa: E402
+    GP_MAX_TRAIN,
+    GP_SPEC,
+    R2_CONVENTIONS,
     SEED001_TEST_SHARE,
     FlatForest,
     ForestSpec,
     cv_forest,
+    cv_tree_settings,
     fit_forest,
     format_seed001_table,
+    gce_forest,
+    r2,
     scores,
     seed001_table,
 )
+from sysid.kincal.handeye import solve as solve_handeye  # noqa: E402
 from sysid.kincal.select import N_FOLDS, cv_folds, select_options  # noqa: E402
 from sysid.kincal.smooth import backfit  # noqa: E402
 from sysid.kincal.synth import as_built, measure, random_joints  # noqa: E402
@@ -51,6 +58,8 @@ IPA = ROOT.parent / "shared" / "data" / "robot_accuracy" / "ipa"
 FILES = {"A": "Series_A/measurements_grid.csv",
          "B": "Series_B/measurements_joint_configurations.csv",
          "D": "Series_D/measurements_iso_cubes.csv"}
+HANDEYE_FILE = "calibration_handeye.csv"
+"""The series' registration measurements (flange pose and measured probe pose, B and D)."""
 PRIOR_SIGMA = 1.0
 """The benchmark's ridge prior (mm / mrad), declared before any run: the order of a robot's
 manufacturing tolerances and the 1 mm ~ 1 mrad scale of the identifiability analysis."""
@@ -137,14 +146,15 @@ def _one(poses, spec, seed, prior, forest=True, n_jobs=1):
         fspec, _ = cv_forest(kept.q, resid, cv_folds(kept, kind, seed=seed), seed, n_jobs)
         f = fit_forest(kept.q, resid, seed, n_jobs, fspec)
         e_f = errors_mm(pred + f.predict(poses.q[te]), poses.xyz_mm[te])["mean_mm"]
-        choice += f" {fspec.kind}{fspec.max_features:g}"
+        choice += f" {fspec.kind}" + ("" if fspec.kind == "gp" else f"{fspec.max_features:g}")
     return e_nom, e_cal, e_f, "", cal, choice
 
 
 def real_data(data, seeds: int, n_jobs: int) -> None:
-    _hdr(f"Real data (geometric + gravity + harmonics of order h; forest of 100 trees on the "
-         f"residual; h and the forest chosen by {N_FOLDS}-fold CV inside each training set), "
-         f"test means over {seeds} seeds")
+    _hdr(f"Real data (geometric + gravity + harmonics of order h; a residual model: forest, "
+         f"extra trees, boosting or, up to {GP_MAX_TRAIN} poses, a Gaussian process; h and the "
+         f"residual model chosen by {N_FOLDS}-fold CV inside each training set), test means "
+         f"over {seeds} seeds")
     cases = [("B", "random:0.5", None, 0.36, 0.21), ("D", "random:0.5", None, 0.30, 0.23),
              ("D", "random:0.5", PRIOR_SIGMA, 0.30, 0.23),
              ("A", "grouped:0.5", None, 0.37, 0.19),
@@ -172,46 +182,98 @@ def real_data(data, seeds: int, n_jobs: int) -> None:
         click.echo(text)
         if t_f is not None:
             f_mean = np.mean([r[2] for r in rows])
-            click.echo(f"{'':<{len(label)}}  with the forest {f_mean:.3f} mm target <= {t_f}: "
-                       f"{_mark(f_mean <= t_f)}")
+            click.echo(f"{'':<{len(label)}}  with the residual model {f_mean:.3f} mm target <= "
+                       f"{t_f}: {_mark(f_mean <= t_f)}")
     click.echo("(the D chronological split scores one split: the halves are fixed)")
 
 
+def _seed001_errors(poses, handeye, tr) -> dict:
+    """The nominal-error variants measured for seed 001's protocol: {label: (N,3) mm}."""
+    base = build_chain(robots.UR10)
+    meas_base = handeye.to_base(poses.xyz_mm)
+    nom = registered_chain(robots.UR10, poses.take(tr))
+    return {
+        "hand-eye registration, measured - nominal FK (adopted)":
+            meas_base - fk(base, base.nominal, poses.q),
+        "hand-eye registration, measured - commanded (Goal)": meas_base - poses.goal_mm,
+        "Kabsch fit on the training poses, measured - nominal FK":
+            poses.xyz_mm - fk(nom, nom.nominal, poses.q),
+    }
+
+
 def seed001_protocol(data, seeds: int, n_jobs: int) -> None:
-    _hdr("Seed 001's protocol: RF100 vs MLP 6-150-75-3 on the nominal error, 80/20 random; "
-         "beside them the hybrid (gravity + harmonics calibration plus a forest on its residual, "
+    """Seed 001 §4.3 on B and D. Its nominal error is P_actual - P_nominal with the tracker
+    registered to the robot base in the measurement software before any sample is taken
+    (§4.1), P_nominal the controller's theoretical DH position: here the series' own hand-eye
+    registration file (calibration_handeye.csv, solved by handeye.solve) and the nominal FK of
+    the logged joints. The former registration, a rigid fit of the nominal model onto the
+    training poses, is not the seed's: it takes the rigid part of the robot's error out of
+    the nominal error. Inputs and targets z-scored (§4.3.1), R^2 scikit-learn's uniform
+    average; the other variants are printed beside it, none is chosen by its score."""
+    _hdr("Seed 001's protocol: RF100 vs MLP 6-150-75-3 on the nominal error, 80/20 random, "
+         "z-scored; tracker registered to the base by the series' hand-eye file; beside them "
+         "the hybrid (gravity + harmonics calibration plus extra trees on its residual, "
          "predicting the same nominal error)")
     for name in ("B", "D"):
         poses = data[name]
-        r2, r2_h = [], []
+        h = load_ipa_handeye((IPA / FILES[name]).parent / HANDEYE_FILE)
+        handeye = solve_handeye(h.flange_mm, h.probe_mm)
+        t = handeye.flange_from_probe[:3, 3]
+        nominal = build_chain(robots.UR10)
+        click.echo(f"series {name}: hand-eye registration from {len(h.flange_mm)} poses: "
+                   f"RMS {handeye.rms_mm:.3f} mm / {handeye.rms_mrad:.3f} mrad; probe "
+                   f"{np.linalg.norm(t):.2f} mm from the flange (Trafo_TM_F_init: "
+                   f"{robots.UR10_PROBE_MM:.1f})")
+        r2v: dict = {}
+        r2_h, r2_cv, chosen = [], [], []
         for seed in range(seeds):
             tr, te = split(poses, f"random:{1 - SEED001_TEST_SHARE}", seed)
             train = poses.take(tr)
-            nom = registered_chain(robots.UR10, train)
-            err = poses.xyz_mm - fk(nom, nom.nominal, poses.q)
-            # the hybrid: its prediction of the nominal error is calibrated - nominal + forest
+            errs = _seed001_errors(poses, handeye, tr)
+            for label, err in errs.items():
+                f = gce_forest(seed, n_jobs).fit(poses.q[tr], err[tr])
+                pred = f.predict(poses.q[te])
+                r2v.setdefault(label, []).append([r2(err[te], pred, c) for c in R2_CONVENTIONS])
+            err = next(iter(errs.values()))
+            # the stopping rule seed 001 leaves open, by 3-fold CV inside the training set
+            setting, _ = cv_tree_settings(poses.q[tr], err[tr], cv_folds(train, "random",
+                                                                         seed=seed), seed,
+                                          n_jobs)
+            f = gce_forest(seed, n_jobs, *setting).fit(poses.q[tr], err[tr])
+            r2_cv.append(r2(err[te], f.predict(poses.q[te])))
+            chosen.append(setting)
+            # the hybrid: its prediction of the nominal error is calibrated + forest - nominal
             # D needs the prior as in the real-data figures (its cubes excite too little)
             cal = calibrate(robots.UR10, train, replace(
                 HYBRID, prior_sigma=None if name == "B" else PRIOR_SIGMA))
             keep = np.setdiff1d(np.arange(len(tr)), cal.outliers)
             resid = train.xyz_mm[keep] - cal.predict(train.q[keep])
             f = fit_forest(train.q[keep], resid, seed, n_jobs, HYBRID_FOREST)
-            hyb = cal.predict(poses.q) + f.predict(poses.q) - fk(nom, nom.nominal, poses.q)
+            hyb = handeye.to_base(cal.predict(poses.q) + f.predict(poses.q)) - fk(
+                nominal, nominal.nominal, poses.q)
             hybrid = {"train": scores(err[tr], hyb[tr]), "test": scores(err[te], hyb[te])}
             r2_h.append(hybrid["test"]["r2"])
             if seed == 0:
                 table = seed001_table(poses.q[tr], err[tr], poses.q[te], err[te], seed, n_jobs)
                 table["Hybrid"] = hybrid
-                click.echo(f"series {name}, seed 0 (Table-2 layout):")
+                click.echo(f"series {name}, seed 0 (Table-2 layout, adopted nominal error):")
                 click.echo(format_seed001_table(table))
-                r2.append(table["GCE-Forest"]["test"]["r2"])
-            else:
-                f = fit_forest(poses.q[tr], err[tr], seed, n_jobs)
-                r2.append(scores(err[te], f.predict(poses.q[te]))["r2"])
-        click.echo(f"series {name}: test R^2 over {seeds} seeds: GCE-Forest (seed 001 as "
-                   f"published) mean {np.mean(r2):.4f} (min {min(r2):.4f}); hybrid mean "
-                   f"{np.mean(r2_h):.4f} (min {min(r2_h):.4f}); target >= 0.92: GCE-Forest "
-                   f"{_mark(np.mean(r2) >= 0.92)}, hybrid {_mark(np.mean(r2_h) >= 0.92)}")
+        for label, v in r2v.items():
+            v = np.array(v)
+            click.echo(f"  {label}: test R^2 over {seeds} seeds " + ", ".join(
+                f"{c.replace('_', ' ')} {v[:, i].mean():.4f}" for i, c in
+                enumerate(R2_CONVENTIONS)) + f" (uniform per seed "
+                f"{', '.join(f'{x:.3f}' for x in v[:, 0])})")
+        click.echo(f"  adopted, tree stopping rule by CV inside the training set (chose "
+                   f"{', '.join(f'depth {d} leaf {m}' for d, m in chosen)}): test R^2 "
+                   f"{np.mean(r2_cv):.4f}")
+        mean = np.array(next(iter(r2v.values())))[:, 0].mean()
+        click.echo(f"series {name}: GCE-Forest test R^2 (adopted protocol, uniform average) "
+                   f"mean {mean:.4f}; hybrid mean {np.mean(r2_h):.4f} (min {min(r2_h):.4f}); "
+                   f"target >= 0.92: GCE-Forest {_mark(mean >= 0.92)}, hybrid "
+                   f"{_mark(np.mean(r2_h) >= 0.92)}")
+    click.echo("(flattened R^2 counts the ~17 mm mean offset between the axes that the "
+               "hand-eye registration leaves as explained variance: printed, not used)")
 
 
 def monte_carlo(data, seeds: int, options: FitOptions = GRAVITY, detail: bool = True) -> None:
@@ -300,6 +362,16 @@ def compensation(n_jobs: int) -> None:
     fast_s = compile_chain(cal_s.chain, cal_s.params)
     geo = compensate(fast, q_cmd, target)
     hyb = compensate(fast, q_cmd, target, flat.predict)
+    # the Gaussian process on the same residual (the CV's choice for small sets)
+    gp = fit_forest(train.q[keep], train.xyz_mm[keep] - cal.predict(train.q[keep]), 0, n_jobs,
+                    GP_SPEC)
+    gpc = compensate(fast, q_cmd, target, gp.predict)
+    gp_us, gp_cpu_us = [], []
+    for i in range(50):
+        t1, c1 = time.perf_counter(), time.process_time()
+        compensate(fast, q_cmd[i:i + 1], target[i:i + 1], gp.predict)
+        gp_us.append(1e6 * (time.perf_counter() - t1))
+        gp_cpu_us.append(1e6 * (time.process_time() - c1))
     t0, c0 = time.perf_counter(), time.process_time()
     smo = compensate(fast_s, q_cmd, target, smooth_residual)
     batch_us = 1e6 * (time.perf_counter() - t0) / len(q_cmd)
@@ -311,6 +383,8 @@ def compensation(n_jobs: int) -> None:
         singles.append(time.perf_counter() - t1)
         singles_cpu.append(time.process_time() - c1)
     for label, res in (("calibrated model only", geo), ("calibrated + forest", hyb),
+                       (f"calibrated + GP ({np.median(gp_us):.0f} us [{np.median(gp_cpu_us):.0f}"
+                        " CPU]/target)", gpc),
                        ("backfitted + smooth field + forest", smo)):
         e = np.linalg.norm(robot.position(res.q) - target, axis=1)
         click.echo(f"{label:<35}: landed on the truth mean {e.mean():.4f}, p95 "

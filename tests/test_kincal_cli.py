@@ -130,7 +130,7 @@ def test_ill_conditioned_fit_exits_3_and_writes_nothing(tmp_path, capsys, robot)
     assert cal.exists()
 
 
-@pytest.mark.parametrize("residual", ["forest-cv", "smooth+forest"])
+@pytest.mark.parametrize("residual", ["forest-cv", "gp", "smooth+forest"])
 def test_fit_auto_model_and_residual_variants_round_trip(tmp_path, capsys, robot, residual):
     poses = measure(robot, random_joints(240, 6, 21), 0.02, 22)
     data = _write(tmp_path / "poses.csv", poses.q, poses.xyz_mm)

@@ -131,7 +131,8 @@ def test_forest_variants_flat_form_and_cross_validated_choice():
     q_new = random_joints(50, 6, 2)
     assert np.allclose(FlatForest.from_sklearn(et).predict(q_new), et.predict(q_new))
     poses = PoseSet(q, y, grid_groups(q * 1e3), "field")
-    spec, score = cv_forest(q, y, cv_folds(poses, "random", 3, 0), 0)
+    spec, score = cv_forest(q, y, cv_folds(poses, "random", 3, 0), 0,
+                            candidates=FOREST_CANDIDATES)
     assert spec in FOREST_CANDIDATES and set(score) == set(FOREST_CANDIDATES)
     # every variant beats predicting the mean field, the chosen one is the best of them
     baseline = np.linalg.norm(y - y.mean(axis=0), axis=1).mean()
@@ -152,3 +153,26 @@ def test_compensation_reaches_the_fixed_point_on_a_forest():
     # the reported miss is against the forest at the returned joints
     miss = np.linalg.norm(cal.predict(result.q) + flat.predict(result.q) - target, axis=1)
     assert np.allclose(miss, result.miss_mm, atol=1e-6) and miss.max() < 5e-3
+
+
+def test_gaussian_process_residual_round_trips_through_the_calibration_file(tmp_path):
+    from sysid.kincal import model_file
+    from sysid.kincal.forest import GaussianProcessField
+    robot = as_built(robots.UR10, 2, field_amplitude_mm=0.2)
+    train = measure(robot, random_joints(300, 6, 7, span_rad=2.5), 0.02, 8)
+    cal = calibrate(robots.UR10, train)
+    res = train.xyz_mm - cal.predict(train.q)
+    out = model_file.CalFile(cal, model_file.ResidualData(train.q, res, 3, kind="gp",
+                                                          revolute=(True,) * 6))
+    q = random_joints(20, 6, 9, span_rad=2.0)
+    before = out.predict(q)
+    path = tmp_path / "cal.json"
+    path.write_text(model_file.dumps(out))
+    back = model_file.load(path)
+    assert back.residual.kind == "gp" and back.residual.kernels == out.forest().kernels
+    assert np.allclose(back.predict(q), before, atol=1e-9)
+    assert isinstance(back.flat_forest(), GaussianProcessField)
+    # the GP is a better residual model than none on the synthetic truth
+    truth = robot.position(q)
+    assert (np.linalg.norm(before - truth, axis=1).mean()
+            < 0.5 * np.linalg.norm(cal.predict(q) - truth, axis=1).mean())
