@@ -158,3 +158,10 @@ def test_fit_auto_model_and_residual_variants_round_trip(tmp_path, capsys, robot
     got = np.loadtxt(tmp_path / "j.csv", delimiter=",", skiprows=1)
     landed = robot.position(got[:, :6])
     assert np.linalg.norm(landed - (robot.position(q_cmd) + 0.3), axis=1).mean() < 0.1
+
+
+def test_gp_residual_above_its_size_limit_is_bad_input(capsys, data_csv, monkeypatch):
+    from sysid.kincal import forest
+    monkeypatch.setattr(forest, "GP_MAX_TRAIN", 100)  # the data file has 160 poses
+    _bad(capsys, ["fit", data_csv, "--format", "csv", "--residual", "gp"],
+         expect="offered up to 100")

@@ -157,6 +157,11 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     poses = _load(data, fmt, table.n_joints)
     _checked(poses, table, "DATA")
     train_set, test_set = _train_test(poses, test_files, split_spec, fmt, table, seed, warnings)
+    if residual == "gp":
+        from sysid.kincal.forest import GP_MAX_TRAIN  # scikit-learn only when asked for
+        if len(train_set) > GP_MAX_TRAIN:
+            raise BadInput(f"--residual gp: {len(train_set)} training poses; the Gaussian "
+                           f"process is offered up to {GP_MAX_TRAIN} (use forest)")
     # cross-validation folds inside the training set follow the split (never leak), else
     # grouped by commanded point (equal to random folds when no point repeats)
     fold_kind = split_spec.partition(":")[0] if split_spec else "grouped"
@@ -190,9 +195,6 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
         revolute = tuple(bool(lk.joint == "R") for lk in table.links if lk.joint in "RP")
         spec = fm.SEED001_SPEC
         if residual == "gp":
-            if len(keep) > fm.GP_MAX_TRAIN:
-                raise BadInput(f"--residual gp: {len(keep)} training poses; the Gaussian "
-                               f"process is offered up to {fm.GP_MAX_TRAIN} (use forest)")
             spec = fm.ForestSpec("gp", revolute=revolute)
         if residual == "forest-cv":
             kept = train_set.take(keep)
