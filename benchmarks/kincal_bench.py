@@ -267,13 +267,16 @@ def seed001_protocol(data, seeds: int, n_jobs: int) -> None:
         click.echo(f"  adopted, tree stopping rule by CV inside the training set (chose "
                    f"{', '.join(f'depth {d} leaf {m}' for d, m in chosen)}): test R^2 "
                    f"{np.mean(r2_cv):.4f}")
+        offset = float(np.linalg.norm(next(iter(_seed001_errors(poses, handeye, tr).values())
+                                           ).mean(axis=0)))
+        click.echo(f"  (flattened R^2 counts the {offset:.1f} mm mean offset the hand-eye "
+                   "registration leaves between the axes as explained variance: printed, not "
+                   "used)")
         mean = np.array(next(iter(r2v.values())))[:, 0].mean()
         click.echo(f"series {name}: GCE-Forest test R^2 (adopted protocol, uniform average) "
                    f"mean {mean:.4f}; hybrid mean {np.mean(r2_h):.4f} (min {min(r2_h):.4f}); "
                    f"target >= 0.92: GCE-Forest {_mark(mean >= 0.92)}, hybrid "
                    f"{_mark(np.mean(r2_h) >= 0.92)}")
-    click.echo("(flattened R^2 counts the ~17 mm mean offset between the axes that the "
-               "hand-eye registration leaves as explained variance: printed, not used)")
 
 
 def monte_carlo(data, seeds: int, options: FitOptions = GRAVITY, detail: bool = True) -> None:
