@@ -130,7 +130,7 @@ def test_ill_conditioned_fit_exits_3_and_writes_nothing(tmp_path, capsys, robot)
     assert cal.exists()
 
 
-@pytest.mark.parametrize("residual", ["forest-cv", "smooth+forest"])
+@pytest.mark.parametrize("residual", ["forest-cv", "gp", "smooth+forest"])
 def test_fit_auto_model_and_residual_variants_round_trip(tmp_path, capsys, robot, residual):
     poses = measure(robot, random_joints(240, 6, 21), 0.02, 22)
     data = _write(tmp_path / "poses.csv", poses.q, poses.xyz_mm)
@@ -158,3 +158,10 @@ def test_fit_auto_model_and_residual_variants_round_trip(tmp_path, capsys, robot
     got = np.loadtxt(tmp_path / "j.csv", delimiter=",", skiprows=1)
     landed = robot.position(got[:, :6])
     assert np.linalg.norm(landed - (robot.position(q_cmd) + 0.3), axis=1).mean() < 0.1
+
+
+def test_gp_residual_above_its_size_limit_is_bad_input(capsys, data_csv, monkeypatch):
+    from sysid.kincal import forest
+    monkeypatch.setattr(forest, "GP_MAX_TRAIN", 100)  # the data file has 160 poses
+    _bad(capsys, ["fit", data_csv, "--format", "csv", "--residual", "gp"],
+         expect="offered up to 100")
