@@ -84,9 +84,6 @@ def check_combinations(o: dict) -> None:
     if o["as_built"] is not None and o["backend"] != "sim":
         raise BadInput("--as-built is a simulator option (--backend sim)")
     if o["arm_calibration"] is not None:
-        if o["preview"] or o["mpc"]:
-            raise BadInput("--arm-calibration works with the eq.-1 IK; not with --preview or "
-                           "--mpc")
         load_arm_calibration(o["arm_calibration"])      # refuse a file that does not fit now
 
 

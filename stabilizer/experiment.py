@@ -26,6 +26,7 @@ from tqdm import tqdm
 
 from clikit import BadInput, FailedCheck
 from predict.window import FeatureMismatch, LearnedUnavailable, require_torch
+from stabilizer.arm_model import ArmModel
 from stabilizer.backends import (
     BackendError,
     BackendOptions,
@@ -158,10 +159,12 @@ def progress_bar(total: int, label: str):
                 disable=not sys.stderr.isatty())
 
 
-def _shaper(spec: RunSpec, models: ServoModels, frame_period_s: float):
+def _shaper(spec: RunSpec, models: ServoModels, frame_period_s: float, arm: ArmModel):
+    """The GoalShaper of --mpc / --preview over the loop's kinematics `arm`; None: eq.-1 IK."""
     if spec.mpc:
-        return MPCShaper(models.pan, models.ext, frame_period_s)
-    return LagAwareShaper(models.pan, models.ext, frame_period_s) if spec.preview else None
+        return MPCShaper(models.pan, models.ext, frame_period_s, arm=arm)
+    return LagAwareShaper(models.pan, models.ext, frame_period_s, arm=arm) if spec.preview \
+        else None
 
 
 def _predictor(spec: RunSpec, setup: Setup, horizon: Horizon, backend):
@@ -201,7 +204,7 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
     for w in warnings:
         print(f"stabilize: warning: {w}", file=sys.stderr)
     config = LoopConfig(horizon, setup.hold_timeout_s,
-                        shaper=_shaper(spec, setup.models, backend.frame_period_s),
+                        shaper=_shaper(spec, setup.models, backend.frame_period_s, kinematics),
                         ee_target_xy_m=backend.ee_target_xy_m, feedforward=ff)
     frames = backend.frames()
     if record is not None:

@@ -12,7 +12,8 @@ bounded least-squares problem (eq. MPC)
 
     min_u  sum_k (y_k - clip(r_k))^2 + lam sum_j (u_j - u_{j-1})^2,   u_lo <= u_j <= u_hi,
 
-with r the joint trajectory (eq. 1 IK) of the predicted base, clipped into the joint range
+with r the joint trajectory (the IK of the loop's kinematics: eq. 1, or a calibrated build
+under --arm-calibration) of the predicted base, clipped into the joint range
 (the best any goal can do while the target is out of reach, which also makes the servo
 leave a limit ahead of the predicted exit). The model state is advanced by the goals
 actually sent (an internal model of the servo; no encoder feedback is needed).
@@ -27,7 +28,8 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import lsq_linear
 
-from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD, PAN_RANGE_RAD, JointGoal, goal_for
+from stabilizer.arm_model import NOMINAL_ARM, ArmModel
+from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD, PAN_RANGE_RAD, JointGoal
 from stabilizer.loop import Horizon
 from stabilizer.preview import ClosedLoopModel
 from sysid.stepinfo import horizon_steps
@@ -126,12 +128,15 @@ class MPCShaper:
     """--mpc: both joints by JointMPC over the predicted base trajectory (the
     GoalShaper of stabilizer.loop). Keeps the internal servo models between frames.
     The lead (capture to goal acting) is the extension model's camera delay tau_d
-    (docs/reference.md §2) unless given."""
+    (docs/reference.md §2) unless given; the references are the IK of `arm`, the loop's
+    kinematics (--arm-calibration). The joint bounds are the motor ranges the loop clamps to
+    (stabilizer.kinematics.clamp_goal), whatever the build."""
 
     def __init__(self, pan_model: ClosedLoopModel, ext_model: ClosedLoopModel,
                  frame_period_s: float, lead_s: float | None = None, n_out: int = 14,
                  n_moves: int = 5,
-                 move_weight: float = 0.5):
+                 move_weight: float = 0.5, arm: ArmModel = NOMINAL_ARM):
+        self.arm = arm
         lead_s = ext_model.delay_s if lead_s is None else lead_s
         kw = dict(lead_s=lead_s, n_out=n_out, n_moves=n_moves, move_weight=move_weight)
         self.pan = JointMPC(pan_model, frame_period_s, PAN_RANGE_RAD, **kw)
@@ -141,6 +146,7 @@ class MPCShaper:
               previous_pan_rad: float, horizon: Horizon) -> JointGoal:
         """MPC goals for both joints from the predicted base at the horizons they need (its
         own k0 .. k0 + n_out - 1; the loop's horizon is not used)."""
+        goal_for = self.arm.goal_for
         now = goal_for(predicted_base_xy_m(0), target_xy_m, previous_pan_rad)
         goals = [goal_for(predicted_base_xy_m(k), target_xy_m, previous_pan_rad)
                  for k in self.pan.horizons]

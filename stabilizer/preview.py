@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stabilizer.kinematics import JointGoal, goal_for
+from stabilizer.arm_model import NOMINAL_ARM, ArmModel
+from stabilizer.kinematics import JointGoal
 from stabilizer.loop import Horizon
 from sysid.model_file import ModelFile
 from sysid.paper import TABLE2, TAU_D_S
@@ -65,18 +66,20 @@ def inverse_goal(q: np.ndarray, dt_s: float, model: ClosedLoopModel) -> float:
 @dataclass(frozen=True)
 class LagAwareShaper:
     """--preview: per joint, invert its servo model over the predicted trajectory at its
-    horizon (the GoalShaper of stabilizer.loop)."""
+    horizon (the GoalShaper of stabilizer.loop); the joint trajectory is the IK of `arm`, the
+    loop's kinematics (the drawing's, or a calibrated build: --arm-calibration)."""
 
     pan_model: ClosedLoopModel
     ext_model: ClosedLoopModel
     frame_period_s: float
+    arm: ArmModel = NOMINAL_ARM
 
     def shape(self, predicted_base_xy_m: Callable[[int], np.ndarray], target_xy_m: np.ndarray,
               previous_pan_rad: float, horizon: Horizon) -> JointGoal:
         """Lag-compensated goals for both joints at the loop's horizon."""
         def joint_trajectory(k: int, which: str) -> np.ndarray:
             k = max(k, 1)                          # q' and q'' need q[k - 1] with k - 1 >= 0
-            goals = [goal_for(predicted_base_xy_m(j), target_xy_m, previous_pan_rad)
+            goals = [self.arm.goal_for(predicted_base_xy_m(j), target_xy_m, previous_pan_rad)
                      for j in (k - 1, k, k + 1)]
             return np.array([getattr(g, which) for g in goals])
 
