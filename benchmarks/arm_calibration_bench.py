@@ -3,11 +3,12 @@ calibrated from a 40-pose sweep (`sim sweep` + `stabilize-calibrate --arm`), sco
 held-out sweep against the simulator's true end-effector, then the closed loop with the
 nominal and with the calibrated kinematics (errors on the true end-effector), beside the
 seeded build's own parameters as a reference (what perfect kinematics give the same loop),
-with the paired per-seed differences. Why the AR(11) loop barely moves with the kinematics:
-benchmarks/arm_loop_attribution.py.
+with the paired per-seed differences; the AR(11) loop also with the lag-aware controllers
+(`--preview`, `--mpc`), which take the same kinematics. Why the AR(11) loop barely moves with
+the kinematics: benchmarks/arm_loop_attribution.py.
 
 Run from the project root:  python benchmarks/arm_calibration_bench.py [--seeds 5]
-About 80 CPU-seconds per seed (rendered sweeps, AprilTag tracking, nine closed-loop runs).
+About 120 CPU-seconds per seed (rendered sweeps, AprilTag tracking, fifteen closed-loop runs).
 """
 
 from __future__ import annotations
@@ -50,10 +51,13 @@ HELD_OUT_SEED_OFFSET = 1000
 """Held-out sweeps use other poses (seed + this) on the same build."""
 LOOPS = {"still": ["--motion", "none", "--predict", "none", "--duration", "10"],
          "shift": ["--motion", "{shift}", "--predict", "none", "--duration", "13"],
-         "ar11": ["--duration", "20"]}
+         "ar11": ["--duration", "20"],
+         "ar11_preview": ["--duration", "20", "--preview"],
+         "ar11_mpc": ["--duration", "20", "--mpc"]}
 """Closed loops: the wearer still (the start pose is held with either kinematics), the wearer
 shifting slowly by (4, -3) cm and holding (the lag is small: the pose-dependent kinematic
-error shows), and the paper's AR(11) wearer (the lag dominates)."""
+error shows), and the paper's AR(11) wearer (the lag dominates) with the default controller,
+with --preview and with --mpc (the lag-aware shapers over the same kinematics)."""
 HOLD_FROM_S = 8.0
 """The shift loop's hold, 1 s after the shift ends: the lag has settled, what is left is the
 kinematic error (and the camera's)."""
