@@ -239,8 +239,9 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
               metavar="SEED", help="sim: a seeded as-built arm (sim.as_built); errors are then "
               "measured on the true end-effector")
 @click.option("--arm-calibration", "arm_calibration", type=click.Path(path_type=Path),
-              default=None, help="arm calibration (stabilize-calibrate --arm --save) for IK, "
-              "target and measured end-effector; sim: errors on the true end-effector")
+              default=None, help="arm calibration (stabilize-calibrate --arm --save) for the IK "
+              "(also of --preview and --mpc), target and measured end-effector; sim: errors "
+              "on the true end-effector")
 @click.option("--arm-sweep", "arm_sweep", type=click.IntRange(1, 2000), default=None,
               metavar="N", help="instead: drive the servos over an N-pose calibration sweep "
               "and --record it (for stabilize-calibrate --arm; sim: add --motion none)")
