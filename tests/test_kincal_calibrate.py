@@ -5,8 +5,14 @@ import numpy as np
 import pytest
 
 from sysid.kincal import robots
-from sysid.kincal.calibrate import CalibrationFailed, FitOptions, calibrate, errors_mm
-from sysid.kincal.chain import fk
+from sysid.kincal.calibrate import (
+    CalibrationFailed,
+    FitOptions,
+    calibrate,
+    errors_mm,
+    rotation_residual_rad,
+)
+from sysid.kincal.chain import fk, fk_frames
 from sysid.kincal.data import DataError, load_ipa, split
 from sysid.kincal.synth import as_built, measure, random_joints
 
@@ -96,6 +102,52 @@ def test_gravity_terms_recover_a_compliant_robot():
     assert e_grav < 0.05 < e_geo
     got = compliant.params[[compliant.chain.names.index(robot.chain.names[i]) for i in gi]]
     assert np.allclose(got, truth, atol=2e-4)
+
+
+def test_orientation_rows_recover_the_tool_frame():
+    # a probe mounted turned by -90 deg about the flange z plus +/-0.5 mrad errors, 0.02 mm and
+    # 0.02 mrad noise: the held-out tool frame (orientation never seen in training) is
+    # predicted against the truth, and the orientation pins parameters positions leave loose
+    robot = as_built(robots.UR10, 6, probe_rz_rad=-np.pi / 2)
+    poses = measure(robot, random_joints(200, 6, 31), 0.02, 32, rot_noise_rad=2e-5)
+    positions = calibrate(robots.UR10, poses)
+    both = calibrate(robots.UR10, poses, FitOptions(orientation_weight=1.0))
+    assert len(both.identifiable) > len(positions.identifiable)
+    q_test = random_joints(300, 6, 33)
+    assert errors_mm(both.predict(q_test), robot.position(q_test))["mean_mm"] < 0.05
+    predicted = fk_frames(both.chain, both.params, q_test)[:, :3, :3] @ both.tool_alignment
+    miss = np.linalg.norm(rotation_residual_rad(predicted, robot.rotation(q_test)), axis=1)
+    assert miss.mean() < 2e-5  # rad: the order of the measurement noise
+    # standardised errors against the noise-free refit in the same frame (the tool rotation
+    # is relative to each fit's own probe alignment, as the base to its registration)
+    big = measure(robot, random_joints(1500, 6, 34), 0.0, 0, rot_noise_rad=0.0)
+    ref = calibrate(robots.UR10, big, FitOptions(reject_outliers=False, orientation_weight=1.0,
+                                                 fixed=both.unidentifiable), both.chain.base0)
+    idx = [both.chain.names.index(n) for n in both.identifiable if not n.startswith("tool_r")]
+    z = (both.params[idx] - ref.params[idx]) / both.std[idx]
+    assert np.abs(z).max() < 4.5 and 0.6 < z.std() < 1.4
+    with pytest.raises(DataError, match="no measured orientations"):
+        calibrate(robots.UR10, measure(robot, q_test, 0.02, 1), FitOptions(orientation_weight=1))
+
+
+def test_harmonic_prior_shrinks_only_the_harmonics():
+    # order-4 joint harmonics of +/-0.5 mrad: a 1 mrad prior on them keeps the fit unbiased
+    # (held-out error at the noise), a vanishing one holds them at zero and leaves the rest
+    robot = as_built(robots.UR10, 7, harmonics=4)
+    poses = measure(robot, random_joints(400, 6, 41), 0.02, 42)
+    q_test = random_joints(300, 6, 43)
+    loose = calibrate(robots.UR10, poses, FitOptions(harmonics=4, harmonic_prior_sigma=1.0))
+    assert errors_mm(loose.predict(q_test), robot.position(q_test))["mean_mm"] < 0.05
+    tight = calibrate(robots.UR10, poses, FitOptions(harmonics=4, harmonic_prior_sigma=1e-6))
+    h = list(tight.chain.harmonic_params)
+    assert np.abs(tight.params[h]).max() < 1e-6
+    geometric = calibrate(robots.UR10, poses)  # the same model as harmonics held at zero
+    assert np.abs(tight.predict(q_test) - geometric.predict(q_test)).max() < 1e-3
+    # a harmonic prior does not regularise a poorly excited geometry
+    q = np.array([0.3, -1.2, 1.4, -1.8, -1.5, 0.2]) + random_joints(60, 6, 8, span_rad=0.05)
+    with pytest.raises(CalibrationFailed, match="ill-conditioned"):
+        calibrate(robots.UR10, measure(robot, q, 0.02, 9),
+                  FitOptions(harmonics=1, harmonic_prior_sigma=1.0))
 
 
 def test_real_series_b_calibration_beats_nominal(shared_data):

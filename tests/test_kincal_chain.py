@@ -6,9 +6,18 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from sysid.kincal import robots
-from sysid.kincal.chain import Link, RobotTable, build_chain, fk, fk_frames, jacobians
+from sysid.kincal.chain import (
+    Link,
+    RobotTable,
+    build_chain,
+    fk,
+    fk_frames,
+    jacobians,
+    rotation_jacobian,
+)
 from sysid.kincal.data import load_ipa
 
 SERIES_B = "robot_accuracy/ipa/Series_B/measurements_joint_configurations.csv"
@@ -43,6 +52,29 @@ def test_jacobian_matches_finite_differences(table, gravity):
     fjp, fjq = _fd_jacobians(chain, params, q)
     assert np.allclose(jp, fjp, atol=2e-5 * np.abs(fjp).max())
     assert np.allclose(jq, fjq, atol=2e-5 * np.abs(fjq).max())
+
+
+def test_rotation_jacobian_matches_finite_differences():
+    # d omega / d params against the rotation vector of R(p + h e_i) R(p - h e_i)^T / 2h, with
+    # gravity, harmonics and the tool rotation in the chain
+    chain = build_chain(robots.UR10, gravity=True, harmonics=2, tool_rotation=True)
+    rng = np.random.default_rng(2)
+    params = chain.nominal + rng.normal(0, 1e-2, len(chain.nominal))
+    q = rng.uniform(-2, 2, (5, chain.n_joints))
+    r, jw = rotation_jacobian(chain, params, q)
+    assert np.allclose(r, fk_frames(chain, params, q)[:, :3, :3])
+    h = 1e-6
+    for i in range(len(params)):
+        d = np.zeros_like(params)
+        d[i] = h
+        plus = fk_frames(chain, params + d, q)[:, :3, :3]
+        minus = fk_frames(chain, params - d, q)[:, :3, :3]
+        fd = Rotation.from_matrix(plus @ minus.transpose(0, 2, 1)).as_rotvec() / (2 * h)
+        assert np.allclose(jw[:, :, i], fd, atol=1e-6), chain.names[i]
+    # the tool rotation turns the frame, not the point
+    tool_r = [chain.names.index(f"tool_r{a}") for a in "xyz"]
+    _, jp, _ = jacobians(chain, params, q)
+    assert np.abs(jp[:, :, tool_r]).max() < 1e-12
 
 
 def test_mdh_chain_jacobian_and_planar_two_link():

@@ -25,6 +25,28 @@ def test_ipa_series_load_with_units_and_grid_points(shared_data):
     assert d.std_mm is not None and d.std_mm.shape == (632, 3) and d.std_mm.max() < 0.1
 
 
+def test_ipa_probe_orientation_is_intrinsic_xyz(shared_data):
+    # docs/reference.md §9 / the data set's dataset.py: the measured probe frame is the tool
+    # frame of the nominal chain turned by one constant mounting rotation (to about 1.5 mrad,
+    # the nominal model's own error); a wrong Euler convention spreads it by hundreds of mrad
+    from scipy.spatial.transform import Rotation
+
+    from sysid.kincal import robots
+    from sysid.kincal.calibrate import registered_chain, rotation_residual_rad, tool_alignment
+    from sysid.kincal.chain import fk_frames
+
+    d = load_ipa(shared_data / SERIES.format("D") / "measurements_iso_cubes.csv")
+    assert d.rot.shape == (632, 3, 3)
+    chain = registered_chain(robots.UR10, d)
+    m = tool_alignment(chain, chain.nominal, d.q, d.rot)
+    tool = fk_frames(chain, chain.nominal, d.q)[:, :3, :3]
+    spread = np.linalg.norm(rotation_residual_rad(tool @ m, d.rot), axis=1)
+    assert np.median(spread) < 3e-3
+    # the probe is mounted turned by about -90 degrees about the flange z (Trafo_TM_F_init)
+    assert abs(abs(Rotation.from_matrix(m).magnitude()) - np.pi / 2) < 0.05
+    assert d.take([0, 5]).rot.shape == (2, 3, 3)
+
+
 def test_csv_loader_and_unit_checks(tmp_path):
     q = np.random.default_rng(0).uniform(-1, 1, (20, 2))
     xyz = np.column_stack([500 * np.cos(q[:, 0]), 500 * np.sin(q[:, 0]), 100 * q[:, 1]])

@@ -13,10 +13,20 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import qr
 from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
 from clikit import FailedCheck
-from sysid.kincal.chain import Chain, RobotTable, build_chain, fk, gravity_torques, jacobians
+from sysid.kincal.chain import (
+    Chain,
+    RobotTable,
+    build_chain,
+    fk,
+    fk_frames,
+    gravity_torques,
+    jacobians,
+    rotation_jacobian,
+)
 from sysid.kincal.data import DataError, PoseSet
 
 RANK_TOL = 1e-7
@@ -48,12 +58,19 @@ class FitOptions:
     """Orders of the sin/cos joint-angle harmonics on every revolute joint (0: none)."""
     prior_sigma: float | None = None
     """Ridge prior: parameter deviations ~ N(0, prior_sigma^2) in mm / mrad (None: no prior)."""
+    harmonic_prior_sigma: float | None = None
+    """Ridge prior on the joint-angle harmonics only (mrad; None: prior_sigma's, if any): high
+    orders fitted on some grid points must not swing on the others."""
     reject_outliers: bool = True
     max_outlier_rounds: int = 3
     rank_tol: float = RANK_TOL
     cond_limit: float = COND_LIMIT
     fixed: tuple[str, ...] = ()
     """Parameters held at their nominal values whatever the data say."""
+    orientation_weight: float | None = None
+    """Fit the measured tool orientation too (with a tool rotation in the chain): its rows
+    weigh this multiple of their maximum-likelihood weight (position and orientation rows each
+    divided by their own residual RMS, re-estimated between passes); None: positions only."""
 
 
 @dataclass(frozen=True)
@@ -76,6 +93,8 @@ class Calibration:
     """Rows of the training set rejected as outliers."""
     outlier_threshold_mm: float = float("inf")
     options: FitOptions = field(default_factory=FitOptions)
+    tool_alignment: np.ndarray | None = None
+    """With orientation rows: the probe's mounting rotation M (measured frame = tool frame M)."""
 
     @property
     def dof(self) -> int:
@@ -123,10 +142,19 @@ def kabsch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
 
 
 def registered_chain(table: RobotTable, poses: PoseSet, gravity: bool = False,
-                     harmonics: int = 0) -> Chain:
+                     harmonics: int = 0, tool_rotation: bool = False) -> Chain:
     """The nominal chain with its base0 set to the rigid registration onto the measurements."""
-    chain = build_chain(table, gravity=gravity, harmonics=harmonics)
+    chain = build_chain(table, gravity=gravity, harmonics=harmonics, tool_rotation=tool_rotation)
     return chain.with_base0(kabsch(fk(chain, chain.nominal, poses.q), poses.xyz_mm))
+
+
+def tool_alignment(chain: Chain, params: np.ndarray, q: np.ndarray, rot: np.ndarray
+                   ) -> np.ndarray:
+    """The constant rotation M (3x3) that best maps the chain's tool frames onto the measured
+    ones, rot ~ R_tool M (the probe's mounting, least squares in the chordal metric)."""
+    r_tool = fk_frames(chain, params, q)[:, :3, :3]
+    u, _, vt = np.linalg.svd(np.einsum("nji,njk->ik", r_tool, rot))
+    return u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
 
 
 def identifiability(js: np.ndarray, rank_tol: float = RANK_TOL):
@@ -140,11 +168,65 @@ def identifiability(js: np.ndarray, rank_tol: float = RANK_TOL):
     return keep, np.sort(piv[rank:]), float(sv[0] / sv[-1])
 
 
-def _solve(chain, q, meas, keep, scale, z0, prior_sigma, sigma_mm):
-    """LM over the scaled deviations z of the kept parameters (prior rows when given)."""
+def rotation_residual_rad(r_pred: np.ndarray, r_meas: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector (N,3) rad taking the measured frames to the predicted ones."""
+    return Rotation.from_matrix(np.einsum("nij,nkj->nik", r_pred, r_meas)).as_rotvec()
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """What the LM fits: joints, measured points and, for orientation rows, the measured tool
+    rotations already turned by the probe alignment (R_meas M^T) and their weight multiplier."""
+
+    q: np.ndarray
+    xyz_mm: np.ndarray
+    rot: np.ndarray | None = None
+    weight: float = 1.0
+
+    def take(self, idx) -> _Rows:
+        return _Rows(self.q[idx], self.xyz_mm[idx], None if self.rot is None else self.rot[idx],
+                     self.weight)
+
+
+def _residuals(chain, params, rows: _Rows, tau=None):
+    """Position residuals (N,3) mm and orientation residuals (N,3) mrad (or None)."""
+    if rows.rot is None:
+        return fk(chain, params, rows.q, tau) - rows.xyz_mm, None
+    frames = fk_frames(chain, params, rows.q)
+    return (frames[:, :3, 3] - rows.xyz_mm,
+            1e3 * rotation_residual_rad(frames[:, :3, :3], rows.rot))
+
+
+def _scaled_jacobian(chain, params, rows: _Rows, keep, scale, tau=None):
+    """Scaled Jacobians of the kept parameters: position rows (3N,K) mm per mm / mrad and
+    orientation rows (3N,K) mrad per mm / mrad (or None): 1 mm ~ 1 mrad (docs/reference.md §9)."""
+    n_par = len(chain.params)
+    _, jp, _ = jacobians(chain, params, rows.q, joints=False, tau=tau)
+    jp = jp.reshape(-1, n_par)[:, keep] * scale[keep]
+    if rows.rot is None:
+        return jp, None
+    _, jw = rotation_jacobian(chain, params, rows.q, tau)
+    return jp, 1e3 * jw.reshape(-1, n_par)[:, keep] * scale[keep]
+
+
+def prior_sigmas(chain: Chain, keep: np.ndarray, options: FitOptions) -> np.ndarray | None:
+    """Prior standard deviation (mm / mrad) of each kept parameter, inf where it has none;
+    None when no parameter has a prior."""
+    sigma = np.full(len(keep), np.inf if options.prior_sigma is None else options.prior_sigma,
+                    dtype=float)
+    if options.harmonic_prior_sigma is not None:
+        harmonic = np.isin(keep, chain.harmonic_params)
+        sigma[harmonic] = options.harmonic_prior_sigma
+    return None if np.all(np.isinf(sigma)) else sigma
+
+
+def _solve(chain, rows: _Rows, keep, scale, z0, prior, sigma_mm, sigma_mrad):
+    """LM over the scaled deviations z of the kept parameters: position rows divided by
+    sigma_mm, orientation rows by sigma_mrad / weight, prior rows (prior_sigmas) when given."""
     nominal = chain.nominal
-    sigma_rows = np.broadcast_to(np.asarray(sigma_mm, float), meas.shape).reshape(-1, 1)
-    tau = gravity_torques(chain, q)  # nominal geometry's moments: fixed during the fit
+    with_prior = None if prior is None else np.flatnonzero(np.isfinite(prior))
+    tau = gravity_torques(chain, rows.q)  # nominal geometry's moments: fixed during the fit
+    w_rot = rows.weight / sigma_mrad
 
     def unpack(z):
         p = nominal.copy()
@@ -152,64 +234,99 @@ def _solve(chain, q, meas, keep, scale, z0, prior_sigma, sigma_mm):
         return p
 
     def fun(z):
-        r = (fk(chain, unpack(z), q, tau) - meas).ravel() / sigma_rows[:, 0]
-        return r if prior_sigma is None else np.concatenate([r, z / prior_sigma])
+        rp, rw = _residuals(chain, unpack(z), rows, tau)
+        parts = [rp.ravel() / sigma_mm]
+        if rw is not None:
+            parts.append(rw.ravel() * w_rot)
+        if prior is not None:
+            parts.append(z[with_prior] / prior[with_prior])
+        return np.concatenate(parts)
 
     def jac(z):
-        _, jp, _ = jacobians(chain, unpack(z), q, joints=False, tau=tau)
-        j = jp.reshape(-1, len(nominal))[:, keep] * scale[keep] / sigma_rows
-        return j if prior_sigma is None else np.vstack([j, np.eye(len(keep)) / prior_sigma])
+        jp, jw = _scaled_jacobian(chain, unpack(z), rows, keep, scale, tau)
+        parts = [jp / sigma_mm]
+        if jw is not None:
+            parts.append(jw * w_rot)  # d rotvec ~ d omega for the small residuals here
+        if prior is not None:
+            parts.append(np.eye(len(keep))[with_prior] / prior[with_prior, None])
+        return np.vstack(parts)
 
     res = least_squares(fun, z0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12)
     return res, unpack(res.x)
 
 
+def _rms(r: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(r ** 2)))
+
+
 def calibrate(table: RobotTable, poses: PoseSet, options: FitOptions = FitOptions(),
               base0: np.ndarray | None = None) -> Calibration:
-    """Identify the chain's parameters from measured tool positions (mm); base0: the
-    measurement frame's pre-transform (default: rigid registration of the nominal model).
+    """Identify the chain's parameters from measured tool positions (mm) and, with
+    options.orientation_weight, orientations; base0: the measurement frame's pre-transform
+    (default: rigid registration of the nominal model).
 
     Raises CalibrationFailed when the identifiable Jacobian is ill-conditioned and no prior is
     given, or when LM does not converge; DataError when there are too few poses.
     """
+    oriented = options.orientation_weight is not None
+    if oriented and poses.rot is None:
+        raise DataError(f"{poses.source}: no measured orientations for the orientation rows")
     if base0 is None:
-        chain = registered_chain(table, poses, options.gravity, options.harmonics)
+        chain = registered_chain(table, poses, options.gravity, options.harmonics, oriented)
     else:
-        chain = build_chain(table, gravity=options.gravity,
-                            harmonics=options.harmonics).with_base0(base0)
+        chain = build_chain(table, gravity=options.gravity, harmonics=options.harmonics,
+                            tool_rotation=oriented).with_base0(base0)
     n_par = len(chain.params)
     unknown = [n for n in options.fixed if n not in chain.names]
     if unknown:
         raise DataError(f"no parameter(s) {', '.join(unknown)} in this model")
+    alignment = None
+    data = _Rows(poses.q, poses.xyz_mm)
+    if oriented:
+        alignment = tool_alignment(chain, chain.nominal, poses.q, poses.rot)
+        data = _Rows(poses.q, poses.xyz_mm, poses.rot @ alignment.T, options.orientation_weight)
     free = np.array([i for i, n in enumerate(chain.names) if n not in options.fixed])
     scale = chain.unit_scale()
-    _, jp, _ = jacobians(chain, chain.nominal, poses.q, joints=False)
-    js = jp.reshape(-1, n_par) * scale
+    jp, jw = _scaled_jacobian(chain, chain.nominal, data, np.arange(n_par), scale)
+    js = jp if jw is None else np.vstack([jp, jw])
     keep, drop, cond = identifiability(js[:, free], options.rank_tol)
     keep = free[keep]
     drop = np.sort(np.setdiff1d(np.arange(n_par), keep))
-    if 3 * len(poses) < len(keep) + 3 or len(poses) < 3:
+    rows_per_pose = 3 if jw is None else 6
+    if rows_per_pose * len(poses) < len(keep) + 3 or len(poses) < 3:
         raise DataError(f"{len(poses)} poses are too few for {len(keep)} identifiable "
-                        f"parameters (need at least {int(np.ceil((len(keep) + 3) / 3))})")
-    if options.prior_sigma is None and cond > options.cond_limit:
+                        f"parameters (need at least "
+                        f"{max(3, int(np.ceil((len(keep) + 3) / rows_per_pose)))})")
+    unregularised = cond
+    if options.prior_sigma is None and options.harmonic_prior_sigma is not None:
+        # the harmonics' prior regularises their directions: the rest must be well posed alone
+        rest = keep[~np.isin(keep, chain.harmonic_params)]
+        sv = np.linalg.svd(js[:, rest], compute_uv=False)
+        unregularised = float(sv[0] / sv[-1])
+    if options.prior_sigma is None and unregularised > options.cond_limit:
+        cond = unregularised
         raise CalibrationFailed(
             f"ill-conditioned: condition number {cond:.0f} of the scaled Jacobian exceeds "
             f"{options.cond_limit:.0f}; the poses do not excite the model (give --prior SIGMA)")
-    q, meas = poses.q, poses.xyz_mm
     rows = np.arange(len(poses))
     z = np.zeros(len(keep))
-    sigma = 1.0
+    sigma, sigma_rot = 1.0, 1.0
     outliers: list[int] = []
     threshold = float("inf")
     rounds = options.max_outlier_rounds if options.reject_outliers else 0
+    # the prior and the orientation rows' weight are relative to the residual RMS: a second
+    # pass refits with the RMS of the first
+    prior = prior_sigmas(chain, keep, options)
+    passes = 2 if prior is not None or oriented else 1
     for _ in range(rounds + 1):
-        passes = 2 if options.prior_sigma is not None else 1
         for _ in range(passes):
-            res, params = _solve(chain, q[rows], meas[rows], keep, scale, z,
-                                 options.prior_sigma, sigma)
+            res, params = _solve(chain, data.take(rows), keep, scale, z, prior,
+                                 sigma, sigma_rot)
             z = res.x
-            resid = fk(chain, params, q[rows]) - meas[rows]
-            sigma = float(np.sqrt(np.mean(resid ** 2)))
+            resid, resid_rot = _residuals(chain, params, data.take(rows))
+            sigma = _rms(resid)
+            if resid_rot is not None:
+                sigma_rot = _rms(resid_rot)
         if not options.reject_outliers:
             break
         robust = 1.4826 * float(np.median(np.abs(resid - np.median(resid, axis=0))))
@@ -221,25 +338,28 @@ def calibrate(table: RobotTable, poses: PoseSet, options: FitOptions = FitOption
         rows = rows[~bad]
     if not res.success:
         raise CalibrationFailed(f"Levenberg-Marquardt did not converge: {res.message}")
-    dof = max(resid.size - len(keep), 1)
-    s2 = float(np.sum(resid ** 2) / dof)
-    _, jp, _ = jacobians(chain, params, q[rows], joints=False)
-    j = jp.reshape(-1, n_par)[:, keep] * scale[keep]
-    info = j.T @ j
-    if options.prior_sigma is not None:
-        info = info + np.eye(len(keep)) * s2 / options.prior_sigma ** 2
-    cov_z = s2 * np.linalg.inv(info)
+    jp, jw = _scaled_jacobian(chain, params, data.take(rows), keep, scale)
+    n_res = resid.size + (0 if resid_rot is None else resid_rot.size)
+    # each kind of row carries its share of the fitted parameters' degrees of freedom
+    s2 = float(np.sum(resid ** 2) / max(resid.size * (1 - len(keep) / n_res), 1))
+    info = jp.T @ jp / s2
+    if jw is not None:
+        s2_rot = float(np.sum(resid_rot ** 2) / max(resid_rot.size * (1 - len(keep) / n_res), 1))
+        info = info + jw.T @ jw * data.weight ** 2 / s2_rot
+    if prior is not None:
+        info = info + np.diag(1.0 / prior ** 2)
+    cov_z = np.linalg.inv(info)
     cov = np.zeros((n_par, n_par))
     cov[np.ix_(keep, keep)] = cov_z * np.outer(scale[keep], scale[keep])
     n_rows = len(rows)
     # the unmodelled error's covariance counts the rejected poses too: they leave the parameter
     # estimate, not the error statistics a prediction of a new pose must carry
-    resid_all = fk(chain, params, q) - meas
-    resid_cov = resid_all.T @ resid_all / max(len(q) - len(keep) / 3.0, 1.0)
+    resid_all = fk(chain, params, poses.q) - poses.xyz_mm
+    resid_cov = resid_all.T @ resid_all / max(len(poses) - len(keep) / 3.0, 1.0)
     names = chain.names
     return Calibration(table, chain, params, cov, tuple(names[i] for i in keep),
                        tuple(names[i] for i in drop), cond, bool(res.success), resid_cov,
-                       n_rows, tuple(sorted(outliers)), threshold, options)
+                       n_rows, tuple(sorted(outliers)), threshold, options, alignment)
 
 
 def errors_mm(predicted: np.ndarray, measured: np.ndarray) -> dict:

@@ -239,6 +239,28 @@ def jacobians(chain: Chain, params: np.ndarray, q: np.ndarray, joints: bool = Tr
     return p, jp, jq
 
 
+def rotation_jacobian(chain: Chain, params: np.ndarray, q: np.ndarray,
+                      tau: np.ndarray | None = None):
+    """Tool-frame rotations (N,3,3) in the base0 frame and d omega / d params (N,3,P): the
+    world-frame rotation vector of a small parameter change (the axis of a rotation element,
+    zero for a translation)."""
+    q = np.atleast_2d(np.asarray(q, float))
+    if tau is None:
+        tau = gravity_torques(chain, q)
+    vals = _values(chain, np.asarray(params, float), q, tau)
+    F, axes, _ = _frames(chain, vals, keep=True)
+    jw = np.zeros((q.shape[0], 3, len(chain.params)))
+    for k, e in enumerate(chain.elems):
+        if e.kind[0] == "r":
+            jw[:, :, e.param] += axes[k].T
+    for t, (k, _) in enumerate(chain.gravity_terms):
+        jw[:, :, chain.gravity_params[t]] += axes[k].T * tau[:, t][:, None]
+    for t, (k, h, kind) in enumerate(chain.harmonic_terms):
+        basis = harmonic_basis(q[:, chain.elems[k].joint], h, kind)
+        jw[:, :, chain.harmonic_params[t]] += axes[k].T * basis[:, None]
+    return np.moveaxis(F[:3], 2, 0).transpose(0, 2, 1), jw
+
+
 def _dtau_dq(chain: Chain, q: np.ndarray, h: float = 1e-6) -> np.ndarray:
     """d tau / d q (N, n_gravity, n_joints) by central differences (tau is the nominal
     geometry's gravity moment, a smooth function of the joints only)."""
@@ -288,11 +310,12 @@ def _parallel(alpha_rad: float) -> bool:
 
 
 def build_chain(table: RobotTable, *, base: bool = True, tool: bool = True,
-                gravity: bool = False, harmonics: int = 0) -> Chain:
+                gravity: bool = False, harmonics: int = 0, tool_rotation: bool = False) -> Chain:
     """The parameterised chain of a DH table: every geometric parameter, beta terms where
     consecutive axes are parallel, a 6-parameter base and a 3-parameter tool point; optional
-    gravity-deflection terms and sin/cos harmonics of orders 1..harmonics on every revolute
-    joint."""
+    gravity-deflection terms, sin/cos harmonics of orders 1..harmonics on every revolute
+    joint and a tool rotation (x, y, z after the tool point: it turns the measured frame,
+    not the point) for orientation data."""
     if table.convention not in ("std", "mdh"):
         raise ValueError(f"unknown DH convention {table.convention!r} (std or mdh)")
     elems: list[Elem] = []
@@ -343,6 +366,9 @@ def build_chain(table: RobotTable, *, base: bool = True, tool: bool = True,
     if tool:
         for ax, v in zip("xyz", table.tool_mm):
             add(f"tool_{ax}", "tool", "mm", v, f"t{ax}")
+        if tool_rotation:
+            for ax in "xyz":
+                add(f"tool_r{ax}", "tool", "rad", 0.0, f"r{ax}")
     terms: list[tuple[int, int]] = []
     gravity_params: list[int] = []
     if gravity:

@@ -13,9 +13,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from clikit import BadInput, read_columns
 
+IPA_EULER = "XYZ"
+"""The probe orientation's Euler convention: intrinsic x-y-z in degrees (the data set's own
+reader, dataset.py get_LT_TM_trafo; the extrinsic reading leaves the flange-to-probe rotation
+varying by hundreds of mrad over the poses, the intrinsic one by about 1.5 mrad)."""
 IPA_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
               "wrist_2_joint", "wrist_3_joint")
 GRID_ROUND_MM = 1.0
@@ -39,6 +44,8 @@ class PoseSet:
     goal_mm: np.ndarray | None = None
     """Commanded tool position in the robot frame (mm), where the file has it."""
     std_mm: np.ndarray | None = None
+    rot: np.ndarray | None = None
+    """Measured tool-frame rotation (N,3,3) in the measurement frame, where the file has it."""
 
     def __len__(self) -> int:
         return len(self.q)
@@ -48,7 +55,8 @@ class PoseSet:
         idx = np.asarray(idx)
         return replace(self, q=self.q[idx], xyz_mm=self.xyz_mm[idx], groups=self.groups[idx],
                        goal_mm=None if self.goal_mm is None else self.goal_mm[idx],
-                       std_mm=None if self.std_mm is None else self.std_mm[idx])
+                       std_mm=None if self.std_mm is None else self.std_mm[idx],
+                       rot=None if self.rot is None else self.rot[idx])
 
 
 def concat(sets: list[PoseSet]) -> PoseSet:
@@ -59,8 +67,9 @@ def concat(sets: list[PoseSet]) -> PoseSet:
         offset += int(s.groups.max()) + 1 if len(s) else 0
     goal = None if any(s.goal_mm is None for s in sets) else np.vstack([s.goal_mm for s in sets])
     std = None if any(s.std_mm is None for s in sets) else np.vstack([s.std_mm for s in sets])
+    rot = None if any(s.rot is None for s in sets) else np.concatenate([s.rot for s in sets])
     return PoseSet(np.vstack([s.q for s in sets]), np.vstack([s.xyz_mm for s in sets]),
-                   np.concatenate(groups), "+".join(s.source for s in sets), goal, std)
+                   np.concatenate(groups), "+".join(s.source for s in sets), goal, std, rot)
 
 
 def _rows(path: Path, delimiter: str) -> tuple[list[str], list[list[str]]]:
@@ -131,7 +140,12 @@ def load_ipa(path: str | Path) -> PoseSet:
     if "measurement_std_x" in header:
         std = _columns(path, header, rows, ("measurement_std_x", "measurement_std_y",
                                             "measurement_std_z"), True)
-    return PoseSet(q, xyz, grid_groups(goal), str(path), goal, std)
+    rot = None
+    if "measurement_rx" in header:
+        angles = _columns(path, header, rows, ("measurement_rx", "measurement_ry",
+                                               "measurement_rz"), True)
+        rot = Rotation.from_euler(IPA_EULER, angles, degrees=True).as_matrix()
+    return PoseSet(q, xyz, grid_groups(goal), str(path), goal, std, rot)
 
 
 def load_csv(path: str | Path, n_joints: int) -> PoseSet:
