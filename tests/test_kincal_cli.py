@@ -158,3 +158,34 @@ def test_fit_auto_model_and_residual_variants_round_trip(tmp_path, capsys, robot
     got = np.loadtxt(tmp_path / "j.csv", delimiter=",", skiprows=1)
     landed = robot.position(got[:, :6])
     assert np.linalg.norm(landed - (robot.position(q_cmd) + 0.3), axis=1).mean() < 0.1
+
+
+def test_fit_with_orientation_and_a_harmonic_prior_round_trips(tmp_path, capsys, shared_data):
+    # the ipa D cubes with their measured probe orientation, order-4 harmonics under a prior:
+    # the saved file rebuilds the same chain (tool rotation included) and predicts the same
+    data = str(shared_data / "robot_accuracy/ipa/Series_D/measurements_iso_cubes.csv")
+    cal = str(tmp_path / "cal.json")
+    code, out, err = _run(capsys, ["fit", data, "--model", "geometric+gravity", "--harmonics",
+                                   "4", "--harmonic-prior", "0.3", "--prior", "1",
+                                   "--orientation-weight", "1", "--split", "random:0.5",
+                                   "--save", cal, "--json"])
+    assert code == 0, err
+    r = json.loads(out)
+    assert (r["harmonics"], r["harmonic_prior_sigma"], r["orientation_weight"]) == (4, 0.3, 1.0)
+    names = [p["name"] for p in r["parameters"]]
+    assert {"tool_rx", "tool_ry", "tool_rz", "h_theta1_cos4"} <= set(names)
+    assert r["calibrated"]["mean_mm"] < 0.4 < r["nominal"]["mean_mm"]
+    from sysid.kincal import model_file
+    from sysid.kincal.data import load_ipa
+    f = model_file.load(cal)
+    assert f.cal.chain.names == names and f.cal.tool_alignment.shape == (3, 3)
+    poses = load_ipa(data)
+    scored = np.linalg.norm(f.cal.predict(poses.q) - poses.xyz_mm, axis=1)
+    assert scored.mean() < 0.4
+
+
+def test_orientation_and_harmonics_flags_refuse_what_they_cannot_do(capsys, data_csv):
+    _bad(capsys, ["fit", data_csv, "--format", "csv", "--orientation-weight", "1"], 2,
+         "no measured orientations")
+    _bad(capsys, ["fit", data_csv, "--format", "csv", "--model", "auto", "--harmonics", "3"], 2,
+         "--harmonics fixes the model")

@@ -138,17 +138,33 @@ def _train_test(poses, test_files, split_spec, fmt, table, seed, warnings):
               help="Score every pose of these files; everything in DATA trains.")
 @click.option("--prior", "prior_sigma", type=POSITIVE_FLOAT, default=None,
               help="Ridge prior: parameter deviations ~ N(0, SIGMA^2), mm / mrad.")
+@click.option("--harmonics", type=click.IntRange(0, 12), default=None,
+              help="Joint-angle harmonic orders 1..N on every revolute joint (overrides the "
+                   "--model's; not with --model auto).")
+@click.option("--harmonic-prior", "harmonic_prior", type=POSITIVE_FLOAT, default=None,
+              help="Ridge prior on the harmonic amplitudes only, mrad (high orders need one).")
+@click.option("--orientation-weight", "orientation_weight", type=POSITIVE_FLOAT, default=None,
+              help="Fit the measured probe orientation too (ipa files), its rows at W times "
+                   "their maximum-likelihood weight (1: each kind by its own residual RMS).")
 @seed_option()
 @click.option("--save", type=click.Path(dir_okay=False), default=None,
               help="Write the calibration (cal.json).")
 @force_option
 @json_option
-def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, seed, save,
-        force, as_json):
+def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, harmonics,
+        harmonic_prior, orientation_weight, seed, save, force, as_json):
     """Calibrate the robot's kinematic parameters from DATA."""
     save_path = check_output(save, force, "--save")
     if split_spec and test_files:
         raise BadInput("give --split or --test, not both")
+    if harmonics is not None and model == "auto":
+        raise BadInput("--harmonics fixes the model: give it with --model, not --model auto")
+
+    def chosen_options(o: FitOptions) -> FitOptions:
+        extra = {} if harmonics is None else {"harmonics": harmonics}
+        return replace(o, prior_sigma=prior_sigma, harmonic_prior_sigma=harmonic_prior,
+                       orientation_weight=orientation_weight, **extra)
+
     table = load_robot(robot)
     warnings = []  # printed once the fit has succeeded: a failure stays one line
     poses = _load(data, fmt, table.n_joints)
@@ -160,13 +176,12 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     t0 = time.perf_counter()
     chosen = {}
     if model == "auto":
-        best, scored = select_options(table, train_set, [replace(o, prior_sigma=prior_sigma)
+        best, scored = select_options(table, train_set, [chosen_options(o)
                                                          for o in MODELS.values()],
                                       fold_kind, seed=seed)
-        model = next(name for name, o in MODELS.items()
-                     if replace(o, prior_sigma=prior_sigma) == best)
+        model = next(name for name, o in MODELS.items() if chosen_options(o) == best)
         chosen["model_cv_mm"] = {name: s for name, (_, s) in zip(MODELS, scored)}
-    options = replace(MODELS[model], prior_sigma=prior_sigma)
+    options = chosen_options(MODELS[model])
     smooth = None
     if residual == "smooth+forest":
         cal, smooth = backfit(table, train_set, options)
@@ -213,7 +228,9 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
         "outliers": {"count": len(cal.outliers), "rows": list(cal.outliers),
                      "threshold_mm": cal.outlier_threshold_mm
                      if math.isfinite(cal.outlier_threshold_mm) else None},
-        "prior_sigma": prior_sigma, "seconds": elapsed, **chosen,
+        "prior_sigma": prior_sigma, "harmonics": options.harmonics,
+        "harmonic_prior_sigma": harmonic_prior, "orientation_weight": orientation_weight,
+        "seconds": elapsed, **chosen,
         "per_pose_mm": {"nominal": np.linalg.norm(pred_nom - scored.xyz_mm, axis=1).tolist(),
                         "calibrated": np.linalg.norm(pred_cal - scored.xyz_mm, axis=1).tolist()},
     }

@@ -97,6 +97,9 @@ def to_dict(f: CalFile) -> dict:
         "model": "geometric+gravity" if c.options.gravity else "geometric",
         "harmonics": c.options.harmonics,
         "prior_sigma": c.options.prior_sigma,
+        "harmonic_prior_sigma": c.options.harmonic_prior_sigma,
+        "orientation_weight": c.options.orientation_weight,
+        "tool_alignment": None if c.tool_alignment is None else c.tool_alignment.tolist(),
         "base0": c.chain.base0.tolist(),
         "names": c.chain.names,
         "units": [p.unit for p in c.chain.params],
@@ -144,9 +147,13 @@ def load(path: str | Path) -> CalFile:
     try:
         table = table_from_dict(d["robot"])
         options = FitOptions(gravity=d["model"] == "geometric+gravity",
-                             harmonics=int(d.get("harmonics", 0)), prior_sigma=d["prior_sigma"])
-        chain = build_chain(table, gravity=options.gravity,
-                            harmonics=options.harmonics).with_base0(np.array(d["base0"]))
+                             harmonics=int(d.get("harmonics", 0)), prior_sigma=d["prior_sigma"],
+                             harmonic_prior_sigma=d.get("harmonic_prior_sigma"),
+                             orientation_weight=d.get("orientation_weight"))
+        chain = build_chain(table, gravity=options.gravity, harmonics=options.harmonics,
+                            tool_rotation=options.orientation_weight is not None
+                            ).with_base0(np.array(d["base0"]))
+        alignment = d.get("tool_alignment")
         if chain.names != d["names"]:
             raise InputFileError(path, "parameter names do not match the robot table")
         thr = d["outlier_threshold_mm"]
@@ -155,7 +162,7 @@ def load(path: str | Path) -> CalFile:
                           float(d["condition_number"]), bool(d["converged"]),
                           np.array(d["residual_cov_mm2"], float), int(d["n_train"]),
                           tuple(d["outliers"]), float("inf") if thr is None else float(thr),
-                          options)
+                          options, None if alignment is None else np.array(alignment, float))
         r = d.get("residual")
         sm = None if r is None else r.get("smooth")
         smooth = None if sm is None else SmoothField(np.array(sm["coef"], float),
