@@ -64,12 +64,15 @@ HYBRID_FOREST = ForestSpec("et", 1.0)
 HARMONIC_CHOICES = (0, 1, 2)
 """Joint-angle harmonic orders the cross-validation inside each training set chooses from
 (with the gravity terms always on: the arm carries its own weight)."""
-HIGH_HARMONIC_CHOICES = (4, 6)
-"""Higher harmonic orders the cross-validation also chooses from, always with a prior on the
-harmonic amplitudes (HARMONIC_PRIOR_CHOICES): unshrunk, they swing on held-out grid points."""
+HIGH_HARMONIC_ORDER = 6
+"""A high harmonic order the cross-validation also chooses, always with a prior on the
+harmonic amplitudes (HARMONIC_PRIOR_CHOICES): unshrunk, high orders swing on held-out grid
+points. Under the prior the order is a ceiling, not the complexity (orders 1..6 nest the lower
+ones and the prior shrinks what the data do not carry), so the CV chooses the prior's sigma,
+not intermediate orders: fewer candidates, less selection noise in the few-fold CV."""
 HARMONIC_PRIOR_CHOICES = (0.1, 0.3, 1.0)
-"""Prior sigmas (mrad) of the harmonic amplitudes, declared before any run: they span the
-transmission error of a harmonic drive, of the order of one arc-minute (0.29 mrad)."""
+"""Prior sigmas (mrad) of the harmonic amplitudes: they span the transmission error of a
+harmonic drive, of the order of one arc-minute (0.29 mrad)."""
 PRIOR_FACTORS = (0.1, 0.3, 1.0, 3.0)
 """Where a case has a prior, the cross-validation also chooses its sigma among these multiples
 of PRIOR_SIGMA."""
@@ -126,9 +129,9 @@ def _one(poses, spec, seed, prior, forest=True, n_jobs=1):
     priors = [prior] if prior is None else [prior * f for f in PRIOR_FACTORS]
     candidates = [FitOptions(gravity=True, harmonics=h, prior_sigma=p)
                   for h in HARMONIC_CHOICES for p in priors]
-    candidates += [FitOptions(gravity=True, harmonics=h, prior_sigma=p, harmonic_prior_sigma=hp)
-                   for h in HIGH_HARMONIC_CHOICES for hp in HARMONIC_PRIOR_CHOICES
-                   for p in priors]
+    candidates += [FitOptions(gravity=True, harmonics=HIGH_HARMONIC_ORDER, prior_sigma=p,
+                              harmonic_prior_sigma=hp)
+                   for hp in HARMONIC_PRIOR_CHOICES for p in priors]
     try:
         options, _ = select_options(robots.UR10, train, candidates, kind, seed=seed)
         cal = calibrate(robots.UR10, train, options)
