@@ -1,6 +1,7 @@
-"""Kinematic calibration from measured tool positions: rigid registration, identifiability by a
-pivoted QR of the scaled Jacobian, Levenberg-Marquardt (seed 002 §4.2), covariance, outlier
-rejection, optional ridge prior and gravity-deflection terms.
+"""Kinematic calibration from measured tool positions (and, where measured, orientations): rigid
+registration, identifiability by a pivoted QR of the scaled Jacobian, Levenberg-Marquardt (seed
+002 §4.2), covariance, outlier rejection, optional ridge priors (on every parameter, or on the
+joint-angle harmonics alone) and gravity-deflection terms.
 
 Scaling: 1 mrad counts as 1 mm (docs/reference.md §9), so the scaled Jacobian is in mm per
 mm or mm per mrad and its condition number compares like with like.
@@ -184,6 +185,7 @@ class _Rows:
     weight: float = 1.0
 
     def take(self, idx) -> _Rows:
+        """The subset of rows idx."""
         return _Rows(self.q[idx], self.xyz_mm[idx], None if self.rot is None else self.rot[idx],
                      self.weight)
 
@@ -192,7 +194,7 @@ def _residuals(chain, params, rows: _Rows, tau=None):
     """Position residuals (N,3) mm and orientation residuals (N,3) mrad (or None)."""
     if rows.rot is None:
         return fk(chain, params, rows.q, tau) - rows.xyz_mm, None
-    frames = fk_frames(chain, params, rows.q)
+    frames = fk_frames(chain, params, rows.q, tau)
     return (frames[:, :3, 3] - rows.xyz_mm,
             1e3 * rotation_residual_rad(frames[:, :3, :3], rows.rot))
 
@@ -256,6 +258,7 @@ def _solve(chain, rows: _Rows, keep, scale, z0, prior, sigma_mm, sigma_mrad):
 
 
 def _rms(r: np.ndarray) -> float:
+    """Root mean square of every component."""
     return float(np.sqrt(np.mean(r ** 2)))
 
 

@@ -192,10 +192,13 @@ def base_frame(chain: Chain, params: np.ndarray) -> np.ndarray:
     return _homogeneous(_frames(sub, vals, keep=False)[0])[0]
 
 
-def fk_frames(chain: Chain, params: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Full tool frames (N,4,4) in the base0 frame."""
+def fk_frames(chain: Chain, params: np.ndarray, q: np.ndarray, tau: np.ndarray | None = None
+              ) -> np.ndarray:
+    """Full tool frames (N,4,4) in the base0 frame; tau: precomputed gravity_torques(chain, q)."""
     q = np.atleast_2d(np.asarray(q, float))
-    vals = _values(chain, np.asarray(params, float), q, gravity_torques(chain, q))
+    if tau is None:
+        tau = gravity_torques(chain, q)
+    vals = _values(chain, np.asarray(params, float), q, tau)
     return _homogeneous(_frames(chain, vals, keep=False)[0])
 
 

@@ -2,7 +2,8 @@
 with unit checks, and splits that do not leak (random, grouped, chronological).
 
 ipa format (docs/reference.md §9): ``;``-separated, decimal commas; joints in rad, commanded
-("Goal") position in m in the robot frame, measured probe position in mm in the tracker frame.
+("Goal") position in m in the robot frame, measured probe position in mm and orientation in
+degrees (IPA_EULER) in the tracker frame.
 """
 
 from __future__ import annotations
