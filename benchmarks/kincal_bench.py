@@ -73,6 +73,12 @@ not intermediate orders: fewer candidates, less selection noise in the few-fold 
 HARMONIC_PRIOR_CHOICES = (0.1, 0.3, 1.0)
 """Prior sigmas (mrad) of the harmonic amplitudes: they span the transmission error of a
 harmonic drive, of the order of one arc-minute (0.29 mrad)."""
+ORIENTATION_WEIGHT = 0.3
+"""Weight of the measured probe orientation's rows (times their maximum-likelihood weight)
+where the CV chooses whether to use them: 0.3 beat both positions alone and the ML weight 1 on
+the CV inside the training halves of D and A (every seed). The ML weight overcounts them: their
+residual (about 0.4 mrad) is the T-Mac's own systematic, correlated over poses (it follows the
+probe's roll, wrist 3), not independent noise."""
 PRIOR_FACTORS = (0.1, 0.3, 1.0, 3.0)
 """Where a case has a prior, the cross-validation also chooses its sigma among these multiples
 of PRIOR_SIGMA."""
@@ -130,8 +136,9 @@ def _one(poses, spec, seed, prior, forest=True, n_jobs=1):
     candidates = [FitOptions(gravity=True, harmonics=h, prior_sigma=p)
                   for h in HARMONIC_CHOICES for p in priors]
     candidates += [FitOptions(gravity=True, harmonics=HIGH_HARMONIC_ORDER, prior_sigma=p,
-                              harmonic_prior_sigma=hp)
-                   for hp in HARMONIC_PRIOR_CHOICES for p in priors]
+                              harmonic_prior_sigma=hp, orientation_weight=w)
+                   for w in (None, ORIENTATION_WEIGHT) for hp in HARMONIC_PRIOR_CHOICES
+                   for p in priors]
     try:
         options, _ = select_options(robots.UR10, train, candidates, kind, seed=seed)
         cal = calibrate(robots.UR10, train, options)
@@ -142,6 +149,8 @@ def _one(poses, spec, seed, prior, forest=True, n_jobs=1):
     e_f, choice = None, f"h{options.harmonics}"
     if options.harmonic_prior_sigma is not None:
         choice += f"/{options.harmonic_prior_sigma:g}"
+    if options.orientation_weight is not None:
+        choice += f" rot{options.orientation_weight:g}"
     if prior is not None:
         choice += f" prior {options.prior_sigma:g}"
     if forest:
