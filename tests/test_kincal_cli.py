@@ -130,7 +130,7 @@ def test_ill_conditioned_fit_exits_3_and_writes_nothing(tmp_path, capsys, robot)
     assert cal.exists()
 
 
-@pytest.mark.parametrize("residual", ["forest-cv", "smooth+forest"])
+@pytest.mark.parametrize("residual", ["forest-cv", "gp", "smooth+forest"])
 def test_fit_auto_model_and_residual_variants_round_trip(tmp_path, capsys, robot, residual):
     poses = measure(robot, random_joints(240, 6, 21), 0.02, 22)
     data = _write(tmp_path / "poses.csv", poses.q, poses.xyz_mm)
@@ -189,3 +189,10 @@ def test_orientation_and_harmonics_flags_refuse_what_they_cannot_do(capsys, data
          "no measured orientations")
     _bad(capsys, ["fit", data_csv, "--format", "csv", "--model", "auto", "--harmonics", "3"], 2,
          "--harmonics fixes the model")
+
+
+def test_gp_residual_above_its_size_limit_is_bad_input(capsys, data_csv, monkeypatch):
+    from sysid.kincal import forest
+    monkeypatch.setattr(forest, "GP_MAX_TRAIN", 100)  # the data file has 160 poses
+    _bad(capsys, ["fit", data_csv, "--format", "csv", "--residual", "gp"],
+         expect="offered up to 100")
