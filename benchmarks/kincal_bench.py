@@ -73,6 +73,21 @@ HYBRID_FOREST = ForestSpec("et", 1.0)
 HARMONIC_CHOICES = (0, 1, 2)
 """Joint-angle harmonic orders the cross-validation inside each training set chooses from
 (with the gravity terms always on: the arm carries its own weight)."""
+HIGH_HARMONIC_ORDER = 6
+"""A high harmonic order the cross-validation also chooses, always with a prior on the
+harmonic amplitudes (HARMONIC_PRIOR_CHOICES): unshrunk, high orders swing on held-out grid
+points. Under the prior the order is a ceiling, not the complexity (orders 1..6 nest the lower
+ones and the prior shrinks what the data do not carry), so the CV chooses the prior's sigma,
+not intermediate orders: fewer candidates, less selection noise in the few-fold CV."""
+HARMONIC_PRIOR_CHOICES = (0.1, 0.3, 1.0)
+"""Prior sigmas (mrad) of the harmonic amplitudes: they span the transmission error of a
+harmonic drive, of the order of one arc-minute (0.29 mrad)."""
+ORIENTATION_WEIGHT = 0.3
+"""Weight of the measured probe orientation's rows (times their maximum-likelihood weight)
+where the CV chooses whether to use them: 0.3 beat both positions alone and the ML weight 1 on
+the CV inside the training halves of D and A (every seed). The ML weight overcounts them: their
+residual (about 0.4 mrad) is the T-Mac's own systematic, correlated over poses (it follows the
+probe's roll, wrist 3), not independent noise."""
 PRIOR_FACTORS = (0.1, 0.3, 1.0, 3.0)
 """Where a case has a prior, the cross-validation also chooses its sigma among these multiples
 of PRIOR_SIGMA."""
@@ -129,6 +144,10 @@ def _one(poses, spec, seed, prior, forest=True, n_jobs=1):
     priors = [prior] if prior is None else [prior * f for f in PRIOR_FACTORS]
     candidates = [FitOptions(gravity=True, harmonics=h, prior_sigma=p)
                   for h in HARMONIC_CHOICES for p in priors]
+    candidates += [FitOptions(gravity=True, harmonics=HIGH_HARMONIC_ORDER, prior_sigma=p,
+                              harmonic_prior_sigma=hp, orientation_weight=w)
+                   for w in (None, ORIENTATION_WEIGHT) for hp in HARMONIC_PRIOR_CHOICES
+                   for p in priors]
     try:
         options, _ = select_options(robots.UR10, train, candidates, kind, seed=seed)
         cal = calibrate(robots.UR10, train, options)
@@ -137,6 +156,10 @@ def _one(poses, spec, seed, prior, forest=True, n_jobs=1):
     pred = cal.predict(poses.q[te])
     e_cal = errors_mm(pred, poses.xyz_mm[te])
     e_f, choice = None, f"h{options.harmonics}"
+    if options.harmonic_prior_sigma is not None:
+        choice += f"/{options.harmonic_prior_sigma:g}"
+    if options.orientation_weight is not None:
+        choice += f" rot{options.orientation_weight:g}"
     if prior is not None:
         choice += f" prior {options.prior_sigma:g}"
     if forest:
