@@ -84,9 +84,6 @@ def check_combinations(o: dict) -> None:
     if o["as_built"] is not None and o["backend"] != "sim":
         raise BadInput("--as-built is a simulator option (--backend sim)")
     if o["arm_calibration"] is not None:
-        if o["preview"] or o["mpc"]:
-            raise BadInput("--arm-calibration works with the eq.-1 IK; not with --preview or "
-                           "--mpc")
         load_arm_calibration(o["arm_calibration"])      # refuse a file that does not fit now
 
 
@@ -242,8 +239,9 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
               metavar="SEED", help="sim: a seeded as-built arm (sim.as_built); errors are then "
               "measured on the true end-effector")
 @click.option("--arm-calibration", "arm_calibration", type=click.Path(path_type=Path),
-              default=None, help="arm calibration (stabilize-calibrate --arm --save) for IK, "
-              "target and measured end-effector; sim: errors on the true end-effector")
+              default=None, help="arm calibration (stabilize-calibrate --arm --save) for the IK "
+              "(also of --preview and --mpc), target and measured end-effector; sim: errors "
+              "on the true end-effector")
 @click.option("--arm-sweep", "arm_sweep", type=click.IntRange(1, 2000), default=None,
               metavar="N", help="instead: drive the servos over an N-pose calibration sweep "
               "and --record it (for stabilize-calibrate --arm; sim: add --motion none)")
