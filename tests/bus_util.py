@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -25,3 +26,10 @@ def torque_enables(e: PtyEmulator) -> list[int]:
     """Torque Enable of every emulated servo, read under the emulator's lock."""
     with e.lock:
         return [d.register(dxt.ADDR_TORQUE_ENABLE, 1) for d in e.bus.devices.values()]
+
+
+def default_sigint() -> None:
+    """Popen preexec_fn: SIGINT back to its default, as at a terminal. A shell that runs the
+    suite in the background starts it with SIGINT ignored, the child inherits that, and a
+    Ctrl-C test would then wait for an interrupt that never comes."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

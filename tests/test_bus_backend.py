@@ -29,7 +29,7 @@ from stabilizer.dynamixel_table import (
     profile_velocity_units,
 )
 from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, JointGoal
-from tests.bus_util import BAUD, emulated_bus, torque_enables
+from tests.bus_util import BAUD, default_sigint, emulated_bus, torque_enables
 from tests.emulator_proc import start_emulator
 
 
@@ -197,7 +197,8 @@ def test_ctrl_c_and_sigterm_turn_torque_off(emu, sig):
                 time.sleep(0.01)
     """)
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=os.getcwd())
+                            stderr=subprocess.PIPE, text=True, cwd=os.getcwd(),
+                            preexec_fn=default_sigint)
     assert proc.stdout.readline().strip() == "running"
     time.sleep(0.2)
     assert torque_enables(emu) == [1, 1]

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.bus_util import default_sigint
 from tests.emulator_proc import start_emulator
 from tests.stabilizer_scene import write_session
 
@@ -153,7 +154,8 @@ def test_ctrl_c_or_kill_of_stabilize_turns_torque_off(tmp_path, sig):
     run = subprocess.Popen([PY, "-m", "stabilizer.cli", "--backend", "dynamixel", "--port",
                             str(link), "--baud", "1000000", "--camera-device", f"stream:{sock}",
                             "--duration", "30", "--predict", "none"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           preexec_fn=default_sigint)
     _wait_for_open(run, link)  # imports take seconds on a loaded machine: wait for the port
     time.sleep(2.0)  # a few seconds of loop
     assert run.poll() is None
