@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve
@@ -298,6 +299,16 @@ class FlatForest:
                            for mm in boosted.models_])
         return cls(left, right, feature, threshold, value, depth, True, offset)
 
+    @cached_property
+    def _flat(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Roots, children (node 2k: left, 2k+1: right), features, thresholds and values over
+        all trees as flat global node indices: one gather per level instead of nine."""
+        n_trees, m = self.left.shape
+        base = (np.arange(n_trees) * m)[:, None]
+        children = np.stack([self.left + base, self.right + base], axis=-1).ravel()
+        return (base[:, 0], children, self.feature.ravel(), self.threshold.ravel(),
+                self.value.reshape(n_trees * m, -1))
+
     def predict(self, x: np.ndarray) -> np.ndarray:
         """Mean over trees of the leaf values for rows x (N, n_features) -> (N, n_out)."""
         # scikit-learn's forests compare float32 features with their thresholds: do the same
@@ -305,23 +316,19 @@ class FlatForest:
         x = np.atleast_2d(x).astype(np.float64)
         if not self.boosted:
             x = x.astype(np.float32).astype(np.float64)
-        n_trees, m = self.left.shape
+        roots, children, feature, threshold, value = self._flat
         n = x.shape[0]
-        left, right = self.left.ravel(), self.right.ravel()
-        feature, threshold = self.feature.ravel(), self.threshold.ravel()
-        base = (np.arange(n_trees) * m)[:, None]
-        node = np.broadcast_to(base, (n_trees, n)).copy()  # flat indices of the roots
+        node = np.repeat(roots[:, None], n, axis=1)  # (n_trees, N) flat node indices
         xf = x.ravel()
-        cols = (np.arange(n) * x.shape[1])[None, :]
+        cols = np.arange(n) * x.shape[1]
         for level in range(self.depth):
-            go_left = xf[cols + feature[node]] <= threshold[node]
-            nxt = base + np.where(go_left, left[node], right[node])
+            nxt = children[2 * node + (xf[cols + feature[node]] > threshold[node])]
             # leaves point to themselves: stop once every path has reached one (most paths are
             # far shorter than the deepest tree), checked every few levels to keep it cheap
             if level % 4 == 3 and np.array_equal(nxt, node):
                 break
             node = nxt
-        leaves = self.value.reshape(n_trees * m, -1)[node]
+        leaves = value[node]
         return leaves.sum(axis=0) + self.offset if self.boosted else leaves.mean(axis=0)
 
 
