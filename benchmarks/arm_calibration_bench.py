@@ -98,6 +98,15 @@ def true_params(build_seed: int) -> np.ndarray:
                      d["pinion_radius_m"], 0.0, d["ee_tag_lateral_m"]])
 
 
+def print_cost(t0: float, c0: float) -> None:
+    """Wall and CPU time since (perf_counter t0, process_time c0), the loops' subprocesses'
+    CPU counted apart (they run as `stabilize` children)."""
+    children = os.times()
+    print(f"time: {time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU "
+          f"in this process + {children.children_user + children.children_system:.0f} s in "
+          "the closed loops' subprocesses")
+
+
 def loop(args: list[str], log: Path | None = None) -> dict:
     """One `stabilize --json` run; with log, its per-tick errors from HOLD_FROM_S on (the true
     end-effector relative to its true start) as `hold_mean_abs_d{x,y}_mm`."""
@@ -218,10 +227,7 @@ def main(seeds: int) -> None:
             n, c, t = (mean(f"{name}_{kind}_target_mm") for kind in KINEMATICS)
             print(f"  {label:<5} mean distance from the loop's target: nominal {n:.3f} mm, "
                   f"--arm-calibration {c:.3f} mm, true build {t:.3f} mm")
-    children = os.times()
-    print(f"time: {time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU "
-          f"in this process + {children.children_user + children.children_system:.0f} s in "
-          "the closed loops' subprocesses")
+    print_cost(t0, c0)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,6 @@ Eight 20 s closed loops per seed (rendered camera): 5 min wall for 5 seeds on a 
 from __future__ import annotations
 
 import json
-import os
 import sys
 import tempfile
 import time
@@ -37,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from arm_calibration_bench import LOOPS, loop, true_params  # noqa: E402
+from arm_calibration_bench import LOOPS, loop, print_cost, true_params  # noqa: E402
 
 from stabilizer.arm_calibration import FORMAT  # noqa: E402
 from stabilizer.arm_model import NOMINAL_PARAMS, PARAM_NAMES  # noqa: E402
@@ -102,10 +101,7 @@ def main(seeds: int) -> None:
             else "not all of one sign")
     print(f"\nall {seeds} builds: d mean|dy| / d extension gain "
           f"{' '.join(f'{v:+.2f}' for v in slopes)} mm per unit gain ({sign})")
-    children = os.times()
-    print(f"time: {time.perf_counter() - t0:.0f} s wall, {time.process_time() - c0:.0f} s CPU "
-          f"in this process + {children.children_user + children.children_system:.0f} s in "
-          "the closed loops' subprocesses")
+    print_cost(t0, c0)
 
 
 if __name__ == "__main__":
