@@ -235,6 +235,14 @@ def cv_forest(q: np.ndarray, error_mm: np.ndarray, folds, seed: int, n_jobs: int
     return min(score, key=score.get), score
 
 
+def _padded(n_trees: int, m: int, n_out: int):
+    """Node arrays of n_trees trees padded to m nodes: every node its own child (a leaf),
+    feature 0, threshold 0, value 0 (N_trees, m[, n_out])."""
+    left = np.tile(np.arange(m), (n_trees, 1))
+    return (left, left.copy(), np.zeros((n_trees, m), np.int64), np.zeros((n_trees, m)),
+            np.zeros((n_trees, m, n_out)))
+
+
 @dataclass(frozen=True)
 class FlatForest:
     """All trees of a fitted forest in padded arrays, evaluated for all trees at once."""
@@ -255,13 +263,8 @@ class FlatForest:
         if isinstance(forest, BoostedTrees):
             return cls._from_boosted(forest)
         trees = [t.tree_ for t in forest.estimators_]
-        m = max(t.node_count for t in trees)
-        n_out = trees[0].value.shape[1]
-        left = np.tile(np.arange(m), (len(trees), 1))
-        right = left.copy()
-        feature = np.zeros((len(trees), m), np.int64)
-        threshold = np.zeros((len(trees), m))
-        value = np.zeros((len(trees), m, n_out))
+        left, right, feature, threshold, value = _padded(
+            len(trees), max(t.node_count for t in trees), trees[0].value.shape[1])
         for i, t in enumerate(trees):
             n = t.node_count
             leaf = t.children_left[:n] < 0
@@ -278,13 +281,8 @@ class FlatForest:
         """The boosters' trees, each writing its leaf value into its own axis."""
         trees = [(axis, pred[0].nodes) for axis, m in enumerate(boosted.models_)
                  for pred in m._predictors]
-        m = max(len(nodes) for _, nodes in trees)
-        n_out = len(boosted.models_)
-        left = np.tile(np.arange(m), (len(trees), 1))
-        right = left.copy()
-        feature = np.zeros((len(trees), m), np.int64)
-        threshold = np.zeros((len(trees), m))
-        value = np.zeros((len(trees), m, n_out))
+        left, right, feature, threshold, value = _padded(
+            len(trees), max(len(nodes) for _, nodes in trees), len(boosted.models_))
         depth = 0
         for i, (axis, nodes) in enumerate(trees):
             n = len(nodes)
