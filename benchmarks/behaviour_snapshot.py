@@ -50,6 +50,26 @@ def _cases(tmp: Path) -> dict[str, list[str]]:
         "predict", f"{rec}/sim_motion_held", "--order", "11", "--json"]
     cases["stabilize_replay_evaluate"] = [
         "stabilize", "--replay", f"{rec}/sim_motion_held", "--evaluate", "--json"]
+    for shaper in ("--preview", "--mpc"):
+        cases[f"stabilize_compare{shaper[1:]}"] = [
+            "stabilize", "--compare", "--json", "--duration", "15", shaper, "--horizon", "4,6"]
+    cases["sim_step_pan_encoder"] = [
+        "sim", "step", "--joint", "pan", "--json", "-o", str(tmp / "pan.csv")]
+    cases["sim_sweep_as_built"] = [
+        "sim", "sweep", "-o", str(tmp / "sweep"), "--poses", "12", "--as-built", "3", "--json"]
+    cases["calibrate_arm_sweep"] = [
+        "stabilize-calibrate", "--arm", str(tmp / "sweep"), "--json"]
+    cases["errmodel_train_linear"] = [
+        "errmodel", "train", f"{rec}/sim_motion_held", "--model", "linear", "--json"]
+    ipa = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "robot_accuracy" / "ipa"
+    series_d = ipa / "Series_D" / "measurements_iso_cubes.csv"
+    if series_d.exists():
+        cases["kincal_fit_series_d"] = [
+            "kincal", "fit", str(series_d), "--split", "random:0.5", "--prior", "1", "--json",
+            "--save", str(tmp / "cal.json")]
+        cases["kincal_mc_series_d"] = [
+            "kincal", "mc", str(tmp / "cal.json"), "--poses", str(series_d), "--draws", "2000",
+            "--json"]
     return cases
 
 
@@ -65,6 +85,7 @@ def main(argv: list[str]) -> int:
                 body = json.dumps(_strip(json.loads(proc.stdout)), indent=1, sort_keys=True)
             except json.JSONDecodeError:
                 body = proc.stdout
+            body = body.replace(tmp, "$TMP")  # the temporary directory differs per run
             (out / f"{name}.txt").write_text(f"exit {proc.returncode}\n{body}\n")
             print(f"{name}: exit {proc.returncode}", file=sys.stderr)
     return 0
