@@ -31,18 +31,17 @@ sys.path.insert(0, str(ROOT))
 from sim.as_built import as_built  # noqa: E402
 from sim.backend import SimConfig  # noqa: E402
 from sim.runs import record_sweep  # noqa: E402
-from stabilizer.arm_calibration import (  # noqa: E402
+from stabilizer.app.arm_calibrate_cli import track_still  # noqa: E402
+from stabilizer.arm.calibration import (  # noqa: E402
     calibrate_arm,
     ee_errors_m,
     monte_carlo,
     report,
     still_poses,
-    sweep_poses,
-    track_still,
 )
-from stabilizer.arm_model import NOMINAL_PARAMS, PARAM_NAMES, end_effector_m  # noqa: E402
-from stabilizer.arm_sweep import SweepDriver  # noqa: E402
-from stabilizer.session_reader import read_session  # noqa: E402
+from stabilizer.arm.model import NOMINAL_PARAMS, PARAM_NAMES, end_effector_m  # noqa: E402
+from stabilizer.arm.pose_sweep import SweepDriver, sweep_poses  # noqa: E402
+from stabilizer.session.reader import read_session  # noqa: E402
 
 TARGET_CALIBRATED_MM = 0.3
 TRAIN_POSES = 40
@@ -111,8 +110,8 @@ def loop(args: list[str], log: Path | None = None) -> dict:
     """One `stabilize --json` run; with log, its per-tick errors from HOLD_FROM_S on (the true
     end-effector relative to its true start) as `hold_mean_abs_d{x,y}_mm`."""
     extra = [] if log is None else ["--log", str(log), "--force"]
-    out = subprocess.run([sys.executable, "-m", "stabilizer.cli", *args, *extra, "--json"],
-                         capture_output=True, text=True, cwd=ROOT, check=True)
+    out = subprocess.run([sys.executable, "-m", "stabilizer.app.stabilize_cli", *args, *extra,
+                          "--json"], capture_output=True, text=True, cwd=ROOT, check=True)
     run = json.loads(out.stdout)
     if log is not None:
         ticks = np.genfromtxt(log, delimiter=",", names=True)

@@ -38,8 +38,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from arm_calibration_bench import LOOPS, loop, print_cost, true_params  # noqa: E402
 
-from stabilizer.arm_calibration import FORMAT  # noqa: E402
-from stabilizer.arm_model import NOMINAL_PARAMS, PARAM_NAMES  # noqa: E402
+from stabilizer.arm.calibration import FORMAT  # noqa: E402
+from stabilizer.arm.model import NOMINAL_PARAMS, PARAM_NAMES  # noqa: E402
 
 GAIN_STEP = 0.005
 """Half a per cent of extension gain: inside the builds' +/-1 % pinion tolerance."""

@@ -15,7 +15,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-TIMING_KEYS = {"realtime_factor", "wall_s", "elapsed_s", "fit_time_s", "time_s", "bus"}
+TIMING_KEYS = {"realtime_factor", "wall_s", "elapsed_s", "fit_time_s", "time_s", "seconds", "bus"}
 
 
 def _strip(obj):

@@ -42,16 +42,16 @@ def main() -> int:
             time.sleep(0.05)
         common = ["--duration", str(a.duration), "--seed", str(a.seed), "--predict", a.predict,
                   "--json"]
-        bus = subprocess.run([py, "-m", "stabilizer.cli", "--backend", "dynamixel", "--port",
-                              str(link), "--baud", str(a.baud), "--camera-device",
+        bus = subprocess.run([py, "-m", "stabilizer.app.stabilize_cli", "--backend", "dynamixel",
+                              "--port", str(link), "--baud", str(a.baud), "--camera-device",
                               f"stream:{sock}", *common], capture_output=True, text=True)
         emu.send_signal(signal.SIGTERM)  # the session is over (or never started)
         emu_out, _ = emu.communicate(timeout=60)
     if bus.returncode != 0:
         print(f"stabilize --backend dynamixel failed ({bus.returncode}): {bus.stderr.strip()}")
         return 3
-    sim = subprocess.run([py, "-m", "stabilizer.cli", "--backend", "sim", "--camera", a.camera,
-                          *common], capture_output=True, text=True, check=True)
+    sim = subprocess.run([py, "-m", "stabilizer.app.stabilize_cli", "--backend", "sim", "--camera",
+                          a.camera, *common], capture_output=True, text=True, check=True)
     b, s, e = json.loads(bus.stdout), json.loads(sim.stdout), json.loads(emu_out)
     print(f"{'':<22}{'mean |dx| cm':>14}{'mean |dy| cm':>14}{'frames':>8}")
     for name, r in (("dynamixel (emulated)", b), ("sim (in-process)", s)):

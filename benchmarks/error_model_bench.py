@@ -6,7 +6,7 @@ For each configuration (the paper's `ar --horizon 2`, and `ar --horizon 2 --prev
 1. record `stabilize --record` sessions of the TRAIN seeds (that configuration, no model);
 2. the configuration alone on the TEST seeds (the reference);
 3. `errmodel train --error loop` on the TRAIN sessions for each horizon in HORIZONS: 2 (the
-   predictor's k; too short) and `servo` (stabilizer.error_model.servo_horizons: the
+   predictor's k; too short) and `servo` (stabilizer.errmodel.model.servo_horizons: the
    correction returned at a tick is aimed from the next one and the servo follows after its
    delay plus group delay, 4 frames for dx / pan, 9 for dy / extension at 26 Hz), with the
    validated shrink and, for servo, the shrink forced to 1; each run on the TEST seeds;
@@ -61,7 +61,7 @@ def stabilize(config, seed: int, models=(), record: Path | None = None) -> dict:
         args += ["--error-model", m]
     if record is not None:
         args += ["--record", record]
-    return json.loads(_run("stabilizer.cli", *args))
+    return json.loads(_run("stabilizer.app.stabilize_cli", *args))
 
 
 def recorded(folder: Path, tag: str, config, models=()) -> list[Path]:
@@ -79,7 +79,7 @@ def train(sessions, horizon: int, kind: str, save: Path) -> dict:
     """`errmodel train --error loop` (made once, then reused); its JSON report."""
     report = save.with_suffix(".report.json")
     if not save.is_file():
-        js = _run("stabilizer.errmodel_cli", "train", *sessions, "--error", "loop", "--model",
+        js = _run("stabilizer.app.errmodel_cli", "train", *sessions, "--error", "loop", "--model",
                   kind, "--horizon", horizon, "--save", save, "--json")
         report.write_text(js)
     js = json.loads(report.read_text())

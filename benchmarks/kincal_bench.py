@@ -23,17 +23,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from sysid.kincal import propagate, robots  # noqa: E402
-from sysid.kincal.calibrate import (  # noqa: E402
+from sysid.kincal.chain import build_chain, compile_chain, fk  # noqa: E402
+from sysid.kincal.chain_fit import (  # noqa: E402
     CalibrationFailed,
     FitOptions,
     calibrate,
     errors_mm,
     registered_chain,
 )
-from sysid.kincal.chain import build_chain, compile_chain, fk  # noqa: E402
 from sysid.kincal.compensate import compensate  # noqa: E402
 from sysid.kincal.data import load_ipa, load_ipa_handeye, split  # noqa: E402
-from sysid.kincal.forest import (  # noqa: E402
+from sysid.kincal.handeye import solve as solve_handeye  # noqa: E402
+from sysid.kincal.residual_models import (  # noqa: E402
     GP_MAX_TRAIN,
     GP_SPEC,
     R2_CONVENTIONS,
@@ -49,7 +50,6 @@ from sysid.kincal.forest import (  # noqa: E402
     scores,
     seed001_table,
 )
-from sysid.kincal.handeye import solve as solve_handeye  # noqa: E402
 from sysid.kincal.select import N_FOLDS, cv_folds, select_options  # noqa: E402
 from sysid.kincal.smooth import backfit  # noqa: E402
 from sysid.kincal.synth import as_built, measure, random_joints  # noqa: E402

@@ -35,17 +35,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from predict.analysis import leave_one_out  # noqa: E402
 from predict.io import read_motion, resample  # noqa: E402
-from predict.nist import COLUMNS, format_line, read_nist  # noqa: E402
-from predict.paper import PAPER_RATE_HZ  # noqa: E402
-from predict.window import (  # noqa: E402
+from predict.learned.model_file import fit_window_model  # noqa: E402
+from predict.learned.windows import (  # noqa: E402
     backlash_lag_problem,
     chrono_split,
     explained_variance,
-    fit_window_model,
     mae_table,
     windows,
 )
-from stabilizer.error_model import (  # noqa: E402
+from predict.paper import PAPER_RATE_HZ  # noqa: E402
+from stabilizer.errmodel.model import (  # noqa: E402
     FEATURES,
     PURPOSE,
     TARGETS,
@@ -53,7 +52,8 @@ from stabilizer.error_model import (  # noqa: E402
     ErrorModel,
     session_windows,
 )
-from stabilizer.session_reader import read_session  # noqa: E402
+from stabilizer.errmodel.nist_log import COLUMNS, format_line, read_nist  # noqa: E402
+from stabilizer.session.reader import read_session  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MOTION = ROOT.parent / "shared" / "data" / "motion" / "vicon_arm"
@@ -66,9 +66,9 @@ def session(folder: Path, seed: int, duration_s: float) -> Path:
     """A closed-loop sim session recorded by `stabilize --record` (made once, then reused)."""
     path = folder / f"loop_seed{seed}"
     if not path.is_dir():
-        subprocess.run([sys.executable, "-m", "stabilizer.cli", "--duration", str(duration_s),
-                        "--seed", str(seed), "--record", str(path), "--json"], check=True,
-                       stdout=subprocess.DEVNULL)
+        subprocess.run([sys.executable, "-m", "stabilizer.app.stabilize_cli", "--duration",
+                        str(duration_s), "--seed", str(seed), "--record", str(path), "--json"],
+                       check=True, stdout=subprocess.DEVNULL)
     return path
 
 
@@ -196,7 +196,7 @@ def nist() -> None:
         lines = p.read_text().splitlines()
         lines[41] = lines[41].replace("[", "", 1)
         p.write_text("\n".join(lines) + "\n")
-        r = subprocess.run([sys.executable, "-m", "stabilizer.errmodel_cli", "nist", str(p)],
+        r = subprocess.run([sys.executable, "-m", "stabilizer.app.errmodel_cli", "nist", str(p)],
                            capture_output=True, text=True)
         print(f"  malformed line 42: exit {r.returncode}, stderr {r.stderr.strip()!r}   "
               "[target exit 2, names line 42]")

@@ -27,9 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sim.backend import SimConfig  # noqa: E402
 from sim.runs import record_session, run_step  # noqa: E402
-from stabilizer.homography import apply_homography  # noqa: E402
-from stabilizer.session_reader import read_session  # noqa: E402
-from stabilizer.tracker import SafeDetector  # noqa: E402
+from stabilizer.session.reader import read_session  # noqa: E402
+from stabilizer.vision.homography import apply_homography  # noqa: E402
+from stabilizer.vision.tracker import SafeDetector  # noqa: E402
 
 TABLE2 = {"pan": dict(rise=0.133, settling=0.539, overshoot=10.79, peak=0.293, bw=2.726),
           "extension": dict(rise=0.294, settling=0.489, overshoot=0.487, peak=0.650,

@@ -18,7 +18,8 @@ import click
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from sim.backend import SimConfig, make_sim  # noqa: E402
-from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, JointGoal  # noqa: E402
+from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
+from stabilizer.interfaces import JointGoal
 
 
 def one_run(camera: str, duration_s: float, blur: bool, seed: int) -> dict:

@@ -30,20 +30,20 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from stabilizer import sweep_grid as grid  # noqa: E402
-from stabilizer.backends import FOV_HALF_M, BackendOptions, training_series  # noqa: E402
-from stabilizer.experiment import NONE_SPEC, RunSpec, Setup, run_spec  # noqa: E402
-from stabilizer.loop import LOG_COLUMNS, Horizon  # noqa: E402
-from stabilizer.metrics import gap_closed_pct, reach_floor, reduction_pct  # noqa: E402
-from stabilizer.predictors import PredictionOptions  # noqa: E402
-from stabilizer.sweep import sweep_results  # noqa: E402
+from stabilizer.app.backends import FOV_HALF_M, BackendOptions, training_series  # noqa: E402
+from stabilizer.app.experiment import NONE_SPEC, RunSpec, Setup, run_spec  # noqa: E402
+from stabilizer.control.loop import LOG_COLUMNS, Horizon  # noqa: E402
+from stabilizer.control.metrics import gap_closed_pct, reach_floor, reduction_pct  # noqa: E402
+from stabilizer.control.predictor_choice import PredictionOptions  # noqa: E402
+from stabilizer.sweep import grid  # noqa: E402
+from stabilizer.sweep.cli import sweep_results  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "data"
 
 BEST = dict(predict="ar", horizon_pan=4, horizon_ext=6, preview=True)
 """Chosen by `search` on the tuning seed 1000 (ideal camera, 60 s): per-joint horizons near
 the servo lags (pan 4, extension 6 frames) with the lag-aware preview. Re-checked on tuning
-seeds 1000-1002 (ideal camera, 120 s) against `--mpc` (stabilizer.mpc): MPC x 33.1 % / y
+seeds 1000-1002 (ideal camera, 120 s) against `--mpc` (stabilizer.control.mpc): MPC x 33.1 % / y
 13.5 %, this x 31.3 % / y 14.3 %; y, the axis short of 25 %, keeps this one (see `bound`).
 (The MPC figures are from its earlier fixed 83.5 ms lead; it now leads by the model's tau_d.)"""
 
@@ -59,7 +59,7 @@ def quiet_run(spec, options, training, rate, drop=(0.0, 1), prediction=Predictio
 
 
 def cli_json(args):
-    proc = subprocess.run([sys.executable, "-m", "stabilizer.cli", *args, "--json"],
+    proc = subprocess.run([sys.executable, "-m", "stabilizer.app.stabilize_cli", *args, "--json"],
                           capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 0, (proc.returncode, proc.stderr)
     return json.loads(proc.stdout)
@@ -83,7 +83,7 @@ def paper(args):
 
 
 def search(args):
-    """The configuration grid as `stabilize` cells on the sweep (stabilizer.sweep, Dask): the
+    """The configuration grid as `stabilize` cells on the sweep (stabilizer.sweep.cli, Dask): the
     same runs as run_spec over the tuning seed's options (ar11: a separate training
     realisation, so the CLI's default fit equals training_series(options, 30.0))."""
     def cell(predict, hp, he, preview=False):
@@ -199,8 +199,8 @@ def bound(args):
     error split into ticks with the target out of reach vs within reach, for none / best /
     ar --mpc / oracle; (2) an arm without servo lag, put at the true-model (MMSE) k-step
     prediction, k = 2, 3 frames (the information delay): what prediction alone allows."""
+    from predict.motion import ar_motion
     from predict.paper import PAPER_RATE_HZ, TABLE3
-    from sim.motion import ar_motion
 
     spec = best_spec()
     c = {n: i for i, n in enumerate(LOG_COLUMNS)}
@@ -258,8 +258,8 @@ def bound(args):
 
 def recordings_26hz():
     """Every real elbow/wrist recording as (name, t, xy deviation, scaled into the FOV)."""
+    from predict.motion import recorded_motion
     from predict.paper import PAPER_RATE_HZ
-    from sim.motion import recorded_motion
     out = []
     for path in sorted(glob.glob(str(SHARED / "motion" / "vicon_arm" / "*.trc"))):
         m = recorded_motion(path, "centelbow")
@@ -422,8 +422,8 @@ def replay(args):
     import tempfile
 
     from predict.base import make_predictor
-    from stabilizer.experiment import track
-    from stabilizer.replay import fill_gaps
+    from stabilizer.app.experiment import track
+    from stabilizer.session.tag_track import fill_gaps
     tracked, rate_hz = track(Path(args.fit_on))          # fitted at the session's camera rate
     base = fill_gaps(tracked.t_s, tracked.base_xy_m)
     pfile = Path(tempfile.mkdtemp()) / "ar.json"
@@ -448,7 +448,7 @@ def replay(args):
 def tracker(args):
     import cv2
 
-    from stabilizer.tracker import LIBRARY_TO_OPENCV_PX, detect_tags, make_detector
+    from stabilizer.vision.tracker import LIBRARY_TO_OPENCV_PX, detect_tags, make_detector
     sys.path.insert(0, str(ROOT / "tests"))
     from test_stabilizer_tracker import read_reference
     for refine in (False, True):

@@ -21,15 +21,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from stabilizer import sweep  # noqa: E402
-from stabilizer import sweep_grid as grid  # noqa: E402
+from stabilizer.sweep import cli as sweep  # noqa: E402
+from stabilizer.sweep import grid  # noqa: E402
 
 TIMING_KEYS = {"realtime_factor"}
 
 
 def warm(_=None) -> int:
     """Import the experiment on a worker before the clock starts."""
-    import stabilizer.cli  # noqa: F401
+    import stabilizer.app.stabilize_cli  # noqa: F401
     return os.getpid()
 
 

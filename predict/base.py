@@ -92,8 +92,8 @@ def _make(name: str, **kwargs) -> Predictor:
         keys = ("max_order", "order", "horizon", "demean")
         return RLSPredictor(**{k: v for k, v in kwargs.items() if k in keys})
     if name in LEARNED:
+        from predict.learned.windows import require_torch
         from predict.learned_predictor import LearnedPredictor
-        from predict.window import require_torch
 
         require_torch()
         keys = ("horizon", "seed")
@@ -168,8 +168,8 @@ def load_predictor(d: dict) -> Predictor:
     if name == "ar-rls":
         return RLSPredictor.from_dict(d)
     if name in LEARNED:
+        from predict.learned.windows import require_torch
         from predict.learned_predictor import LearnedPredictor
-        from predict.window import require_torch
 
         require_torch()
         return LearnedPredictor.from_dict(d)

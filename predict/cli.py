@@ -35,7 +35,7 @@ from predict.io import (
     read_motion,
     resample,
 )
-from predict.window import EXTRA_HINT
+from predict.learned.windows import EXTRA_HINT
 
 MIN_TRAIN = 20  # samples
 PER_ORDER = 5  # training samples per AR order at least

@@ -230,12 +230,9 @@ def write_motion_csv(path: Path, t_s: np.ndarray, xy_m: np.ndarray, comment: str
 
 
 def read_predictor(path: str | Path) -> Predictor:
-    """A fitted predictor from a `predict --save` file (BadInput if it is not one)."""
+    """A fitted predictor from a `predict --save` file: the one reader of predictor files
+    (`predict`, `stabilize --predictor`); BadInput (one line) if it is not one."""
     try:
-        d = json.loads(Path(path).read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise BadInput(f"cannot read predictor file {path}: {e}") from None
-    try:
-        return load_predictor(d)
-    except (ValueError, KeyError, TypeError) as e:
-        raise BadInput(f"{path}: {e}") from None
+        return load_predictor(json.loads(Path(path).read_text()))
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as e:
+        raise BadInput(f"{path}: not a usable predictor file ({e})") from None

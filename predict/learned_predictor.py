@@ -5,7 +5,7 @@ Input window: the last WIDTH frames, each as (x - x_now, y - y_now, dx, dy) in m
 (positions relative to the newest frame, and frame-to-frame steps), so the model is
 translation invariant like the AR family. Output: the displacements x_{t+h} - x_t,
 y_{t+h} - y_t for h = 1..max_horizon (one fit serves every horizon up to it; beyond it
-predict() returns NaN, as stabilizer.predictors.PerHorizon does). Training uses the
+predict() returns NaN, as stabilizer.control.predictor_choice.PerHorizon does). Training uses the
 learned models' recipe with a chronological 85/15 train / validation split: the caller
 scores on held-out data itself. Dropped frames are coasted on the model's own 1-step
 prediction. torch is imported only when a model is fitted or run.
@@ -17,9 +17,10 @@ from collections import deque
 
 import numpy as np
 
+from predict.learned.model_file import WindowModel, fit_window_model
+from predict.learned.windows import windows
 from predict.predictors import FORMAT
 from predict.stream import Coasting, Level
-from predict.window import WindowModel, fit_window_model, windows
 
 LEARNED_PREDICTORS = ("transformer", "mlp")
 WIDTH = 16

@@ -6,7 +6,7 @@ Seeded errors (drawn by `as_built(seed)`; the nominal arm is `None` everywhere):
   - tag offset: the base tag's centre sits `base_tag_xy_m` (plane frame; the forearm does not
     turn in the planar task) from the pan pivot (stuck on the strap by hand);
   - pinion radius: the rack moves `pinion_radius_m` per rad of the DoF-3 motor (drawing:
-    `stabilizer.kinematics.PINION_RADIUS_M`);
+    `stabilizer.arm.kinematics.PINION_RADIUS_M`);
   - extension zero: d3 at motor angle 0 is the drawing's 0.33 m plus `ext_zero_m`;
 and two effects the geometric model cannot represent:
   - pan backlash: a dead band of `backlash_rad` (total play) between the servo and the link;
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stabilizer.kinematics import PINION_RADIUS_M
+from stabilizer.arm.kinematics import PINION_RADIUS_M
 
 PAN_OFFSET_MAX_RAD = math.radians(0.5)
 """Horn offset: +/-0.5 deg, +/-5 mm at the 0.57 m reach (one spline tooth of a horn is 15 deg:

@@ -36,15 +36,14 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from predict.motion import Trajectory, motion_from_spec
 from predict.paper import PAPER_RATE_HZ
 from sim.as_built import AsBuilt, backlash, base_tag_position, distorted_plane, tag_positions
 from sim.camera import PinholeCamera, TagRenderer
 from sim.dynamixel import MX28, MX64, SimDynamixel
-from sim.motion import Trajectory, motion_from_spec
 from sim.world import World
-from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP, RAD_PER_TICK
-from stabilizer.interfaces import Frame, JointState, Observation
-from stabilizer.kinematics import (
+from stabilizer.arm.joint_maps import EXT_MAP, PAN_MAP
+from stabilizer.arm.kinematics import (
     EE_OFFSET_M,
     EXT_MOTOR_RANGE_RAD,
     EXTENSION_RANGE_M,
@@ -52,10 +51,11 @@ from stabilizer.kinematics import (
     PINION_RADIUS_M,
     START_EXT_MOTOR_RAD,
     START_PAN_RAD,
-    JointGoal,
     fk_planar,
 )
-from stabilizer.session_meta import SessionMeta
+from stabilizer.dynamixel.control_table import RAD_PER_TICK
+from stabilizer.interfaces import Frame, JointGoal, JointState, Observation
+from stabilizer.session.meta import SessionMeta
 
 BASE_NOMINAL_XY_M = (0.0, 0.0)
 """Plane origin at the base's start; the start pose puts the end-effector at (0, 0.57)."""

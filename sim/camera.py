@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from stabilizer.homography import plane_to_pixel_homography
+from stabilizer.vision.homography import plane_to_pixel_homography
 
 FRAME_SIZE_WH = (640, 480)
 FOCAL_PX = 570.0

@@ -71,7 +71,7 @@ def cli() -> None:
 def step(joint, amplitude, sensor, duration_s, seed, rate, camera_mode, profile_velocity,
          output, force, as_json):
     from sim.runs import run_step
-    from stabilizer.csv_table import format_csv
+    from stabilizer.session.csv_table import format_csv
 
     amplitude = amplitude if amplitude is not None else (0.2 if joint == "pan" else 1.0)
     if amplitude == 0:
@@ -127,11 +127,11 @@ def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, no
            as_built_seed, force, as_json):
     from tqdm import tqdm
 
+    from predict.motion import MotionError
     from sim.backend import SimConfig
-    from sim.motion import MotionError
     from sim.runs import JOINTS, record_session
-    from stabilizer.session_meta import SessionError
-    from stabilizer.session_writer import check_session_output
+    from stabilizer.session.meta import SessionError
+    from stabilizer.session.writer import check_session_output
 
     step = None
     if step_spec is not None:
@@ -201,10 +201,9 @@ def sweep(output, n_poses, as_built_seed, seed, settle_s, frames_per_pose, noise
 
     from sim.backend import SimConfig
     from sim.runs import record_sweep
-    from stabilizer.arm_calibration import sweep_poses
-    from stabilizer.arm_sweep import SweepDriver
-    from stabilizer.session_meta import SessionError
-    from stabilizer.session_writer import check_session_output
+    from stabilizer.arm.pose_sweep import SweepDriver, sweep_poses
+    from stabilizer.session.meta import SessionError
+    from stabilizer.session.writer import check_session_output
 
     check_session_output(output, force, "--output")
     poses = sweep_poses(n_poses, seed)

@@ -23,7 +23,7 @@ stabilizer writes 46 / 125 (1.1 / 3.0 rad/s) for closed-loop runs.
 Integration: the linear part is discretised exactly (zero-order hold of the saturated drive
 command and of the load torque over each physics step), so a 1 ms step adds only the
 firmware-like sample-and-hold; the encoder quantises to whole ticks
-(`stabilizer.dynamixel_table`).
+(`stabilizer.dynamixel.control_table`).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.linalg import expm
 
-from stabilizer.dynamixel_table import (
+from stabilizer.dynamixel.control_table import (
     ADDRESS,
     CONTROL_TABLE,
     ERR_OVERHEATING,

@@ -30,7 +30,7 @@ from typing import Protocol
 
 from sim import protocol2 as p2
 from sim.dynamixel import MX28, MX64, ControlTableError, SimDynamixel
-from stabilizer.dynamixel_table import (
+from stabilizer.dynamixel.control_table import (
     ADDR_FIRMWARE_VERSION,
     ADDR_GOAL_POSITION,
     ADDR_MODEL_NUMBER,

@@ -15,14 +15,9 @@ import click
 import clikit
 from clikit import BadInput, IntList
 from sim.emulator import MODELS, PtyEmulator, ScheduledFault, make_bus
-from stabilizer.dynamixel_table import (
-    ADDR_TORQUE_ENABLE,
-    BAUD_RATES,
-    EXT_MAP,
-    PAN_MAP,
-    TICKS_PER_REV,
-)
-from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
+from stabilizer.arm.joint_maps import EXT_MAP, PAN_MAP
+from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
+from stabilizer.dynamixel.control_table import ADDR_TORQUE_ENABLE, BAUD_RATES, TICKS_PER_REV
 
 
 @click.command("emulate", context_settings=clikit.CONTEXT_SETTINGS,
@@ -90,8 +85,8 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
     _free_links(link, camera_link, force)
     session = None
     if world:
+        from predict.motion import MotionError
         from sim.emulator_world import WorldSession
-        from sim.motion import MotionError
 
         try:
             session = WorldSession(motion, seed, camera, duration_s or 60.0, camera_link, baud)

@@ -1,5 +1,5 @@
 """The emulated bus's servos mounted in the pymunk world (`sim.backend`), advanced in real
-time, with the world's overhead camera served on a Unix socket (`stabilizer.camera_stream`).
+time, with the world's overhead camera served on a Unix socket (`stabilizer.devices.camera_socket`).
 
 This is what makes `sim emulate` an emulated *arm*: the MX-64 and MX-28 on the pty are the
 simulator's own calibrated servos under the world's loads, the wearer's motion moves the
@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from predict.motion import motion_from_spec
 from sim.backend import SimCamera, SimConfig, make_sim
 from sim.emulator import Bus, ServoOnBus
-from sim.motion import motion_from_spec
-from stabilizer.camera_stream import encode_message
-from stabilizer.dynamixel_table import PROFILE_VELOCITY_LIMITS
+from stabilizer.arm.joint_maps import PROFILE_VELOCITY_LIMITS
+from stabilizer.devices.camera_socket import encode_message
 
 MOTION_ALIASES = {"ar11": "ar"}
 

@@ -27,7 +27,7 @@ BULK_READ = 0x92
 BULK_WRITE = 0x93
 
 # Error byte of a status packet: low 7 bits a result code, bit 7 the hardware alert
-# (stabilizer.dynamixel_table.ERR_ALERT).
+# (stabilizer.dynamixel.control_table.ERR_ALERT).
 ERR_RESULT_FAIL = 1
 ERR_INSTRUCTION = 2
 ERR_CRC = 3

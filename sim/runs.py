@@ -11,18 +11,18 @@ from pathlib import Path
 import numpy as np
 
 from sim.backend import SimBackend, SimConfig, make_sim
-from stabilizer.arm_sweep import SweepDriver
-from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP
-from stabilizer.kinematics import (
+from stabilizer.arm.joint_maps import EXT_MAP, PAN_MAP
+from stabilizer.arm.kinematics import (
     EXT_MOTOR_RANGE_RAD,
     START_EXT_MOTOR_RAD,
     START_PAN_RAD,
-    JointGoal,
     ik_planar,
     reach_to_motor,
     wrap_angle,
 )
-from stabilizer.session_writer import SessionWriter, record_frames
+from stabilizer.arm.pose_sweep import SweepDriver
+from stabilizer.interfaces import JointGoal
+from stabilizer.session.writer import SessionWriter, record_frames
 
 STEP_TIME_S = 0.5
 """Step tests command the step at 0.5 s (camera sensor: at the first frame delivery after it),
@@ -143,7 +143,7 @@ def run_step(joint: str, amplitude: float, sensor: str, duration_s: float, seed:
 
 def step_tracker(sim: SimBackend):
     """The stabilizer's AprilTag tracker over the simulator camera's image->plane homography."""
-    from stabilizer.tracker import AprilTagTracker, HomographyPlane
+    from stabilizer.vision.tracker import AprilTagTracker, HomographyPlane
 
     return AprilTagTracker(HomographyPlane(sim.camera.model.px_to_plane()), sim.cfg.base_tag_id,
                            sim.cfg.ee_tag_id, **STEP_TRACKER_SETTINGS)
@@ -182,7 +182,7 @@ def record_session(out: Path, cfg: SimConfig, hold_motors: bool, step: tuple[str
 
 def record_sweep(out: Path, cfg: SimConfig, driver: SweepDriver, force: bool,
                  progress: Callable[[int], None] | None = None) -> SimBackend:
-    """An arm-calibration sweep (stabilizer.arm_sweep) on the simulator, recorded as a session
+    """An arm-calibration sweep (stabilizer.arm.pose_sweep) on the simulator, recorded as a session
     (video, frames.csv, motors.csv at the 50 Hz bus samples, truth.csv)."""
     cfg.duration_s = driver.max_duration_s()
     cfg.motion, cfg.torque_on = "none", True

@@ -16,7 +16,7 @@ import math
 
 import pymunk
 
-from stabilizer.kinematics import EE_OFFSET_M, EXTENSION_RANGE_M, PAN_RANGE_RAD
+from stabilizer.arm.kinematics import EE_OFFSET_M, EXTENSION_RANGE_M, PAN_RANGE_RAD
 
 LINK_MASS_KG = 0.25
 LINK_LENGTH_M = 0.45

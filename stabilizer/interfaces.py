@@ -2,7 +2,7 @@
 frame source -> tracker -> predictor -> kinematics -> actuators -> log.
 
 Every backend (simulator, recorded session, live camera, real servos) implements these;
-the loop in `stabilizer.loop` is written against them only.
+the loop in `stabilizer.control.loop` is written against them only.
 """
 
 from __future__ import annotations
@@ -13,7 +13,13 @@ from typing import Protocol
 
 import numpy as np
 
-from stabilizer.kinematics import JointGoal
+
+@dataclass(frozen=True)
+class JointGoal:
+    """Setpoints for the two planar joints: pan angle Theta1 (rad) and DoF-3 motor angle (rad)."""
+
+    pan_rad: float
+    ext_motor_rad: float
 
 
 @dataclass(frozen=True)
@@ -68,3 +74,13 @@ class Actuators(Protocol):
     def read(self) -> JointState: ...
 
     def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class TrackedSession:
+    """Per-frame capture times (s) and tag positions (m, NaN where not seen)."""
+
+    t_s: np.ndarray
+    base_xy_m: np.ndarray
+    ee_xy_m: np.ndarray
+    seen_ids: frozenset

@@ -6,10 +6,10 @@ import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-import stabilizer.dynamixel_table as dxt
+import stabilizer.dynamixel.control_table as dxt
 from sim.emulator import PtyEmulator, make_bus
-from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP
-from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
+from stabilizer.arm.joint_maps import EXT_MAP, PAN_MAP
+from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
 
 BAUD = 1_000_000
 START = [PAN_MAP.to_tick(START_PAN_RAD), EXT_MAP.to_tick(START_EXT_MOTOR_RAD)]

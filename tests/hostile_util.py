@@ -167,12 +167,12 @@ def mains() -> dict[str, Callable[[list[str]], int]]:
     """In-process entry points of the console scripts."""
     from predict.cli import main as predict
     from sim.cli import main as sim
-    from stabilizer.calibrate import main as calibrate
+    from stabilizer.app.calibrate_cli import main as calibrate
     from sysid.cli import main as sysid
 
     out = {"sysid": sysid, "predict": predict, "sim": sim, "stabilize-calibrate": calibrate}
     try:
-        from stabilizer.cli import main as stabilize
+        from stabilizer.app.stabilize_cli import main as stabilize
         out["stabilize"] = stabilize
     except ImportError:  # pragma: no cover - while the cli split is in flight
         pass

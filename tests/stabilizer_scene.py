@@ -59,8 +59,8 @@ def render(tags_xy_m, ids, r, t, size=(640, 480), supersample=4):
 def write_session(target, n=80, rate_hz=26.0, ee_wobble_m=0.01, base_id=0, ee_id=1):
     """A recorded session of a moving base and an end-effector wobbling by ee_wobble_m in x;
     returns the true end-effector x offsets from its start (m)."""
-    from stabilizer.session_meta import SessionMeta
-    from stabilizer.session_writer import SessionWriter
+    from stabilizer.session.meta import SessionMeta
+    from stabilizer.session.writer import SessionWriter
 
     r, t = camera_pose(0.0)
     h = plane_to_pixel_h(r, t)

@@ -13,8 +13,8 @@ import pytest
 from clikit import BadInput, FailedCheck
 from sim.as_built import AsBuilt, as_built, backlash, distorted_plane, tag_positions
 from sim.backend import SimConfig, make_sim
-from stabilizer import kinematics as kin
-from stabilizer.arm_calibration import (
+from stabilizer.arm import kinematics as kin
+from stabilizer.arm.calibration import (
     FORMAT,
     MEASURED_ON_PART,
     SweepPoses,
@@ -22,9 +22,8 @@ from stabilizer.arm_calibration import (
     load_arm_calibration,
     monte_carlo,
     report,
-    sweep_poses,
 )
-from stabilizer.arm_model import (
+from stabilizer.arm.model import (
     NOMINAL_ARM,
     NOMINAL_PARAMS,
     PARAM_NAMES,
@@ -33,6 +32,7 @@ from stabilizer.arm_model import (
     tag_offset_jacobian,
     tag_offset_m,
 )
+from stabilizer.arm.pose_sweep import sweep_poses
 from sysid.kincal.chain import build_chain, fk
 from sysid.kincal.robots import WEARABLE_PAN_EXT
 
@@ -239,8 +239,8 @@ def test_as_built_sim_geometry_is_the_seeded_truth():
 
 
 def sim_zero(sim, joint: str) -> float:
-    """Shaft angle of the joint's zero (the tick maps of stabilizer.dynamixel_table)."""
-    from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP
+    """Shaft angle of the joint's zero (the tick maps of stabilizer.dynamixel.control_table)."""
+    from stabilizer.arm.joint_maps import EXT_MAP, PAN_MAP
 
     return (PAN_MAP if joint == "pan" else EXT_MAP).zero_shaft_rad
 
@@ -261,7 +261,7 @@ def test_the_oracle_base_is_the_base_tag_the_camera_shows():
     # The loop measures the base tag, not the pivot; the oracle must predict that. Truth: the
     # seeded build's tag offset, and the rendered frames through the AprilTag tracker (the
     # same wearer and seed on the drawing's arm takes out the tracker's own bias).
-    from stabilizer.backends import BackendOptions, make_backend
+    from stabilizer.app.backends import BackendOptions, make_backend
 
     built = as_built(0)                                  # base tag (-2.2, +2.8) mm off
     seen, oracle = [], []
@@ -287,7 +287,7 @@ def test_oracle_loop_holds_the_true_end_effector_of_an_as_built_arm(kinematics, 
     # A still wearer and a perfect predictor: the end-effector must stay where it started
     # (the simulator's true end-effector), whatever the kinematics; it moved by the tag
     # offset (2.7 / 2.9 mm) when the oracle fed the pivot in place of the base tag.
-    from stabilizer.cli import main as stabilize_main
+    from stabilizer.app.stabilize_cli import main as stabilize_main
 
     extra = []
     if kinematics == "true build":

@@ -11,9 +11,9 @@ import pytest
 
 from sim.as_built import as_built
 from sim.cli import main as sim_main
-from stabilizer.arm_model import PARAM_NAMES
-from stabilizer.calibrate import main as calibrate_main
-from stabilizer.cli import main as stabilize_main
+from stabilizer.app.calibrate_cli import main as calibrate_main
+from stabilizer.app.stabilize_cli import main as stabilize_main
+from stabilizer.arm.model import PARAM_NAMES
 
 BUILD = 3
 
@@ -102,8 +102,10 @@ def test_stabilize_drives_a_sweep_on_its_backend(tmp_path, capsys):
                          "--as-built", BUILD, "--seed", 4, "--record", rec, "--json")
     assert code == 0, err
     assert json.loads(out)["visited"] == 6
-    from stabilizer.arm_calibration import still_poses, sweep_poses, track_still
-    from stabilizer.session_reader import read_session
+    from stabilizer.app.arm_calibrate_cli import track_still
+    from stabilizer.arm.calibration import still_poses
+    from stabilizer.arm.pose_sweep import sweep_poses
+    from stabilizer.session.reader import read_session
 
     session = read_session(rec)
     poses = still_poses(session.motors, track_still(session), session.truth)

@@ -11,13 +11,13 @@ import pytest
 
 from sim.as_built import as_built
 from sim.backend import SimConfig, make_sim
-from stabilizer import kinematics as kin
-from stabilizer.arm_calibration import FORMAT, load_arm_calibration
-from stabilizer.arm_model import NOMINAL_PARAMS, PARAM_NAMES, end_effector_m
-from stabilizer.dynamixel_table import RAD_PER_TICK
-from stabilizer.loop import Horizon
-from stabilizer.mpc import MPCShaper
-from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper, inverse_goal
+from stabilizer.arm import kinematics as kin
+from stabilizer.arm.calibration import FORMAT, load_arm_calibration
+from stabilizer.arm.model import NOMINAL_PARAMS, PARAM_NAMES, end_effector_m
+from stabilizer.control.loop import Horizon
+from stabilizer.control.mpc import MPCShaper
+from stabilizer.control.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper, inverse_goal
+from stabilizer.dynamixel.control_table import RAD_PER_TICK
 from tests.test_arm_calibration import true_params
 
 PERIOD_S = 1.0 / SimConfig().camera_rate_hz
@@ -107,7 +107,7 @@ def test_the_nominal_file_reproduces_todays_shapers_exactly(tmp_path):
 def test_stabilize_runs_the_shapers_on_the_calibrated_build(controller, tmp_path, capsys):
     # End to end through the camera: the oracle wearer still; the loop's target is the true
     # start point and the true end-effector stays on it only with the build's kinematics.
-    from stabilizer.cli import main as stabilize_main
+    from stabilizer.app.stabilize_cli import main as stabilize_main
 
     calibration_file(tmp_path / "arm.json", true_params(as_built(0)))
     out = {}

@@ -1,11 +1,11 @@
-"""The sweep driver (stabilizer.arm_sweep) against a scripted arm: poses in order, each held
+"""The sweep driver (stabilizer.arm.pose_sweep) against a scripted arm: poses in order, each held
 until the encoders reach it plus the settle and frame time, and nothing after the last."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from stabilizer.arm_sweep import MOVE_TIMEOUT_S, SweepDriver
+from stabilizer.arm.pose_sweep import MOVE_TIMEOUT_S, SweepDriver
 from stabilizer.interfaces import Frame, JointState
 
 

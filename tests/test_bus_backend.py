@@ -13,22 +13,18 @@ import time
 import numpy as np
 import pytest
 
-import stabilizer.dynamixel_table as dxt
+import stabilizer.dynamixel.control_table as dxt
 from sim.emulator import ScheduledFault
-from stabilizer.dynamixel_backend import (
+from stabilizer.arm.joint_maps import EXT_MAP, PAN_MAP, PROFILE_VELOCITY_LIMITS
+from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
+from stabilizer.devices.dynamixel_bus import (
     BusFault,
     DynamixelActuators,
     PortError,
     default_servos,
 )
-from stabilizer.dynamixel_table import (
-    EXT_MAP,
-    PAN_MAP,
-    PROFILE_VELOCITY_LIMITS,
-    decode_hardware_error,
-    profile_velocity_units,
-)
-from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, JointGoal
+from stabilizer.dynamixel.control_table import decode_hardware_error, profile_velocity_units
+from stabilizer.interfaces import JointGoal
 from tests.bus_util import BAUD, default_sigint, emulated_bus, torque_enables
 from tests.emulator_proc import start_emulator
 
@@ -54,7 +50,7 @@ def test_register_values_and_decoding():
 
 
 def test_control_table_matches_the_reference():
-    """docs/reference.md §6, typed here independently of stabilizer.dynamixel_table."""
+    """docs/reference.md §6, typed here independently of stabilizer.dynamixel.control_table."""
     items = {"model_number": (0, 2), "baud_rate": (8, 1), "return_delay_time": (9, 1),
              "torque_enable": (64, 1), "hardware_error_status": (70, 1),
              "position_p_gain": (84, 2), "position_i_gain": (82, 2), "position_d_gain": (80, 2),
@@ -187,8 +183,8 @@ def test_wrong_model_or_missing_servo_refused_beforetorque_enables(emu):
 def test_ctrl_c_and_sigterm_turn_torque_off(emu, sig):
     script = textwrap.dedent(f"""
         import time
-        from stabilizer.dynamixel_backend import DynamixelActuators
-        from stabilizer.kinematics import JointGoal
+        from stabilizer.devices.dynamixel_bus import DynamixelActuators
+        from stabilizer.arm.kinematics import JointGoal
         with DynamixelActuators({emu.port!r}, baud={BAUD}) as act:
             print("running", flush=True)
             while True:

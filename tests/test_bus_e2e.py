@@ -36,8 +36,8 @@ def _stop(proc) -> dict:
 
 
 def _stabilize(*args, timeout=120):
-    return subprocess.run([PY, "-m", "stabilizer.cli", *args], capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run([PY, "-m", "stabilizer.app.stabilize_cli", *args], capture_output=True,
+                          text=True, timeout=timeout)
 
 
 @pytest.mark.parametrize("fault, reason", [
@@ -151,9 +151,9 @@ def _wait_for_open(proc: subprocess.Popen, link: Path, timeout_s: float = 90.0) 
 def test_ctrl_c_or_kill_of_stabilize_turns_torque_off(tmp_path, sig):
     emu, link, sock = _emulator(tmp_path, "--camera-link", str(tmp_path / "cam.sock"),
                                 "--duration", "30")
-    run = subprocess.Popen([PY, "-m", "stabilizer.cli", "--backend", "dynamixel", "--port",
-                            str(link), "--baud", "1000000", "--camera-device", f"stream:{sock}",
-                            "--duration", "30", "--predict", "none"],
+    run = subprocess.Popen([PY, "-m", "stabilizer.app.stabilize_cli", "--backend", "dynamixel",
+                            "--port", str(link), "--baud", "1000000", "--camera-device",
+                            f"stream:{sock}", "--duration", "30", "--predict", "none"],
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                            preexec_fn=default_sigint)
     _wait_for_open(run, link)  # imports take seconds on a loaded machine: wait for the port

@@ -10,11 +10,11 @@ import dynamixel_sdk as sdk
 import numpy as np
 import pytest
 
-import stabilizer.dynamixel_table as dxt
+import stabilizer.dynamixel.control_table as dxt
 from sim import emulator as em
 from sim.emulator import PtyEmulator, ScheduledFault, make_bus, wire_time_s
-from stabilizer.dynamixel_backend import DynamixelActuators, WaitingPortHandler
-from stabilizer.kinematics import JointGoal
+from stabilizer.devices.dynamixel_bus import DynamixelActuators, WaitingPortHandler
+from stabilizer.interfaces import JointGoal
 from tests.emulator_proc import start_emulator
 
 

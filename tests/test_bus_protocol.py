@@ -9,7 +9,7 @@ import time
 import dynamixel_sdk as sdk
 import pytest
 
-import stabilizer.dynamixel_table as dxt
+import stabilizer.dynamixel.control_table as dxt
 from sim import protocol2 as p2
 
 

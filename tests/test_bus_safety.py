@@ -6,17 +6,17 @@ import numpy as np
 import pytest
 
 from sim.emulator import LoopbackPort, make_bus
-from stabilizer.dynamixel_backend import DynamixelActuators, encode_goal
-from stabilizer.dynamixel_table import EXT_MAP, PAN_MAP
-from stabilizer.kinematics import (
+from stabilizer.arm.joint_maps import EXT_MAP, PAN_MAP
+from stabilizer.arm.kinematics import (
     EXT_MOTOR_RANGE_RAD,
     PAN_RANGE_RAD,
     START_EXT_MOTOR_RAD,
     START_PAN_RAD,
-    JointGoal,
     goal_for,
     start_end_effector,
 )
+from stabilizer.devices.dynamixel_bus import DynamixelActuators, encode_goal
+from stabilizer.interfaces import JointGoal
 
 TICKS = 100_000
 

@@ -23,11 +23,11 @@ ROOT = Path(__file__).resolve().parents[1]
 def _commands() -> dict[str, click.Command]:
     from predict.cli import cli as predict
     from sim.cli import cli as sim
-    from stabilizer.calibrate import command as calibrate
-    from stabilizer.cli import command as stabilize
-    from stabilizer.errmodel_cli import cli as errmodel
-    from stabilizer.export_cli import command as export
-    from stabilizer.sweep import command as sweep
+    from stabilizer.app.calibrate_cli import command as calibrate
+    from stabilizer.app.errmodel_cli import cli as errmodel
+    from stabilizer.app.export_cli import command as export
+    from stabilizer.app.stabilize_cli import command as stabilize
+    from stabilizer.sweep.cli import command as sweep
     from sysid.cli import command as sysid
     from sysid.kincal.cli import cli as kincal
 

@@ -1,9 +1,9 @@
-"""stabilizer.homography against OpenCV's own projection (an independent implementation)."""
+"""stabilizer.vision.homography against OpenCV's own projection (an independent implementation)."""
 
 import cv2
 import numpy as np
 
-from stabilizer.homography import apply_homography, plane_to_pixel_homography
+from stabilizer.vision.homography import apply_homography, plane_to_pixel_homography
 
 
 def test_pose_homography_matches_cv2_project_points():

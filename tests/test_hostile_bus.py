@@ -10,8 +10,9 @@ import termios
 import pytest
 
 from clikit import BadInput
-from stabilizer.dynamixel_backend import BusFault, DynamixelActuators, PortError
-from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, JointGoal
+from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
+from stabilizer.devices.dynamixel_bus import BusFault, DynamixelActuators, PortError
+from stabilizer.interfaces import JointGoal
 from tests.bus_util import BAUD, emulated_bus, torque_enables
 
 GOAL = JointGoal(START_PAN_RAD, START_EXT_MOTOR_RAD)

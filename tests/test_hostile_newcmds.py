@@ -17,9 +17,9 @@ K, X, E, W = "kincal", "stabilize-export", "errmodel", "stabilize-sweep"
 
 
 def _mains():
-    from stabilizer.errmodel_cli import main as errmodel
-    from stabilizer.export_cli import main as export
-    from stabilizer.sweep import main as sweep
+    from stabilizer.app.errmodel_cli import main as errmodel
+    from stabilizer.app.export_cli import main as export
+    from stabilizer.sweep.cli import main as sweep
     from sysid.kincal.cli import main as kincal
 
     return {K: kincal, X: export, E: errmodel, W: sweep}

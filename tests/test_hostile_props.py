@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from clikit import BadInput, InputFileError, read_columns
 from predict.base import load_predictor
 from predict.io import read_motion
-from stabilizer.session_meta import SessionError, SessionMeta
+from stabilizer.session.meta import SessionError, SessionMeta
 from sysid.model_file import check_model_dict
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True,

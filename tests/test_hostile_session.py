@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 from hostile_util import SESSION, snapshot
 
-from stabilizer.session_meta import SessionError, SessionMeta
-from stabilizer.session_reader import read_session
-from stabilizer.session_writer import SessionWriter, check_replaceable
+from stabilizer.session.meta import SessionError, SessionMeta
+from stabilizer.session.reader import read_session
+from stabilizer.session.writer import SessionWriter, check_replaceable
 
 BIN = Path(sys.executable).parent
 
@@ -129,8 +129,8 @@ def test_truncated_video_gives_no_ffmpeg_noise(tmp_path):
     video = sess / "video.mkv"
     with open(video, "r+b") as fh:
         fh.truncate(video.stat().st_size // 2)
-    code = ("from stabilizer.session_reader import read_session\n"
-            "from stabilizer.session_meta import SessionError\n"
+    code = ("from stabilizer.session.reader import read_session\n"
+            "from stabilizer.session.meta import SessionError\n"
             f"s = read_session({str(sess)!r})\n"
             "try:\n    sum(1 for _ in s.frames())\n"
             "except SessionError as e:\n    print(e)\n")

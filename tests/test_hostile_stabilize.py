@@ -99,7 +99,7 @@ def test_hostile_stabilize_case(case, inputs, capsys):
 
 
 def test_stabilize_help_names_the_console_scripts(capsys):
-    from stabilizer.cli import main
+    from stabilizer.app.stabilize_cli import main
 
     assert main(["--help"]) == 0
     text = capsys.readouterr().out

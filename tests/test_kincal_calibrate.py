@@ -5,14 +5,14 @@ import numpy as np
 import pytest
 
 from sysid.kincal import robots
-from sysid.kincal.calibrate import (
+from sysid.kincal.chain import fk, fk_frames
+from sysid.kincal.chain_fit import (
     CalibrationFailed,
     FitOptions,
     calibrate,
     errors_mm,
     rotation_residual_rad,
 )
-from sysid.kincal.chain import fk, fk_frames
 from sysid.kincal.data import DataError, load_ipa, split
 from sysid.kincal.synth import as_built, measure, random_joints
 
@@ -154,7 +154,7 @@ def test_real_series_b_calibration_beats_nominal(shared_data):
     poses = load_ipa(shared_data / SERIES_B)
     train, test = split(poses, "random:0.3", 0)
     cal = calibrate(robots.UR10, poses.take(train))
-    from sysid.kincal.calibrate import registered_chain
+    from sysid.kincal.chain_fit import registered_chain
     nom = registered_chain(robots.UR10, poses.take(train))
     e_nom = errors_mm(fk(nom, nom.nominal, poses.q[test]), poses.xyz_mm[test])["mean_mm"]
     e_cal = errors_mm(cal.predict(poses.q[test]), poses.xyz_mm[test])["mean_mm"]

@@ -95,8 +95,8 @@ def test_mdh_chain_jacobian_and_planar_two_link():
 
 
 def test_wearable_chain_matches_the_stabilizer_kinematics():
-    # an independent implementation of paper Table 1 (stabilizer.kinematics.fk_dh, metres)
-    from stabilizer.kinematics import fk_dh
+    # an independent implementation of paper Table 1 (stabilizer.arm.kinematics.fk_dh, metres)
+    from stabilizer.arm.kinematics import fk_dh
     chain = build_chain(robots.WEARABLE, base=False)
     rng = np.random.default_rng(2)
     for _ in range(5):

@@ -192,7 +192,7 @@ def test_orientation_and_harmonics_flags_refuse_what_they_cannot_do(capsys, data
 
 
 def test_gp_residual_above_its_size_limit_is_bad_input(capsys, data_csv, monkeypatch):
-    from sysid.kincal import forest
+    from sysid.kincal import residual_models as forest
     monkeypatch.setattr(forest, "GP_MAX_TRAIN", 100)  # the data file has 160 poses
     _bad(capsys, ["fit", data_csv, "--format", "csv", "--residual", "gp"],
          expect="offered up to 100")

@@ -32,8 +32,8 @@ def test_ipa_probe_orientation_is_intrinsic_xyz(shared_data):
     from scipy.spatial.transform import Rotation
 
     from sysid.kincal import robots
-    from sysid.kincal.calibrate import registered_chain, rotation_residual_rad, tool_alignment
     from sysid.kincal.chain import fk_frames
+    from sysid.kincal.chain_fit import registered_chain, rotation_residual_rad, tool_alignment
 
     d = load_ipa(shared_data / SERIES.format("D") / "measurements_iso_cubes.csv")
     assert d.rot.shape == (632, 3, 3)

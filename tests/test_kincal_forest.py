@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from sysid.kincal.data import PoseSet, grid_groups, leak_fraction, split
-from sysid.kincal.forest import (
+from sysid.kincal.residual_models import (
     FlatForest,
     fit_forest,
     format_seed001_table,
@@ -64,7 +64,7 @@ def _smooth_field(q):
 
 
 def test_gaussian_process_recovers_a_known_smooth_field_where_trees_step():
-    from sysid.kincal.forest import GP_SPEC
+    from sysid.kincal.residual_models import GP_SPEC
     rng = np.random.default_rng(3)
     q = rng.uniform(-2.5, 2.5, (320, 6))  # D-sized training set
     y = _smooth_field(q) + rng.normal(0, 0.01, (320, 3))
@@ -81,7 +81,7 @@ def test_gaussian_process_posterior_mean_is_scikit_learns_for_the_same_kernel():
     from sklearn.gaussian_process.kernels import RBF, WhiteKernel
     from sklearn.gaussian_process.kernels import ConstantKernel as C
 
-    from sysid.kincal.forest import GaussianProcessField, GPKernel, gp_features
+    from sysid.kincal.residual_models import GaussianProcessField, GPKernel, gp_features
     rng = np.random.default_rng(4)
     q = rng.uniform(-2, 2, (150, 6))
     y = _smooth_field(q) + rng.normal(0, 0.01, (150, 3))
@@ -102,7 +102,7 @@ def test_gaussian_process_posterior_mean_is_scikit_learns_for_the_same_kernel():
 
 
 def test_gaussian_process_is_offered_to_the_cross_validation_for_small_sets_only():
-    from sysid.kincal.forest import FOREST_CANDIDATES, GP_MAX_TRAIN, residual_candidates
+    from sysid.kincal.residual_models import FOREST_CANDIDATES, GP_MAX_TRAIN, residual_candidates
     assert residual_candidates(316)[-1].kind == "gp"
     assert residual_candidates(GP_MAX_TRAIN + 1) == FOREST_CANDIDATES
     assert residual_candidates(10, [True, False])[-1].revolute == (True, False)

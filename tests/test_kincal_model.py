@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from sysid.kincal import robots
-from sysid.kincal.calibrate import FitOptions, calibrate, errors_mm
 from sysid.kincal.chain import build_chain, compile_chain, fk, jacobians
+from sysid.kincal.chain_fit import FitOptions, calibrate, errors_mm
 from sysid.kincal.compensate import MAX_PASSES, compensate
 from sysid.kincal.data import PoseSet, grid_groups
-from sysid.kincal.forest import (
+from sysid.kincal.residual_models import (
     FOREST_CANDIDATES,
     FlatForest,
     ForestSpec,
@@ -157,7 +157,7 @@ def test_compensation_reaches_the_fixed_point_on_a_forest():
 
 def test_gaussian_process_residual_round_trips_through_the_calibration_file(tmp_path):
     from sysid.kincal import model_file
-    from sysid.kincal.forest import GaussianProcessField
+    from sysid.kincal.residual_models import GaussianProcessField
     robot = as_built(robots.UR10, 2, field_amplitude_mm=0.2)
     train = measure(robot, random_joints(300, 6, 7, span_rad=2.5), 0.02, 8)
     cal = calibrate(robots.UR10, train)

@@ -5,7 +5,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from sysid.kincal import propagate, robots
-from sysid.kincal.calibrate import calibrate
+from sysid.kincal.chain_fit import calibrate
 from sysid.kincal.synth import as_built, measure, random_joints
 
 
@@ -67,7 +67,7 @@ def test_sensitivity_ranks_the_group_that_carries_the_error():
 
 def test_linearised_jackknife_residual_equals_the_refit_one():
     # the leave-one-out distance of a pose: refit without it (independent truth) vs the hat
-    from sysid.kincal.calibrate import FitOptions
+    from sysid.kincal.chain_fit import FitOptions
     robot = as_built(robots.UR10, 4)
     poses = measure(robot, random_joints(60, 6, 5), 0.05, 6)
     opts = FitOptions(reject_outliers=False)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from stabilizer import kinematics as kin
+from stabilizer.arm import kinematics as kin
+from stabilizer.interfaces import JointGoal
 
 
 def test_ik_inverts_fk_over_the_workspace():
@@ -35,10 +36,10 @@ def test_rack_and_pinion_is_seven_cm_per_rad_and_spans_twelve_cm():
 
 
 def test_clamp_reports_out_of_range_goals():
-    inside, clamped = kin.clamp_goal(kin.JointGoal(1.0, 1.0))
-    assert not clamped and inside == kin.JointGoal(1.0, 1.0)
-    out, clamped = kin.clamp_goal(kin.JointGoal(4.0, -0.5))
-    assert clamped and out == kin.JointGoal(np.pi, 0.0)
+    inside, clamped = kin.clamp_goal(JointGoal(1.0, 1.0))
+    assert not clamped and inside == JointGoal(1.0, 1.0)
+    out, clamped = kin.clamp_goal(JointGoal(4.0, -0.5))
+    assert clamped and out == JointGoal(np.pi, 0.0)
 
 
 def test_wrap_angle_picks_the_branch_nearest_the_reference():

@@ -1,4 +1,4 @@
-"""Error-compensation data and CLI (stabilizer.error_model, `errmodel`): the session error is
+"""Error-compensation data and CLI (stabilizer.errmodel.model, `errmodel`): the session error is
 ee - FK(base, goal) at the frame times, the feed-forward API, the CLI's exit codes; and the
 learned motion predictors behind the Predictor interface and the predictor file."""
 
@@ -9,17 +9,17 @@ import sys
 import numpy as np
 import pytest
 
-from stabilizer.error_model import (
+from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, fk_planar, motor_to_reach
+from stabilizer.errmodel.model import (
     FEATURES,
     ErrorFeedforward,
     ErrorModel,
     session_arrays,
     validation_shrink,
 )
-from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, fk_planar, motor_to_reach
-from stabilizer.session_meta import SessionMeta
-from stabilizer.session_reader import read_session
-from stabilizer.session_writer import SessionWriter
+from stabilizer.session.meta import SessionMeta
+from stabilizer.session.reader import read_session
+from stabilizer.session.writer import SessionWriter
 
 RATE = 26.0
 
@@ -64,7 +64,7 @@ def sessions(tmp_path_factory):
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "stabilizer.errmodel_cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "stabilizer.app.errmodel_cli", *map(str, args)],
                           capture_output=True, text=True)
 
 
@@ -139,7 +139,7 @@ def test_learned_motion_predictor_file_round_trip(tmp_path):
     pytest.importorskip("torch")
     from predict import load_predictor, make_predictor
     from predict.analysis import stream_predictions
-    from stabilizer.predictors import read_predictor_file
+    from predict.io import read_predictor
 
     t = np.arange(400) / RATE
     xy = np.column_stack([0.05 * np.sin(1.3 * t), 0.03 * np.sin(0.7 * t + 1)])
@@ -149,7 +149,7 @@ def test_learned_motion_predictor_file_round_trip(tmp_path):
     pr = stream_predictions(p, t, xy, 2)
     path = tmp_path / "p.json"
     path.write_text(json.dumps(p.to_dict()))
-    q = read_predictor_file(path)
+    q = read_predictor(path)
     assert q.name == "mlp"
     np.testing.assert_array_equal(stream_predictions(q, t, xy, 2), pr)
     assert np.isnan(q.predict(q.max_horizon + 1)).all()
@@ -195,7 +195,7 @@ class _ConstantFeedforward:
 
 def test_loop_aims_at_target_plus_the_feedforward_correction():
     from predict.base import make_predictor
-    from stabilizer.loop import LoopConfig, run_loop
+    from stabilizer.control.loop import LoopConfig, run_loop
 
     world, ff = _StillWorld(12), _ConstantFeedforward([0.01, -0.005])
 
@@ -214,8 +214,8 @@ def test_loop_aims_at_target_plus_the_feedforward_correction():
 
 
 def test_loop_error_is_ee_minus_the_start_target(sessions):
-    from stabilizer.error_model import LOOP_FEATURES
-    from stabilizer.kinematics import start_end_effector
+    from stabilizer.arm.kinematics import start_end_effector
+    from stabilizer.errmodel.model import LOOP_FEATURES
 
     d, _ = sessions
     s = read_session(d / "s1")
@@ -232,13 +232,13 @@ def test_loop_error_is_ee_minus_the_start_target(sessions):
 
 
 def _stabilize(*args):
-    return subprocess.run([sys.executable, "-m", "stabilizer.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "stabilizer.app.stabilize_cli", *map(str, args)],
                           capture_output=True, text=True)
 
 
 def test_stabilize_error_model_records_checks_and_refuses(tmp_path):
-    from stabilizer.error_model import controller_label, recorded_controller
-    from stabilizer.predictors import PredictionOptions
+    from stabilizer.control.predictor_choice import PredictionOptions
+    from stabilizer.errmodel.model import controller_label, recorded_controller
 
     rec = tmp_path / "rec"
     r = _stabilize("--duration", 4, "--seed", 3, "--record", rec, "--json")
@@ -270,7 +270,7 @@ def test_stabilize_error_model_records_checks_and_refuses(tmp_path):
         assert r.returncode == 2 and r.stderr.count("\n") == 1, (args, r.stderr)
         assert all(w in r.stderr for w in words), (args, r.stderr)
     # The calibrated IK (--arm-calibration) is another controller: a nominal model is refused.
-    from stabilizer.error_model import ErrorModel, ErrorModelMismatch, loop_feedforward
+    from stabilizer.errmodel.model import ErrorModel, ErrorModelMismatch, loop_feedforward
 
     controller = dict(predict="ar", horizon_pan=2, horizon_ext=2, shaper="none",
                       gate=default.gate, demean=default.demean)
@@ -280,8 +280,8 @@ def test_stabilize_error_model_records_checks_and_refuses(tmp_path):
 
 
 def test_per_axis_horizons_and_the_servo_lead(sessions):
-    from stabilizer.error_model import servo_horizons, session_windows
-    from stabilizer.preview import ClosedLoopModel
+    from stabilizer.control.preview import ClosedLoopModel
+    from stabilizer.errmodel.model import servo_horizons, session_windows
 
     slow = ClosedLoopModel(1.0, 1.0, 0.10, 0.5, delay_s=0.05)  # group delay 0.1 s + 0.05 s
     fast = ClosedLoopModel(1.0, 1.0, 0.02, 0.5)

@@ -1,5 +1,5 @@
-"""The learned window models (predict.learned, torch): byte-identical for the same seed, and
-on a window problem with a known nonlinear answer (backlash + first-order lag) the
+"""The learned window models (predict.learned.torch_models, torch): byte-identical for the
+same seed, and on a window problem with a known nonlinear answer (backlash + first-order lag) the
 Transformer recovers >= 90 % of the explainable variance and beats the linear floor."""
 
 import numpy as np
@@ -7,14 +7,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from predict.window import (  # noqa: E402
-    WindowModel,
-    backlash_lag_problem,
-    chrono_split,
-    explained_variance,
-    fit_window_model,
-    windows,
-)
+from predict.learned.model_file import WindowModel, fit_window_model  # noqa: E402
+from predict.learned.windows import backlash_lag_problem, chrono_split, explained_variance, windows  # noqa: E402
 
 TINY = {"d_model": 16, "heads": 2, "layers": 1, "ff": 32, "mlp_hidden": (32,), "epochs": 3,
         "threads": 1}

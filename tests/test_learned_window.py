@@ -1,6 +1,7 @@
-"""Window regression core without torch (predict.window): windows, the linear floor, the
-model file and its feature check; the NIST UR5 reader on a synthetic fixture written in the
-data set's layout; torch stays out of every import of the project."""
+"""Window regression core without torch (predict.learned.windows, predict.learned.model_file):
+windows, the linear floor, the model file and its feature check; the NIST UR5 reader on a
+synthetic fixture written in the data set's layout; torch stays out of every import of the
+project."""
 
 import subprocess
 import sys
@@ -8,14 +9,15 @@ import sys
 import numpy as np
 import pytest
 
-from predict.nist import COLUMNS, format_line, pose_error, read_nist, seed_dataset, ur5_fk
-from predict.window import (
-    FeatureMismatch,
-    WindowModel,
-    chrono_split,
-    fit_linear,
-    mae_table,
-    windows,
+from predict.learned.model_file import WindowModel, fit_linear
+from predict.learned.windows import FeatureMismatch, chrono_split, mae_table, windows
+from stabilizer.errmodel.nist_log import (
+    COLUMNS,
+    format_line,
+    pose_error,
+    read_nist,
+    seed_dataset,
+    ur5_fk,
 )
 
 
@@ -108,11 +110,11 @@ def test_nist_malformed_line_reported_with_number(tmp_path):
     lines = (tmp_path / "bad.csv").read_text().splitlines()
     lines[6] = lines[6].rsplit("[", 1)[0]  # line 7 loses its last group
     (tmp_path / "bad.csv").write_text("\n".join(lines) + "\n")
-    from predict.nist import NistFormatError
+    from stabilizer.errmodel.nist_log import NistFormatError
 
     with pytest.raises(NistFormatError, match=r"bad\.csv:7: .*11 group"):
         read_nist(tmp_path / "bad.csv")
-    r = subprocess.run([sys.executable, "-m", "stabilizer.errmodel_cli", "nist",
+    r = subprocess.run([sys.executable, "-m", "stabilizer.app.errmodel_cli", "nist",
                         str(tmp_path / "bad.csv"), "--model", "linear"],
                        capture_output=True, text=True)
     assert r.returncode == 2
@@ -134,8 +136,8 @@ def test_ur5_fk_home_and_pose_error():
 
 
 def test_torch_not_imported_by_the_project_or_method_all():
-    code = ("import sys; import predict, predict.cli, predict.window, stabilizer.errmodel_cli, "
-            "stabilizer.error_model, predict.learned_predictor; "
+    code = ("import sys; import predict, predict.cli, predict.learned.model_file, "
+            "stabilizer.app.errmodel_cli, stabilizer.errmodel.model, predict.learned_predictor; "
             "print('torch' in sys.modules)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip() == "False", r.stderr
@@ -165,7 +167,7 @@ def test_learned_method_without_torch_is_one_line_exit_2(tmp_path):
 
 def test_errmodel_nist_one_command_on_the_fixture(tmp_path):
     _fixture(tmp_path / "a.csv", n=400, degrees=True)
-    r = subprocess.run([sys.executable, "-m", "stabilizer.errmodel_cli", "nist",
+    r = subprocess.run([sys.executable, "-m", "stabilizer.app.errmodel_cli", "nist",
                         str(tmp_path / "a.csv"), "--model", "linear", "--width", "10", "--json",
                         "--save", str(tmp_path / "m.json")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
@@ -175,7 +177,7 @@ def test_errmodel_nist_one_command_on_the_fixture(tmp_path):
     assert d["features"][0] == "q_target_1" and len(d["features"]) == 36
     assert set(d["models"]["linear"]["table"]) == {"dx", "dy", "dz", "drx", "dry", "drz", "mean"}
     assert "joint angles in deg" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "stabilizer.errmodel_cli", "nist-eval",
+    r = subprocess.run([sys.executable, "-m", "stabilizer.app.errmodel_cli", "nist-eval",
                         str(tmp_path / "m.json"), str(tmp_path / "a.csv")],
                        capture_output=True, text=True)
     assert r.returncode == 0 and "drz" in r.stdout, r.stderr

@@ -18,16 +18,16 @@ from mcap.reader import make_reader
 from mcap.writer import Writer as RawWriter
 from mcap_protobuf.decoder import DecoderFactory
 
-from stabilizer import mcap_export
-from stabilizer import mcap_layout as L
-from stabilizer.export_cli import main
-from stabilizer.mcap_export import export_session
-from stabilizer.mcap_import import McapSession, open_session, read_mcap_session
-from stabilizer.metrics import table4
-from stabilizer.replay import recorded_errors, track_session
-from stabilizer.session_meta import SessionError
-from stabilizer.session_reader import read_session
-from stabilizer.tracker import detect_tags, make_detector
+from stabilizer.app.export_cli import main
+from stabilizer.control.metrics import table4
+from stabilizer.session import mcap_export
+from stabilizer.session import mcap_layout as L
+from stabilizer.session.mcap_export import export_session
+from stabilizer.session.mcap_import import McapSession, open_session, read_mcap_session
+from stabilizer.session.meta import SessionError
+from stabilizer.session.reader import read_session
+from stabilizer.session.tag_track import recorded_errors, track_session
+from stabilizer.vision.tracker import detect_tags, make_detector
 
 SESSION = Path(__file__).resolve().parents[1] / "recordings" / "sim_ext_step_camera"
 
@@ -158,7 +158,7 @@ def test_tracking_and_evaluate_equal_the_directory(exported, capsys):
     assert np.array_equal(a.base_xy_m, b.base_xy_m, equal_nan=True)
     assert np.array_equal(a.ee_xy_m, b.ee_xy_m, equal_nan=True)
     assert a.seen_ids == b.seen_ids
-    from stabilizer.cli import main as stabilize
+    from stabilizer.app.stabilize_cli import main as stabilize
     assert stabilize(["--replay", str(SESSION), "--evaluate", "--json"]) == 0
     directory = json.loads(capsys.readouterr().out)
     imported = table4(recorded_errors(b))
@@ -173,7 +173,7 @@ def test_tracking_and_evaluate_equal_the_directory(exported, capsys):
 
 def test_replay_of_the_mcap_drives_the_arm_like_the_directory(exported, capsys):
     _, path, _ = exported
-    from stabilizer.cli import main as stabilize
+    from stabilizer.app.stabilize_cli import main as stabilize
 
     runs = []
     for source in (SESSION, path):
@@ -280,7 +280,7 @@ def test_failure_while_writing_leaves_nothing(capsys, tmp_path, monkeypatch):
 
 
 def test_loop_log_adds_predictions_goals_and_errors(capsys, tmp_path):
-    from stabilizer.cli import main as stabilize
+    from stabilizer.app.stabilize_cli import main as stabilize
     rec, log = tmp_path / "rec", tmp_path / "log.csv"
     assert stabilize(["--duration", "1", "--record", str(rec), "--log", str(log)]) == 0
     capsys.readouterr()

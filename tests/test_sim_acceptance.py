@@ -6,13 +6,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from predict.motion import motion_from_spec
 from sim.backend import SimConfig, make_sim
 from sim.cli import main
-from sim.motion import motion_from_spec
 from sim.runs import record_session, run_step
-from stabilizer.homography import apply_homography
-from stabilizer.session_reader import read_session
-from stabilizer.tracker import SafeDetector
+from stabilizer.session.reader import read_session
+from stabilizer.vision.homography import apply_homography
+from stabilizer.vision.tracker import SafeDetector
 
 RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"
 

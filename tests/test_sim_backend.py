@@ -7,12 +7,12 @@ import control
 import numpy as np
 import pytest
 
+from predict.motion import series_motion
 from sim.backend import SimConfig, make_sim
 from sim.dynamixel import MX64
-from sim.motion import series_motion
 from sim.runs import run_step
-from stabilizer.interfaces import Actuators, FrameSource
-from stabilizer.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD, JointGoal
+from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
+from stabilizer.interfaces import Actuators, FrameSource, JointGoal
 
 TABLE2 = {"pan": (0.133, 0.539, 10.79, 0.293), "extension": (0.294, 0.489, 0.487, 0.650)}
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from sim.camera import PinholeCamera, TagRenderer, canonical_tag36h11
-from stabilizer.homography import apply_homography
-from stabilizer.tracker import SafeDetector
+from stabilizer.vision.homography import apply_homography
+from stabilizer.vision.tracker import SafeDetector
 
 
 @pytest.fixture(scope="module")

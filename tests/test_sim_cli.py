@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from sim.cli import main
-from stabilizer.csv_table import read_csv
-from stabilizer.session_reader import read_session
+from stabilizer.session.csv_table import read_csv
+from stabilizer.session.reader import read_session
 
 
 def run(capsys, *args):

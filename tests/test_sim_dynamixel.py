@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sim.dynamixel import MX28, MX64, ControlTableError, SimDynamixel
-from stabilizer.dynamixel_table import ERR_OVERHEATING, ERR_OVERLOAD, RAD_PER_TICK
+from stabilizer.dynamixel.control_table import ERR_OVERHEATING, ERR_OVERLOAD, RAD_PER_TICK
 from sysid import paper
 
 TABLE2 = {"MX-64": (0.133, 0.539, 10.79, 0.293), "MX-28": (0.294, 0.489, 0.487, 0.650)}

@@ -5,14 +5,14 @@ import pytest
 from statsmodels.regression.linear_model import yule_walker
 from statsmodels.tsa.arima_process import ArmaProcess
 
-from predict.paper import TABLE3, simulate_ar
-from sim.motion import (
+from predict.motion import (
     MotionError,
     ar_motion,
     motion_from_spec,
     series_motion,
     sines_motion,
 )
+from predict.paper import TABLE3, simulate_ar
 
 
 @pytest.mark.parametrize("axis, std_m", [("x", 0.084), ("y", 0.066)])

@@ -6,11 +6,11 @@ import cv2
 import numpy as np
 import pytest
 
-from stabilizer.csv_table import format_csv
-from stabilizer.homography import apply_homography
-from stabilizer.session_meta import SessionError, SessionMeta
-from stabilizer.session_reader import read_session
-from stabilizer.session_writer import SessionWriter
+from stabilizer.session.csv_table import format_csv
+from stabilizer.session.meta import SessionError, SessionMeta
+from stabilizer.session.reader import read_session
+from stabilizer.session.writer import SessionWriter
+from stabilizer.vision.homography import apply_homography
 
 
 def _meta(**kw) -> SessionMeta:

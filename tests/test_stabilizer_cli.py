@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from stabilizer_scene import write_session
 
-from stabilizer.cli import main
+from stabilizer.app.stabilize_cli import main
 
 
 @pytest.fixture(scope="module")

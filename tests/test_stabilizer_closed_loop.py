@@ -11,8 +11,8 @@ import pytest
 
 pytest.importorskip("sim.backend", reason="sim.backend (branch sim) not merged yet")
 
-from stabilizer import kinematics as kin  # noqa: E402
-from stabilizer.cli import main  # noqa: E402
+from stabilizer.app.stabilize_cli import main  # noqa: E402
+from stabilizer.arm import kinematics as kin  # noqa: E402
 
 
 def run_json(capsys, *args):

@@ -18,13 +18,13 @@ pytest.importorskip("sim.backend", reason="sim.backend (branch sim) not merged y
 from predict.base import make_predictor  # noqa: E402
 from predict.gate import GatedPredictor  # noqa: E402
 from predict.io import write_motion_csv  # noqa: E402
-from stabilizer.backends import BackendOptions, make_backend, training_series  # noqa: E402
-from stabilizer.cli import main  # noqa: E402
-from stabilizer.loop import Horizon, LoopConfig, run_loop  # noqa: E402
-from stabilizer.metrics import table4  # noqa: E402
-from stabilizer.mpc import MPCShaper  # noqa: E402
-from stabilizer.predictors import PredictionOptions, build_predictor  # noqa: E402
-from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper  # noqa: E402
+from stabilizer.app.backends import BackendOptions, make_backend, training_series  # noqa: E402
+from stabilizer.app.stabilize_cli import main  # noqa: E402
+from stabilizer.control.loop import Horizon, LoopConfig, run_loop  # noqa: E402
+from stabilizer.control.metrics import table4  # noqa: E402
+from stabilizer.control.mpc import MPCShaper  # noqa: E402
+from stabilizer.control.predictor_choice import PredictionOptions, build_predictor  # noqa: E402
+from stabilizer.control.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 26.0

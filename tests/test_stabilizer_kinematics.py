@@ -8,7 +8,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from stabilizer import kinematics as kin
+from stabilizer.arm import kinematics as kin
+from stabilizer.interfaces import JointGoal
 
 coord = st.floats(-0.5, 0.5, allow_nan=False)
 
@@ -50,8 +51,8 @@ def test_start_pose_and_goal_for_start_is_centred():
 
 def test_clamping_counts_only_out_of_range_goals():
     lo, hi = kin.EXT_MOTOR_RANGE_RAD
-    goals = [kin.JointGoal(1.0, hi + 0.3), kin.JointGoal(1.0, lo - 0.1),
-             kin.JointGoal(4.0, 1.0), kin.JointGoal(1.0, 1.0)]
+    goals = [JointGoal(1.0, hi + 0.3), JointGoal(1.0, lo - 0.1),
+             JointGoal(4.0, 1.0), JointGoal(1.0, 1.0)]
     results = [kin.clamp_goal(g) for g in goals]
     assert [c for _, c in results] == [True, True, True, False]
     assert results[0][0].ext_motor_rad == hi and results[1][0].ext_motor_rad == lo

@@ -10,10 +10,10 @@ import io
 import numpy as np
 import pytest
 
-from stabilizer import kinematics as kin
-from stabilizer.interfaces import Frame, JointState, Observation
-from stabilizer.loop import LOG_COLUMNS, Horizon, LoopConfig, run_loop
-from stabilizer.metrics import table4
+from stabilizer.arm import kinematics as kin
+from stabilizer.control.loop import LOG_COLUMNS, Horizon, LoopConfig, run_loop
+from stabilizer.control.metrics import table4
+from stabilizer.interfaces import Frame, JointGoal, JointState, Observation
 
 DT = 1 / 26
 
@@ -29,7 +29,7 @@ class World:
     def __init__(self, n, gain=1.0, drop=None, base=base_motion):
         self.n, self.gain, self.drop, self.base = n, gain, drop or (lambda i: False), base
         self.pan, self.ext = kin.START_PAN_RAD, kin.START_EXT_MOTOR_RAD
-        self.goal = kin.JointGoal(self.pan, self.ext)
+        self.goal = JointGoal(self.pan, self.ext)
         self.sent = []
 
     def frames(self):

@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD
-from stabilizer.loop import LOG_COLUMNS
-from stabilizer.metrics import (
+from stabilizer.app.plots import confidence_ellipse, plot_runs
+from stabilizer.arm.kinematics import EXT_MOTOR_RANGE_RAD
+from stabilizer.control.loop import LOG_COLUMNS
+from stabilizer.control.metrics import (
     extension_saturated,
     gap_closed_pct,
     reach_floor,
     reduction_pct,
     table4,
 )
-from stabilizer.plots import confidence_ellipse, plot_runs
 
 
 def test_table4_by_hand_and_missing_samples_skipped():

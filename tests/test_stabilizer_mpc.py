@@ -7,10 +7,10 @@ import control
 import numpy as np
 import pytest
 
-from stabilizer.kinematics import EXT_MOTOR_RANGE_RAD, START_EXT_MOTOR_RAD, START_PAN_RAD
-from stabilizer.loop import Horizon
-from stabilizer.mpc import JointMPC, MPCShaper, prediction_matrices
-from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper
+from stabilizer.arm.kinematics import EXT_MOTOR_RANGE_RAD, START_EXT_MOTOR_RAD, START_PAN_RAD
+from stabilizer.control.loop import Horizon
+from stabilizer.control.mpc import JointMPC, MPCShaper, prediction_matrices
+from stabilizer.control.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper
 
 
 @pytest.mark.parametrize("model", [PAN_MODEL, EXT_MODEL])
@@ -65,7 +65,7 @@ def test_a_reference_beyond_the_limit_pins_the_goal_at_the_limit():
 
 
 def test_shaper_on_a_standing_base_holds_the_start_pose():
-    from stabilizer.kinematics import start_end_effector
+    from stabilizer.arm.kinematics import start_end_effector
     base = np.array([0.01, -0.02])
     target = start_end_effector(base)
     shaper = MPCShaper(PAN_MODEL, EXT_MODEL, 1 / 26)
@@ -78,10 +78,10 @@ def test_shaper_on_a_standing_base_holds_the_start_pose():
 def test_closed_loop_with_the_oracle_beats_the_inverse_preview():
     """On the simulator with the true future base, MPC goals leave less error than the
     second-order model inversion (seeded, ideal camera, 30 s)."""
-    from stabilizer.backends import BackendOptions, make_backend
-    from stabilizer.loop import LoopConfig, run_loop
-    from stabilizer.metrics import table4
-    from stabilizer.predictors import OraclePredictor
+    from stabilizer.app.backends import BackendOptions, make_backend
+    from stabilizer.control.loop import LoopConfig, run_loop
+    from stabilizer.control.metrics import table4
+    from stabilizer.control.predictor_choice import OraclePredictor
 
     means = {}
     for name in ("preview", "mpc"):

@@ -7,9 +7,15 @@ import control
 import numpy as np
 import pytest
 
-from stabilizer.kinematics import START_PAN_RAD, start_end_effector
-from stabilizer.loop import Horizon
-from stabilizer.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper, inverse_goal, servo_model
+from stabilizer.arm.kinematics import START_PAN_RAD, start_end_effector
+from stabilizer.control.loop import Horizon
+from stabilizer.control.preview import (
+    EXT_MODEL,
+    PAN_MODEL,
+    LagAwareShaper,
+    inverse_goal,
+    servo_model,
+)
 from sysid.model_file import ModelFileError, model_file_from_dict
 
 
@@ -51,5 +57,5 @@ def test_shaper_on_a_standing_base_is_plain_ik():
     shaper = LagAwareShaper(PAN_MODEL, EXT_MODEL, 1 / 26)
     goal = shaper.shape(lambda k: base, target, START_PAN_RAD, Horizon(2, 4))
     assert goal.pan_rad == pytest.approx(START_PAN_RAD)
-    from stabilizer.kinematics import START_EXT_MOTOR_RAD
+    from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD
     assert goal.ext_motor_rad == pytest.approx(START_EXT_MOTOR_RAD)

@@ -13,10 +13,10 @@ from predict.base import make_predictor
 from predict.paper import PAPER_RATE_HZ, simulate_table3
 from sim.backend import SimConfig
 from sim.runs import record_session
-from stabilizer.cli import main
-from stabilizer.loop import LOG_COLUMNS
-from stabilizer.predictors import PredictorChoiceError, check_rate
-from stabilizer.session_reader import read_session
+from stabilizer.app.stabilize_cli import main
+from stabilizer.control.loop import LOG_COLUMNS
+from stabilizer.control.predictor_choice import PredictorChoiceError, check_rate
+from stabilizer.session.reader import read_session
 from sysid.model_file import model_file_from_dict
 from sysid.paper import DOF3_DEN, TABLE2, TAU_D_S
 from sysid.stepinfo import horizon_steps

@@ -12,7 +12,7 @@ import pytest
 from stabilizer_scene import TAG_SIZE_M, K, camera_pose, plane_to_pixel_h, render
 
 from stabilizer.interfaces import Frame
-from stabilizer.tracker import (
+from stabilizer.vision.tracker import (
     LIBRARY_TO_OPENCV_PX,
     AprilTagTracker,
     CameraPosePlane,

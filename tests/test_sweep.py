@@ -17,9 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from stabilizer import cli, sweep
-from stabilizer import sweep_grid as grid
-from stabilizer.sweep_table import ResultsTable, summarise
+from stabilizer.app import stabilize_cli as cli
+from stabilizer.sweep import cli as sweep
+from stabilizer.sweep import grid
+from stabilizer.sweep.table import ResultsTable, summarise
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent

@@ -26,8 +26,8 @@ from clikit import (
     write_atomic,
 )
 from sysid.kincal import model_file, propagate
-from sysid.kincal.calibrate import FitOptions, calibrate, errors_mm, registered_chain
 from sysid.kincal.chain import compile_chain, fk
+from sysid.kincal.chain_fit import FitOptions, calibrate, errors_mm, registered_chain
 from sysid.kincal.compensate import compensate
 from sysid.kincal.data import (
     DataError,
@@ -174,7 +174,7 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     _checked(poses, table, "DATA")
     train_set, test_set = _train_test(poses, test_files, split_spec, fmt, table, seed, warnings)
     if residual == "gp":
-        from sysid.kincal.forest import GP_MAX_TRAIN  # scikit-learn only when asked for
+        from sysid.kincal.residual_models import GP_MAX_TRAIN  # scikit-learn only when asked for
         if len(train_set) > GP_MAX_TRAIN:
             raise BadInput(f"--residual gp: {len(train_set)} training poses; the Gaussian "
                            f"process is offered up to {GP_MAX_TRAIN} (use forest)")
@@ -203,7 +203,7 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
     res_data = None
     pred_comp = None
     if residual != "none":
-        from sysid.kincal import forest as fm  # scikit-learn when needed
+        from sysid.kincal import residual_models as fm  # scikit-learn when needed
         res = train_set.xyz_mm[keep] - cal.predict(train_set.q[keep])
         if smooth is not None:
             res = res - smooth.predict(train_set.q[keep])

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from clikit import InputFileError
-from sysid.kincal.calibrate import Calibration, FitOptions
 from sysid.kincal.chain import build_chain
+from sysid.kincal.chain_fit import Calibration, FitOptions
 from sysid.kincal.robots import RobotFileError, table_from_dict, table_to_dict
 from sysid.kincal.smooth import SmoothField
 
@@ -40,7 +40,7 @@ class ResidualData:
 
     def spec(self):
         """The forest.ForestSpec of this residual model."""
-        from sysid.kincal.forest import ForestSpec
+        from sysid.kincal.residual_models import ForestSpec
         return ForestSpec(self.kind, self.max_features, self.revolute)
 
 
@@ -63,7 +63,10 @@ class CalFile:
         if self.residual is None:
             return None
         if self._forest is None:
-            from sysid.kincal.forest import GaussianProcessField, fit_forest  # scikit-learn
+            from sysid.kincal.residual_models import (  # scikit-learn
+                GaussianProcessField,
+                fit_forest,
+            )
             r = self.residual
             if r.kind == "gp":
                 self._forest = GaussianProcessField(r.seed, r.revolute, r.kernels).fit(
@@ -76,7 +79,7 @@ class CalFile:
         """The residual model in its fast single-target form (flat arrays for a forest, the
         Gaussian process as it is), or None."""
         if self._flat is None and self.forest() is not None:
-            from sysid.kincal.forest import FlatForest, GaussianProcessField
+            from sysid.kincal.residual_models import FlatForest, GaussianProcessField
             model = self.forest()
             self._flat = (model if isinstance(model, GaussianProcessField)
                           else FlatForest.from_sklearn(model))
@@ -157,7 +160,7 @@ def _gp_kernels(f: CalFile) -> list | None:
 
 
 def _kernels_from(items) -> tuple | None:
-    from sysid.kincal.forest import GPKernel
+    from sysid.kincal.residual_models import GPKernel
     if items is None:
         return None
     return tuple(GPKernel(float(k["amplitude"]), tuple(float(v) for v in k["length_scales"]),

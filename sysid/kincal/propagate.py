@@ -10,8 +10,8 @@ from scipy.stats import chi2, norm
 from scipy.stats import f as f_dist
 from scipy.stats import t as t_dist
 
-from sysid.kincal.calibrate import Calibration
 from sysid.kincal.chain import GROUPS, base_frame, fk, gravity_torques, jacobians
+from sysid.kincal.chain_fit import Calibration
 
 MC_DRAWS = 10_000
 """Seed 002 §4.2: 10,000 Monte Carlo parameter sets."""

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sysid.kincal.calibrate import CalibrationFailed, FitOptions, calibrate
 from sysid.kincal.chain import RobotTable
+from sysid.kincal.chain_fit import CalibrationFailed, FitOptions, calibrate
 from sysid.kincal.data import DataError, PoseSet
 
 N_FOLDS = 3

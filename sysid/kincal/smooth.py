@@ -11,8 +11,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sysid.kincal.calibrate import Calibration, FitOptions, calibrate
 from sysid.kincal.chain import RobotTable
+from sysid.kincal.chain_fit import Calibration, FitOptions, calibrate
 from sysid.kincal.data import PoseSet
 
 ORDERS = 2

@@ -1,0 +1,378 @@
+"""`errmodel`: train and evaluate error-compensation models (seed 000, docs/reference.md §9).
+
+    errmodel train SESSION... [--model linear|mlp|transformer|all] [--horizon 2] [--save F]
+    errmodel eval MODEL SESSION...        (Tables 1-2 on held-out sessions)
+    errmodel nist LOG... [--model ...]    (the seed's own set-up on NIST UR5 logs)
+    errmodel nist-eval MODEL LOG...
+
+`train` and `nist` split the windows chronologically 70/15/15 and report the Tables 1-2
+layout (per-axis MAE before = the error's own MAE, after compensation, % improvement) on
+the test part. torch is needed for mlp and transformer only (the `learned` extra).
+Exit codes: 0 ok, 2 bad input, 3 a fit that failed its checks (diverged, non-finite).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+import numpy as np
+
+import clikit
+from clikit import BadInput, FailedCheck
+from predict.learned.model_file import WindowModel, fit_window_model
+from predict.learned.windows import (
+    KINDS,
+    FeatureMismatch,
+    LearnedUnavailable,
+    chrono_split,
+    mae_table,
+    windows,
+)
+from stabilizer.errmodel.model import (
+    ERRORS,
+    PURPOSE,
+    TARGETS,
+    WIDTH,
+    ErrorModel,
+    SessionDataError,
+    features_for,
+    recorded_controller,
+    servo_horizons,
+    session_windows,
+    validation_shrink,
+)
+from stabilizer.errmodel.nist_log import (
+    POSE_ERROR,
+    SEED_FEATURES,
+    SEED_WIDTH,
+    NistFormatError,
+    read_nist,
+    seed_dataset,
+)
+from stabilizer.session.meta import SessionError
+from stabilizer.session.reader import read_session
+
+PROG = "errmodel"
+NIST_PURPOSE = "nist-pose-error"
+
+
+class HorizonsType(click.ParamType):
+    """`K`, `K_DX,K_DY` (frames >= 0; a pair per axis) or `servo`."""
+
+    name = "horizon"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, tuple) or value == "servo":
+            return value
+        try:
+            parts = tuple(int(p) for p in str(value).split(","))
+        except ValueError:
+            self.fail(f"must be K, K_DX,K_DY or servo, got {value!r}", param, ctx)
+        if len(parts) not in (1, 2) or min(parts) < 0:
+            self.fail(f"must be frames >= 0 (K or K_DX,K_DY), got {value!r}", param, ctx)
+        return (parts[0], parts[-1])
+
+
+def _progress_bar(kind: str):
+    """A tqdm bar over epochs on stderr when it is a terminal; (callback, close)."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=None, desc=f"{kind} epochs", unit="epoch", file=sys.stderr,
+               disable=not sys.stderr.isatty())
+
+    def cb(epoch: int, total: int, val: float) -> None:
+        bar.total = total
+        bar.update(1)
+        bar.set_postfix(val_mse=f"{val:.4g}")
+
+    return cb, bar.close
+
+
+def _fit(kind, X, Y, features, targets, horizon, seed, config, meta) -> WindowModel:
+    cb, close = _progress_bar(kind)
+    try:
+        m = fit_window_model(kind, X, Y, features, targets, horizon, seed, config, cb, meta)
+    except LearnedUnavailable as exc:
+        raise BadInput(str(exc)) from None
+    except ValueError as exc:
+        if "diverged" in str(exc):
+            raise FailedCheck(str(exc)) from None
+        raise BadInput(str(exc)) from None
+    finally:
+        close()
+    return m
+
+
+def _report(name: str, table: dict, units: str) -> list[str]:
+    L = [f"[{name}]   MAE ({units})        before        after   improvement"]
+    for ax, r in table.items():
+        L.append(f"  {ax:6s}              {r['before']:12.4e} {r['after']:12.4e}   "
+                 f"{r['improvement_pct']:+7.2f} %")
+    return L
+
+
+def _check_finite(pred: np.ndarray, kind: str) -> None:
+    if not np.isfinite(pred).all():
+        raise FailedCheck(f"{kind}: non-finite predictions")
+
+
+def _plot(path: Path, y: np.ndarray, preds: dict, targets) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(targets), 1, figsize=(9, 2.2 * len(targets)), sharex=True)
+    axes = np.atleast_1d(axes)
+    for j, ax in enumerate(axes):
+        ax.plot(y[:, j], "k", lw=1, label="error (before)")
+        for name, p in preds.items():
+            ax.plot(y[:, j] - p[:, j], lw=0.8, label=f"after {name}")
+        ax.set_ylabel(targets[j])
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("test window")
+    fig.tight_layout()
+    clikit.save_png(fig, path, 110)
+    plt.close(fig)
+
+
+def _sessions(paths) -> list:
+    try:
+        return [read_session(Path(p)) for p in paths]
+    except SessionError as exc:
+        raise BadInput(str(exc)) from None
+
+
+def _loop_meta(sessions) -> dict:
+    """The camera rate (Hz) and recorded controller the sessions share (BadInput otherwise)."""
+    rates = sorted({float(s.meta.nominal_rate_hz) for s in sessions})
+    if len(rates) > 1:
+        raise BadInput(f"sessions at different camera rates {rates} Hz; the horizon is in frames")
+    ctrl = {recorded_controller(s.meta.notes) for s in sessions}
+    if len(ctrl) > 1:
+        raise BadInput("sessions recorded under different controllers: "
+                       + "; ".join(sorted(str(c) for c in ctrl)))
+    return {"rate_hz": rates[0], "controller": ctrl.pop()}
+
+
+def _train_and_report(X, Y, features, targets, horizon, kinds, seed, config, meta, save, plot,
+                      as_json, units, extra: dict) -> None:
+    if len(X) < 20:
+        raise BadInput(f"{len(X)} complete windows; need at least 20")
+    _, _, te = chrono_split(len(X), tuple(config.get("split", (0.7, 0.15, 0.15))))
+    out = {**extra, "n_windows": len(X), "n_test": te.stop - te.start, "horizon": horizon,
+           "width": X.shape[1], "features": list(features), "seed": seed, "models": {}}
+    preds, fitted = {}, {}
+    for kind in kinds:
+        m = _fit(kind, X, Y, features, targets, horizon, seed, config, meta)
+        p = m.predict(X[te])
+        _check_finite(p, kind)
+        preds[kind], fitted[kind] = p, m
+        out["models"][kind] = {"table": mae_table(Y[te], p, targets), "training": m.training}
+        if meta.get("purpose") == PURPOSE:  # the feedforward's shrink, from validation only
+            _, va, _ = chrono_split(len(X), tuple(config.get("split", (0.7, 0.15, 0.15))))
+            m.meta["shrink"] = [float(g) for g in validation_shrink(Y[va], m.predict(X[va]))]
+            out["models"][kind]["shrink"] = m.meta["shrink"]
+    if save:
+        clikit.write_atomic(save, fitted[kinds[0]].dumps())
+        out["saved"] = str(save)
+    if plot:
+        _plot(plot, Y[te], preds, targets)
+    _emit(out, as_json, units)
+
+
+def _emit(out: dict, as_json: bool, units: str) -> None:
+    if as_json:
+        click.echo(json.dumps(clikit.json_ready(out)))
+        return
+    L = [f"{out['n_windows']} windows of {out['width']} steps x {len(out['features'])} "
+         f"features, horizon {out['horizon']}; scored on {out['n_test']} test windows"]
+    for kind, r in out["models"].items():
+        L += _report(kind, r["table"], units)
+        t = r.get("training") or {}
+        if "epochs_run" in t:
+            L.append(f"  epochs {t['epochs_run']} (best {t['best_epoch']})")
+    if "saved" in out:
+        L.append(f"saved {out['saved']}")
+    click.echo("\n".join(L))
+
+
+def _outputs_and_kinds(save, plot, force, model: str) -> tuple[Path | None, Path | None,
+                                                              list[str]]:
+    """Checked --save and --plot paths and the model kinds to fit (one when saving)."""
+    save = clikit.check_output(save, force, "--save")
+    plot = clikit.check_output(plot, force, "--plot")
+    kinds = list(KINDS) if model == "all" else [model]
+    if save and len(kinds) > 1:
+        raise BadInput("--save needs one --model (linear, mlp or transformer), not all")
+    return save, plot, kinds
+
+
+def _config(epochs, threads) -> dict:
+    return {"epochs": epochs, "threads": threads}
+
+
+def _load_model(path: Path, purpose: str) -> WindowModel:
+    try:
+        m = WindowModel.loads(Path(path).read_text())
+    except OSError as exc:
+        raise BadInput(f"cannot read {path}: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise BadInput(f"{path}: {exc}") from None
+    if m.meta.get("purpose") != purpose:
+        raise BadInput(f"{path}: a {m.meta.get('purpose')!r} model, not {purpose!r}")
+    return m
+
+
+def _eval(m: WindowModel, X, Y, features, targets, as_json, plot, units, extra) -> None:
+    try:
+        m.check_features(features, X.shape[1])
+        p = m.predict(X)
+    except (FeatureMismatch, LearnedUnavailable) as exc:
+        raise BadInput(str(exc)) from None
+    _check_finite(p, m.kind)
+    if plot:
+        _plot(plot, Y, {m.kind: p}, targets)
+    _emit({**extra, "n_windows": len(X), "n_test": len(X), "horizon": m.horizon,
+           "width": m.width, "features": list(features),
+           "models": {m.kind: {"table": mae_table(Y, p, targets)}}}, as_json, units)
+
+
+_common = [
+    click.option("--model", "model", type=click.Choice([*KINDS, "all"]), default="all",
+                 show_default=True, help="Window model; 'all' compares linear, mlp, transformer."),
+    click.option("--epochs", type=clikit.POSITIVE_INT, default=100, show_default=True,
+                 help="Largest number of epochs (mlp, transformer; seed 000: 100)."),
+    click.option("--threads", type=clikit.POSITIVE_INT, default=1, show_default=True,
+                 help="torch threads (results are reproducible for a fixed count)."),
+    clikit.seed_option(0),
+    click.option("--save", type=click.Path(path_type=Path), help="Write the model file."),
+    click.option("--plot", type=click.Path(path_type=Path),
+                 help="PNG: test error before and after compensation."),
+    clikit.json_option,
+    clikit.force_option,
+]
+_eval_options = [
+    click.option("--plot", type=click.Path(path_type=Path), help="PNG: before and after."),
+    clikit.json_option,
+    clikit.force_option,
+]
+
+
+def _with(options):
+    def deco(f):
+        for o in reversed(options):
+            f = o(f)
+        return f
+    return deco
+
+
+@click.group(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG))
+def cli():
+    """Train and evaluate window models of the arm's end-effector error (seed 000)."""
+
+
+@cli.command("train", epilog=clikit.epilog(PROG))
+@click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--horizon", "-k", type=HorizonsType(), default="2", show_default=True,
+              help="Frames ahead: K, K_DX,K_DY per axis, or servo (the loop error's "
+                   "principled lead, stabilizer.errmodel.model.servo_horizons, at the sessions' "
+                   "camera rate)")
+@click.option("--width", type=clikit.POSITIVE_INT, default=WIDTH, show_default=True,
+              help="Window length (frames).")
+@click.option("--error", type=click.Choice(ERRORS), default="tracking", show_default=True,
+              help="tracking: ee - FK(base, goal) (seed 000's label); loop: ee - target, the "
+                   "residual `stabilize --error-model` cancels (sessions of one controller)")
+@_with(_common)
+def train_cmd(sessions, horizon, width, error, model, epochs, threads, seed, save, plot,
+              as_json, force):
+    """Fit on recorded SESSIONS (motors.csv + truth.csv), in the given order, split 70/15/15."""
+    save, plot, kinds = _outputs_and_kinds(save, plot, force, model)
+    read = _sessions(sessions)
+    if horizon == "servo":
+        horizon = servo_horizons(_loop_meta(read)["rate_hz"])
+    try:
+        X, Y = session_windows(read, width, horizon, error)
+    except SessionDataError as exc:
+        raise BadInput(str(exc)) from None
+    meta = {"purpose": PURPOSE, "error": error, **_loop_meta(read), "horizons": list(horizon),
+            "sessions": [str(s) for s in sessions]}
+    _train_and_report(X, Y, features_for(error), TARGETS, max(horizon), kinds, seed,
+                      _config(epochs, threads), meta, save, plot, as_json, "m",
+                      {"inputs": [str(s) for s in sessions], "error": error,
+                       "horizons": list(horizon),
+                       "controller": meta["controller"]})
+
+
+@cli.command("eval", epilog=clikit.epilog(PROG))
+@click.argument("model_file", type=click.Path(path_type=Path))
+@click.argument("sessions", nargs=-1, required=True, type=click.Path(path_type=Path))
+@_with(_eval_options)
+def eval_cmd(model_file, sessions, plot, as_json, force):
+    """Tables 1-2 of a saved session error model on held-out SESSIONS (all windows)."""
+    plot = clikit.check_output(plot, force, "--plot")
+    m = _load_model(model_file, PURPOSE)
+    try:
+        em = ErrorModel(m)
+        error = em.error
+        X, Y = session_windows(_sessions(sessions), m.width, em.horizons, error)
+    except (SessionDataError, FeatureMismatch) as exc:
+        raise BadInput(str(exc)) from None
+    _eval(m, X, Y, features_for(error), TARGETS, as_json, plot, "m",
+          {"model": str(model_file), "inputs": [str(s) for s in sessions]})
+
+
+def _nist_windows(logs, width: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    Xs, Ys, notes = [], [], []
+    for f in logs:
+        try:
+            log = read_nist(Path(f))
+        except NistFormatError as exc:
+            raise BadInput(str(exc)) from None
+        notes += [f"{f}: joint angles in {log.angle_unit}"] + [f"{f}: {w}" for w in log.warnings]
+        feats, err = seed_dataset(log)
+        X, Y, _ = windows(feats, err, width, 0)
+        Xs.append(X)
+        Ys.append(Y)
+    return np.concatenate(Xs), np.concatenate(Ys), notes
+
+
+@cli.command("nist", epilog=clikit.epilog(PROG))
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option("--width", type=clikit.POSITIVE_INT, default=SEED_WIDTH, show_default=True,
+              help="Window length (time steps; seed 000: 100).")
+@_with(_common)
+def nist_cmd(logs, width, model, epochs, threads, seed, save, plot, as_json, force):
+    """The seed's set-up on NIST UR5 LOGs: 36 features, window 100, 6-D pose error."""
+    save, plot, kinds = _outputs_and_kinds(save, plot, force, model)
+    X, Y, notes = _nist_windows(logs, width)
+    for n in notes:
+        click.echo(f"{PROG}: note: {n}", err=True)
+    _train_and_report(X, Y, SEED_FEATURES, POSE_ERROR, 0, kinds, seed, _config(epochs, threads),
+                      {"purpose": NIST_PURPOSE}, save, plot, as_json, "m, rad",
+                      {"inputs": [str(f) for f in logs]})
+
+
+@cli.command("nist-eval", epilog=clikit.epilog(PROG))
+@click.argument("model_file", type=click.Path(path_type=Path))
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@_with(_eval_options)
+def nist_eval_cmd(model_file, logs, plot, as_json, force):
+    """Tables 1-2 of a saved NIST model on other LOGs."""
+    plot = clikit.check_output(plot, force, "--plot")
+    m = _load_model(model_file, NIST_PURPOSE)
+    X, Y, _ = _nist_windows(logs, m.width)
+    _eval(m, X, Y, SEED_FEATURES, POSE_ERROR, as_json, plot, "m, rad",
+          {"model": str(model_file), "inputs": [str(f) for f in logs]})
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point (`errmodel`)."""
+    return clikit.run(cli, argv, PROG)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,510 @@
+"""The `stabilize` experiment, without its command line: run specifications, one run of the
+loop on a fresh backend, the comparison against no prediction and the oracle, and the
+Table-4 metrics of each run. The `stabilize` command (stabilizer.app.stabilize_cli) and the
+benchmarks use it; the text it prints is stabilizer.app.report's.
+
+One timebase: every period here is the backend's `frame_period_s` (the simulator's camera
+rate, a replayed session's nominal rate, the live camera's). The predictor's training data
+is sampled at that rate, and a predictor fitted at another rate is refused
+(stabilizer.control.predictor_choice.build_predictor), never silently run at the wrong rate. The
+predictor runs inside the online skill gate unless Setup.prediction says otherwise
+(stabilizer.control.predictor_choice.PredictionOptions; `--no-gate`, `--paper`). A recorded
+disturbance too short to fit on is run whole with a predictor fitted on FALLBACK_FIT.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from clikit import BadInput, FailedCheck
+from predict.learned.windows import FeatureMismatch, LearnedUnavailable, require_torch
+from stabilizer.app.backends import (
+    BackendError,
+    BackendOptions,
+    make_backend,
+    motion_scale,
+    recorded_split,
+    training_series,
+)
+from stabilizer.arm.model import ArmModel
+from stabilizer.control.faults import DroppingTracker
+from stabilizer.control.loop import LOG_COLUMNS, Horizon, LoopConfig, LoopLog, run_loop
+from stabilizer.control.metrics import extension_saturated, gap_closed_pct, reduction_pct, table4
+from stabilizer.control.mpc import MPCShaper
+from stabilizer.control.predictor_choice import (
+    PredictionOptions,
+    PredictorChoiceError,
+    build_predictor,
+    prediction_entry,
+)
+from stabilizer.control.preview import (
+    EXT_MODEL,
+    PAN_MODEL,
+    ClosedLoopModel,
+    LagAwareShaper,
+    servo_model,
+)
+from stabilizer.errmodel.model import (
+    ErrorModel,
+    ErrorModelMismatch,
+    controller_note,
+    loop_feedforward,
+)
+from stabilizer.interfaces import TrackedSession
+from stabilizer.session.mcap_import import MCAP_SUFFIX, open_session
+from stabilizer.session.meta import SessionError
+from stabilizer.session.tag_track import ReplayError, fill_gaps, recorded_errors, track_session
+from stabilizer.vision.tracker import TrackerConfigError
+from sysid.model_file import ModelFile, ModelFileError, read_model_file
+from sysid.stepinfo import horizon_steps
+
+PAPER_TABLE4 = {"reduction_x_pct": 19.4, "reduction_y_pct": 20.1}
+"""Paper Table 4: AR predictor, k = 2, reduction of the mean |dx| / |dy| against none (%)."""
+METRIC_KEYS = ("mean_abs_dx_cm", "std_abs_dx_cm", "mean_abs_dy_cm", "std_abs_dy_cm")
+
+
+@contextmanager
+def setup_errors() -> Iterator[None]:
+    """The input errors of the layers below as clikit.BadInput (exit 2), their one-line text."""
+    try:
+        yield
+    except (BackendError, SessionError, ReplayError, TrackerConfigError, PredictorChoiceError,
+            ModelFileError, ErrorModelMismatch, LearnedUnavailable) as exc:
+        raise BadInput(str(exc)) from None
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One configuration of the loop; horizon None: k = ceil(tau_d / T) of the extension
+    model at the backend's frame period (resolve_horizon)."""
+
+    predict: str
+    horizon: Horizon | None
+    preview: bool
+    mpc: bool = False
+    feedforward: bool = False
+    """Setup.error_models in the loop (--error-model)."""
+
+
+NONE_SPEC = RunSpec("none", Horizon(0, 0), False)
+
+
+@dataclass(frozen=True)
+class ServoModels:
+    """The (pan, extension) servo models of --preview, --mpc and the auto horizon, and the
+    extension's model file when one was given (its horizon_steps)."""
+
+    pan: ClosedLoopModel = PAN_MODEL
+    ext: ClosedLoopModel = EXT_MODEL
+    ext_file: ModelFile | None = None
+
+
+def load_models(model_path: Path | None, pan_model_path: Path | None) -> ServoModels:
+    """Servo models from sysid model files; by default the Table-2 fits (docs/reference.md §2)."""
+    with setup_errors():
+        ext_file = None if model_path is None else read_model_file(model_path)
+        pan = PAN_MODEL if pan_model_path is None else servo_model(read_model_file(pan_model_path))
+    return ServoModels(pan, EXT_MODEL if ext_file is None else servo_model(ext_file), ext_file)
+
+
+def resolve_horizon(spec: RunSpec, models: ServoModels, frame_period_s: float) -> Horizon:
+    """The spec's horizon, or k = ceil(tau_d / T) at the backend's frame period."""
+    if spec.horizon is not None:
+        return spec.horizon
+    rate_hz = 1.0 / frame_period_s
+    k = (models.ext_file.horizon_at(rate_hz) if models.ext_file is not None
+         else horizon_steps(models.ext.delay_s, rate_hz))
+    return Horizon(k, k)
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What every run of one experiment shares: the backend options (same seed: identical
+    disturbance), the predictor's training data and its rate, the servo models, the hold
+    timeout (s), fault injection (loss fraction, frames per loss), a fitted predictor file,
+    the time from which runs are scored (s), and how the predictor is fitted and gated."""
+
+    options: BackendOptions
+    training_xy_m: np.ndarray | None = None
+    training_rate_hz: float | None = None
+    models: ServoModels = field(default_factory=ServoModels)
+    hold_timeout_s: float = 0.5
+    drop: tuple[float, int] = (0.0, 1)
+    predictor_file: Path | None = None
+    score_from_s: float = 0.0
+    prediction: PredictionOptions = field(default_factory=PredictionOptions)
+    error_models: tuple[ErrorModel, ...] = ()
+
+
+def load_error_models(paths) -> tuple[ErrorModel, ...]:
+    """--error-model files (stabilizer.errmodel.model), in stage order; unreadable: BadInput."""
+    models = []
+    for path in paths:
+        try:
+            m = ErrorModel.read(path)
+            if m.model.kind != "linear":
+                require_torch()
+        except OSError as exc:
+            raise BadInput(f"--error-model {path}: cannot read ({exc.strerror or exc})") from None
+        except (FeatureMismatch, LearnedUnavailable, ValueError) as exc:
+            raise BadInput(f"--error-model {path}: {exc}") from None
+        models.append(m)
+    return tuple(models)
+
+
+def progress_bar(total: int, label: str):
+    """tqdm on stderr, silent when stderr is not a terminal."""
+    return tqdm(total=total, desc=label, unit="frame", file=sys.stderr, leave=False,
+                disable=not sys.stderr.isatty())
+
+
+def _shaper(spec: RunSpec, models: ServoModels, frame_period_s: float, arm: ArmModel):
+    """The GoalShaper of --mpc / --preview over the loop's kinematics `arm`; None: eq.-1 IK."""
+    if spec.mpc:
+        return MPCShaper(models.pan, models.ext, frame_period_s, arm=arm)
+    return LagAwareShaper(models.pan, models.ext, frame_period_s, arm=arm) if spec.preview \
+        else None
+
+
+def _predictor(spec: RunSpec, setup: Setup, horizon: Horizon, backend):
+    with setup_errors():
+        predictor = build_predictor(spec.predict, (horizon.pan, horizon.ext),
+                                    setup.training_xy_m, setup.training_rate_hz,
+                                    backend.frame_period_s, base_true_m=backend.base_tag_true_m,
+                                    predictor_file=setup.predictor_file,
+                                    options=setup.prediction)
+    if setup.predictor_file is not None and spec.predict not in ("none", "oracle") \
+            and predictor.name != spec.predict:
+        raise BadInput(f"--predict {spec.predict} but {setup.predictor_file} holds a "
+                         f"{predictor.name} predictor")
+    return predictor
+
+
+def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
+             force: bool = False) -> dict:
+    """Build a fresh backend (same seed: identical disturbance), run the loop, measure it."""
+    with setup_errors():
+        backend = make_backend(setup.options)
+    arm = backend.arm
+    kinematics = setup.options.arm_kinematics()
+    tracker = backend.tracker
+    if setup.drop[0] > 0:
+        tracker = DroppingTracker(tracker, setup.drop[0], setup.drop[1],
+                                  seed=setup.options.seed + 7)
+    horizon = resolve_horizon(spec, setup.models, backend.frame_period_s)
+    predictor = _predictor(spec, setup, horizon, backend)
+    with setup_errors():
+        ff, controller, warnings = loop_feedforward(
+            setup.error_models if spec.feedforward else (), 1.0 / backend.frame_period_s,
+            predict=spec.predict, horizon_pan=horizon.pan, horizon_ext=horizon.ext,
+            shaper="mpc" if spec.mpc else "preview" if spec.preview else "none",
+            gate=setup.prediction.gate, demean=setup.prediction.demean,
+            calibrated=setup.options.arm_calibration is not None)
+    for w in warnings:
+        print(f"stabilize: warning: {w}", file=sys.stderr)
+    config = LoopConfig(horizon, setup.hold_timeout_s,
+                        shaper=_shaper(spec, setup.models, backend.frame_period_s, kinematics),
+                        ee_target_xy_m=backend.ee_target_xy_m, feedforward=ff)
+    frames = backend.frames()
+    if record is not None:
+        if backend.metadata is not None:  # the controller a loop error model is trained for
+            notes = " ".join(filter(None, (backend.metadata.notes, controller_note(controller))))
+            backend.metadata = replace(backend.metadata, notes=notes)
+        frames = backend.recording(frames, record, force)
+    bar = progress_bar(backend.n_frames, spec.predict)
+    start = time.perf_counter()
+    try:
+        with setup_errors():
+            log = run_loop(_counted(frames, bar), tracker, predictor, backend.arm,
+                           replace(config, arm=kinematics))
+    finally:
+        bar.close()
+        backend.arm.close()
+    wall_s = time.perf_counter() - start
+    off_target = None
+    if setup.options.true_error and backend.ee_true_at is not None:
+        off_target = true_errors(log, backend.ee_true_at)
+    out = summarise(spec, horizon, log, wall_s, setup.score_from_s)
+    out["prediction"] = prediction_entry(predictor)
+    bus_stats = getattr(arm, "round_trip_stats_ms", None)
+    if bus_stats is not None:
+        out["bus"] = bus_stats()
+    if setup.options.true_error:
+        out["error_source"] = "truth" if off_target is not None else "camera"
+        out["arm_kinematics"] = kinematics.source
+    if off_target is not None:
+        scored = log.array()[:, 0] >= setup.score_from_s
+        out["target_error_mm"] = float(np.nanmean(np.hypot(*off_target[scored].T)) * 1e3)
+    return out
+
+
+def true_errors(log: LoopLog, ee_true_at) -> np.ndarray | None:
+    """Replace the log's end-effector errors by the simulator's true end-effector relative to
+    its true position at the first tick (the start pose; docs/design.md conventions), at every
+    tick's capture time: the camera sees tags, not the end-effector, and a loop with wrong
+    kinematics holds the end-effector still somewhere else than where it started. Returns the
+    true end-effector minus the loop's target (N,2, m): how far it is from where it is held."""
+    if not log.rows or log.target_xy_m is None:
+        return None
+    ee = ee_true_at(log.array()[:, 0])
+    err = ee - ee[0]
+    i = LOG_COLUMNS.index("err_dx")
+    assert LOG_COLUMNS[i:] == ("err_dx", "err_dy")
+    log.rows = [row[:i] + (float(e[0]), float(e[1])) for row, e in zip(log.rows, err)]
+    return ee - log.target_xy_m
+
+
+def _counted(frames, bar):
+    for f in frames:
+        yield f
+        bar.update()
+
+
+def summarise(spec: RunSpec, horizon: Horizon, log: LoopLog, wall_s: float,
+              score_from_s: float = 0.0) -> dict:
+    """The --json object of one run (the README's keys, then extras); errors scored from
+    score_from_s on (the part of a recorded disturbance the predictor was not fitted on)."""
+    a = log.array()
+    scored = a[:, 0] >= score_from_s
+    err = np.c_[log.column("err_dx"), log.column("err_dy")]
+    lost = ~np.isfinite(a[:, LOG_COLUMNS.index("base_x")]) | ~np.isfinite(err[:, 0])
+    duration = float(a[-1, 0] - a[0, 0]) if len(a) > 1 else 0.0
+    m = table4(err[scored])
+    same = horizon.pan == horizon.ext
+    # --mpc chooses its own horizons (stabilizer.control.mpc): the loop's is not used, so null
+    used = (None, None) if spec.mpc else (horizon.pan, horizon.ext)
+    out = {"predict": spec.predict,
+           "horizon": None if spec.mpc else horizon.pan if same else [horizon.pan, horizon.ext],
+           "duration_s": round(duration, 6), "frames": len(a), **{k: m[k] for k in METRIC_KEYS},
+           "dropped_frames": int(lost.sum()),
+           "clamped_setpoints": int(log.column("clamped").sum()),
+           "realtime_factor": duration / wall_s if wall_s > 0 else float("inf"),
+           "horizon_pan": used[0], "horizon_ext": used[1],
+           "preview": spec.preview, "mpc": spec.mpc, "error_model": spec.feedforward,
+           "samples": m["samples"],
+           "extension_saturated": extension_saturated(log.column("goal_ext")),
+           "holding_ticks": int(log.column("holding").sum()), "scored_from_s": score_from_s,
+           "events": log.events}
+    out["_log"] = a[scored]
+    return out
+
+
+def run_specs(predict: str, horizon: Horizon | None, preview: bool, mpc: bool,
+              compare: bool, feedforward: bool = False) -> tuple[RunSpec, list[RunSpec]]:
+    """(the user's configuration, every configuration to run): with compare, none and the
+    oracle around it (each once; the error models only in the user's)."""
+    user = NONE_SPEC if predict == "none" and not feedforward else \
+        RunSpec(predict, horizon, preview, mpc, feedforward)
+    if not compare:
+        return user, [user]
+    specs = [NONE_SPEC, user, RunSpec("oracle", horizon, preview, mpc)]
+    return user, [s for i, s in enumerate(specs) if s not in specs[:i]]
+
+
+def run_all(user: RunSpec, specs: list[RunSpec], setup: Setup, record: Path | None = None,
+            force: bool = False) -> list[dict]:
+    """Every spec on the same setup (the user's recorded to `record`); runs whose metrics are
+    not finite fail the check."""
+    runs = []
+    for spec in specs:
+        runs.append(run_spec(spec, setup, record if spec == user else None, force))
+        runs[-1]["chosen"] = spec == user
+    for r in runs:
+        if not all(np.isfinite(r[k]) for k in METRIC_KEYS):
+            raise FailedCheck(f"{run_label(r)}: the end-effector was never measured; no metrics")
+    return runs
+
+
+def run_label(run: dict) -> str:
+    """Short name of a run's configuration: `ar k=2 preview`, `ar mpc`, `none`."""
+    ff = " +error-model" if run.get("error_model") else ""
+    if run.get("mpc"):
+        return run["predict"] + " mpc" + ff
+    h = run["horizon"]
+    h = f"{h[0]},{h[1]}" if isinstance(h, list) else str(h)
+    name = run["predict"] + ("" if run["predict"] == "none" else f" k={h}")
+    return name + (" preview" if run.get("preview") else "") + ff
+
+
+def chosen_run(runs: list[dict]) -> dict:
+    """The user's configuration among the runs (--compare adds none and oracle)."""
+    return next(r for r in runs if r["chosen"])
+
+
+def comparison(runs: list[dict]) -> dict:
+    """Reductions of the chosen configuration against none, and the gap closed to oracle."""
+    by: dict[str, dict] = {}
+    for r in runs:  # the first run of a name: none before `none --error-model`
+        by.setdefault(r["predict"], r)
+    none, chosen = by["none"], chosen_run(runs)
+    out = {f"reduction_{a}_pct": reduction_pct(none[f"mean_abs_d{a}_cm"],
+                                               chosen[f"mean_abs_d{a}_cm"]) for a in "xy"}
+    if "oracle" in by:
+        o = by["oracle"]
+        for a in "xy":
+            out[f"oracle_reduction_{a}_pct"] = reduction_pct(none[f"mean_abs_d{a}_cm"],
+                                                             o[f"mean_abs_d{a}_cm"])
+        for a in "xy":
+            out[f"gap_closed_{a}_pct"] = gap_closed_pct(
+                none[f"mean_abs_d{a}_cm"], chosen[f"mean_abs_d{a}_cm"], o[f"mean_abs_d{a}_cm"])
+    out["paper_reduction_x_pct"] = PAPER_TABLE4["reduction_x_pct"]
+    out["paper_reduction_y_pct"] = PAPER_TABLE4["reduction_y_pct"]
+    return out
+
+
+def _is_mcap(path: Path) -> bool:
+    return Path(path).suffix.lower() == MCAP_SUFFIX and not Path(path).is_dir()
+
+
+def track(path: Path) -> tuple[TrackedSession, float]:
+    """A recorded session (directory or MCAP) tracked from its frames, and its nominal camera
+    rate (Hz)."""
+    with setup_errors():
+        session = open_session(path)
+        bar = progress_bar(len(session.frame_t_s), "tracking")
+        try:
+            tracked = track_session(session, progress=bar.update)
+        finally:
+            bar.close()
+    return tracked, float(session.meta.nominal_rate_hz)
+
+
+@dataclass(frozen=True)
+class Replay:
+    """A recorded session to replay: its tracked tags, nominal camera rate (Hz) and name."""
+
+    tracked: TrackedSession
+    rate_hz: float
+    name: str
+
+
+def replay_options(options: BackendOptions, replay: Replay, fit_s: float | None):
+    """(training xy, training rate, run options, scored from): the replayed session drives
+    the simulated arm at its own camera rate (its nominal rate); BackendError if too short."""
+    options = replace(options, camera_rate_hz=replay.rate_hz)
+    t = replay.tracked.t_s
+    return recorded_split(options, t, fill_gaps(t, replay.tracked.base_xy_m), fit_s,
+                          replay.name)
+
+
+FALLBACK_FIT = "the simulator's AR(11) motion (paper Table 3)"
+"""What a predictor is fitted on when the recorded disturbance is too short to fit on a
+third of it: the motion model of the simulator's default disturbance (backends.
+training_series of `ar11`), sampled at the run's camera rate."""
+
+
+def _split(options: BackendOptions, fit_s: float | None, replay: Replay | None):
+    if replay is not None:
+        return replay_options(options, replay, fit_s)
+    return training_series(options, fit_s)
+
+
+@dataclass(frozen=True)
+class FitNote:
+    """What prepare() tells the user: what the predictor was fitted on (None: the
+    disturbance itself) and one-line warnings, said once the runs have succeeded (a bad
+    input later on stays a single line)."""
+
+    fitted_on: str | None = None
+    warnings: tuple[str, ...] = ()
+
+
+def _split_or_fallback(options: BackendOptions, fit_s: float | None, default_fit: bool,
+                       replay: Replay | None):
+    """(training, rate, run options, scored from, FitNote): a recorded disturbance too short
+    for the default fit (a third of it, default_fit) is run and scored whole, the predictor
+    fitted on FALLBACK_FIT at its camera rate, and the note says so."""
+    try:
+        return (*_split(options, fit_s, replay), FitNote())
+    except BackendError as exc:
+        if not default_fit:
+            raise
+        _, _, run, score_from_s = _split(options, 0.0, replay)   # too short even to score
+        training, rate, _, _ = training_series(replace(run, motion="ar11"), None)
+        return training, rate, run, score_from_s, FitNote(FALLBACK_FIT, (
+            f"{exc}; the predictor is fitted instead on {len(training)} samples of "
+            f"{FALLBACK_FIT} at {rate:g} Hz and the whole run is scored",))
+
+
+def cut_warning(requested_s: float, run: BackendOptions, score_from_s: float) -> str | None:
+    """The warning when a recorded motion ends before --duration seconds are scored."""
+    scored_s = run.duration_s - score_from_s
+    if scored_s < requested_s - 1e-6:
+        return (f"the motion ends after {run.duration_s:.2f} s: the run stops there "
+                f"({scored_s:.2f} s scored), not after --duration {requested_s:g} s")
+    return None
+
+
+def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
+    """Training data and its rate from a motion-only session (tracked from its video, at its
+    nominal rate) or a motion file (sampled at rate_hz, the run's camera rate)."""
+    from predict.motion import MotionError, motion_from_spec
+
+    if Path(path).is_dir() or _is_mcap(path):
+        tracked, rate_hz = track(path)
+        t, xy = tracked.t_s, fill_gaps(tracked.t_s, tracked.base_xy_m)
+    else:
+        try:
+            m = motion_from_spec(str(path), 0.0, 0)
+        except MotionError as exc:
+            raise BadInput(str(exc)) from None
+        t = np.arange(0, m.end_s, 1 / rate_hz)
+        xy = np.array([m.position(ti) for ti in t])
+    with setup_errors():
+        recorded_split(BackendOptions(scale=scale, camera_rate_hz=rate_hz), t, xy, 0.0,
+                       str(path))
+    return (xy - xy[0]) * motion_scale(xy - xy[0], scale), rate_hz
+
+
+def prepare(options: BackendOptions, needs_fit: bool, fit_s: float | None,
+            fit_on: Path | None, replay: Replay | None):
+    """(training xy, training rate, run options, scored from, FitNote) of an experiment:
+    from the replayed session, the synthetic or recorded --motion (stabilizer.app.backends),
+    --fit-on, or FALLBACK_FIT when the recorded disturbance is too short for the default
+    fit; the note also warns when a recorded motion is shorter than --duration."""
+    requested_s = options.duration_s
+    default_fit = needs_fit and fit_s is None
+    fit_s = fit_s if needs_fit else 0.0
+    with setup_errors():
+        training, rate, options, score_from_s, note = _split_or_fallback(
+            options, fit_s, default_fit, replay)
+    cut = None if options.motion_xy_m is None else cut_warning(requested_s, options,
+                                                                score_from_s)
+    if cut is not None:
+        note = replace(note, warnings=(*note.warnings, cut))
+    if fit_on is not None:
+        training, rate = fit_series(fit_on, options.scale, options.camera_rate_hz)
+        note = replace(note, fitted_on=str(fit_on))
+    return training, rate, options, score_from_s, note
+
+
+def evaluate_session(path: Path, tracked: TrackedSession) -> tuple[dict, np.ndarray]:
+    """--evaluate: the session's own Table-4 errors from its video, and the error series."""
+    err = recorded_errors(tracked)
+    m = table4(err)
+    if not np.isfinite(m["mean_abs_dx_cm"]):
+        raise FailedCheck(f"{path}: too few end-effector sightings to evaluate")
+    lost = int(np.sum(~np.all(np.isfinite(tracked.base_xy_m), axis=1)
+                      | ~np.all(np.isfinite(tracked.ee_xy_m), axis=1)))
+    out = {"session": str(path), "frames": len(tracked.t_s),
+           "duration_s": float(tracked.t_s[-1] - tracked.t_s[0]),
+           **{k: m[k] for k in METRIC_KEYS}, "dropped_frames": lost, "samples": m["samples"]}
+    return out, err
+
+
+def evaluate_log(tracked: TrackedSession, err: np.ndarray) -> np.ndarray:
+    """A LOG_COLUMNS array of a recorded session (for the plots): times, base, errors."""
+    log = np.full((len(tracked.t_s), len(LOG_COLUMNS)), np.nan)
+    for name, col in (("t", tracked.t_s), ("base_x", tracked.base_xy_m[:, 0]),
+                      ("base_y", tracked.base_xy_m[:, 1]), ("err_dx", err[:, 0]),
+                      ("err_dy", err[:, 1])):
+        log[:, LOG_COLUMNS.index(name)] = col
+    return log

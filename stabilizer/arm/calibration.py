@@ -1,0 +1,384 @@
+"""Calibration of the wearable arm from a recorded sweep session (issue 11 item 6): the still
+poses of a pan/extension sweep (tags from the video, joints from motors.csv), Levenberg-
+Marquardt over the planar build parameters of `stabilizer.arm.model` with sysid.kincal's
+identifiability (pivoted QR of the scaled Jacobian, 1 mm ~ 1 mrad, docs/reference.md §9), its
+condition limit and correlation threshold, the parameter covariance, a seeded Monte Carlo of
+the end-effector (seed 002 §4.2, kincal's draw count and level), an optional residual forest
+(kincal.forest) and the calibration file `stabilize --arm-calibration` reads.
+
+Why not `kincal.calibrate` itself: its chains have no joint gain (the pinion radius is a
+transmission ratio, not a DH parameter), it fits 3-D tool points while the camera measures
+2-D, and its file stores DH tables; the planar model here is the pan + extension chain of
+paper Table 1 (`kincal.robots.WEARABLE_PAN_EXT`) with those two additions.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.stats import norm
+
+from clikit import BadInput, FailedCheck, InputFileError
+from stabilizer.arm.kinematics import PINION_RADIUS_M
+from stabilizer.arm.model import (
+    NOMINAL_ARM,
+    NOMINAL_PARAMS,
+    PARAM_NAMES,
+    PARAM_UNITS,
+    ArmModel,
+    end_effector_m,
+    tag_offset_jacobian,
+    tag_offset_m,
+)
+from stabilizer.dynamixel.control_table import RAD_PER_TICK
+from stabilizer.interfaces import TrackedSession
+from sysid.kincal.chain_fit import (
+    COND_LIMIT,
+    RANK_TOL,
+    STRONG_CORRELATION,
+    identifiability,
+    strong_correlations,
+)
+from sysid.kincal.propagate import LEVEL, MC_DRAWS
+
+FORMAT = "arm-calibration/1"
+STILL_S = 0.2
+"""A frame belongs to a pose when both encoders have moved at most STILL_TICKS and the goals
+not at all for this long before its capture; consecutive such frames of one goal are a pose."""
+STILL_TICKS = 1.0
+MIN_FRAMES_PER_POSE = 2
+MAX_FIT_RMS_M = 0.001
+"""A sweep whose tags miss the fitted model by more than 1 mm RMS is not this arm (or the
+session's plane calibration is wrong): the fit fails its check (exit 3)."""
+PLAUSIBLE = {"base_tag_x_m": 0.02, "base_tag_y_m": 0.02, "pan_offset_rad": 0.1,
+             "ext_zero_m": 0.02, "ee_tag_along_m": 0.02, "ee_tag_lateral_m": 0.02}
+"""Largest build deviations `stabilize --arm-calibration` accepts (m, rad); the pinion radius
+within PLAUSIBLE_RADIUS_REL of the drawing's. Beyond them a file is not of this arm."""
+PLAUSIBLE_RADIUS_REL = 0.1
+SCALE = 1e-3
+"""Parameters in SI are scaled to mm and mrad for the identifiability and the LM (kincal's
+1 mm ~ 1 mrad)."""
+
+
+MEASURED_ON_PART = ("ee_tag_along_m", "ee_tag_lateral_m")
+"""Held at their drawing values unless freed: the end-effector tag's offset, which a sweep
+cannot separate from the extension zero (along) or the horn offset (across, through the
+0.51-0.63 m lever only); measure it on the part (sim.as_built)."""
+
+
+class ArmCalibrationError(BadInput):
+    """A sweep session or calibration file that cannot be used (one line, exit 2)."""
+
+
+@dataclass(frozen=True)
+class SweepPoses:
+    """Still poses of a sweep: encoder readings (rad), median tag positions (m), frames used,
+    and the simulator's truth (pivot, end-effector) where the session has truth.csv."""
+
+    pan_rad: np.ndarray
+    ext_motor_rad: np.ndarray
+    base_tag_xy_m: np.ndarray
+    ee_tag_xy_m: np.ndarray
+    frames: np.ndarray
+    true_ee_xy_m: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.pan_rad)
+
+    @property
+    def offset_m(self) -> np.ndarray:
+        """Measured ee_tag - base_tag (N,2)."""
+        return self.ee_tag_xy_m - self.base_tag_xy_m
+
+
+def still_goals(motors: dict[str, np.ndarray], t_s: np.ndarray) -> list[tuple | None]:
+    """Per capture time, the (pan, ext) goal being held if both joints stood still for STILL_S
+    before it (motors.csv), else None."""
+    mt = motors["t"]
+    cols = [motors[c] for c in ("goal_pan", "present_pan", "goal_ext", "present_ext")]
+    tol = STILL_TICKS * RAD_PER_TICK + 1e-9
+    out: list[tuple | None] = []
+    for t in t_s:
+        i = int(np.searchsorted(mt, t, side="right")) - 1
+        j = int(np.searchsorted(mt, t - STILL_S, side="left"))
+        if i < 0 or j < 0 or mt[i] - mt[j] < STILL_S - 0.03:
+            out.append(None)
+            continue
+        still = all(np.ptp(c[j:i + 1]) <= tol for c in cols)
+        out.append((float(cols[0][i]), float(cols[2][i])) if still else None)
+    return out
+
+
+def still_poses(motors: dict[str, np.ndarray] | None, tracked: TrackedSession,
+                truth: dict[str, np.ndarray] | None = None, name: str = "session") -> SweepPoses:
+    """Group the frames captured while both joints stood still into poses: per pose the
+    encoders and the median of the tags over its frames (both tags seen)."""
+    if motors is None:
+        raise ArmCalibrationError(f"{name}: no motors.csv; an arm sweep needs the encoder "
+                                  "readings (record it with `sim sweep` or "
+                                  "`stabilize --arm-sweep`)")
+    mt = motors["t"]
+    cols = [motors[c] for c in ("goal_pan", "present_pan", "goal_ext", "present_ext")]
+    seen = np.all(np.isfinite(tracked.base_xy_m), 1) & np.all(np.isfinite(tracked.ee_xy_m), 1)
+    goal = still_goals(motors, tracked.t_s)
+    groups: list[list[int]] = []
+    for k, key in enumerate(goal):
+        if key is None or not seen[k]:
+            continue
+        if groups and goal[groups[-1][-1]] == key:
+            groups[-1].append(k)
+        else:
+            groups.append([k])
+    groups = [g for g in groups if len(g) >= MIN_FRAMES_PER_POSE]
+    if not groups:
+        raise ArmCalibrationError(f"{name}: no still poses with both tags seen (a sweep holds "
+                                  f"each pose for at least {STILL_S + 0.1:g} s)")
+    # the encoders at each frame's capture (the latest bus sample before it)
+    at = np.searchsorted(mt, tracked.t_s, side="right") - 1
+    enc = np.c_[cols[1][np.clip(at, 0, None)], cols[3][np.clip(at, 0, None)]]
+    med = lambda a: np.array([np.median(a[g], axis=0) for g in groups])  # noqa: E731
+    pose = med(enc)
+    true_ee = None
+    if truth is not None:
+        ee = np.c_[np.interp(tracked.t_s, truth["t"], truth["ee_x"]),
+                   np.interp(tracked.t_s, truth["t"], truth["ee_y"])]
+        true_ee = med(ee)
+    return SweepPoses(pose[:, 0], pose[:, 1], med(tracked.base_xy_m), med(tracked.ee_xy_m),
+                      np.array([len(g) for g in groups]), true_ee)
+
+
+@dataclass(frozen=True)
+class ArmCalibration:
+    """The fitted build parameters with their covariance and the fit's report."""
+
+    params: np.ndarray
+    cov: np.ndarray
+    identifiable: tuple[str, ...]
+    unidentifiable: tuple[str, ...]
+    condition_number: float
+    converged: bool
+    n_poses: int
+    fit_rms_m: float
+    residual_cov_m2: np.ndarray
+    """Covariance of the per-pose tag-offset residual (2x2, m^2, dof-corrected)."""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def std(self) -> np.ndarray:
+        """Standard deviation of every parameter (0 for the fixed ones)."""
+        return np.sqrt(np.clip(np.diag(self.cov), 0.0, None))
+
+    def model(self, source: str = "calibration") -> ArmModel:
+        """The calibrated kinematics for the loop."""
+        return ArmModel(self.params.copy(), source)
+
+    def correlations(self, threshold: float = STRONG_CORRELATION) -> list[tuple[str, str, float]]:
+        """Pairs of identified parameters with |r| > threshold."""
+        return strong_correlations(self.cov, PARAM_NAMES, self.identifiable, threshold)
+
+
+REQUIRED = tuple(n for n in PARAM_NAMES if n not in MEASURED_ON_PART)
+"""Every one of these moves the end-effector: a sweep that cannot identify one of them (no pan
+or no extension motion) gives no calibration."""
+
+
+def calibrate_arm(poses: SweepPoses, fixed: tuple[str, ...] = MEASURED_ON_PART,
+                  cond_limit: float = COND_LIMIT,
+                  required: tuple[str, ...] = REQUIRED) -> ArmCalibration:
+    """LM over the identifiable build parameters (the rest held at the drawing's values).
+
+    BadInput: too few poses; FailedCheck: a required parameter unidentifiable, an
+    ill-conditioned sweep, no convergence, or tags that do not fit the arm model
+    (MAX_FIT_RMS_M)."""
+    unknown = [n for n in fixed if n not in PARAM_NAMES]
+    if unknown:
+        raise ArmCalibrationError(f"no parameter(s) {', '.join(unknown)} in the arm model")
+    pan, ext, meas = poses.pan_rad, poses.ext_motor_rad, poses.offset_m
+    free = np.array([i for i, n in enumerate(PARAM_NAMES) if n not in fixed])
+    # SI Jacobian = scaled one: d(mm) / d(mm or mrad)
+    js = tag_offset_jacobian(NOMINAL_PARAMS, pan, ext).reshape(-1, len(PARAM_NAMES))
+    keep, _, cond = identifiability(js[:, free], RANK_TOL)
+    keep = free[keep]
+    drop = np.setdiff1d(np.arange(len(PARAM_NAMES)), keep)
+    lost = [PARAM_NAMES[i] for i in drop if PARAM_NAMES[i] in required]
+    if lost:
+        raise FailedCheck(f"the sweep does not identify {', '.join(lost)} (pivoted QR): sweep "
+                          "pan and extension over their ranges")
+    need = int(np.ceil((len(keep) + 3) / 2))
+    if len(poses) < need:
+        raise ArmCalibrationError(f"{len(poses)} still poses are too few for {len(keep)} "
+                                  f"identifiable parameters (need at least {need})")
+    if cond > cond_limit:
+        raise FailedCheck(f"ill-conditioned: condition number {cond:.0f} of the scaled "
+                          f"Jacobian exceeds {cond_limit:.0f}; sweep pan and extension wider")
+
+    def unpack(z):
+        p = NOMINAL_PARAMS.copy()
+        p[keep] += z * SCALE
+        return p
+
+    def fun(z):
+        return ((tag_offset_m(unpack(z), pan, ext) - meas) / SCALE).ravel()
+
+    def jac(z):
+        return tag_offset_jacobian(unpack(z), pan, ext).reshape(-1, len(PARAM_NAMES))[:, keep]
+
+    res = least_squares(fun, np.zeros(len(keep)), jac=jac, method="lm", xtol=1e-12,
+                        ftol=1e-12, gtol=1e-12)
+    if not res.success:
+        raise FailedCheck(f"Levenberg-Marquardt did not converge: {res.message}")
+    params = unpack(res.x)
+    resid = tag_offset_m(params, pan, ext) - meas
+    dof = max(resid.size - len(keep), 1)
+    s2 = float(np.sum(resid ** 2) / dof)
+    j = tag_offset_jacobian(params, pan, ext).reshape(-1, len(PARAM_NAMES))[:, keep]
+    cov = np.zeros((len(PARAM_NAMES),) * 2)
+    cov[np.ix_(keep, keep)] = s2 * np.linalg.inv(j.T @ j)
+    rms = float(np.sqrt(np.mean(np.sum(resid ** 2, axis=1))))
+    if rms > MAX_FIT_RMS_M:
+        raise FailedCheck(f"the tags miss the fitted arm by {rms * 1e3:.2f} mm RMS (> "
+                          f"{MAX_FIT_RMS_M * 1e3:g} mm): not a sweep of this arm, or a wrong "
+                          "plane calibration")
+    res_cov = resid.T @ resid / max(len(resid) - len(keep) / 2.0, 1.0)
+    return ArmCalibration(params, cov, tuple(PARAM_NAMES[i] for i in keep),
+                          tuple(PARAM_NAMES[i] for i in drop), cond, bool(res.success),
+                          len(poses), rms, res_cov)
+
+
+def ee_errors_m(params: np.ndarray, poses: SweepPoses) -> np.ndarray:
+    """Per pose, |predicted - true| end-effector (m): the base tag and the encoders through the
+    model against the simulator's truth (None-safe: needs poses.true_ee_xy_m)."""
+    pred = end_effector_m(params, poses.base_tag_xy_m, poses.pan_rad, poses.ext_motor_rad)
+    return np.linalg.norm(pred - poses.true_ee_xy_m, axis=1)
+
+
+def monte_carlo(cal: ArmCalibration, pan_rad, ext_motor_rad, draws: int = MC_DRAWS,
+                seed: int = 0) -> dict:
+    """Uncertainty of the end-effector relative to the base tag from the parameter covariance:
+    per axis (x, y) the Monte Carlo standard uncertainty u, the expanded U = k u of the
+    central LEVEL interval and the linearised u (J Sigma J^T), RMS over the poses (m); and
+    u_total with the fit's residual (what a new pose carries: encoder ticks, backlash, lens
+    distortion, tracker noise - the per-pose tag-offset scatter)."""
+    rng = np.random.default_rng(seed)
+    w, v = np.linalg.eigh(cal.cov)
+    factor = v * np.sqrt(np.clip(w, 0.0, None))
+    samples = cal.params + rng.standard_normal((draws, len(cal.params))) @ factor.T
+    pan, ext = np.atleast_1d(pan_rad), np.atleast_1d(ext_motor_rad)
+    x = np.stack([end_effector_m(s, np.zeros(2), pan, ext) for s in samples])  # (D,N,2)
+    u = x.std(axis=0, ddof=1)
+    lo, hi = np.percentile(x, [50 * (1 - LEVEL), 50 * (1 + LEVEL)], axis=0)
+    k = (hi - lo) / (2 * np.where(u > 0, u, np.inf))
+    jac = _ee_jacobian(cal.params, pan, ext)
+    lin = np.sqrt(np.einsum("nip,pq,niq->ni", jac, cal.cov, jac))
+    rms = lambda a: np.sqrt(np.mean(a ** 2, axis=0)).tolist()  # noqa: E731
+    res_u = np.sqrt(np.diag(cal.residual_cov_m2))
+    return {"draws": draws, "seed": seed, "level": LEVEL, "u_m": rms(u),
+            "U_m": (np.mean(k, axis=0) * np.array(rms(u))).tolist(),
+            "k": np.mean(k, axis=0).tolist(), "u_linearised_m": rms(lin),
+            "u_residual_m": res_u.tolist(),
+            "u_total_m": np.hypot(rms(u), res_u).tolist(),
+            "k_normal": float(norm.ppf(0.5 + LEVEL / 2))}
+
+
+def _ee_jacobian(params: np.ndarray, pan, ext, h: float = 1e-7) -> np.ndarray:
+    """d end-effector / d params (N,2,7) by central differences (the map is smooth)."""
+    out = np.empty((len(pan), 2, len(params)))
+    for i in range(len(params)):
+        d = np.zeros(len(params))
+        d[i] = h
+        out[:, :, i] = (end_effector_m(params + d, np.zeros(2), pan, ext)
+                        - end_effector_m(params - d, np.zeros(2), pan, ext)) / (2 * h)
+    return out
+
+
+def residual_forest(poses: SweepPoses, cal: ArmCalibration, seed: int) -> dict:
+    """kincal's residual forest from the joints to the tag-offset residual (mm), scored by
+    leave-one-out-by-halves: fitted on every other pose, scored on the rest (seed 001's
+    R^2 / RMSE / MAE), then refitted on all. The loop does not apply it: on a sweep it
+    mixes the camera's lens distortion (not the arm's) with backlash."""
+    from sysid.kincal.residual_models import fit_forest, scores
+
+    q = np.c_[poses.pan_rad, poses.ext_motor_rad]
+    r = (poses.offset_m - tag_offset_m(cal.params, poses.pan_rad, poses.ext_motor_rad)) * 1e3
+    train = np.arange(len(q)) % 2 == 0
+    forest = fit_forest(q[train], r[train], seed)
+    out = {"kind": "forest", "seed": seed, "q": q.tolist(), "residual_mm": r.tolist(),
+           "test": scores(r[~train], forest.predict(q[~train])),
+           "residual_rms_mm": float(np.sqrt(np.mean(np.sum(r ** 2, axis=1)))),
+           "after_forest_rms_mm": float(np.sqrt(np.mean(np.sum(
+               (r[~train] - forest.predict(q[~train])) ** 2, axis=1))))}
+    return out
+
+
+def report(cal: ArmCalibration, poses: SweepPoses, session: str, mc: dict | None) -> dict:
+    """The --json object of an arm calibration (and the body of the calibration file)."""
+    out = {
+        "format": FORMAT, "session": session, "n_poses": cal.n_poses,
+        "frames_per_pose": float(np.mean(poses.frames)),
+        "parameters": [{"name": n, "value": float(v), "nominal": float(v0), "std": float(s),
+                        "unit": u, "fixed": n in cal.unidentifiable}
+                       for n, v, v0, s, u in zip(PARAM_NAMES, cal.params, NOMINAL_PARAMS,
+                                                 cal.std, PARAM_UNITS)],
+        "identifiable": list(cal.identifiable), "unidentifiable": list(cal.unidentifiable),
+        "condition_number": cal.condition_number, "converged": cal.converged,
+        "correlations": [{"a": a, "b": b, "r": r} for a, b, r in cal.correlations()],
+        "fit_rms_mm": cal.fit_rms_m * 1e3,
+        "params": cal.params.tolist(), "cov": cal.cov.tolist(),
+        "residual_cov_m2": cal.residual_cov_m2.tolist(),
+    }
+    if mc is not None:
+        out["uncertainty"] = mc
+    if poses.true_ee_xy_m is not None:
+        nominal, calibrated = ee_errors_m(NOMINAL_PARAMS, poses), ee_errors_m(cal.params, poses)
+        out["truth"] = {"nominal_mean_mm": float(nominal.mean() * 1e3),
+                        "nominal_max_mm": float(nominal.max() * 1e3),
+                        "calibrated_mean_mm": float(calibrated.mean() * 1e3),
+                        "calibrated_max_mm": float(calibrated.max() * 1e3),
+                        "note": "end-effector from the base tag and encoders against the "
+                                "simulator's truth.csv, on the sweep's own poses"}
+    out.update(cal.extra)
+    return out
+
+
+def arm_model(path: str | Path | None) -> ArmModel:
+    """The loop's kinematics: the drawing's (None) or a calibration file's."""
+    return NOMINAL_ARM if path is None else load_arm_calibration(path)
+
+
+def load_arm_calibration(path: str | Path) -> ArmModel:
+    """The calibrated kinematics of a file written by `stabilize-calibrate --arm`; a file that
+    is not one, or whose build is not this arm's (PLAUSIBLE), is bad input (exit 2)."""
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text())
+    except OSError as exc:
+        raise InputFileError(path, f"cannot read the arm calibration ({exc.strerror or exc})"
+                             ) from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputFileError(path, f"not an arm calibration file ({exc})") from None
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        raise InputFileError(path, f"not an arm calibration file (format is not {FORMAT}; "
+                                   "write one with stabilize-calibrate --arm SESSION --save)")
+    try:
+        names = [p["name"] for p in d["parameters"]]
+        params = np.array(d["params"], float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputFileError(path, f"bad arm calibration file ({exc})") from None
+    if tuple(names) != PARAM_NAMES or params.shape != NOMINAL_PARAMS.shape:
+        raise InputFileError(path, f"parameters {names} are not the arm model's {PARAM_NAMES}")
+    if not np.all(np.isfinite(params)):
+        raise InputFileError(path, "parameters are not finite")
+    for name, limit in PLAUSIBLE.items():
+        v = params[PARAM_NAMES.index(name)]
+        if abs(v) > limit:
+            raise InputFileError(path, f"{name} = {v:.4g} is beyond {limit:g}: not this arm")
+    r = params[PARAM_NAMES.index("pinion_radius_m")]
+    if abs(r / PINION_RADIUS_M - 1.0) > PLAUSIBLE_RADIUS_REL:
+        raise InputFileError(path, f"pinion_radius_m = {r:.4g} is not within "
+                                   f"{100 * PLAUSIBLE_RADIUS_REL:.0f} % of the drawing's "
+                                   f"{PINION_RADIUS_M:g} m: not this arm")
+    return ArmModel(params, str(path))
