@@ -1,4 +1,4 @@
-"""Acceptance figures of the simulator (issue 4), printed with their targets:
+"""Acceptance figures of the simulator, printed with their targets:
 
 1. Table 2 from `sim step --sensor encoder` (python-control step_info on a 1 kHz encoder
    probe, on the unquantised shaft probe, and of the SRIVC model sysid fits to the 50 Hz
@@ -25,21 +25,24 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from predict.paper import PAPER_RATE_HZ  # noqa: E402
 from sim.backend import SimConfig  # noqa: E402
-from sim.runs import record_session, run_step  # noqa: E402
+from sim.cli import STEP_AMPLITUDE_RAD as AMPLITUDE  # noqa: E402
+from sim.runs import STEP_TIME_S, record_session, run_step  # noqa: E402
 from stabilizer.session.reader import read_session  # noqa: E402
 from stabilizer.vision.homography import apply_homography  # noqa: E402
 from stabilizer.vision.tracker import SafeDetector  # noqa: E402
+from sysid.paper import TAU_D_S  # noqa: E402
 
 TABLE2 = {"pan": dict(rise=0.133, settling=0.539, overshoot=10.79, peak=0.293, bw=2.726),
           "extension": dict(rise=0.294, settling=0.489, overshoot=0.487, peak=0.650,
                             bw=1.174)}
-AMPLITUDE = {"pan": 0.2, "extension": 1.0}
+"""The paper's Table 2 step characteristics (s, %, Hz) the simulated servos must reproduce."""
 
 
 def _info(t, y, amp):
-    after = t >= 0.5
-    i = control.step_info(y[after] / amp, t[after] - 0.5)
+    after = t >= STEP_TIME_S
+    i = control.step_info(y[after] / amp, t[after] - STEP_TIME_S)
     return dict(rise=i["RiseTime"], settling=i["SettlingTime"], overshoot=i["Overshoot"],
                 peak=i["PeakTime"])
 
@@ -67,8 +70,9 @@ def delays(seeds: int, models: dict) -> list[dict]:
 
     rows = []
     for seed in range(seeds):
-        cam = run_step("extension", 1.0, "camera", 3.0, seed)
-        m = identify(cam.t_s, cam.u, cam.y, dynamics=models["extension"], camera_rate_hz=26.0)
+        cam = run_step("extension", AMPLITUDE["extension"], "camera", 3.0, seed)
+        m = identify(cam.t_s, cam.u, cam.y, dynamics=models["extension"],
+                     camera_rate_hz=PAPER_RATE_HZ)
         rows.append({"seed": seed, "tau_d_ms": 1e3 * m.delay_s, "horizon": m.horizon_steps,
                      "fit": m.fit_nrmse})
     return rows
@@ -137,10 +141,11 @@ def main(seeds, session_s, as_json):
                     cells.append(f"{vals[k]:8.3f} {100 * (vals[k] / v - 1):+6.1f}%")
             click.echo(f"{name:14s} " + " ".join(cells))
     taus = np.array([d["tau_d_ms"] for d in dl])
-    ok = sum(abs(d["tau_d_ms"] - 76.48) <= 8 and d["horizon"] == 2 for d in dl)
+    paper_ms = 1e3 * TAU_D_S
+    ok = sum(abs(d["tau_d_ms"] - paper_ms) <= 8 and d["horizon"] == 2 for d in dl)
     click.echo(f"\ncamera extension step, sysid --dynamics (encoder fit): tau_d per seed (ms) "
                f"{np.round(taus, 2).tolist()}")
-    click.echo(f"median {np.median(taus):.2f} ms; within 8 ms of 76.48 with horizon 2: "
+    click.echo(f"median {np.median(taus):.2f} ms; within 8 ms of {paper_ms:.2f} with horizon 2: "
                f"{ok}/{len(dl)} seeds (target >= 9/10)")
     click.echo(f"\ndetection, {session_s:g} s blur-free session: both tags in "
                f"{det['both_found']}/{det['frames']} frames; plane error median "

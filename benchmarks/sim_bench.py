@@ -66,8 +66,10 @@ def main(duration, repeats, as_json):
     if as_json:
         click.echo(json.dumps(out))
         return
+    cfg = SimConfig()
     click.echo(f"sim benchmark: {duration:g} s simulated x {repeats} runs, medians "
-               f"(1 kHz physics, 50 Hz bus, 26 Hz camera)")
+               f"({1e-3 / cfg.physics_dt_s:g} kHz physics, {cfg.bus_rate_hz:g} Hz bus, "
+               f"{cfg.camera_rate_hz:g} Hz camera)")
     click.echo(f"{'case':22s} {'RTF wall':>9s} {'RTF cpu':>9s} {'steps/s cpu':>12s}")
     for name, r in out.items():
         click.echo(f"{name:22s} {r['rtf_wall_median']:9.1f} {r['rtf_cpu_median']:9.1f} "

@@ -1,5 +1,5 @@
-"""The "as-built" wearable arm of the simulator (issue 11 item 6): a seeded build whose geometry
-is not the drawing's, so that a calibration has something to find.
+"""The "as-built" wearable arm of the simulator: a seeded build whose geometry is not the
+drawing's, so that a calibration has something to find.
 
 Seeded errors (drawn by `as_built(seed)`; the nominal arm is `None` everywhere):
   - pan horn offset: the link points `pan_offset_rad` away from the servo's pan angle;
@@ -7,20 +7,20 @@ Seeded errors (drawn by `as_built(seed)`; the nominal arm is `None` everywhere):
     turn in the planar task) from the pan pivot (stuck on the strap by hand);
   - pinion radius: the rack moves `pinion_radius_m` per rad of the DoF-3 motor (drawing:
     `stabilizer.arm.kinematics.PINION_RADIUS_M`);
-  - extension zero: d3 at motor angle 0 is the drawing's 0.33 m plus `ext_zero_m`;
+  - extension zero: d3 at motor angle 0 is the drawing's (`EXTENSION_RANGE_M[0]`) plus
+    `ext_zero_m`;
 and two effects the geometric model cannot represent:
   - pan backlash: a dead band of `backlash_rad` (total play) between the servo and the link;
   - lens distortion: radial, `distortion_k1` on normalised image coordinates, which the
     camera's plane homography (session.json) does not know about.
 
 The end-effector tag sits on the end-effector point by its mounting jig (`ee_tag_lateral_m`
-exists for other studies; `as_built` leaves it 0): a camera sweep cannot separate its offset
-from the arm's geometry. Along the link it moves the tag exactly as the extension zero does
-(the calibration's pivoted QR names one of them unidentifiable); across the link it differs
-from the horn offset only through the 0.51-0.63 m lever (|r| > 0.99 over the sweep: the
-encoder's 0.87 mm tick at the reach becomes +/-0.6 mm on the end-effector). So on a real arm
-it is measured on the part, not identified. truth.csv keeps the pivot (base) and the
-physical end-effector point, never the tags.
+exists for other studies; `as_built` leaves it 0): a camera pose sweep cannot separate its
+offset from the arm's geometry. Along the link it moves the tag exactly as the extension zero
+does (the calibration's pivoted QR names one of them unidentifiable); across the link it
+differs from the horn offset only through the 0.51-0.63 m lever, so over a pose sweep the two
+are nearly collinear. So on a real arm it is measured on the part, not identified. truth.csv
+keeps the pivot (base) and the physical end-effector point, never the tags.
 """
 
 from __future__ import annotations
@@ -85,6 +85,7 @@ def as_built(seed: int) -> AsBuilt:
 
 def backlash(link_rad: float, motor_rad: float, play_rad: float) -> float:
     """Dead-band play: the link stays put until the motor pushes it from one side of the band."""
+    # link = clip(link, motor - play / 2, motor + play / 2)
     half = 0.5 * play_rad
     return min(max(link_rad, motor_rad - half), motor_rad + half)
 
@@ -117,6 +118,7 @@ def distorted_plane(xy_m: np.ndarray, plane_to_px: np.ndarray, camera_matrix: np
     px = (h[:2] / h[2]).T
     f = np.array([camera_matrix[0][0], camera_matrix[1][1]])
     c = np.array([camera_matrix[0][2], camera_matrix[1][2]])
+    # normalised image coordinates n = (p - c) / f; radial distortion n_d = n (1 + k1 |n|^2)
     n = (px - c) / f
     r2 = np.sum(n * n, axis=1, keepdims=True)
     px_d = c + f * n * (1.0 + k1 * r2)

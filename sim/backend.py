@@ -8,10 +8,11 @@ position at any time, future included), `.base_tag_true_m(t)` (where the camera 
 tag then, without noise: the `oracle` predictor's truth), `.ee_true_m()`, `.t_s`,
 `.session_metadata()` and a truth log.
 
-Delay budget (defaults). A camera-observed DoF-3 step identified by sysid against the
-encoder dynamics measures tau_d = 71.9-75.3 ms over seeds 0-9 (median 74.4 ms). The
-paper's figure (`sysid.paper.TAU_D_S`) sits 0.44 ms under the k = 2 boundary of 2 frames at
-26 Hz, so the budget is centred ~2 ms lower to keep the horizon at 2 frames:
+Delay budget (defaults). It is set so that a camera-observed DoF-3 step, identified by sysid
+against the encoder dynamics, gives a tau_d near the paper's (`sysid.paper.TAU_D_S`) with the
+paper's horizon of 2 frames. The paper's figure sits 0.44 ms under the k = 2 boundary of 2
+frames at 26 Hz, so the budget is centred ~2 ms lower, away from that boundary (the tau_d
+it gives is in README's measured figures):
   - camera, capture (mid-exposure) to delivery, 72.5 ms: the rest of the 12 ms exposure
     (6 ms); sensor readout, USB transport and driver buffering (49.5 ms: an Astra-class
     UVC camera reads out in ~33 ms, plus driver/ROS queueing); tag detection (17 ms,
@@ -44,14 +45,13 @@ from sim.dynamixel import MX28, MX64, SimDynamixel
 from sim.world import World
 from stabilizer.arm.joint_maps import EXT_MAP, PAN_MAP
 from stabilizer.arm.kinematics import (
-    EE_OFFSET_M,
     EXT_MOTOR_RANGE_RAD,
     EXTENSION_RANGE_M,
     PAN_RANGE_RAD,
     PINION_RADIUS_M,
     START_EXT_MOTOR_RAD,
     START_PAN_RAD,
-    fk_planar,
+    start_end_effector,
 )
 from stabilizer.dynamixel.control_table import RAD_PER_TICK
 from stabilizer.interfaces import Frame, JointGoal, JointState, Observation
@@ -218,6 +218,7 @@ class SimBackend:
         return self._link_motor + self._pan_offset
 
     def _d3_now(self) -> float:
+        # rack and pinion: d3 = d3_0 + r (theta_ext - theta_ext,0)
         return self._d3_zero + self._radius * (self.ext.theta - EXT_MAP.zero_shaft_rad)
 
     def advance_to(self, t_s: float) -> None:
@@ -245,12 +246,15 @@ class SimBackend:
             pan.step(dt, self._load_pan)
             ext.step(dt, self._load_ext)
             motor = pan.theta - pan_zero
+            # the link follows the motor within the backlash band, turned by the horn offset
             link = backlash(link, motor, play) if play else motor
+            # d3 = d3_0 + r (theta_ext - theta_ext,0)
             load_pan, force, ee_x, ee_y, ang, d3w = world.step(
                 dt, (bx[n0], by[n0]), (bx[n], by[n]), (bax[n], bay[n]),
                 link + pan_off,
                 d3_min + r * (ext.theta - ext_zero))
             self._load_pan = load_pan
+            # the rack's force F loads the pinion with the torque F r
             self._load_ext = force * r
             self._n = n
             tex[n] = ee_x
@@ -316,9 +320,7 @@ class SimBackend:
 
     def start_ee_m(self) -> np.ndarray:
         """End-effector position of the nominal start pose (arm along +y, mid extension)."""
-        return fk_planar(BASE_NOMINAL_XY_M, START_PAN_RAD,
-                         EXTENSION_RANGE_M[0] + PINION_RADIUS_M * START_EXT_MOTOR_RAD
-                         + EE_OFFSET_M)
+        return start_end_effector(BASE_NOMINAL_XY_M)
 
     def session_metadata(self, notes: str = "") -> SessionMeta:
         """session.json content for the rendered camera (intrinsics, plane homography, pose)."""

@@ -51,14 +51,18 @@ class PinholeCamera:
                  size_wh: tuple[int, int] = FRAME_SIZE_WH) -> PinholeCamera:
         """Camera at height_m above centre_xy_m looking straight down (image up = +y)."""
         w, h = size_wh
+        # K = [[f, 0, c_u], [0, f, c_v], [0, 0, 1]], principal point at the image centre
         k = np.array([[focal_px, 0, (w - 1) / 2], [0, focal_px, (h - 1) / 2], [0, 0, 1.0]])
+        # R maps plane axes to camera axes: x -> x, y -> -y (image up), z -> -z (looking down)
         rot = np.diag([1.0, -1.0, -1.0])
         centre = np.array([centre_xy_m[0], centre_xy_m[1], height_m])
         rvec, _ = cv2.Rodrigues(rot)
+        # t = -R C for the camera centre C: x_cam = R x_plane + t
         return cls(k, rvec.ravel(), -rot @ centre, size_wh)
 
     def plane_to_px(self) -> np.ndarray:
-        """Homography plane metres (z = 0) -> image pixels: K [r1 r2 t]."""
+        """Homography plane metres (z = 0) -> image pixels."""
+        # s [u, v, 1]^T = K [r1 r2 t] [x, y, 1]^T  (the pinhole projection of a z = 0 point)
         return plane_to_pixel_homography(self.camera_matrix, self.rvec, self.tvec)
 
     def px_to_plane(self) -> np.ndarray:

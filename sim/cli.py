@@ -1,9 +1,13 @@
-"""`sim` command line: step tests (`sim step`), recorded camera sessions (`sim record`) and
-arm-calibration sweeps (`sim sweep`, optionally of a seeded as-built arm).
+"""`sim` command line: step tests (`sim step`), recorded camera sessions (`sim record`),
+arm-calibration pose sweeps (`sim sweep`, optionally of a seeded as-built arm) and the
+emulated Dynamixel bus (`sim emulate`, `sim.emulator_cli`).
 
 Exit codes (docs/design.md, `clikit.errors`): 0 ok, 2 bad input or usage (one line on
 stderr), 3 the run finished but failed its own checks (e.g. a servo fault during the run),
 130 interrupted.
+
+The simulator itself (pymunk, OpenCV, scipy) is imported inside each command, so `sim --help`
+loads only click, numpy and the arm's constants.
 """
 
 from __future__ import annotations
@@ -18,10 +22,17 @@ import numpy as np
 import clikit
 from clikit import BadInput, FailedCheck, FiniteFloat
 from sim.emulator_cli import emulate
+from stabilizer.arm.joint_maps import PROFILE_VELOCITY_LIMITS
+from stabilizer.arm.kinematics import EXT_SPEED_LIMIT_RAD_S, PAN_SPEED_LIMIT_RAD_S
+from stabilizer.arm.pose_sweep import FRAMES_PER_POSE, SETTLE_S, SWEEP_PAN_HALF_RAD
 
 PROG = "sim"
 MAX_DURATION_S = 3600.0
 """Longest simulated run a command accepts (an hour of 26 Hz frames is already 94k frames)."""
+STEP_AMPLITUDE_RAD = {"pan": 0.2, "extension": 1.0}
+"""Default step of `sim step` per joint (rad of the joint's motor), the steps of the recorded
+step tests (recordings/README.md); the extension's is centred in the DoF-3 travel
+(sim.runs.step_start)."""
 
 
 def _as_built(seed: int | None):
@@ -41,7 +52,7 @@ as_built_option = click.option(
 
 @click.group(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG),
              help="Simulator of the wearable arm: step tests, recorded camera sessions and "
-                  "arm-calibration sweeps.")
+                  "arm-calibration pose sweeps.")
 def cli() -> None:
     pass
 
@@ -50,7 +61,9 @@ def cli() -> None:
              epilog=clikit.epilog(PROG))
 @click.option("--joint", type=click.Choice(["pan", "extension"]), required=True)
 @click.option("--amplitude", type=FiniteFloat(), default=None,
-              help="step size in rad of the joint's motor (default 0.2 pan, 1.0 extension)")
+              help="step size in rad of the joint's motor (default "
+                   f"{STEP_AMPLITUDE_RAD['pan']} pan, {STEP_AMPLITUDE_RAD['extension']} "
+                   "extension)")
 @click.option("--sensor", type=click.Choice(["encoder", "camera"]), default="encoder",
               show_default=True)
 @clikit.duration_option(3.0, max_s=MAX_DURATION_S)
@@ -63,17 +76,18 @@ def cli() -> None:
                    "detection")
 @click.option("--profile-velocity", type=click.IntRange(0, 32767), default=0, show_default=True,
               help="Dynamixel profile velocity register of the stepped joint (0 = unlimited, "
-                   "as in Table 2; 46 / 125 = the paper's 1.1 / 3.0 rad/s)")
+                   f"as in Table 2; {PROFILE_VELOCITY_LIMITS[0]} / {PROFILE_VELOCITY_LIMITS[1]} "
+                   f"= the paper's {PAN_SPEED_LIMIT_RAD_S} / {EXT_SPEED_LIMIT_RAD_S} rad/s)")
 @click.option("-o", "--output", type=click.Path(path_type=Path), required=True,
               help="CSV file to write")
 @clikit.force_option
 @clikit.json_option
 def step(joint, amplitude, sensor, duration_s, seed, rate, camera_mode, profile_velocity,
          output, force, as_json):
-    from sim.runs import run_step
+    from sim.runs import STEP_TIME_S, run_step
     from stabilizer.session.csv_table import format_csv
 
-    amplitude = amplitude if amplitude is not None else (0.2 if joint == "pan" else 1.0)
+    amplitude = amplitude if amplitude is not None else STEP_AMPLITUDE_RAD[joint]
     if amplitude == 0:
         raise BadInput("--amplitude must be non-zero")
     if rate is not None and sensor != "encoder":
@@ -90,7 +104,9 @@ def step(joint, amplitude, sensor, duration_s, seed, rate, camera_mode, profile_
             + (f" --camera {camera_mode}" if sensor == "camera" else "")
             + (f" --profile-velocity {profile_velocity}" if profile_velocity else "")
             + "\n# u: goal, y: measured, rad of the joint motor relative to the start pose; "
-              f"step at 0.5 s; y {'from the encoder' if sensor == 'encoder' else 'from the camera through IK, stamped at frame delivery'}\n")  # noqa: E501
+              f"step at {STEP_TIME_S:g} s; y "
+            + ("from the encoder" if sensor == "encoder" else
+               "from the camera through IK, stamped at frame delivery") + "\n")
     text = head + format_csv(("t", "u", "y"), np.column_stack([run.t_s, run.u, run.y]),
                              "%.6f")
     clikit.write_atomic(output, text)
@@ -177,19 +193,21 @@ def _report(summary: dict, faults: list, during: str, as_json: bool) -> None:
         raise FailedCheck(f"servo fault during {during}: {faults[0]}")
 
 
-@cli.command(help="Record an arm-calibration sweep: the servos visit a seeded grid of pan / "
-                  "extension poses and hold each while the camera records (for "
+@cli.command(help="Record an arm-calibration pose sweep: the servos visit a seeded grid of "
+                  "pan / extension poses and hold each while the camera records (for "
                   "stabilize-calibrate --arm).", epilog=clikit.epilog(PROG))
 @click.option("-o", "--output", "--record", "output", type=click.Path(path_type=Path),
               required=True, help="session directory to create")
 @click.option("--poses", "n_poses", type=click.IntRange(1, 2000), default=40, show_default=True,
-              help="number of poses (Latin hypercube over pan +/-0.6 rad and the extension)")
+              help=f"number of poses (Latin hypercube over pan +/-{SWEEP_PAN_HALF_RAD} rad and "
+                   "the extension)")
 @as_built_option
 @clikit.seed_option()
-@click.option("--settle", "settle_s", type=FiniteFloat(0.25, 10.0), default=0.5,
+@click.option("--settle", "settle_s", type=FiniteFloat(0.25, 10.0), default=SETTLE_S,
               show_default=True, help="seconds each pose is held after the encoders reach it, "
                                       "before its frames count")
-@click.option("--frames-per-pose", type=click.IntRange(2, 100), default=5, show_default=True,
+@click.option("--frames-per-pose", type=click.IntRange(2, 100), default=FRAMES_PER_POSE,
+              show_default=True,
               help="frames kept per pose")
 @click.option("--noise", type=FiniteFloat(0.0, 50.0), default=2.0, show_default=True,
               help="sensor noise, grey levels (std)")
@@ -200,7 +218,7 @@ def sweep(output, n_poses, as_built_seed, seed, settle_s, frames_per_pose, noise
     from tqdm import tqdm
 
     from sim.backend import SimConfig
-    from sim.runs import record_sweep
+    from sim.runs import record_pose_sweep
     from stabilizer.arm.pose_sweep import SweepDriver, sweep_poses
     from stabilizer.session.meta import SessionError
     from stabilizer.session.writer import check_session_output
@@ -213,7 +231,8 @@ def sweep(output, n_poses, as_built_seed, seed, settle_s, frames_per_pose, noise
     bar = tqdm(total=n_poses, unit="pose", file=sys.stderr, disable=not sys.stderr.isatty())
     try:
         with bar:
-            sim = record_sweep(output, cfg, driver, force, lambda k: bar.update(k - bar.n))
+            sim = record_pose_sweep(output, cfg, driver, force,
+                                    lambda k: bar.update(k - bar.n))
     except (SessionError, ValueError) as exc:
         raise BadInput(str(exc)) from None
     faults = sorted({s.fault for s in sim.bus_log if s.fault})

@@ -18,7 +18,8 @@ firmware's command and sensing lag.
 Where the speed limit acts: like the real firmware, a non-zero profile velocity register
 shapes the goal into a constant-velocity reference; it does not clamp the shaft. Table 2 was
 measured with profile velocity 0 (unlimited), which `sim step` uses by default; the
-stabilizer writes 46 / 125 (1.1 / 3.0 rad/s) for closed-loop runs.
+stabilizer writes the paper's speed limits (`stabilizer.arm.joint_maps.PROFILE_VELOCITY_LIMITS`)
+for closed-loop runs.
 
 Integration: the linear part is discretised exactly (zero-order hold of the saturated drive
 command and of the load torque over each physics step), so a 1 ms step adds only the
@@ -96,14 +97,17 @@ class ServoPhysics:
 def calibrate(model: ServoPhysics, a2: float, a1: float, a0: float) -> ServoPhysics:
     """Solve J, tau, Kemf, Kp so the closed loop is B0/(s^3+A2 s^2+A1 s+A0), B0 = A0, and the
     drive's no-load speed T_stall/(Kemf+b) equals the datasheet's."""
-    damping = model.stall_torque_Nm / model.no_load_speed_rad_s      # Kemf + b
+    # no-load speed w_0 = T_stall / (Kemf + b)  ->  Kemf + b = T_stall / w_0
+    damping = model.stall_torque_Nm / model.no_load_speed_rad_s
+    # A1 = (b + Kemf) / (tau J)  ->  tau J = (Kemf + b) / A1
     tau_j = damping / a1
-    # J = tau_j (A2 - b/J)  ->  J^2 - tau_j A2 J + tau_j b = 0, larger root
+    # A2 = 1/tau + b/J  ->  J = tau_j (A2 - b/J)  ->  J^2 - tau_j A2 J + tau_j b = 0, larger root
     disc = (tau_j * a2) ** 2 - 4 * tau_j * model.viscous_Nms
     if disc <= 0 or damping <= model.viscous_Nms:
         raise ValueError(f"{model.name}: no physical drive reproduces A2={a2}, A1={a1}")
     j = 0.5 * (tau_j * a2 + math.sqrt(disc))
     tau = tau_j / j
+    # A0 = Kp / (tau J)  ->  Kp = A0 tau J
     return replace(model, inertia_kgm2=j, lag_s=tau, emf_Nms=damping - model.viscous_Nms,
                    kp_Nm_per_rad=a0 * tau_j)
 
@@ -121,9 +125,11 @@ MX28 = calibrate(ServoPhysics("MX-28", MODEL_NUMBERS["mx28"], stall_torque_Nm=2.
 def _discretise(model: ServoPhysics, dt_s: float) -> tuple[tuple, tuple]:
     """Exact ZOH discretisation of x=[theta, w, T] with inputs [drive command, load torque]."""
     j, tau = model.inertia_kgm2, model.lag_s
+    # x' = A x + B [u, T_load]: theta' = w; J w' = T - b w - T_load; tau T' = u - Kemf w - T
     a = np.array([[0, 1, 0], [0, -model.viscous_Nms / j, 1 / j], [0, -model.emf_Nms / tau,
                                                                    -1 / tau]])
     b = np.array([[0, 0], [0, -1 / j], [1 / tau, 0]])
+    # [[A_d, B_d], [0, I]] = expm([[A, B], [0, 0]] dt)  (Van Loan)
     m = np.zeros((5, 5))
     m[:3, :3], m[:3, 3:] = a, b
     e = expm(m * dt_s)
@@ -246,6 +252,8 @@ class SimDynamixel:
             self._prepare(dt_s)
         regs = self._regs
         goal = regs["goal_position"] * RAD_PER_TICK
+        # profile velocity: the reference ramps to the goal, r += clip(goal - r, -v dt, v dt)
+        # (the shaft itself is not clamped); 0 = no profile, r = goal
         vmax_step = regs["profile_velocity"] * self._profile_per_step
         if vmax_step > 0:
             d = goal - self.reference
@@ -255,6 +263,8 @@ class SimDynamixel:
             self.reference = goal
         th, w, tq = self.theta, self.omega, self.torque
         if regs["torque_enable"]:
+            # P-only position loop on the quantised encoder: e = r - q(theta),
+            # u = Kp (P / P_cal) e with Kp calibrated at the register value P_cal
             err = self.reference - math.floor(th * TICKS_PER_RAD + 0.5) * RAD_PER_TICK
             cmd = self._gain_per_unit * regs["position_p_gain"] * err
             if regs["position_i_gain"] or regs["position_d_gain"]:
@@ -264,6 +274,8 @@ class SimDynamixel:
                     regs["position_i_gain"] / 65536 * self._integral
                     + regs["position_d_gain"] / 16 * (err - self._last_error))
                 self._last_error = err
+            # the drive saturates at the stall torque: u = sat(u, T_stall); held for
+            # OVERLOAD_TIME_S it trips the overload shutdown
             stall = self._stall
             if cmd > stall or cmd < -stall:
                 cmd = stall if cmd > 0 else -stall
@@ -275,6 +287,7 @@ class SimDynamixel:
         else:
             cmd = 0.0                                    # drive off: back-EMF braking only
         a01, a02, a11, a12, a21, a22, b00, b01, b10, b11, b20, b21 = self._coef
+        # x_{k+1} = A_d x_k + B_d [u, T_load], x = [theta, w, T] (A_d's theta column is e1)
         th = th + a01 * w + a02 * tq + b00 * cmd + b01 * load_torque_Nm
         self.omega = a11 * w + a12 * tq + b10 * cmd + b11 * load_torque_Nm
         self.torque = a21 * w + a22 * tq + b20 * cmd + b21 * load_torque_Nm
@@ -285,7 +298,8 @@ class SimDynamixel:
             elif th > stops[1]:
                 th, self.omega = stops[1], min(self.omega, 0.0)
         self.theta = th
-        # winding loss i^2 R into a first-order thermal mass
+        # winding loss i^2 R into a first-order thermal mass, i = T / K_t:
+        # T_C += (T_amb + R_th R i^2 - T_C) dt / tau_th
         temp = self.temperature_C
         temp += (self._ambient + self._heat_per_Nm2 * tq * tq - temp) * self._thermal_alpha
         self.temperature_C = temp

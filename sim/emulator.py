@@ -1,16 +1,14 @@
-"""A Dynamixel bus emulated at the byte level on a Linux pseudo-terminal.
+"""A Dynamixel bus emulated at the byte level, as a client reaches it: on a Linux
+pseudo-terminal (`PtyEmulator`) or straight through the dynamixel-sdk's port API
+(`LoopbackPort`); `make_bus` assembles a bus of free-standing simulated servos.
 
-The real dynamixel-sdk opens the pty's slave side like a U2D2 serial port; this module
-answers on the master side with Protocol 2.0 status packets (`sim.protocol2`) computed from
-per-servo control tables (docs/reference.md §6). Replies leave after the wire time of the
-instruction at the bus baud rate, the servo's return delay time and the reply's own wire
-time, so the bus round trip the backend measures is the one real hardware would give.
-Faults are injected on request: dropped replies, corrupted CRCs, an overload in the
-hardware error status (which, as on the real servo, also turns torque off).
-
-Servos implement `BusDevice` (read/write bytes by address, step in time); `ServoOnBus`
-puts the simulator's calibrated servo model (`sim.dynamixel.SimDynamixel`) on the bus, so
-the emulated servos respond like the in-process simulator's.
+The real dynamixel-sdk opens the pty's slave side like a U2D2 serial port; the emulator
+answers on the master side with the status packets of the bus server (`sim.bus_server`).
+Replies leave after the wire time of the instruction at the bus baud rate, the servo's return
+delay time and the reply's own wire time, so the bus round trip the backend measures is the
+one real hardware would give. Faults are injected on a schedule: dropped replies, corrupted
+CRCs, an overload in the hardware error status (which, as on the real servo, also turns
+torque off).
 """
 
 from __future__ import annotations
@@ -26,179 +24,21 @@ import tty
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
 
-from sim import protocol2 as p2
-from sim.dynamixel import MX28, MX64, ControlTableError, SimDynamixel
+import sim.protocol2 as p2
+from sim.bus_server import Bus
+from sim.dynamixel import MX28, MX64, SimDynamixel
+from sim.servo_registers import BusDevice, ServoOnBus
 from stabilizer.dynamixel.control_table import (
-    ADDR_FIRMWARE_VERSION,
-    ADDR_GOAL_POSITION,
-    ADDR_MODEL_NUMBER,
-    ADDR_RETURN_DELAY_TIME,
-    ADDR_TORQUE_ENABLE,
-    ADDRESS,
     BAUD_RATES,
-    CONTROL_TABLE,
-    EEPROM_END,
-    ERR_ALERT,
     ERR_OVERLOAD,
-    FIRMWARE_ITEMS,
     POSITION_MODE_TICKS,
     RAD_PER_TICK,
-    RETURN_DELAY_UNIT_S,
-    TABLE_SIZE,
     TICKS_PER_REV,
 )
 
 MODELS = {"mx64": MX64, "mx28": MX28}
-
-_FIRMWARE_VALUES = {"firmware_version": 41, "operating_mode": 3, "shutdown": 52, "led": 0,
-                    "status_return_level": 2, "present_input_voltage": 120}
-"""Values served for the items the physics model does not keep: firmware version, operating
-mode (position), shutdown mask (overheating, shock, overload), LED, status return level
-(reply to all), present input voltage (12.0 V)."""
-_EXTRA_ITEMS = {a: (size, _FIRMWARE_VALUES[name], writable)
-                for name, (a, size, writable) in FIRMWARE_ITEMS.items()}
-"""address -> (size, value, writable) of those items."""
-
-
-class BusDevice(Protocol):
-    """One servo on the bus: its control table as bytes by address, advanced by step()."""
-
-    def read(self, address: int, length: int) -> tuple[bytes, int]:
-        """(data, error code) for a read of `length` bytes at `address`."""
-        ...
-
-    def write(self, address: int, data: bytes) -> int:
-        """Apply a write; the error code (0 ok) goes back in the status packet."""
-        ...
-
-    def step(self, dt_s: float) -> None: ...
-
-    def hardware_error(self) -> int: ...
-
-    def raise_hardware_error(self, bits: int) -> None: ...
-
-
-class ServoOnBus:
-    """A SimDynamixel (sim.dynamixel) seen as bytes: reads and writes by address and length
-    that may span several items, errors as status-packet error codes, and a log of every goal
-    position a write tried to set (accepted or not), for the safety tests.
-
-    As on the real firmware, a goal outside the position limits is refused with a data
-    limit error (SimDynamixel alone would clamp it).
-    """
-
-    def __init__(self, servo: SimDynamixel):
-        self.servo = servo
-        self.extra = {a: v for a, (_, v, _) in _EXTRA_ITEMS.items()}
-        self.goal_writes: list[int] = []
-        self.rejected_goals = 0
-        self.load_torque_Nm = 0.0
-        """External load on the shaft, set by whatever world the servo is mounted in."""
-
-    @property
-    def position_tick(self) -> int:
-        return self.servo.ticks()
-
-    def register(self, address: int, size: int) -> int:
-        """One item as an integer (test and report helper)."""
-        return int.from_bytes(self.read(address, size)[0], "little",
-                              signed=size == 4)
-
-    def _items(self, address: int, length: int):
-        """(address, size, kind) of the items in [address, address + length); kind 'sim',
-        'extra' or None for a gap; raises ValueError if an item is cut."""
-        out, a = [], address
-        while a < address + length:
-            if a in ADDRESS:
-                size, kind = ADDRESS[a][1], "sim"
-            elif a in _EXTRA_ITEMS:
-                size, kind = _EXTRA_ITEMS[a][0], "extra"
-            else:
-                size, kind = 1, None
-            if a + size > address + length:
-                raise ValueError("partial item")
-            out.append((a, size, kind))
-            a += size
-        return out
-
-    def read(self, address: int, length: int) -> tuple[bytes, int]:
-        if length < 1 or address + length > TABLE_SIZE:
-            return b"", p2.ERR_ACCESS
-        try:
-            items = self._items(address, length)
-        except ValueError:
-            return b"", p2.ERR_DATA_LENGTH
-        out = bytearray()
-        for a, size, kind in items:
-            value = (self.servo.read(a, size) if kind == "sim" else
-                     self.extra[a] if kind == "extra" else 0)
-            out += int(value).to_bytes(size, "little", signed=value < 0)
-        return bytes(out), 0
-
-    def write(self, address: int, data: bytes) -> int:
-        try:
-            items = self._items(address, len(data))
-        except ValueError:
-            return p2.ERR_DATA_LENGTH
-        torque_on = self.servo["torque_enable"]
-        for a, _size, kind in items:  # check everything first: a write is all or nothing
-            writable = (CONTROL_TABLE[ADDRESS[a][0]][2] if kind == "sim" else
-                        _EXTRA_ITEMS[a][2] if kind == "extra" else False)
-            if not writable or (a < EEPROM_END and torque_on):
-                return p2.ERR_ACCESS
-        values = {a: int.from_bytes(data[a - address:a - address + size], "little",
-                                    signed=size == 4) for a, size, _ in items}
-        if ADDR_GOAL_POSITION in values:
-            goal = values[ADDR_GOAL_POSITION]
-            self.goal_writes.append(goal)
-            if not self.servo["min_position_limit"] <= goal <= self.servo["max_position_limit"]:
-                self.rejected_goals += 1
-                return p2.ERR_DATA_LIMIT
-        if values.get(ADDR_TORQUE_ENABLE) and self.hardware_error():
-            return p2.ERR_RESULT_FAIL  # a servo in shutdown needs a reboot first
-        for a, size, kind in items:
-            if kind == "extra":
-                self.extra[a] = values[a]
-                continue
-            try:
-                self.servo.write(a, size, values[a])
-            except ControlTableError:
-                return p2.ERR_DATA_RANGE
-        return 0
-
-    def step(self, dt_s: float) -> None:
-        self.servo.step(dt_s, self.load_torque_Nm)
-
-    def hardware_error(self) -> int:
-        return self.servo["hardware_error_status"]
-
-    def raise_hardware_error(self, bits: int) -> None:
-        """Set hardware error bits; as the firmware's shutdown does, torque goes off."""
-        self.servo.fault(bits)  # the firmware path SimDynamixel itself uses on overload
-
-
-@dataclass
-class Faults:
-    """Pending injected faults. Counters are consumed by the next status packets sent."""
-
-    drop_replies: int = 0
-    corrupt_replies: int = 0
-    dropped: int = 0
-    corrupted: int = 0
-
-    def take(self) -> str | None:
-        """'drop', 'corrupt' or None for the next status packet."""
-        if self.drop_replies > 0:
-            self.drop_replies -= 1
-            self.dropped += 1
-            return "drop"
-        if self.corrupt_replies > 0:
-            self.corrupt_replies -= 1
-            self.corrupted += 1
-            return "corrupt"
-        return None
+"""Servo models a bus can hold, by the names of `control_table.MODEL_NUMBERS`."""
 
 
 @dataclass(frozen=True)
@@ -223,8 +63,8 @@ class ScheduledFault:
             raise ValueError(f"bad fault {text!r}: T must be seconds, N/ID an integer") from exc
         if not math.isfinite(at_s) or at_s < 0:
             raise ValueError(f"bad fault {text!r}: T must be finite seconds >= 0")
-        if parts[0] == "overload" and not 0 <= n <= 252:
-            raise ValueError(f"bad fault {text!r}: ID must be a servo id 0..252")
+        if parts[0] == "overload" and not 0 <= n <= p2.MAX_ID:
+            raise ValueError(f"bad fault {text!r}: ID must be a servo id 0..{p2.MAX_ID}")
         if parts[0] != "overload" and n < 1:
             raise ValueError(f"bad fault {text!r}: N must be at least 1 reply")
         if parts[0] == "overload":
@@ -235,56 +75,6 @@ class ScheduledFault:
 def wire_time_s(n_bytes: int, baud: int) -> float:
     """Time on the wire of n bytes at `baud` (8N1: 10 bits per byte)."""
     return 10.0 * n_bytes / baud
-
-
-class Bus:
-    """The devices on one bus and their answers to instruction packets (no I/O here)."""
-
-    def __init__(self, devices: dict[int, BusDevice], baud: int = 57600):
-        self.devices = devices
-        self.baud = baud
-        self.faults = Faults()
-        self.instructions = 0
-        self.bad_instructions = 0
-
-    def replies(self, packet: p2.Packet) -> list[tuple[float, bytes]]:
-        """Status packets for one instruction, each with its return delay (s) before it."""
-        self.instructions += 1
-        try:
-            accesses = p2.parse_accesses(packet)
-        except ValueError:
-            self.bad_instructions += 1
-            dev = self.devices.get(packet.dxl_id)
-            return [] if dev is None else [self._status(packet.dxl_id, p2.ERR_INSTRUCTION)]
-        inst = packet.instruction
-        out: list[tuple[float, bytes]] = []
-        for acc in accesses:
-            dev = self.devices.get(acc.dxl_id)
-            if dev is None:
-                continue
-            if inst == p2.PING:
-                data, err = dev.read(ADDR_MODEL_NUMBER, 2)
-                fw, _ = dev.read(ADDR_FIRMWARE_VERSION, 1)
-                out.append(self._status(acc.dxl_id, err, data + fw))
-            elif inst in (p2.READ, p2.SYNC_READ, p2.BULK_READ):
-                data, err = dev.read(acc.address, acc.length)
-                out.append(self._status(acc.dxl_id, err, data))
-            else:
-                err = dev.write(acc.address, acc.data)
-                if inst == p2.WRITE and packet.dxl_id != p2.BROADCAST_ID:
-                    out.append(self._status(acc.dxl_id, err))
-        return out
-
-    def _status(self, dxl_id: int, error: int, params: bytes = b"") -> tuple[float, bytes]:
-        dev = self.devices[dxl_id]
-        if dev.hardware_error():
-            error |= ERR_ALERT
-        delay_s = dev.read(ADDR_RETURN_DELAY_TIME, 1)[0][0] * RETURN_DELAY_UNIT_S
-        return delay_s, p2.encode_status(dxl_id, error, params)
-
-    def step(self, dt_s: float) -> None:
-        for dev in self.devices.values():
-            dev.step(dt_s)
 
 
 _TERMIOS_BAUD = {getattr(termios, f"B{b}"): b for b in
@@ -314,9 +104,9 @@ class PtyEmulator:
                  physics_dt_s: float = 0.001, world=None):
         self.bus = bus
         self.world = world
+        """Optional sim.emulator_world.WorldSession: owns time (advance) and extra sockets."""
         self.linger_s = 3.0
         """With a world: keep serving this long after its session ends (torque-off writes)."""
-        """Optional sim.emulator_world.WorldSession: owns time (advance) and extra sockets."""
         self.link = Path(link) if link else None
         self.schedule = sorted(faults, key=lambda f: f.at_s)
         self.physics_dt_s = physics_dt_s

@@ -13,21 +13,29 @@ from pathlib import Path
 import click
 
 import clikit
+import sim.protocol2 as p2
 from clikit import BadInput, IntList
-from sim.emulator import MODELS, PtyEmulator, ScheduledFault, make_bus
 from stabilizer.arm.joint_maps import EXT_MAP, PAN_MAP
 from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
-from stabilizer.dynamixel.control_table import ADDR_TORQUE_ENABLE, BAUD_RATES, TICKS_PER_REV
+from stabilizer.dynamixel.control_table import (
+    ADDR_TORQUE_ENABLE,
+    BAUD_RATES,
+    MODEL_NUMBERS,
+    TICKS_PER_REV,
+)
+
+# The emulator (the servo model with scipy, the pymunk world) is imported when the command
+# runs, not here: `sim --help` must not pay for it.
 
 
 @click.command("emulate", context_settings=clikit.CONTEXT_SETTINGS,
                epilog=clikit.epilog("sim"))
 @click.option("--link", required=True, type=click.Path(path_type=Path),
               help="Symlink to create for the pty (the 'serial port' clients open).")
-@click.option("--ids", type=IntList(min=0, max=252), default="1,2", show_default=True,
+@click.option("--ids", type=IntList(min=0, max=p2.MAX_ID), default="1,2", show_default=True,
               help="Servo ids, comma-separated.")
 @click.option("--models", default="mx64,mx28", show_default=True,
-              help=f"Model per id ({', '.join(MODELS)}).")
+              help=f"Model per id ({', '.join(MODEL_NUMBERS)}).")
 @click.option("--baud", default=57600, show_default=True, type=int,
               help="Bus baud rate; a client at another rate gets no replies, as on hardware.")
 @click.option("--start-ticks", type=IntList(min=0, max=TICKS_PER_REV - 1), default=None,
@@ -58,53 +66,26 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
     after it) and --seed the motion's seed; without, it stops after --duration seconds.
     --force replaces a stale symlink or socket at --link / --camera-link.
     """
-    id_list = ids
+    from sim.emulator import PtyEmulator, make_bus
+
     model_list = [m.strip().lower() for m in models.split(",") if m.strip()]
-    if start_ticks is None:
-        default = [PAN_MAP.to_tick(START_PAN_RAD), EXT_MAP.to_tick(START_EXT_MOTOR_RAD)]
-        ticks = (default + [TICKS_PER_REV // 2] * len(id_list))[:len(id_list)]
-    else:
-        ticks = start_ticks
     try:
-        if baud not in BAUD_RATES.values():
-            raise ValueError(f"--baud {baud} is not a Dynamixel rate "
-                             f"({', '.join(map(str, sorted(BAUD_RATES.values())))})")
-        if len(ticks) != len(id_list):
-            raise ValueError(f"{len(ticks)} start ticks for {len(id_list)} ids")
-        schedule = [ScheduledFault.parse(f) for f in faults]
-        for f in schedule:
-            if f.kind == "overload" and f.dxl_id not in id_list:
-                raise ValueError(f"fault overload names id {f.dxl_id}, not on the bus {id_list}")
-        if world and (id_list != [1, 2] or model_list != ["mx64", "mx28"]):
-            raise ValueError("the world has ids 1,2 = mx64,mx28; use --no-world for others")
-        if camera_link is not None and not world:
-            raise ValueError("--camera-link needs the world")
-        bus = None if world else make_bus(id_list, model_list, baud, ticks)
+        ticks, schedule = _checked(ids, model_list, baud, start_ticks, faults, world,
+                                   camera_link)
+        bus = None if world else make_bus(ids, model_list, baud, ticks)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
     _free_links(link, camera_link, force)
     session = None
     if world:
-        from predict.motion import MotionError
-        from sim.emulator_world import WorldSession
-
-        try:
-            session = WorldSession(motion, seed, camera, duration_s or 60.0, camera_link, baud)
-        except (MotionError, OSError, ValueError) as exc:
-            raise BadInput(str(exc)) from None
+        session = _world_session(motion, seed, camera, duration_s, camera_link, baud)
         bus = session.bus
         duration_s = None
     emu = PtyEmulator(bus, link, schedule, world=session)
-    names = ", ".join(f"{i} ({m})" for i, m in zip(id_list, model_list, strict=True))
+    names = ", ".join(f"{i} ({m})" for i, m in zip(ids, model_list, strict=True))
     click.echo(f"emulating ids {names} at {baud} baud on {emu.port} -> {link}; Ctrl-C stops",
                err=True)
-    interrupted = False
-    try:
-        emu.serve(duration_s)
-    except KeyboardInterrupt:  # clikit.run turns SIGTERM into this too
-        interrupted = True
-    finally:
-        emu.close()  # removes the link
+    interrupted = _serve(emu, duration_s)
     summary = _summary(emu, link, baud, bus, session)
     if as_json:
         click.echo(json.dumps(summary))
@@ -112,6 +93,56 @@ def emulate(link, ids, models, baud, start_ticks, faults, world, motion, seed, c
         _print_summary(summary)
     if interrupted:
         raise KeyboardInterrupt  # the summary is out; exit as an interrupted command
+
+
+def _checked(ids, models, baud, start_ticks, faults, world, camera_link):
+    """The start ticks (default: the arm's start pose) and the parsed fault schedule of
+    consistent options; ValueError names the first inconsistency."""
+    from sim.emulator import ScheduledFault
+
+    if start_ticks is None:
+        default = [PAN_MAP.to_tick(START_PAN_RAD), EXT_MAP.to_tick(START_EXT_MOTOR_RAD)]
+        ticks = (default + [TICKS_PER_REV // 2] * len(ids))[:len(ids)]
+    else:
+        ticks = start_ticks
+    if baud not in BAUD_RATES.values():
+        raise ValueError(f"--baud {baud} is not a Dynamixel rate "
+                         f"({', '.join(map(str, sorted(BAUD_RATES.values())))})")
+    if len(ticks) != len(ids):
+        raise ValueError(f"{len(ticks)} start ticks for {len(ids)} ids")
+    schedule = [ScheduledFault.parse(f) for f in faults]
+    for f in schedule:
+        if f.kind == "overload" and f.dxl_id not in ids:
+            raise ValueError(f"fault overload names id {f.dxl_id}, not on the bus {ids}")
+    if world and (ids != [1, 2] or models != ["mx64", "mx28"]):
+        raise ValueError("the world has ids 1,2 = mx64,mx28; use --no-world for others")
+    if camera_link is not None and not world:
+        raise ValueError("--camera-link needs the world")
+    return ticks, schedule
+
+
+def _world_session(motion, seed, camera, duration_s, camera_link, baud):
+    """The servos mounted in the pymunk world (sim.emulator_world); a 60 s session unless
+    --duration says otherwise."""
+    from predict.motion import MotionError
+    from sim.emulator_world import WorldSession
+
+    try:
+        return WorldSession(motion, seed, camera, duration_s or 60.0, camera_link, baud)
+    except (MotionError, OSError, ValueError) as exc:
+        raise BadInput(str(exc)) from None
+
+
+def _serve(emu, duration_s) -> bool:
+    """Serve until done (the link is removed after); True if interrupted by Ctrl-C or SIGTERM,
+    which clikit.run turns into KeyboardInterrupt too."""
+    try:
+        emu.serve(duration_s)
+    except KeyboardInterrupt:
+        return True
+    finally:
+        emu.close()  # removes the link
+    return False
 
 
 def _free_links(link, camera_link, force) -> None:

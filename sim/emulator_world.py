@@ -22,7 +22,8 @@ import numpy as np
 
 from predict.motion import motion_from_spec
 from sim.backend import SimCamera, SimConfig, make_sim
-from sim.emulator import Bus, ServoOnBus
+from sim.bus_server import Bus
+from sim.servo_registers import ServoOnBus
 from stabilizer.arm.joint_maps import PROFILE_VELOCITY_LIMITS
 from stabilizer.devices.camera_socket import encode_message
 

@@ -1,5 +1,6 @@
 """Scripted simulator runs the CLI and the benchmarks share: a joint step test (encoder or
-camera sensor) and a recorded camera session. Pure orchestration over `SimBackend`."""
+camera sensor), a recorded camera session and a recorded arm-calibration pose sweep. Pure
+orchestration over `SimBackend`."""
 
 from __future__ import annotations
 
@@ -33,9 +34,9 @@ JOINTS = ("pan", "extension")
 
 STEP_TRACKER_SETTINGS = dict(quad_decimate=2.0, quad_sigma=0.0, decode_sharpening=0.0,
                              max_hamming=2)
-"""The stabilizer's tracker as the rendered-camera step tests were made with: the detector
-pupil-apriltags builds by default (its binding truncates decode_sharpening 0.25 to 0; it
-accepts up to 2 corrected bits), not the tracker's own defaults."""
+"""The tracker settings of the rendered-camera step tests: the detector pupil-apriltags builds
+by default (its binding truncates decode_sharpening 0.25 to 0; it accepts up to 2 corrected
+bits), not the stabilizer tracker's own defaults."""
 
 
 @dataclass
@@ -81,51 +82,81 @@ def run_step(joint: str, amplitude: float, sensor: str, duration_s: float, seed:
                     profile_velocity=profile_velocity)
     t_step = STEP_TIME_S
     if sensor == "camera":
-        # a camera-driven step script: the goal goes out in the bus cycle that follows the
-        # first frame delivered after STEP_TIME_S, so u steps exactly at a logged sample
-        cam = make_sim(cfg).camera
-        k = math.ceil((STEP_TIME_S - cfg.camera_latency_s - cam.phase_s) / cam.period_s)
-        t_step = cam.phase_s + k * cam.period_s + cfg.camera_latency_s
-        t_step = math.ceil(t_step / cfg.physics_dt_s - 1e-9) * cfg.physics_dt_s
-        cfg.bus_phase_s = t_step
+        t_step = cfg.bus_phase_s = _camera_step_time(cfg)
     sim = make_sim(cfg)
     goal = (JointGoal(pan0 + amplitude, ext0) if joint == "pan"
             else JointGoal(pan0, ext0 + amplitude))
-    sent = False
-
-    def command(t_s: float) -> None:
-        nonlocal sent
-        if not sent and t_s >= t_step - 1e-9:
-            sim.arm.send(goal)
-            sent = True
-
-    def u_of(t: np.ndarray) -> np.ndarray:
-        return np.where(t >= t_step - 1e-9, amplitude, 0.0)
-
+    step = _StepGoal(sim, goal, t_step, amplitude)
     if sensor == "encoder":
-        sim.advance_to(STEP_TIME_S)
-        command(sim.t_s)
-        if rate_hz is None:
-            sim.advance_to(duration_s)
-            log = sim.bus_log[1:]
-            t = np.array([s.t_s for s in log])
-            y = np.array([s.present_pan - pan0 if joint == "pan" else s.present_ext - ext0
-                          for s in log])
-        else:
-            t = np.arange(0.0, duration_s, 1.0 / rate_hz)
-            y = np.empty(len(t))
-            shaft = np.empty(len(t))
-            servo = sim.pan if joint == "pan" else sim.ext
-            conv, ref = (PAN_MAP.to_rad, pan0) if joint == "pan" else (EXT_MAP.to_rad, ext0)
-            for i, ti in enumerate(t):
-                sim.advance_to(ti)
-                y[i] = conv(servo["present_position"]) - ref
-                shaft[i] = conv(0) + servo.theta - ref
-            t = np.round(t / cfg.physics_dt_s) * cfg.physics_dt_s
-            return StepRun(t, u_of(t), y, joint, sensor, amplitude, shaft)
-        return StepRun(t, u_of(t), y, joint, sensor, amplitude)
+        t, y, shaft = _encoder_response(sim, step, joint, (pan0, ext0), duration_s, rate_hz)
+        return StepRun(t, step.u(t), y, joint, sensor, amplitude, shaft)
     if sensor != "camera":
         raise ValueError(f"sensor must be encoder or camera, got {sensor!r}")
+    t, y = _camera_response(sim, step, joint, (pan0, ext0), camera)
+    return StepRun(t, step.u(t), y, joint, sensor, amplitude)
+
+
+def _camera_step_time(cfg: SimConfig) -> float:
+    """When a camera-driven step script sends its goal: in the bus cycle that follows the
+    first frame delivered after STEP_TIME_S, so that u steps exactly at a logged sample."""
+    cam = make_sim(cfg).camera
+    # first k with delivery t_k = phase + k T + latency >= STEP_TIME_S
+    k = math.ceil((STEP_TIME_S - cfg.camera_latency_s - cam.phase_s) / cam.period_s)
+    t_step = cam.phase_s + k * cam.period_s + cfg.camera_latency_s
+    # rounded up to a physics step, where a bus tick can fall
+    return math.ceil(t_step / cfg.physics_dt_s - 1e-9) * cfg.physics_dt_s
+
+
+@dataclass
+class _StepGoal:
+    """The step's goal, sent at the first instant at or after t_step_s; u(t) records it."""
+
+    sim: SimBackend
+    goal: JointGoal
+    t_step_s: float
+    amplitude: float
+    sent: bool = False
+
+    def send_due(self, t_s: float) -> None:
+        if not self.sent and t_s >= self.t_step_s - 1e-9:
+            self.sim.arm.send(self.goal)
+            self.sent = True
+
+    def u(self, t: np.ndarray) -> np.ndarray:
+        return np.where(t >= self.t_step_s - 1e-9, self.amplitude, 0.0)
+
+
+def _encoder_response(sim: SimBackend, step: _StepGoal, joint: str, start: tuple[float, float],
+                      duration_s: float, rate_hz: float | None):
+    """(t, y, shaft) of the stepped joint from its encoder, relative to the start pose: the
+    50 Hz bus samples (shaft None), or probed at rate_hz with the unquantised shaft too."""
+    pan0, ext0 = start
+    sim.advance_to(STEP_TIME_S)
+    step.send_due(sim.t_s)
+    if rate_hz is None:
+        sim.advance_to(duration_s)
+        log = sim.bus_log[1:]
+        t = np.array([s.t_s for s in log])
+        y = np.array([s.present_pan - pan0 if joint == "pan" else s.present_ext - ext0
+                      for s in log])
+        return t, y, None
+    t = np.arange(0.0, duration_s, 1.0 / rate_hz)
+    y = np.empty(len(t))
+    shaft = np.empty(len(t))
+    servo = sim.pan if joint == "pan" else sim.ext
+    conv, ref = (PAN_MAP.to_rad, pan0) if joint == "pan" else (EXT_MAP.to_rad, ext0)
+    for i, ti in enumerate(t):
+        sim.advance_to(ti)
+        y[i] = conv(servo["present_position"]) - ref
+        shaft[i] = conv(0) + servo.theta - ref
+    return np.round(t / sim.cfg.physics_dt_s) * sim.cfg.physics_dt_s, y, shaft
+
+
+def _camera_response(sim: SimBackend, step: _StepGoal, joint: str, start: tuple[float, float],
+                     camera: str):
+    """(t, y) of the stepped joint seen by the camera: eq. 1 IK from each frame's tag
+    positions (ideal, or tracked on the rendered frame), stamped at the frame's delivery."""
+    pan0, ext0 = start
     tracker = None if camera == "ideal" else step_tracker(sim)
     rows = []
     for frame in sim.camera.frames():
@@ -136,9 +167,9 @@ def run_step(joint: str, amplitude: float, sensor: str, duration_s: float, seed:
             y = (wrap_angle(theta, pan0) - pan0 if joint == "pan"
                  else reach_to_motor(reach) - ext0)
             rows.append((t_del, y))
-        command(t_del)
+        step.send_due(t_del)
     t, y = (np.array(c) for c in zip(*rows, strict=True))
-    return StepRun(t, u_of(t), y, joint, sensor, amplitude)
+    return t, y
 
 
 def step_tracker(sim: SimBackend):
@@ -179,11 +210,10 @@ def record_session(out: Path, cfg: SimConfig, hold_motors: bool, step: tuple[str
     return sim
 
 
-
-def record_sweep(out: Path, cfg: SimConfig, driver: SweepDriver, force: bool,
-                 progress: Callable[[int], None] | None = None) -> SimBackend:
-    """An arm-calibration sweep (stabilizer.arm.pose_sweep) on the simulator, recorded as a session
-    (video, frames.csv, motors.csv at the 50 Hz bus samples, truth.csv)."""
+def record_pose_sweep(out: Path, cfg: SimConfig, driver: SweepDriver, force: bool,
+                      progress: Callable[[int], None] | None = None) -> SimBackend:
+    """An arm-calibration pose sweep (stabilizer.arm.pose_sweep) on the simulator, recorded as
+    a session (video, frames.csv, motors.csv at the 50 Hz bus samples, truth.csv)."""
     cfg.duration_s = driver.max_duration_s()
     cfg.motion, cfg.torque_on = "none", True
     sim = make_sim(cfg)

@@ -90,6 +90,7 @@ class World:
         dx, dy = p.x - base_next_xy_m[0], p.y - base_next_xy_m[1]
         d3 = math.sqrt(dx * dx + dy * dy)
         c, s = math.cos(a), math.sin(a)
+        # d3' = (p - p_B) . (v - v_B) / d3
         d3_rate = (dx * (v.x - vx) + dy * (v.y - vy)) / d3
         torque, force = self._loads(base_accel_xy_m_s2, c, s, w, d3, d3_rate)
         return torque, force, p.x + EE_OFFSET_M * c, p.y + EE_OFFSET_M * s, a, d3
@@ -103,8 +104,11 @@ class World:
         pymunk reports constraint impulses as magnitudes (Chipmunk's cpfabs), so the signed
         reactions are computed from the bodies' state instead."""
         ax, ay = base_accel_xy_m_s2
+        # sum_i m_i r_i = (m_l L / 2 + m_s d3) u along the link u = (c, s)
         moment_arm = LINK_MASS_KG * LINK_LENGTH_M / 2 + SLIDE_MASS_KG * d3
+        # tau = (sum_i m_i r_i) (u x a_B) + 2 m_s d3 d3' w
         torque = moment_arm * (c * ay - s * ax) + 2 * SLIDE_MASS_KG * d3 * d3_rate * w
+        # F = m_s (a_B . u - d3 w^2)
         force = SLIDE_MASS_KG * (c * ax + s * ay - d3 * w * w)
         return torque, force
 
