@@ -88,9 +88,9 @@ class SimConfig:
     ee_tag_id: int = 1
     torque_on: bool = True
     profile_velocity: tuple[int, int] = (0, 0)
+    """Profile velocity registers (pan, ext) written at start; 0 = unlimited (Table 2)."""
     start_pan_rad: float = START_PAN_RAD
     start_ext_motor_rad: float = START_EXT_MOTOR_RAD
-    """Profile velocity registers (pan, ext) written at start; 0 = unlimited (Table 2)."""
     as_built: AsBuilt | None = None
     """The arm's true geometry and unmodelled effects (sim.as_built); None: the drawing's."""
 

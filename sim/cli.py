@@ -239,7 +239,7 @@ def sweep(output, n_poses, as_built_seed, seed, settle_s, frames_per_pose, noise
     summary = {"output": str(output), "poses": n_poses, "frames": len(sim.camera.capture_t_s),
                "duration_s": round(sim.t_s, 3), "seed": seed, "as_built": as_built_seed,
                "faults": faults}
-    _report(summary, faults, "the sweep", as_json)
+    _report(summary, faults, "the pose sweep", as_json)
 
 
 cli.add_command(emulate)

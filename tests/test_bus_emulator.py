@@ -10,8 +10,8 @@ import dynamixel_sdk as sdk
 import numpy as np
 import pytest
 
+import sim.protocol2 as p2
 import stabilizer.dynamixel.control_table as dxt
-from sim import emulator as em
 from sim.emulator import PtyEmulator, ScheduledFault, make_bus, wire_time_s
 from stabilizer.devices.dynamixel_bus import DynamixelActuators, WaitingPortHandler
 from stabilizer.interfaces import JointGoal
@@ -43,10 +43,10 @@ def test_ping_read_write_round_trips(bus_and_port):
         assert bus.devices[2].register(dxt.ADDR_PROFILE_VELOCITY, 4) == 125
     # Control-table rules of the real servo: EEPROM locked under torque, read-only registers.
     assert ph.write1ByteTxRx(port, 1, dxt.ADDR_TORQUE_ENABLE, 1) == (sdk.COMM_SUCCESS, 0)
-    assert ph.write4ByteTxRx(port, 1, dxt.ADDR_MAX_POSITION_LIMIT, 3000)[1] == em.p2.ERR_ACCESS
-    assert ph.write4ByteTxRx(port, 1, dxt.ADDR_PRESENT_POSITION, 5)[1] == em.p2.ERR_ACCESS
-    assert ph.write2ByteTxRx(port, 1, dxt.ADDR_GOAL_POSITION, 5)[1] == em.p2.ERR_DATA_LENGTH
-    assert ph.write4ByteTxRx(port, 1, dxt.ADDR_GOAL_POSITION, 5000)[1] == em.p2.ERR_DATA_LIMIT
+    assert ph.write4ByteTxRx(port, 1, dxt.ADDR_MAX_POSITION_LIMIT, 3000)[1] == p2.ERR_ACCESS
+    assert ph.write4ByteTxRx(port, 1, dxt.ADDR_PRESENT_POSITION, 5)[1] == p2.ERR_ACCESS
+    assert ph.write2ByteTxRx(port, 1, dxt.ADDR_GOAL_POSITION, 5)[1] == p2.ERR_DATA_LENGTH
+    assert ph.write4ByteTxRx(port, 1, dxt.ADDR_GOAL_POSITION, 5000)[1] == p2.ERR_DATA_LIMIT
     with emu.lock:
         assert bus.devices[1].rejected_goals == 1
 
@@ -108,7 +108,7 @@ def test_faults_drop_corrupt_overload(bus_and_port):
     value, result, error = ph.read1ByteTxRx(port, 2, dxt.ADDR_HARDWARE_ERROR)
     assert (value, result, error) == (dxt.ERR_OVERLOAD, sdk.COMM_SUCCESS, dxt.ERR_ALERT)
     assert ph.read1ByteTxRx(port, 2, dxt.ADDR_TORQUE_ENABLE)[0] == 0  # shutdown turned torque off
-    assert ph.write1ByteTxRx(port, 2, dxt.ADDR_TORQUE_ENABLE, 1)[1] & 0x7F == em.p2.ERR_RESULT_FAIL
+    assert ph.write1ByteTxRx(port, 2, dxt.ADDR_TORQUE_ENABLE, 1)[1] & 0x7F == p2.ERR_RESULT_FAIL
 
 
 def test_scheduled_fault_parsing():
