@@ -45,7 +45,7 @@ def _info(t, y, amp):
 
 
 def table2() -> dict:
-    from sysid.identify import identify
+    from sysid.identification import identify
 
     out = {}
     for joint, amp in AMPLITUDE.items():
@@ -63,7 +63,7 @@ def table2() -> dict:
 
 
 def delays(seeds: int, models: dict) -> list[dict]:
-    from sysid.identify import identify
+    from sysid.identification import identify
 
     rows = []
     for seed in range(seeds):

@@ -19,12 +19,20 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sysid import IdentificationFailed, identify  # noqa: E402
+from predict.paper import PAPER_RATE_HZ  # noqa: E402
+from sysid import (  # noqa: E402
+    DelaySearch,
+    IdentificationFailed,
+    IdentifyOptions,
+    ModelStructure,
+    identify,
+)
 from sysid.paper import DOF1_DEN, DOF3_DEN, TAU_D_S  # noqa: E402
-from sysid.srivc import srivc  # noqa: E402
+from sysid.srivc import StopRule, srivc  # noqa: E402
 from sysid.synth import (  # noqa: E402
     RAO_GARNIER_DEN,
     RAO_GARNIER_NUM,
+    Sensor,
     prbs,
     step_record,
     zoh_response,
@@ -50,7 +58,7 @@ def rao_garnier(runs: int) -> None:
         est, its, conv = [], [], 0
         for seed in range(runs):
             e = np.random.default_rng(1000 * snr + seed).standard_normal(x.size) * sigma
-            r = srivc(t, u, x + e, 4, 1, tol=1e-6)
+            r = srivc(t, u, x + e, 4, 1, stop=StopRule(tol=1e-6))
             est.append(np.r_[r.den[1:], r.num])
             its.append(r.iterations)
             conv += r.converged
@@ -81,8 +89,9 @@ def contsid_demos(runs: int) -> None:
         for seed in range(runs):
             y = x + np.random.default_rng(seed).standard_normal(x.size) * sigma
             t0 = time.perf_counter()
-            m = identify(t, u, y, n_poles=2, n_zeros=len(num) - 1, max_delay_s=20.0,
-                         subtract_rest=False)
+            m = identify(t, u, y, ModelStructure(n_poles=2, n_zeros=len(num) - 1),
+                         delay=DelaySearch(max_delay_s=20.0),
+                         options=IdentifyOptions(subtract_rest=False))
             times.append(time.perf_counter() - t0)
             taus.append(m.delay_s)
             covered += m.delay_ci_s[0] <= 8.0 <= m.delay_ci_s[1]
@@ -109,8 +118,8 @@ def fit_times(repeats: int) -> None:
         duration = (n - 1) / 200.0
         steps = tuple((s, lvl) for s, lvl in zip(np.arange(0.5, duration, 3.0),
                                                  np.tile([1.0, 0.0], 100), strict=False))
-        records[n] = step_record(DOF3_DEN, rate_hz=200, duration_s=duration, steps=steps,
-                                 delay_s=TAU_D_S, noise_std=0.005, seed=1)
+        records[n] = step_record(DOF3_DEN, Sensor(rate_hz=200, noise_std=0.005),
+                                 duration_s=duration, steps=steps, delay_s=TAU_D_S, seed=1)
     u = prbs(10, 7)
     t_rg = np.arange(u.size) * 0.01
     y_rg = zoh_response(RAO_GARNIER_NUM, RAO_GARNIER_DEN, u, 0.01)
@@ -133,7 +142,7 @@ def fit_times(repeats: int) -> None:
             rows.append((f"CLI `sysid step.csv --json` end to end, {n} samples",
                          _median_time(cli, repeats)))
     start = [sys.executable, "-c", "import sysid.cli"]
-    rows.append(("startup only: `python -c 'import sysid.cli'` (numpy/scipy/control)",
+    rows.append(("startup only: `python -c 'import sysid.cli'` (numpy, click)",
                  _median_time(lambda: subprocess.run(start, check=True, cwd=ROOT), repeats)))
     for label, sec in rows:
         print(f"  {label:62} {sec:7.3f} s")
@@ -143,31 +152,31 @@ def fit_times(repeats: int) -> None:
 
 
 def acceptance(runs: int) -> None:
-    """The issue's delay acceptance figures on seeded simulated records (same as the tests)."""
+    """The delay acceptance figures on seeded simulated records (same as the tests)."""
     print(f"\nDelay acceptance ({runs} seeded runs each)")
     cases = (("DoF-1", DOF1_DEN, 0.2, 0.0213), ("DoF-3", DOF3_DEN, 1.0, TAU_D_S))
     for name, den, step, tau in cases:
         err = []
         for seed in range(runs):
-            t, u, y = step_record(den, rate_hz=200, duration_s=4.0,
-                                  steps=((0.5, step), (2.5, 0.0)), delay_s=tau,
-                                  noise_std=0.005 * step, seed=seed)
+            t, u, y = step_record(den, Sensor(rate_hz=200, noise_std=0.005 * step), duration_s=4.0,
+                                  steps=((0.5, step), (2.5, 0.0)), delay_s=tau, seed=seed)
             err.append(identify(t, u, y).delay_s - tau)
         err = np.abs(err)
         print(f"  encoder 200 Hz, 0.5 % noise, {name}, tau {1e3 * tau:.2f} ms: |error| < 2 ms in "
               f"{np.sum(err < 0.002)}/{runs}, median |error| {1e3 * np.median(err):.3f} ms, "
               f"max {1e3 * err.max():.3f} ms")
-    t, u, y = step_record(DOF3_DEN, rate_hz=200, duration_s=4.0, noise_std=0.005, seed=100)
+    t, u, y = step_record(DOF3_DEN, Sensor(rate_hz=200, noise_std=0.005), duration_s=4.0, seed=100)
     enc = identify(t, u, y, delay=None)
     fixed, horizons, covered, fails, free_err, widths = [], [], 0, [], [], []
     for seed in range(runs):
-        t, u, y = step_record(DOF3_DEN, rate_hz=26.0, duration_s=3.0, steps=((0.5, 1.0),),
-                              delay_s=TAU_D_S, noise_std=0.02, jitter_s=0.004, seed=seed)
-        m = identify(t, u, y, dynamics=enc, camera_rate_hz=26.0)
+        t, u, y = step_record(DOF3_DEN,
+                              Sensor(rate_hz=PAPER_RATE_HZ, jitter_s=0.004, noise_std=0.02),
+                              duration_s=3.0, steps=((0.5, 1.0),), delay_s=TAU_D_S, seed=seed)
+        m = identify(t, u, y, dynamics=enc, camera_rate_hz=PAPER_RATE_HZ)
         fixed.append(m.delay_s - TAU_D_S)
         horizons.append(m.horizon_steps)
         try:
-            mf = identify(t, u, y, camera_rate_hz=26.0)
+            mf = identify(t, u, y, camera_rate_hz=PAPER_RATE_HZ)
         except IdentificationFailed as exc:
             fails.append(str(exc))
             continue
@@ -175,8 +184,8 @@ def acceptance(runs: int) -> None:
         free_err.append(mf.delay_s - TAU_D_S)
         widths.append(mf.delay_ci_s[1] - mf.delay_ci_s[0])
     fixed = np.array(fixed)
-    print(f"  camera 26 Hz +/-4 ms jitter, 2 % noise, one step, --dynamics from encoder: "
-          f"|error| < 6 ms in {np.sum(np.abs(fixed) < 0.006)}/{runs}, mean error "
+    print(f"  camera {PAPER_RATE_HZ:g} Hz +/-4 ms jitter, 2 % noise, one step, --dynamics from "
+          f"encoder: |error| < 6 ms in {np.sum(np.abs(fixed) < 0.006)}/{runs}, mean error "
           f"{1e3 * fixed.mean():+.2f} ms, std {1e3 * fixed.std():.2f} ms; horizon_steps 2 in "
           f"{horizons.count(2)}/{runs}, 3 in {horizons.count(3)}/{runs}")
     print(f"  same records, dynamics free: 95 % interval covers the truth in {covered}/{runs} "

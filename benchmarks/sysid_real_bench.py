@@ -1,4 +1,4 @@
-"""sysid on servo-like records (issue 10 acceptance): robustness, speed, delay-interval honesty.
+"""sysid on servo-like records, its acceptance figures: robustness, speed, delay-interval honesty.
 
 Run from the project root:  python benchmarks/sysid_real_bench.py [--quick] [--part 1|2|3]
 Records come from ``sysid.synth.servo_record`` (its docstring describes the generator).
@@ -36,6 +36,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -44,10 +45,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sysid import IdentificationFailed, identify  # noqa: E402
+from sysid import IdentificationFailed, IdentifyOptions, ModelStructure, identify  # noqa: E402
 from sysid.paper import DOF1_DEN  # noqa: E402
 from sysid.stepinfo import step_info  # noqa: E402
-from sysid.synth import SERVO_DEN, SERVO_NUM, servo_record  # noqa: E402
+from sysid.synth import SERVO_DEN, SERVO_NUM, SERVO_SENSOR, ServoPlant, servo_record  # noqa: E402
 
 DELAY_S = 0.010  # servo_record's default delay
 KEYS = ("rise_time_s", "settling_time_s", "overshoot_pct", "peak_time_s", "bandwidth_hz")
@@ -111,10 +112,10 @@ def _characteristics(seeds: int, title: str, num, den, absolute_overshoot: bool)
     strict = loose = 0
     cpu = []
     for seed in range(seeds):
-        t, u, y = servo_record(seed, num=num, den=den, slew_per_s=np.inf)
+        t, u, y = servo_record(seed, servo=ServoPlant(num=num, den=den, slew_deg_per_s=np.inf))
         c0 = time.process_time()
         try:
-            si = identify(t, u, y, n_poles=3).step_info
+            si = identify(t, u, y, ModelStructure(n_poles=3)).step_info
         except IdentificationFailed as exc:
             print(f"   no-slew seed {seed}: failed: {exc}")
             continue
@@ -151,11 +152,11 @@ def _characteristics(seeds: int, title: str, num, den, absolute_overshoot: bool)
 def _covers(seeds: int, rho: float) -> tuple[int, int, list[float]]:
     hits, n, widths = 0, 0, []
     for seed in range(seeds):
-        t, u, y = servo_record(1000 + seed, slew_per_s=np.inf, quantum=0.0, noise_std=0.5,
-                               ar_rho=rho)
+        t, u, y = servo_record(1000 + seed, servo=ServoPlant(slew_deg_per_s=np.inf),
+                               sensor=replace(SERVO_SENSOR, noise_std=0.5, quantum=0.0, ar_rho=rho))
         n += 1
         try:
-            m = identify(t, u, y, n_poles=3)
+            m = identify(t, u, y, ModelStructure(n_poles=3))
         except IdentificationFailed:
             continue
         lo, hi = m.delay_ci_s
@@ -177,14 +178,14 @@ def coverage(seeds: int, step_seeds: int) -> None:
               f"median width {1e3 * np.median(widths):.2f} ms{target}")
     inside, total = 0, 0
     for seed in range(step_seeds):
-        t, u, y = servo_record(2000 + seed, sizes=(60.0,))
-        whole = identify(t, u, y, n_poles=3).delay_s
+        t, u, y = servo_record(2000 + seed, sizes_deg=(60.0,))
+        whole = identify(t, u, y, ModelStructure(n_poles=3)).delay_s
         slot = t[-1] / 5.5
         for i in range(5):
             sel = (t >= (i + 0.25) * slot) & (t < (i + 1.25) * slot)
             total += 1
             try:
-                m = identify(t[sel], u[sel], y[sel], n_poles=3)
+                m = identify(t[sel], u[sel], y[sel], ModelStructure(n_poles=3))
             except IdentificationFailed:
                 continue
             inside += m.delay_ci_s[0] <= whole <= m.delay_ci_s[1]
@@ -206,7 +207,8 @@ def _short_accuracy(durations: tuple[float, ...], seeds: int) -> None:
             for resample, (delays, fits, cpu) in got.items():
                 c0 = time.process_time()
                 try:
-                    m = identify(t, u, y, n_poles=3, resample=resample)
+                    m = identify(t, u, y, ModelStructure(n_poles=3),
+                                 options=IdentifyOptions(resample=resample))
                 except IdentificationFailed as exc:
                     print(f"   {dur:g} s seed {seed} resample={resample}: failed: {exc}")
                     continue
@@ -241,7 +243,7 @@ def scaling(durations: tuple[float, ...], seeds: int, accuracy_seeds: int) -> No
             t, u, y = servo_record(3000 + seed, duration_s=dur, n_steps=max(1, round(dur / 4)))
             c0, w0 = time.process_time(), time.perf_counter()
             try:
-                m = identify(t, u, y, n_poles=3)
+                m = identify(t, u, y, ModelStructure(n_poles=3))
             except IdentificationFailed as exc:
                 print(f"   {dur:g} s seed {seed}: failed: {exc}")
             cpu.append(time.process_time() - c0)
@@ -269,7 +271,7 @@ def scaling(durations: tuple[float, ...], seeds: int, accuracy_seeds: int) -> No
 @click.option("--coverage-runs", type=int, default=100, show_default=True)
 @click.option("--step-records", type=int, default=10, show_default=True)
 def main(quick: bool, part: str, coverage_runs: int, step_records: int) -> None:
-    """Print the issue-10 sysid acceptance figures."""
+    """Print the sysid acceptance figures on servo-like records."""
     t0, c0 = time.perf_counter(), time.process_time()
     if part in ("all", "1"):
         robustness(5 if quick else 50)

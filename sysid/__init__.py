@@ -1,13 +1,28 @@
 """Continuous-time system identification (SRIVC, time-delay SRIVC) of step responses.
 
-Public API: ``identify(t, u, y, n_poles=3, n_zeros=0, delay="auto", max_delay_s=0.3,
-dynamics=None, camera_rate_hz=None) -> Model``; ``Model.to_json()`` / ``Model.from_json()``;
-``IdentificationFailed`` for results that fail their own checks.  Lower layers:
-``sysid.srivc.srivc`` (known delay), ``sysid.delay.estimate_delay``, ``sysid.stepinfo``.
+Public API: ``identify(t, u, y, structure=ModelStructure(), delay="auto", dynamics=None,
+camera_rate_hz=None, options=IdentifyOptions()) -> Model``, with ``DelaySearch`` for another
+delay bound or grid; ``Model.to_json()`` / ``Model.from_json()``; ``IdentificationFailed`` for
+results that fail their own checks; ``step_info`` / ``StepInfo`` (paper Table 2's step
+characteristics) and ``horizon_steps`` (k = ceil(tau_d / camera period)).  Lower layers:
+``sysid.srivc.srivc`` (known delay), ``sysid.delay.estimate_delay``.
+
+Names are imported from their modules on first use (`clikit.lazy`), so importing a
+sub-package such as ``sysid.kincal`` loads no SRIVC, scipy.signal or python-control.
 """
 
-from sysid.delay import IdentificationFailed
-from sysid.identify import identify
-from sysid.model_file import Model
+from clikit.lazy import lazy_exports
 
-__all__ = ["identify", "Model", "IdentificationFailed"]
+_HOMES = {
+    "DelaySearch": "sysid.options",
+    "IdentificationFailed": "sysid.delay",
+    "IdentifyOptions": "sysid.options",
+    "Model": "sysid.model_file",
+    "ModelStructure": "sysid.options",
+    "StepInfo": "sysid.stepinfo",
+    "horizon_steps": "sysid.stepinfo",
+    "identify": "sysid.identification",
+    "step_info": "sysid.stepinfo",
+}
+__all__ = sorted(_HOMES)
+__getattr__, __dir__ = lazy_exports(__name__, _HOMES)

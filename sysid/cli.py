@@ -4,6 +4,10 @@ Exit codes (`clikit.errors`): 0 ok; 2 bad input or usage (one line on stderr); 3
 identification ran but its result failed its own checks (unstable, runaway, unconverged, poor
 fit, delay on the bound); 130 interrupted.  ``--json`` prints exactly one JSON object on
 stdout; warnings go to stderr.
+
+The numerics (SRIVC, python-control, matplotlib) are imported inside ``command`` where they
+run, so ``sysid --help`` loads none of them; the option defaults come from
+`sysid.options`, their one home.
 """
 
 from __future__ import annotations
@@ -16,13 +20,13 @@ import numpy as np
 
 import clikit
 from clikit import POSITIVE_FLOAT, POSITIVE_INT, BadInput, FailedCheck, FiniteFloat
-from sysid.delay import IdentificationFailed
-from sysid.identify import identify
 from sysid.io import MAX_ROWS, read_step_csv, to_rest
 from sysid.model_file import Model, dynamics_from_dict
-from sysid.srivc import simulate
+from sysid.options import DelaySearch, IdentifyOptions, ModelStructure
 
 PROG = "sysid"
+_STRUCTURE, _SEARCH, _OPTIONS = ModelStructure(), DelaySearch(), IdentifyOptions()
+"""The defaults the options show and pass on."""
 
 
 class DelayType(click.ParamType):
@@ -133,13 +137,13 @@ def _human(model: Model, name: str, n_samples: int) -> str:
 @click.command("sysid", context_settings=clikit.CONTEXT_SETTINGS,
                epilog=clikit.epilog(PROG))
 @click.argument("file", metavar="FILE.csv")
-@click.option("--poles", type=click.IntRange(1, 8), default=3, show_default=True,
-              help="Number of poles n of A(s).")
-@click.option("--zeros", type=click.IntRange(0, 7), default=0, show_default=True,
-              help="Number of zeros m of B(s) (m < n).")
+@click.option("--poles", type=click.IntRange(1, 8), default=_STRUCTURE.n_poles,
+              show_default=True, help="Number of poles n of A(s).")
+@click.option("--zeros", type=click.IntRange(0, 7), default=_STRUCTURE.n_zeros,
+              show_default=True, help="Number of zeros m of B(s) (m < n).")
 @click.option("--delay", type=DelayType(), default="auto", show_default=True,
               help="Estimate the delay, assume none, or fix it.")
-@click.option("--max-delay", type=POSITIVE_FLOAT, default=0.3, show_default=True,
+@click.option("--max-delay", type=POSITIVE_FLOAT, default=_SEARCH.max_delay_s, show_default=True,
               metavar="SECONDS", help="Upper bound of the delay search.")
 @click.option("--camera-rate", type=POSITIVE_FLOAT, default=None, metavar="HZ",
               help="Camera rate for the horizon k (default: the data's own rate).")
@@ -156,7 +160,7 @@ def _human(model: Model, name: str, n_samples: int) -> str:
 @click.option("--y-col", default="y", show_default=True, help="Name of the measured column.")
 @click.option("--max-rows", type=POSITIVE_INT, default=MAX_ROWS, show_default=True,
               help="Refuse a FILE with more data rows (memory grows ~0.5 KB per row).")
-@click.option("--min-fit", type=FiniteFloat(max=1.0), default=0.5, show_default=True,
+@click.option("--min-fit", type=FiniteFloat(max=1.0), default=_OPTIONS.min_fit, show_default=True,
               help="Sanity limit on the NRMSE fit (exit 3 below it).")
 def command(file, poles, zeros, delay, max_delay, camera_rate, dynamics, as_json, plot, save,
             force, t_col, u_col, y_col, max_rows, min_fit):
@@ -177,10 +181,14 @@ def command(file, poles, zeros, delay, max_delay, camera_rate, dynamics, as_json
         click.echo(f"{PROG}: warning: {warning}", err=True)
     if delay == "auto" and max_delay >= rec.t[-1] - rec.t[0]:
         raise BadInput("--max-delay is not shorter than the record")
+    from sysid.delay import IdentificationFailed
+    from sysid.identification import identify
+
+    search = DelaySearch(max_delay_s=max_delay) if delay == "auto" else delay
     try:
-        model = identify(rec.t, rec.u, rec.y, n_poles=poles, n_zeros=zeros, delay=delay,
-                         max_delay_s=max_delay, dynamics=dyn, camera_rate_hz=camera_rate,
-                         min_fit=min_fit)
+        model = identify(rec.t, rec.u, rec.y, ModelStructure(poles, zeros), delay=search,
+                         dynamics=dyn, camera_rate_hz=camera_rate,
+                         options=IdentifyOptions(min_fit=min_fit))
     except IdentificationFailed as exc:
         raise FailedCheck(str(exc)) from None
     except (ValueError, np.linalg.LinAlgError) as exc:
@@ -196,6 +204,7 @@ def command(file, poles, zeros, delay, max_delay, camera_rate, dynamics, as_json
         click.echo(f"{PROG}: model saved to {save_path}", err=True)
     if plot_path is not None:
         from sysid.plot import plot_fit
+        from sysid.srivc import simulate
 
         y_hat, _ = simulate(model.num, model.den, rec.t, rec.u, model.delay_s)
         title = f"{Path(file).name}: fit {model.fit_nrmse:.4f}, tau_d {1e3 * model.delay_s:.2f} ms"

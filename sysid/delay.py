@@ -4,8 +4,9 @@ The problem is separable (docs/reference.md §5): for a given tau, SRIVC (or, wi
 dynamics held fixed, a one-parameter least squares for the gain) gives the best model, so
 the loss is a profile V(tau).  V is multimodal in tau, hence
 
-1. a grid of ``n_grid`` delays over [0, max_delay] (SRIVC at each, warm-started along the
-   grid, restarted from least squares when the warm start fails), keep the lowest loss;
+1. a grid of ``n_grid`` delays over [0, max_delay] (``DelaySearch``; SRIVC at each,
+   warm-started along the grid, restarted from least squares when the warm start fails),
+   keep the lowest loss;
 2. alternate Gauss–Newton steps on tau, using the sensitivity d x_hat / d tau = -d x_hat/dt,
    halving each step until the loss drops and clamping to the bounds, with SRIVC (or the
    gain) re-estimated at each accepted tau;
@@ -37,9 +38,16 @@ import numpy as np
 import scipy.signal
 
 from sysid.filters import shift_input
-from sysid.srivc import SrivcResult, nrmse_fit, output_jacobian, simulate, srivc
+from sysid.options import DelaySearch, IdentifyOptions, ModelStructure
+from sysid.srivc import SrivcResult, StopRule, nrmse_fit, output_jacobian, simulate, srivc
 
 CHI2_1_95 = 3.841458820694124
+"""95 % quantile of chi^2 with one degree of freedom (the delay's profile-likelihood interval)."""
+
+GRID_STOP = StopRule(max_iter=10, tol=1e-4)
+"""SRIVC at a grid delay: loose, the grid only ranks delays."""
+PROFILE_STOP = StopRule(max_iter=30, tol=1e-7)
+"""SRIVC at a delay of the interval walk: the profile loss to a few digits."""
 
 
 class IdentificationFailed(RuntimeError):
@@ -100,12 +108,14 @@ def _as_result(num, den, y, x, tau, iterations, converged, cov) -> SrivcResult:
     )
 
 
-def _srivc_at(t, u, y, n, m, tau, init=None, max_iter=50, tol=1e-9, fallback=True):
+def _srivc_at(t, u, y, structure: ModelStructure, tau, init=None, stop=StopRule(),
+              fallback=True):
     """SRIVC at delay tau; an unstable warm start falls back to the least-squares start."""
+    n, m = structure.n_poles, structure.n_zeros
     res = None
     if init is not None:
         try:
-            res = srivc(t, u, y, n, m, tau, init=init, max_iter=max_iter, tol=tol)
+            res = srivc(t, u, y, n, m, tau, init=init, stop=stop)
         except np.linalg.LinAlgError:
             res = None
         if res is not None and not np.isfinite(res.loss):
@@ -114,7 +124,7 @@ def _srivc_at(t, u, y, n, m, tau, init=None, max_iter=50, tol=1e-9, fallback=Tru
             res = None
     if res is None:
         try:
-            res = srivc(t, u, y, n, m, tau, max_iter=max_iter, tol=tol)
+            res = srivc(t, u, y, n, m, tau, stop=stop)
         except np.linalg.LinAlgError:
             return None
     return res if np.isfinite(res.loss) else None
@@ -153,13 +163,17 @@ def coloured_covariance(J: np.ndarray, e: np.ndarray, rest: np.ndarray | None = 
         return np.full((J.shape[1], J.shape[1]), np.inf)
     bread = np.linalg.pinv(J.T @ J)
     if rest is not None and np.any(rest):
+        # J_eff = J - w 1'J, w the rest-mean weights
         J = J - np.outer(rest / np.count_nonzero(rest), J.sum(axis=0))
-    HJ = scipy.signal.lfilter([1.0], a, J[::-1], axis=0)[::-1]  # H' J, H = 1/A(q) causal
+    # H' J with H = 1/a(q) causal: one anti-causal filter pass
+    HJ = scipy.signal.lfilter([1.0], a, J[::-1], axis=0)[::-1]
+    # cov = (J'J)^-1 J' Sigma_e J (J'J)^-1,  Sigma_e = s_w^2 H H'
     return bread @ (s2w * HJ.T @ HJ) @ bread
 
 
 def _profile_ci(profile, tau_hat, loss_hat, n_samples, std, lo, hi, threshold=CHI2_1_95):
     """Profile-likelihood interval (N ln V rise <= threshold) walked out in steps of ``std``."""
+    # {tau : N ln V(tau) - N ln V(tau_hat) <= threshold}, ends interpolated linearly
     j_hat = n_samples * np.log(loss_hat)
     ladder = np.array([0.5, 1, 1.5, 2, 2.5, 3, 4, 5, 7, 10, 15, 22, 33, 50, 75, 110])
     ends = []
@@ -189,7 +203,7 @@ def _grid_search(fit_at, grid):
     init = None
     restart = True  # stop least-squares restarts inside a run of unstable grid points
     for i, tau in enumerate(grid):
-        res = fit_at(tau, init, tol=1e-4, fallback=restart)  # the grid only ranks delays
+        res = fit_at(tau, init, stop=GRID_STOP, fallback=restart)
         if res is None:
             continue
         grid_loss[i] = res.loss
@@ -208,6 +222,7 @@ def _line_search(fit_at, res, tau, step, lo, hi):
     alpha = 1.0
     cand = tau
     for _ in range(30):
+        # tau_new = clamp(tau + alpha step, lo, hi), alpha = 1, 1/2, 1/4, ...
         cand = min(max(tau + alpha * step, lo), hi)
         if cand == tau:
             break
@@ -218,20 +233,26 @@ def _line_search(fit_at, res, tau, step, lo, hi):
     return None, cand
 
 
-def _gauss_newton(fit_at, jacobian, res, tau, y, lo, hi, tol_tau, max_gn):
-    """Gauss–Newton steps on tau from (res, tau); (res, tau, iterations, converged)."""
+def _gauss_newton(fit_at, jacobian, start, y, bounds_s, tol_tau, max_gn):
+    """Gauss–Newton steps on tau from ``start`` = (fit, tau) within ``bounds_s`` = (lo, hi);
+    (fit, tau, iterations, converged)."""
+    res, tau = start
+    lo, hi = bounds_s
     N = y.size
     converged = False
     gn_iterations = 0
     for it in range(1, max_gn + 1):
         gn_iterations = it
+        # J = d x_hat / d[theta, tau], its last column -d x_hat/dt (``output_jacobian``)
         x, J = jacobian(res, tau)
         d = 1.0 / np.maximum(np.linalg.norm(J, axis=0), 1e-300)
-        # tau step of the joint Gauss-Newton step = variable-projection step on the profile
+        # delta = argmin ||J delta - (y - x_hat)||; its tau entry is the variable-projection
+        # step on the profile V(tau)
         step = float(np.linalg.lstsq(J * d, y - x, rcond=None)[0][-1] * d[-1])
-        # stop once the step is negligible against the statistical precision of tau
         Jd = J * d
+        # var(tau) = [(J'J)^-1]_tau,tau * sum (y - x_hat)^2 / N
         var_tau = np.linalg.pinv(Jd.T @ Jd)[-1, -1] * d[-1] ** 2 * np.sum((y - x) ** 2) / N
+        # stop once |step| < max(tol_tau, 1e-3 std(tau)): negligible against tau's precision
         if abs(step) < max(tol_tau, 1e-3 * np.sqrt(max(var_tau, 0.0))):
             converged = True
             break
@@ -255,8 +276,10 @@ def _delay_covariance(J, e, rest=None):
     """
     dof = max(e.size - J.shape[1], 1)
     sigma2 = float(np.sum(e**2)) / dof
+    # white = sigma^2 (J'J)^-1
     white = sigma2 * np.linalg.pinv(J.T @ J)
     cov = coloured_covariance(J, e, rest)
+    # c = var_sandwich(tau) / var_white(tau)
     inflation = float(cov[-1, -1] / white[-1, -1]) if white[-1, -1] > 0 else np.inf
     if not np.isfinite(inflation) or inflation < 1.0:
         cov, inflation = (white, 1.0) if np.isfinite(inflation) else (cov, inflation)
@@ -276,7 +299,7 @@ def _identifiability_warning(ci, hi, res) -> str | None:
     return None
 
 
-def _profile(t, u, y, n_poles, n_zeros, shape, warm):
+def _profile(t, u, y, structure: ModelStructure, shape, warm):
     """Profile loss V(tau) and parameter names: the gain for a fixed ``shape``, else SRIVC."""
     if shape is not None:
         num0, den0 = shape
@@ -286,27 +309,61 @@ def _profile(t, u, y, n_poles, n_zeros, shape, warm):
             return _fixed_gain(num0, den0, t, u, y, tt)[2]
 
     else:
-        names = tuple(f"a{i}" for i in range(1, n_poles + 1)) + tuple(
-            f"b{j}" for j in range(n_zeros + 1)
-        ) + ("delay_s",)
+        names = structure.parameter_names + ("delay_s",)
 
         def profile(tt):
-            r2 = _srivc_at(t, u, y, n_poles, n_zeros, tt, init=warm, max_iter=30, tol=1e-7)
+            r2 = _srivc_at(t, u, y, structure, tt, init=warm, stop=PROFILE_STOP)
             return r2.loss if r2 is not None else np.inf
 
     return profile, names
+
+
+def _fit_and_jacobian(t, u, y, structure: ModelStructure, shape):
+    """``fit_at(tau, init, stop, fallback)`` -> the best model at tau (or None), and
+    ``jacobian(fit, tau)`` -> (x_hat, d x_hat / d[parameters, tau]): SRIVC, or the gain of a
+    fixed unit-gain ``shape`` = (num0, den0)."""
+    if shape is not None:
+        num0, den0 = shape
+
+        def fit_at(tau, init=None, stop=None, fallback=None):
+            K, x, _ = _fixed_gain(num0, den0, t, u, y, tau)
+            return _as_result(K * num0, den0, y, x, tau, 1, True, np.zeros((1, 1)))
+
+        def jacobian(res, tau):
+            K = res.num[0] / num0[0]
+            g, dg = simulate(num0, den0, t, u, tau)
+            # x_hat = K g(t - tau): d/dK = g, d/dtau = -K dg/dt
+            return K * g, np.column_stack([g, -K * dg])
+
+    else:
+
+        def fit_at(tau, init=None, stop=StopRule(), fallback=True):
+            return _srivc_at(t, u, y, structure, tau, init=init, stop=stop, fallback=fallback)
+
+        def jacobian(res, tau):
+            return output_jacobian(res.num, res.den, t, u, tau)
+
+    return fit_at, jacobian
+
+
+def _interval(profile, jacobian, res, tau, y, rest, h, hi):
+    """Covariance, tau's std, its noise inflation and the 95 % profile interval at (res, tau)."""
+    cov, inflation = _delay_covariance(jacobian(res, tau)[1], y - res.y_hat, rest)
+    std = float(np.sqrt(max(cov[-1, -1], 0.0)))
+    step_std = std if np.isfinite(std) and std > 1e-6 * h else 0.1 * h
+    if not np.isfinite(step_std):
+        step_std = 0.05 * hi
+    ci = _profile_ci(profile, tau, res.loss, y.size, step_std, 0.0, hi, CHI2_1_95 * inflation)
+    return cov, std, inflation, ci
 
 
 def estimate_delay(
     t,
     u,
     y,
-    n_poles: int = 3,
-    n_zeros: int = 0,
-    max_delay_s: float = 0.3,
+    structure: ModelStructure = ModelStructure(),
+    search: DelaySearch = DelaySearch(),
     dynamics: tuple[np.ndarray, np.ndarray] | None = None,
-    n_grid: int = 40,
-    max_gn: int = 30,
     rest_until_s: float | None = None,
 ) -> DelayEstimate:
     """Grid + Gauss–Newton delay estimate; ``dynamics=(poles, zeros)`` fixes A and B's shape.
@@ -319,46 +376,18 @@ def estimate_delay(
     t = np.asarray(t, float) - t[0]
     y = np.asarray(y, float)
     h = float(np.median(np.diff(t)))
-    lo, hi = 0.0, float(max_delay_s)
-    grid = np.linspace(lo, hi, n_grid)
-    N = y.size
-    tol_tau = 1e-7 * h
-
-    if dynamics is not None:
-        num0, den0 = unit_gain_shape(*dynamics)
-
-        def fit_at(tau, init=None, tol=None, fallback=None):
-            K, x, _ = _fixed_gain(num0, den0, t, u, y, tau)
-            return _as_result(K * num0, den0, y, x, tau, 1, True, np.zeros((1, 1)))
-
-        def jacobian(res, tau):
-            K = res.num[0] / num0[0]
-            g, dg = simulate(num0, den0, t, u, tau)
-            return K * g, np.column_stack([g, -K * dg])
-
-    else:
-
-        def fit_at(tau, init=None, tol=1e-9, fallback=True):
-            cap = 10 if tol > 1e-9 else 50
-            return _srivc_at(t, u, y, n_poles, n_zeros, tau, init=init, max_iter=cap, tol=tol,
-                             fallback=fallback)
-
-        def jacobian(res, tau):
-            return output_jacobian(res.num, res.den, t, u, tau)
+    hi = float(search.max_delay_s)
+    grid = np.linspace(0.0, hi, search.n_grid)
+    shape = unit_gain_shape(*dynamics) if dynamics is not None else None
+    fit_at, jacobian = _fit_and_jacobian(t, u, y, structure, shape)
 
     best, grid_loss = _grid_search(fit_at, grid)
-    res, tau = fit_at(best.delay_s, (best.num, best.den)) or best, best.delay_s
-    res, tau, gn_iterations, converged = _gauss_newton(fit_at, jacobian, res, tau, y, lo, hi,
-                                                       tol_tau, max_gn)
+    start = (fit_at(best.delay_s, (best.num, best.den)) or best, best.delay_s)
+    res, tau, gn_iterations, converged = _gauss_newton(
+        fit_at, jacobian, start, y, (0.0, hi), 1e-7 * h, search.max_gauss_newton)
 
-    shape = (num0, den0) if dynamics is not None else None
-    profile, names = _profile(t, u, y, n_poles, n_zeros, shape, (res.num, res.den))
-    cov, inflation = _delay_covariance(jacobian(res, tau)[1], y - res.y_hat, rest)
-    std = float(np.sqrt(max(cov[-1, -1], 0.0)))
-    step_std = std if np.isfinite(std) and std > 1e-6 * h else 0.1 * h
-    if not np.isfinite(step_std):
-        step_std = 0.05 * (hi - lo)
-    ci = _profile_ci(profile, tau, res.loss, N, step_std, lo, hi, CHI2_1_95 * inflation)
+    profile, names = _profile(t, u, y, structure, shape, (res.num, res.den))
+    cov, std, inflation, ci = _interval(profile, jacobian, res, tau, y, rest, h, hi)
     return DelayEstimate(
         model=res,
         delay_s=float(tau),
@@ -380,7 +409,7 @@ def check_model(
     sample_rate_hz: float,
     delay_s: float = 0.0,
     max_delay_s: float | None = None,
-    min_fit: float = 0.5,
+    min_fit: float = IdentifyOptions().min_fit,
 ) -> None:
     """Raise IdentificationFailed unless the model is stable, slower than Nyquist and fits."""
     poles = res.poles

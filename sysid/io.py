@@ -13,12 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from clikit import InputFileError, check_magnitude, check_seconds, read_columns
-from sysid.identify import rest_offsets
 
 MIN_SAMPLES = 20
 MAX_ROWS = 1_000_000
 """Default row limit (`--max-rows`): a million rows identify in about 0.5 GB and 6 s; ten
-million would need ~11 GB (issue 14)."""
+million would need ~11 GB."""
 MAX_ABS_VALUE = 1e6
 """Largest |u| or |y| accepted: joint angles in rad (even raw encoder ticks stay below)."""
 
@@ -54,6 +53,8 @@ def read_step_csv(path, t_col: str = "t", u_col: str = "u", y_col: str = "y",
 
 def to_rest(rec: StepRecord) -> tuple[StepRecord, str | None]:
     """Subtract the initial command and rest output; a warning text when they were not zero."""
+    from sysid.identification import rest_offsets  # the rest rule's home (loads SRIVC)
+
     u0, y0 = rest_offsets(rec.u, rec.y)
     span = float(np.max(np.abs(rec.y - y0))) or 1.0
     warning = None

@@ -10,11 +10,11 @@ powers of s):
 2. iterate: reflect unstable roots of A, simulate the auxiliary output x_hat = B/A u,
    prefilter u, y and x_hat with s^i/A(s) (exact ZOH for u, FOH for y and x_hat, see
    ``sysid.filters``), solve the instrumental-variable normal equations (x_hat-based
-   instruments, column-equilibrated), stop on relative parameter change or the cap; an
-   iteration cannot run away: the output-error loss of every iterate is tracked (free, it
-   is the auxiliary model's), and a non-finite step, a step that grows the time scale by
-   more than 1000x, or four iterations each 0.1 % worse than the best return the best iterate
-   (unconverged, which ``check_model`` reports);
+   instruments, column-equilibrated), stop on relative parameter change or the cap
+   (``StopRule``); an iteration cannot run away: the output-error loss of every iterate is
+   tracked (free, it is the auxiliary model's), and a non-finite step, a step that grows the
+   time scale by more than 1000x, or four iterations each 0.1 % worse than the best return
+   the best iterate (unconverged, which ``check_model`` reports);
 3. covariance sigma^2 (sum zeta zeta^T)^-1 from the noise-free instruments, NRMSE fit.
 
 Time is scaled by the root radius ``max |a_i|^(1/i)`` so the filter bank is well
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sysid.filters import bank_foh, bank_zoh, shift_input
+from sysid.filters import Held, bank_foh, bank_zoh, shift_input
 
 _MAX_WORSE = 4
 """Consecutive iterations without a lower output-error loss after which SRIVC stops (cycling)."""
@@ -35,6 +35,26 @@ _WORSE_RTOL = 1e-3
 """Relative loss increase over the best iterate that counts as an iteration made worse."""
 _MAX_GROWTH = 1e3
 """Largest factor one iteration may grow the root radius by before it counts as a runaway."""
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """When SRIVC stops iterating: converged once the relative parameter change
+    ||theta_new - theta|| / ||theta_new|| is below ``tol``, unconverged after ``max_iter``."""
+
+    max_iter: int = 50
+    tol: float = 1e-9
+
+
+@dataclass(frozen=True)
+class _Scaled:
+    """A record in scaled time t * w: stamps, input (sampled or ``Held``), output, and the
+    input delay in the same unit."""
+
+    t: np.ndarray
+    u: np.ndarray | Held
+    y: np.ndarray
+    delay: float
 
 
 @dataclass(frozen=True)
@@ -119,7 +139,9 @@ def simulate(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.ndarray
     num_scaled, den_scaled, t_scaled, _, w = _time_scaled(num, den, t)
     m = num_scaled.size - 1
     ub = bank_zoh(den_scaled, t_scaled, shift_input(u, t[0], w), delay * w)
+    # x_hat = sum_j b_j s^(m-j)/A(s) u(t - tau)
     x = num_scaled @ ub[m::-1]
+    # d x_hat/dt = sum_j b_j s^(m-j+1)/A(s) u(t - tau)   (back to seconds: times w)
     dx = (num_scaled @ ub[m + 1 :: -1][: m + 1]) * w
     return x, dx
 
@@ -131,25 +153,37 @@ def output_jacobian(num, den, t, u, delay: float = 0.0) -> tuple[np.ndarray, np.
     ub = bank_zoh(den_scaled, t_scaled, shift_input(u, t[0], w), delay * w)
     x = num_scaled @ ub[m::-1]
     xb = bank_foh(den_scaled, t_scaled, x)
+    # d x_hat/d a_i = -s^(n-i)/A(s) x_hat,  d x_hat/d b_j = s^(m-j)/A(s) u(t - tau)
     J = np.column_stack([-xb[n - 1 :: -1].T, ub[m::-1].T]) / S[None, :]
+    # d x_hat/d tau = -d x_hat/dt (the input enters as u(t - tau))
     dtau = -(num_scaled @ ub[m + 1 :: -1][: m + 1]) * w
     return x, np.column_stack([J, dtau])
 
 
-def _regressors(den_f, t_scaled, u, y, num_scaled, n, m, delay_scaled):
-    """Prefiltered regressor phi, instrument zeta, target y_f^(n), and x_hat (scaled time)."""
-    ub = bank_zoh(den_f, t_scaled, u, delay_scaled)
+def _regressors(den_f, num_scaled, rec: _Scaled, n, m):
+    """Prefiltered regressor phi, instrument zeta, target y_f^(n), and x_hat (scaled time).
+
+    The prefilter 1/A(s) of the current model makes the output-error problem linear in
+    theta; instruments built from the noise-free x_hat keep the estimate consistent.
+    """
+    # u_f^(i) = s^i / A(s) u(t - tau), i = 0..n
+    ub = bank_zoh(den_f, rec.t, rec.u, rec.delay)
+    # x_hat = B(s)/A(s) u(t - tau)
     x = num_scaled @ ub[m::-1]
-    yb, xb = bank_foh(den_f, t_scaled, np.vstack([y, x]))
+    # y_f^(i) = s^i / A(s) y,  x_f^(i) = s^i / A(s) x_hat
+    yb, xb = bank_foh(den_f, rec.t, np.vstack([rec.y, x]))
     uf = ub[m::-1].T
+    # phi = [-y_f^(n-1) .. -y_f^(0), u_f^(m) .. u_f^(0)];  zeta: x_f in place of y_f
     phi = np.column_stack([-yb[n - 1 :: -1].T, uf])
     zeta = np.column_stack([-xb[n - 1 :: -1].T, uf])
     return phi, zeta, yb[n], x
 
 
 def _solve_equilibrated(zeta: np.ndarray, phi: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """theta from zeta^T phi theta = zeta^T target with column equilibration."""
+    """theta from the IV normal equations zeta^T phi theta = zeta^T target, columns scaled."""
+    # D = diag(1 / ||phi_j||): equilibrate the columns (a_i and b_j differ by powers of w)
     d = 1.0 / np.maximum(np.linalg.norm(phi, axis=0), 1e-300)
+    # (D zeta' phi D) (D^-1 theta) = D zeta' y_f^(n)
     M = (zeta * d).T @ (phi * d)
     r = (zeta * d).T @ target
     return np.linalg.solve(M, r) * d
@@ -157,22 +191,25 @@ def _solve_equilibrated(zeta: np.ndarray, phi: np.ndarray, target: np.ndarray) -
 
 def _lssvf(t_scaled, u, y, n, m, delay_scaled):
     """Least-squares state-variable-filter estimate with filter 1/(s+1)^n in scaled time."""
+    # state-variable filter (s + 1)^n in place of the unknown A(s)
     den_f = np.real(np.poly(-np.ones(n)))
     ub = bank_zoh(den_f, t_scaled, u, delay_scaled)
     yb = bank_foh(den_f, t_scaled, y)
     phi = np.column_stack([-yb[n - 1 :: -1].T, ub[m::-1].T])
     d = 1.0 / np.maximum(np.linalg.norm(phi, axis=0), 1e-300)
+    # min_theta || phi theta - y_f^(n) ||^2
     theta, *_ = np.linalg.lstsq(phi * d, yb[n], rcond=None)
     return theta * d
 
 
-def _output_loss(theta_scaled, t_scaled, u, y, n, m, delay_scaled) -> tuple[float, np.ndarray]:
+def _output_loss(theta_scaled, rec: _Scaled, n, m) -> tuple[float, np.ndarray]:
     """Mean squared output error of a scaled-time model (stabilised for simulation)."""
     num_scaled, den_scaled = split_theta(theta_scaled, n)
     den_scaled = stabilise(den_scaled)
-    ub = bank_zoh(den_scaled, t_scaled, u, delay_scaled)
+    ub = bank_zoh(den_scaled, rec.t, rec.u, rec.delay)
     x = num_scaled @ ub[m::-1]
-    return float(np.mean((y - x) ** 2)), x
+    # V = mean (y - x_hat)^2
+    return float(np.mean((rec.y - x) ** 2)), x
 
 
 def initial_estimate(t, u, y, n: int, m: int, delay: float = 0.0, n_lambda: int = 5):
@@ -191,7 +228,7 @@ def initial_estimate(t, u, y, n: int, m: int, delay: float = 0.0, n_lambda: int 
             continue
         if not np.all(np.isfinite(theta_scaled)):
             continue
-        loss, _ = _output_loss(theta_scaled, t_scaled, u_scaled, y, n, m, delay * lam)
+        loss, _ = _output_loss(theta_scaled, _Scaled(t_scaled, u_scaled, y, delay * lam), n, m)
         if best is None or loss < best[0]:
             best = (loss, theta_scaled * scale_factors(n, m, lam))
     if best is None:
@@ -199,19 +236,20 @@ def initial_estimate(t, u, y, n: int, m: int, delay: float = 0.0, n_lambda: int 
     return split_theta(best[1], n)
 
 
-def _iterate(theta, t_scaled, u, y, n, m, delay_scaled, max_iter, tol):
+def _iterate(theta, rec: _Scaled, n, m, stop: StopRule):
     """Guarded SRIVC iterations from scaled theta; (theta, iterations, converged)."""
     converged = False
     iterations = 0
     best = (np.inf, theta)
     worse = 0
-    for it in range(1, max_iter + 1):
+    for it in range(1, stop.max_iter + 1):
         iterations = it
         num_scaled, den_scaled = split_theta(theta, n)
+        # prefilter 1/A_k(s) with the right-half-plane roots of A_k reflected (a stable filter)
         den_f = stabilise(den_scaled)
-        phi, zeta, target, x = _regressors(den_f, t_scaled, u, y, num_scaled, n, m, delay_scaled)
+        phi, zeta, target, x = _regressors(den_f, num_scaled, rec, n, m)
         # x is the (stabilised) current model's output: its loss guards against a runaway
-        loss_now = float(np.mean((y - x) ** 2))
+        loss_now = float(np.mean((rec.y - x) ** 2))
         if loss_now <= best[0]:
             best, worse = (loss_now, theta), 0
         elif loss_now > best[0] * (1.0 + _WORSE_RTOL):  # near convergence the loss only jitters
@@ -220,6 +258,7 @@ def _iterate(theta, t_scaled, u, y, n, m, delay_scaled, max_iter, tol):
                 theta = best[1]
                 break
         try:
+            # theta_{k+1}: zeta' phi theta = zeta' y_f^(n), prefilter 1/A_k(s) of the iterate
             new = _solve_equilibrated(zeta, phi, target)
         except np.linalg.LinAlgError:
             theta = best[1]
@@ -229,25 +268,26 @@ def _iterate(theta, t_scaled, u, y, n, m, delay_scaled, max_iter, tol):
         ):
             theta = best[1]  # a step that blows the time scale up is a runaway, not progress
             break
+        # stop once ||theta_new - theta|| / ||theta_new|| < tol
         change = np.linalg.norm(new - theta) / max(np.linalg.norm(new), 1e-300)
         theta = new
-        if change < tol:
+        if change < stop.tol:
             converged = True
             break
     return theta, iterations, converged
 
 
-def _final_fit(theta, t_scaled, u, y, n, m, delay_scaled):
+def _final_fit(theta, rec: _Scaled, n, m):
     """Output-error loss, model output and scaled-theta covariance of the final iterate."""
     finite = np.all(np.isfinite(theta))
-    loss, x = _output_loss(theta, t_scaled, u, y, n, m, delay_scaled) if finite else (
+    loss, x = _output_loss(theta, rec, n, m) if finite else (
         np.inf,
-        np.full_like(y, np.nan),
+        np.full_like(rec.y, np.nan),
     )
     num_scaled, den_scaled = split_theta(theta, n)
     if finite:
-        _, zeta, _, _ = _regressors(stabilise(den_scaled), t_scaled, u, y, num_scaled, n, m,
-                                    delay_scaled)
+        _, zeta, _, _ = _regressors(stabilise(den_scaled), num_scaled, rec, n, m)
+        # P = sigma^2 (sum_k zeta_k zeta_k')^-1, sigma^2 the output-error loss
         P = loss * np.linalg.pinv(zeta.T @ zeta)
     else:
         P = np.full((n + m + 1, n + m + 1), np.nan)
@@ -262,10 +302,13 @@ def srivc(
     n_zeros: int = 0,
     delay: float = 0.0,
     init: tuple[np.ndarray, np.ndarray] | None = None,
-    max_iter: int = 50,
-    tol: float = 1e-9,
+    stop: StopRule = StopRule(),
 ) -> SrivcResult:
-    """SRIVC estimate of B/A (n_poles, n_zeros) for input delay ``delay`` (s); see module doc."""
+    """SRIVC estimate of B/A (n_poles, n_zeros) for input delay ``delay`` (s); see module doc.
+
+    ``init`` = (num, den) starts the iterations from an earlier model (a warm start along a
+    delay grid) instead of the least-squares state-variable-filter estimate.
+    """
     n, m = int(n_poles), int(n_zeros)
     if n < 1 or m < 0 or m >= n:
         raise ValueError("need n_poles >= 1 and 0 <= n_zeros < n_poles")
@@ -277,19 +320,18 @@ def srivc(
     if not np.isfinite(w) or w <= 0:
         w = 1.0 / np.median(np.diff(t))
     S = scale_factors(n, m, w)
-    t_scaled = t * w
-    u = shift_input(u, 0.0, w)
-    delay_scaled = delay * w
+    rec = _Scaled(t * w, shift_input(u, 0.0, w), y, delay * w)
+    # theta_scaled = S^-1 theta: time in units of 1/w s
     theta = np.concatenate([np.asarray(den0, float)[1:], np.asarray(num0, float)]) / S
-    theta, iterations, converged = _iterate(theta, t_scaled, u, y, n, m, delay_scaled, max_iter,
-                                            tol)
-    loss, x, P = _final_fit(theta, t_scaled, u, y, n, m, delay_scaled)
+    theta, iterations, converged = _iterate(theta, rec, n, m, stop)
+    loss, x, P = _final_fit(theta, rec, n, m)
     theta_u = theta * S
     num, den = split_theta(theta_u, n)
     fit = nrmse_fit(y, x) if np.isfinite(loss) else -np.inf
     return SrivcResult(
         num=num,
         den=den,
+        # cov(theta) = S cov(theta_scaled) S
         covariance=P * np.outer(S, S),
         iterations=iterations,
         converged=converged,

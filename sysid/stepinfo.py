@@ -6,6 +6,25 @@ fine: 20 000 points over the settling horizon), does not subtract the initial va
 response starts at 0), ignores ``final_output=0`` and measures settling against the final
 value (we pass ``yfinal=1`` explicitly on the normalised response).  Its ``bandwidth``
 misbehaves for a negative DC gain, so the -3 dB frequency is found here on |G(jw)/G(0)|.
+
+python-control and scipy.optimize are imported where they are used: model files (which hold
+a ``StepInfo``) and the horizon rule are read by commands that never simulate.
+
+The paper's DoF-1 pan loop (MX-64, docs/reference.md §2), whose Table-2 row is rise 0.133 s,
+settling 0.539 s, overshoot 10.79 %, peak 0.293 s, bandwidth 2.726 Hz:
+
+>>> from sysid.paper import DOF1_DEN
+>>> si = step_info([DOF1_DEN[-1]], DOF1_DEN)
+>>> round(si.rise_time_s, 3), round(si.settling_time_s, 3), round(si.overshoot_pct, 1)
+(0.133, 0.539, 10.8)
+>>> round(si.peak_time_s, 3), round(si.bandwidth_hz, 2)
+(0.293, 2.73)
+
+and its camera-observed delay tau_d = 76.48 ms at the 26 Hz camera is k = 2 frames:
+
+>>> from sysid.paper import TAU_D_S
+>>> horizon_steps(TAU_D_S, 26.0)
+2
 """
 
 from __future__ import annotations
@@ -13,9 +32,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-import control
 import numpy as np
-import scipy.optimize
 
 
 @dataclass(frozen=True)
@@ -37,8 +54,10 @@ class StepInfo:
         return asdict(self)
 
 
-def _normalised(num, den) -> control.TransferFunction:
+def _normalised(num, den) -> control.TransferFunction:  # noqa: F821 (imported below)
     """num/den divided by its DC gain (which must be finite and non-zero)."""
+    import control
+
     num = np.atleast_1d(np.asarray(num, float))
     den = np.atleast_1d(np.asarray(den, float))
     if den[-1] == 0 or num[-1] == 0:
@@ -55,10 +74,13 @@ far above the simulation's numerical noise around the final value."""
 
 def bandwidth_hz(num, den) -> float:
     """First frequency (Hz) where |G(jw)| falls to |G(0)|/sqrt(2), any sign of DC gain."""
+    import scipy.optimize
+
     g = _normalised(num, den)
     b, a = np.asarray(g.num[0][0], float), np.asarray(g.den[0][0], float)
     radius = max(np.max(np.abs(np.roots(den))), 1e-6)
 
+    # |G(jw)| - 1/sqrt(2) with G normalised to G(0) = 1, on w = 10^logw rad/s
     def db3(logw):
         s = 1j * 10.0**logw
         return np.abs(np.polyval(b, s) / np.polyval(a, s)) - 1.0 / math.sqrt(2.0)
@@ -77,6 +99,8 @@ def bandwidth_hz(num, den) -> float:
 
 def step_info(num, den, n_points: int = 20_001) -> StepInfo:
     """Table-2 characteristics of the delay-free num/den from a fine simulation."""
+    import control
+
     g = _normalised(num, den)
     slowest = float(np.min(np.abs(np.roots(den).real)))
     t_end = 12.0 / max(slowest, 1e-9)

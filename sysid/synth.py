@@ -8,10 +8,41 @@ arbitrary (jittered) times and fractional delays; PRBS records with whole-sample
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.signal
 
 from sysid.paper import DOF3_DEN
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """How a record is stamped and measured.
+
+    Stamps k / ``rate_hz`` + uniform(-``jitter_s``, +``jitter_s``), sorted, the first at 0;
+    the exact response plus noise of std ``noise_std`` (white, or AR(1) with coefficient
+    ``ar_rho`` and the same marginal std), rounded to multiples of ``quantum`` when it is
+    > 0.  ``noise_std`` and ``quantum`` are in the output's unit.
+    """
+
+    rate_hz: float
+    jitter_s: float = 0.0
+    noise_std: float = 0.0
+    quantum: float = 0.0
+    ar_rho: float = 0.0
+
+
+def _measure(x: np.ndarray, sensor: Sensor, rng: np.random.Generator) -> np.ndarray:
+    """y = x + noise, quantised: the sensor's reading of the exact response x."""
+    w = rng.standard_normal(x.size)
+    if sensor.ar_rho:
+        # w_k = rho w_{k-1} + sqrt(1 - rho^2) e_k: unit marginal variance
+        w = scipy.signal.lfilter([np.sqrt(1 - sensor.ar_rho**2)], [1.0, -sensor.ar_rho], w)
+    y = x + sensor.noise_std * w
+    if sensor.quantum > 0:
+        return np.round(y / sensor.quantum) * sensor.quantum
+    return y
 
 RAO_GARNIER_NUM = np.array([-6400.0, 1600.0])
 RAO_GARNIER_DEN = np.array([1.0, 5.0, 408.0, 416.0, 1600.0])
@@ -64,26 +95,26 @@ def zoh_response(num, den, u: np.ndarray, ts: float, delay_samples: int = 0) -> 
 
 def step_record(
     den,
+    sensor: Sensor = Sensor(rate_hz=200.0),
     num=None,
-    rate_hz: float = 200.0,
     duration_s: float = 4.0,
     steps=((0.5, 1.0), (2.5, 0.0)),
     delay_s: float = 0.0,
-    noise_std: float = 0.0,
-    jitter_s: float = 0.0,
     seed: int = 0,
 ):
-    """(t, u, y): command steps applied at sample times, exact delayed response plus noise.
+    """(t, u, y): command steps applied at sample times, exact delayed response as ``sensor``
+    reads it; ``num`` None is the unit-DC-gain numerator [den[-1]].
 
-    Timestamps are k / rate + uniform(-jitter, jitter) (first kept at 0); each command step
-    starts at the first timestamp at or after its nominal time, so u is exactly ZOH.
+    ``steps`` are (nominal time s, level) pairs; each command step starts at the first
+    timestamp at or after its nominal time, so u is exactly ZOH.  Jitter is drawn only when
+    ``sensor.jitter_s`` > 0.
     """
     rng = np.random.default_rng(seed)
     num = np.array([den[-1]]) if num is None else np.asarray(num, float)
-    k = np.arange(int(round(duration_s * rate_hz)) + 1)
-    t = k / rate_hz
-    if jitter_s > 0:
-        t = t + rng.uniform(-jitter_s, jitter_s, t.size)
+    k = np.arange(int(round(duration_s * sensor.rate_hz)) + 1)
+    t = k / sensor.rate_hz
+    if sensor.jitter_s > 0:
+        t = t + rng.uniform(-sensor.jitter_s, sensor.jitter_s, t.size)
         t[0] = 0.0
         t = np.sort(t)
     u = np.zeros(t.size)
@@ -94,8 +125,7 @@ def step_record(
         switches.append(t[i])
         levels.append(level)
     x = piecewise_response(num, den, t, switches, levels, delay_s)
-    y = x + noise_std * rng.standard_normal(t.size)
-    return t, u, y
+    return t, u, _measure(x, sensor, rng)
 
 
 def ramp_response_at(num, den, t: np.ndarray) -> np.ndarray:
@@ -144,56 +174,59 @@ SERVO_NUM = SERVO_DEN[-1:].copy()
 """Generating model of ``servo_record``: paper Table 2's MX-28 loop (unit DC gain)."""
 
 
+@dataclass(frozen=True)
+class ServoPlant:
+    """The servo under test: e^(-delay_s s) num/den (descending powers of s) driven through a
+    rate limiter of ``slew_deg_per_s`` (its maximum speed; ``inf`` for none).
+
+    The MX-28 loop's peak unit-step rate is 3.50 /s, so with the defaults a 20 degree step
+    needs 70 degrees/s (the limit is not active) and a 60 degree step 210 degrees/s (active).
+    """
+
+    num: tuple[float, ...] = tuple(SERVO_NUM)
+    den: tuple[float, ...] = tuple(SERVO_DEN)
+    delay_s: float = 0.010
+    slew_deg_per_s: float = 120.0
+
+
+SERVO_SENSOR = Sensor(rate_hz=1000.0, jitter_s=0.3e-3, noise_std=0.1, quantum=360.0 / 1024)
+"""A logging PC stamping serial reads at ~1 kHz, irregularly, and a 1024-tick-per-turn
+hobby-servo potentiometer ADC (degrees; coarser than the simulator's 4096-tick encoder)."""
+
+
 def servo_record(
     seed: int = 0,
-    num=SERVO_NUM,
-    den=SERVO_DEN,
-    rate_hz: float = 1000.0,
-    jitter_s: float = 0.3e-3,
+    servo: ServoPlant = ServoPlant(),
+    sensor: Sensor = SERVO_SENSOR,
     duration_s: float = 20.0,
-    sizes=(20.0, 60.0),
+    sizes_deg=(20.0, 60.0),
     n_steps: int = 5,
-    slew_per_s: float = 120.0,
-    quantum: float = 360.0 / 1024,
-    noise_std: float = 0.1,
-    delay_s: float = 0.010,
-    ar_rho: float = 0.0,
 ):
     """(t, u, y) like a real hobby-servo step test: the generator of the sysid acceptance records.
 
-    - stamps: k / rate + uniform(-jitter, +jitter) per sample, sorted, first at 0 (~1 kHz,
-      irregular, as a logging PC stamps serial reads);
+    - stamps and measurement: ``sensor`` (jitter drawn always, unlike ``step_record``);
     - command u (degrees): ``n_steps`` up/down pulses over ``duration_s``, alternating the two
-      ``sizes`` (small, large, small, ...), each up for half its slot and back to 0 for the
-      rest, switches at sample stamps (u is exactly zero-order hold);
-    - plant: e^(-delay s) num/den with the command passed through a rate limiter of
-      ``slew_per_s`` degrees/s (the servo's maximum speed; ``inf`` for none).  The MX-28
-      loop's peak unit-step rate is 3.50 /s, so with the defaults a 20 degree step needs
-      70 degrees/s (the limit is not active) and a 60 degree step 210 degrees/s (active);
-    - measurement: the exact response plus noise (white, or AR(1) with ``ar_rho`` and the
-      same marginal std ``noise_std``), rounded to ``quantum`` (a 1024-tick-per-turn
-      hobby-servo potentiometer ADC, coarser than the simulator's 4096-tick encoder).
+      ``sizes_deg`` (small, large, small, ...), each up for half its slot and back to 0 for
+      the rest, switches at sample stamps (u is exactly zero-order hold);
+    - plant: ``servo``, the command through its rate limiter.
 
     Everything is exact (analytic step/ramp responses, no filter bank) and seeded.
     """
     rng = np.random.default_rng(seed)
-    k = np.arange(int(round(duration_s * rate_hz)) + 1)
-    t = k / rate_hz + rng.uniform(-jitter_s, jitter_s, k.size)
+    k = np.arange(int(round(duration_s * sensor.rate_hz)) + 1)
+    t = k / sensor.rate_hz + rng.uniform(-sensor.jitter_s, sensor.jitter_s, k.size)
     t[0] = 0.0
     t = np.sort(t)
     slot = duration_s / (n_steps + 0.5)
     switches, levels = [], []
     u = np.zeros(t.size)
     for i in range(n_steps):
-        size = sizes[i % len(sizes)]
+        size = sizes_deg[i % len(sizes_deg)]
         for t_nom, level in ((0.5 * slot + i * slot, size), (slot + i * slot, 0.0)):
             j = int(np.searchsorted(t, t_nom))
             u[j:] = level
             switches.append(t[j])
             levels.append(level)
-    x = slewed_response(num, den, t, switches, levels, slew_per_s, delay_s)
-    w = rng.standard_normal(t.size)
-    if ar_rho:
-        w = scipy.signal.lfilter([np.sqrt(1 - ar_rho**2)], [1.0, -ar_rho], w)
-    y = np.round((x + noise_std * w) / quantum) * quantum if quantum > 0 else x + noise_std * w
-    return t, u, y
+    x = slewed_response(np.asarray(servo.num, float), np.asarray(servo.den, float), t, switches,
+                        levels, servo.slew_deg_per_s, servo.delay_s)
+    return t, u, _measure(x, sensor, rng)

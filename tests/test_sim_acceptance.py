@@ -53,7 +53,7 @@ def test_frame_drops_are_seeded():
 
 @pytest.mark.slow
 def test_camera_step_tau_d_with_sysid():
-    sysid_identify = pytest.importorskip("sysid.identify")
+    sysid_identify = pytest.importorskip("sysid.identification")
     enc = run_step("extension", 1.0, "encoder", 3.0, 0)
     dyn = sysid_identify.identify(enc.t_s, enc.u, enc.y, delay=None)
     for seed in range(3):

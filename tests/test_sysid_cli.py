@@ -14,7 +14,7 @@ import pytest
 from sysid.cli import main
 from sysid.model_file import Model
 from sysid.paper import DOF3_DEN, TAU_D_S
-from sysid.synth import step_record
+from sysid.synth import Sensor, step_record
 
 JSON_KEYS = {"num", "den", "poles", "zeros", "delay_s", "delay_ci_s", "fit_nrmse",
              "sample_rate_hz", "horizon_steps", "iterations", "converged", "step_info"}
@@ -30,8 +30,8 @@ def _write(path: Path, t, u, y, header="t,u,y", comment="# simulated step\n"):
 
 @pytest.fixture(scope="module")
 def record(tmp_path_factory):
-    t, u, y = step_record(DOF3_DEN, rate_hz=200, duration_s=2.5, steps=((0.4, 1.0),),
-                          delay_s=TAU_D_S, noise_std=0.005, seed=5)
+    t, u, y = step_record(DOF3_DEN, Sensor(rate_hz=200, noise_std=0.005), duration_s=2.5,
+                          steps=((0.4, 1.0),), delay_s=TAU_D_S, seed=5)
     return _write(tmp_path_factory.mktemp("rec") / "step.csv", t, u, y)
 
 
@@ -90,8 +90,8 @@ def test_save_writes_the_model_file_and_refuses_to_overwrite(record, tmp_path):
 
 
 def test_dynamics_from_a_saved_model(record, tmp_path):
-    t, u, y = step_record(DOF3_DEN, rate_hz=200, duration_s=2.5, steps=((0.4, 1.0),),
-                          noise_std=0.005, seed=8)
+    t, u, y = step_record(DOF3_DEN, Sensor(rate_hz=200, noise_std=0.005), duration_s=2.5,
+                          steps=((0.4, 1.0),), seed=8)
     encoder = _write(tmp_path / "encoder.csv", t, u, y)
     target = tmp_path / "enc.json"
     assert run([encoder, "--delay", "none", "--save", target]).exit_code == 0
@@ -110,8 +110,8 @@ def test_plot_is_written(record, tmp_path):
 
 
 def test_column_flags_and_rest_shift_warning(tmp_path):
-    t, u, y = step_record(DOF3_DEN, rate_hz=200, duration_s=2.5, steps=((0.4, 1.0),),
-                          noise_std=0.005, seed=6)
+    t, u, y = step_record(DOF3_DEN, Sensor(rate_hz=200, noise_std=0.005), duration_s=2.5,
+                          steps=((0.4, 1.0),), seed=6)
     shifted = _write(tmp_path / "s.csv", t, u + 0.5, y + 0.5, header="time,cmd,pos")
     plain = _write(tmp_path / "p.csv", t, u, y)
     a = run([shifted, "--t-col", "time", "--u-col", "cmd", "--y-col", "pos", "--json",

@@ -3,24 +3,25 @@
 import numpy as np
 import pytest
 
-from sysid import IdentificationFailed, identify
+from predict.paper import PAPER_RATE_HZ
+from sysid import DelaySearch, IdentificationFailed, IdentifyOptions, ModelStructure, identify
 from sysid.paper import DOF1_DEN, DOF3_DEN, TAU_D_S
 from sysid.stepinfo import horizon_steps
-from sysid.synth import prbs, step_record, zoh_response
+from sysid.synth import Sensor, prbs, step_record, zoh_response
 
-CAMERA_HZ = 26.0
+CAMERA_HZ = PAPER_RATE_HZ
 
 
 def _camera_record(seed):
     """26 Hz camera record, +/-4 ms timestamp jitter, 2 % noise, one 1 rad step."""
-    return step_record(DOF3_DEN, rate_hz=CAMERA_HZ, duration_s=3.0, steps=((0.5, 1.0),),
-                       delay_s=TAU_D_S, noise_std=0.02, jitter_s=0.004, seed=seed)
+    return step_record(DOF3_DEN, Sensor(rate_hz=CAMERA_HZ, jitter_s=0.004, noise_std=0.02),
+                       duration_s=3.0, steps=((0.5, 1.0),), delay_s=TAU_D_S, seed=seed)
 
 
 @pytest.fixture(scope="module")
 def encoder_model():
     """DoF-3 dynamics from a 200 Hz encoder record (0.5 % noise, no delay)."""
-    t, u, y = step_record(DOF3_DEN, rate_hz=200, duration_s=4.0, noise_std=0.005, seed=100)
+    t, u, y = step_record(DOF3_DEN, Sensor(rate_hz=200, noise_std=0.005), duration_s=4.0, seed=100)
     return identify(t, u, y, delay=None)
 
 
@@ -35,9 +36,9 @@ def test_horizon_of_the_paper_delay():
 def test_encoder_noise_delay_within_2ms(den, step, tau):
     hits = 0
     for seed in range(50):
-        t, u, y = step_record(den, rate_hz=200, duration_s=4.0, steps=((0.5, step), (2.5, 0.0)),
-                              delay_s=tau, noise_std=0.005 * step, seed=seed)
-        m = identify(t, u, y, max_delay_s=0.3)
+        t, u, y = step_record(den, Sensor(rate_hz=200, noise_std=0.005 * step), duration_s=4.0,
+                              steps=((0.5, step), (2.5, 0.0)), delay_s=tau, seed=seed)
+        m = identify(t, u, y, delay=DelaySearch(max_delay_s=0.3))
         hits += abs(m.delay_s - tau) < 0.002
     assert hits >= 48, hits  # >= 95 % of 50
 
@@ -83,13 +84,13 @@ def test_unstable_record_is_a_failure_not_a_model():
     u = (t >= 0.5).astype(float)
     y = np.where(t >= 0.5, np.exp(1.5 * (t - 0.5)) - 1.0, 0.0)  # runaway: pole at +1.5
     with pytest.raises(IdentificationFailed):
-        identify(t, u, y, n_poles=1)
+        identify(t, u, y, ModelStructure(n_poles=1))
 
 
 def test_delay_on_the_search_bound_is_a_failure():
-    t, u, y = step_record(DOF3_DEN, rate_hz=200, duration_s=4.0, delay_s=0.25)
+    t, u, y = step_record(DOF3_DEN, Sensor(rate_hz=200), duration_s=4.0, delay_s=0.25)
     with pytest.raises(IdentificationFailed, match="max-delay"):
-        identify(t, u, y, max_delay_s=0.1)
+        identify(t, u, y, delay=DelaySearch(max_delay_s=0.1))
 
 
 @pytest.mark.slow
@@ -105,8 +106,8 @@ def test_contsid_delay_demos(num, den, hold):
     x = zoh_response(num, den, u, ts, delay_samples=80)
     rng = np.random.default_rng(7)
     y = x + rng.standard_normal(x.size) * np.sqrt(x.var() / 10**1.5)  # SNR 15 dB
-    m = identify(t, u, y, n_poles=2, n_zeros=len(num) - 1, max_delay_s=20.0,
-                 subtract_rest=False)
+    m = identify(t, u, y, ModelStructure(n_poles=2, n_zeros=len(num) - 1),
+                 delay=DelaySearch(max_delay_s=20.0), options=IdentifyOptions(subtract_rest=False))
     assert abs(m.delay_s - 8.0) < 0.05
     lo, hi = m.delay_ci_s
     assert lo <= 8.0 <= hi

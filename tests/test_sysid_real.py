@@ -1,6 +1,7 @@
 """sysid on servo-like records: decimation, held commands, coloured-noise interval, peak time."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -8,11 +9,11 @@ import scipy.linalg
 import scipy.signal
 from click.testing import CliRunner
 
-from sysid import identify
+from sysid import IdentifyOptions, ModelStructure, identify
 from sysid.cli import command
 from sysid.delay import coloured_covariance, residual_ar
 from sysid.filters import SCAN_BLOCK, Held, bank_zoh, expm_batch, linear_scan
-from sysid.identify import (
+from sysid.identification import (
     DECIMATE_ABOVE,
     MAX_POLE_STEP,
     _resamplable,
@@ -27,6 +28,9 @@ from sysid.stepinfo import step_info
 from sysid.synth import (
     SERVO_DEN,
     SERVO_NUM,
+    SERVO_SENSOR,
+    Sensor,
+    ServoPlant,
     ramp_response_at,
     servo_record,
     step_record,
@@ -77,10 +81,11 @@ def test_servo_record_has_the_real_record_rough_edges():
     assert jumps.size == 10 and set(np.abs(jumps)) == {20.0, 60.0}
     q = 360.0 / 1024
     assert np.allclose(y / q, np.round(y / q))  # quantised
-    _, _, x = servo_record(3, noise_std=0.0, quantum=0.0)
+    _, _, x = servo_record(3, sensor=replace(SERVO_SENSOR, noise_std=0.0, quantum=0.0))
     rate = np.diff(x) / h
     assert rate.max() < 120.0 * 1.0001  # the unit-gain loop never outruns its slew-limited input
-    _, _, x_free = servo_record(3, noise_std=0.0, quantum=0.0, slew_per_s=np.inf)
+    _, _, x_free = servo_record(3, servo=ServoPlant(slew_deg_per_s=np.inf),
+                                sensor=replace(SERVO_SENSOR, noise_std=0.0, quantum=0.0))
     assert (np.diff(x_free) / h).max() == pytest.approx(60 * 3.499, rel=0.01)  # 60 deg step
 
 
@@ -144,8 +149,8 @@ def test_rest_window_is_the_samples_rest_offsets_averages():
 
 
 def test_servo_record_without_slew_recovers_the_model_fast():
-    t, u, y = servo_record(7, slew_per_s=np.inf)
-    m = identify(t, u, y, n_poles=3)
+    t, u, y = servo_record(7, servo=ServoPlant(slew_deg_per_s=np.inf))
+    m = identify(t, u, y, ModelStructure(n_poles=3))
     truth = step_info(SERVO_NUM, SERVO_DEN)
     for k in ("rise_time_s", "settling_time_s", "peak_time_s", "bandwidth_hz"):
         assert getattr(m.step_info, k) == pytest.approx(getattr(truth, k), rel=0.05)
@@ -155,8 +160,8 @@ def test_servo_record_without_slew_recovers_the_model_fast():
 
 
 def test_unidentifiable_delay_is_warned_on_stderr_and_in_json(tmp_path):
-    t, u, y = step_record(DOF3_DEN, rate_hz=26.0, duration_s=3.0, steps=((0.5, 1.0),),
-                          delay_s=0.05, noise_std=0.25, seed=2)
+    t, u, y = step_record(DOF3_DEN, Sensor(rate_hz=26.0, noise_std=0.25), duration_s=3.0,
+                          steps=((0.5, 1.0),), delay_s=0.05, seed=2)
     path = tmp_path / "noisy.csv"
     np.savetxt(path, np.c_[t, u, y], delimiter=",", header="t,u,y", comments="")
     res = CliRunner().invoke(command, [str(path), "--json", "--min-fit", "0"])
@@ -183,9 +188,10 @@ def test_resample_regular_interpolates_only_the_output():
 
 
 def test_short_irregular_record_is_fitted_on_the_grid_to_the_truth():
-    t, u, y = servo_record(5, duration_s=2.0, n_steps=1, slew_per_s=np.inf, quantum=0.0)
+    t, u, y = servo_record(5, servo=ServoPlant(slew_deg_per_s=np.inf),
+                           sensor=replace(SERVO_SENSOR, quantum=0.0), duration_s=2.0, n_steps=1)
     assert t.size > DECIMATE_ABOVE  # too short to decimate: the resampled full-rate path
-    m = identify(t, u, y, n_poles=3)
+    m = identify(t, u, y, ModelStructure(n_poles=3))
     assert m.decimation == 1 and m.n_samples == t.size
     assert m.delay_ci_s[0] <= 0.010 <= m.delay_ci_s[1]
     want = np.sort_complex(np.roots(SERVO_DEN))
@@ -194,26 +200,27 @@ def test_short_irregular_record_is_fitted_on_the_grid_to_the_truth():
 
 
 def test_pilot_picks_a_bin_that_resolves_the_true_fastest_pole():
-    t, u, y = servo_record(2, duration_s=40.0, n_steps=10, slew_per_s=np.inf, quantum=0.0)
+    t, u, y = servo_record(2, servo=ServoPlant(slew_deg_per_s=np.inf),
+                           sensor=replace(SERVO_SENSOR, quantum=0.0), duration_s=40.0, n_steps=10)
     u0, y0 = rest_offsets(u, y)
     first = t.size // DECIMATE_ABOVE
     h = float(np.median(np.diff(t)))
     fastest = float(np.max(np.abs(np.roots(SERVO_DEN))))
     assert fastest * first * h > MAX_POLE_STEP  # the length-only rule is too coarse here
-    f = pilot_factor(t, u - u0, y - y0, 3, 0, first)
+    f = pilot_factor(t, u - u0, y - y0, ModelStructure(3, 0), first)
     assert MAX_POLE_STEP / 4 <= fastest * f * h <= MAX_POLE_STEP
-    m = identify(t, u, y, n_poles=3)
+    m = identify(t, u, y, ModelStructure(n_poles=3))
     assert m.decimation == f  # right first time: the fitted poles accept the pilot's bins
     assert m.delay_ci_s[0] <= 0.010 <= m.delay_ci_s[1]
 
 
 def test_coarse_irregular_record_keeps_the_exact_samples():
     # 26 Hz camera stamps: |p| h ~ 0.4, too coarse to interpolate the output linearly
-    t, u, y = step_record(DOF3_DEN, rate_hz=26.0, duration_s=3.0, steps=((0.5, 1.0),),
-                          delay_s=0.0765, noise_std=0.02, jitter_s=0.004, seed=4)
-    a, b = identify(t, u, y), identify(t, u, y, resample=False)
+    t, u, y = step_record(DOF3_DEN, Sensor(rate_hz=26.0, jitter_s=0.004, noise_std=0.02),
+                          duration_s=3.0, steps=((0.5, 1.0),), delay_s=0.0765, seed=4)
+    a, b = identify(t, u, y), identify(t, u, y, options=IdentifyOptions(resample=False))
     assert a.delay_s == b.delay_s and np.array_equal(a.den, b.den)
     # a dropout is not jitter: no grid point may sit far from a measured sample
-    t2, u2, y2 = servo_record(1, duration_s=2.0, n_steps=1, slew_per_s=np.inf)
+    t2, u2, y2 = servo_record(1, servo=ServoPlant(slew_deg_per_s=np.inf), duration_s=2.0, n_steps=1)
     keep = (t2 < 0.3) | (t2 > 0.31)
     assert not _resamplable(t2[keep]) and _resamplable(t2)

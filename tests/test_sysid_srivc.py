@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from sysid import identify
+from sysid import DelaySearch, identify
 from sysid.filters import bank_foh, bank_zoh
 from sysid.paper import DOF1_DEN, DOF3_DEN, TAU_D_S
-from sysid.srivc import srivc, stabilise
+from sysid.srivc import StopRule, srivc, stabilise
 from sysid.stepinfo import step_info
-from sysid.synth import RAO_GARNIER_DEN, RAO_GARNIER_NUM, prbs, step_record, zoh_response
+from sysid.synth import RAO_GARNIER_DEN, RAO_GARNIER_NUM, Sensor, prbs, step_record, zoh_response
 
 TABLE2 = {  # paper Table 2: rise, settling, overshoot, peak, bandwidth
     "dof1": (DOF1_DEN, 0.2, (0.133, 0.539, 10.79, 0.293, 2.726)),
@@ -57,9 +57,9 @@ def test_stabilise_reflects_right_half_plane_roots():
 
 
 def test_noise_free_third_order_with_delay_recovered_to_1e6():
-    t, u, y = step_record(DOF3_DEN, rate_hz=200, duration_s=4.0, delay_s=TAU_D_S,
-                          steps=((0.5, 1.0), (2.0, -0.5), (3.0, 0.3)))
-    m = identify(t, u, y, delay="auto", max_delay_s=0.3)
+    t, u, y = step_record(DOF3_DEN, Sensor(rate_hz=200), duration_s=4.0,
+                          steps=((0.5, 1.0), (2.0, -0.5), (3.0, 0.3)), delay_s=TAU_D_S)
+    m = identify(t, u, y, delay=DelaySearch(max_delay_s=0.3))
     assert abs(m.delay_s - TAU_D_S) / TAU_D_S < 1e-6
     np.testing.assert_allclose(m.den, DOF3_DEN, rtol=1e-6)
     np.testing.assert_allclose(m.num, [DOF3_DEN[-1]], rtol=1e-6)
@@ -67,8 +67,8 @@ def test_noise_free_third_order_with_delay_recovered_to_1e6():
 
 
 def test_noise_free_irregular_sampling_recovered_exactly():
-    t, u, y = step_record(DOF3_DEN, rate_hz=50, duration_s=4.0, delay_s=TAU_D_S,
-                          steps=((0.5, 1.0), (2.2, 0.2)), jitter_s=0.006, seed=4)
+    t, u, y = step_record(DOF3_DEN, Sensor(rate_hz=50, jitter_s=0.006), duration_s=4.0,
+                          steps=((0.5, 1.0), (2.2, 0.2)), delay_s=TAU_D_S, seed=4)
     m = identify(t, u, y)
     assert abs(m.delay_s - TAU_D_S) / TAU_D_S < 1e-6
     np.testing.assert_allclose(m.den, DOF3_DEN, rtol=1e-6)
@@ -85,8 +85,8 @@ def test_step_info_oracle_reproduces_table2(name):
 @pytest.mark.parametrize("name", ["dof1", "dof3"])
 def test_paper_motor_models_identified_within_2pct_of_table2(name):
     den, step, table = TABLE2[name]
-    t, u, y = step_record(den, rate_hz=1000, duration_s=4.0, steps=((0.5, step), (2.5, 0.0)),
-                          delay_s=0.0123)
+    t, u, y = step_record(den, Sensor(rate_hz=1000), duration_s=4.0,
+                          steps=((0.5, step), (2.5, 0.0)), delay_s=0.0123)
     m = identify(t, u, y)
     got = _info_tuple(m.step_info)
     assert np.all(np.abs(got - table) <= 0.02 * np.abs(table)), (got, table)
@@ -96,8 +96,8 @@ def test_paper_motor_models_identified_within_2pct_of_table2(name):
 def test_paper_motor_models_with_encoder_noise(name):
     """0.5 % noise at 200 Hz: time rows and bandwidth within 2 %, overshoot within 0.5 points."""
     den, step, table = TABLE2[name]
-    t, u, y = step_record(den, rate_hz=200, duration_s=4.0, steps=((0.5, step), (2.5, 0.0)),
-                          noise_std=0.005 * step, seed=11)
+    t, u, y = step_record(den, Sensor(rate_hz=200, noise_std=0.005 * step), duration_s=4.0,
+                          steps=((0.5, step), (2.5, 0.0)), seed=11)
     got = _info_tuple(identify(t, u, y, delay=None).step_info)
     rows = [0, 1, 3, 4]
     assert np.all(np.abs(got[rows] - np.take(table, rows)) <= 0.02 * np.take(table, rows))
@@ -123,7 +123,7 @@ def test_rao_garnier_monte_carlo_10db():
     est, conv = [], []
     for seed in range(100):
         e = np.random.default_rng(seed).standard_normal(x.size) * sigma
-        r = srivc(t, u, x + e, 4, 1, tol=1e-6)
+        r = srivc(t, u, x + e, 4, 1, stop=StopRule(tol=1e-6))
         est.append(np.r_[r.den[1:], r.num])
         conv.append(r.converged)
     est = np.array(est)

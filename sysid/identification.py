@@ -1,23 +1,26 @@
 """One call from a step record to a checked model: SRIVC / TD-SRIVC, step info, horizon.
 
-``identify(t, u, y, n_poles=3, n_zeros=0, delay="auto", max_delay_s=0.3, dynamics=None,
-camera_rate_hz=None) -> Model``
+``identify(t, u, y, structure=ModelStructure(), delay="auto", dynamics=None,
+camera_rate_hz=None, options=IdentifyOptions()) -> Model`` (the choices: `sysid.options`)
 
 - ``t`` (s, strictly increasing, may be irregular), ``u`` the commanded reference (held
   from each sample time), ``y`` the measured output.  A step test starts at rest, so by
   default deviations from that rest point are identified (``rest_offsets``: u[0] and the
   mean of y before the first command change are subtracted).  Pass
-  ``subtract_rest=False`` for records that start from zero state with u[0] != 0 (PRBS).
+  ``IdentifyOptions(subtract_rest=False)`` for records that start from zero state with
+  u[0] != 0 (PRBS).
 - Long step records are fitted on block averages (``block_average``) whose bin length a
   cheap delay-free pilot fit chooses (``pilot_factor``); a record too short to decimate
   whose stamps only jitter is fitted on the regular grid of its median period
   (``resample_regular``: the held command exact, the output interpolated) where its poles
   allow (``MAX_RESAMPLE_POLE_STEP``): the filter bank then runs through ``lfilter``, many
-  times cheaper than the exact per-interval discretisation, which ``resample=False`` keeps.
-- ``delay``: ``"auto"`` (grid + Gauss–Newton over [0, max_delay_s], with a 95 % interval),
-  ``None`` (no delay) or a fixed delay in seconds.
+  times cheaper than the exact per-interval discretisation, which
+  ``IdentifyOptions(resample=False)`` keeps.
+- ``delay``: ``"auto"`` (``DelaySearch()``: grid + Gauss–Newton over [0, max_delay_s],
+  with a 95 % interval), a ``DelaySearch`` with another bound or grid, ``None`` (no delay)
+  or a fixed delay in seconds.
 - ``dynamics``: a ``Model`` or ``(poles, zeros)`` from an earlier fit: only the gain and
-  the delay are estimated.
+  the delay are estimated (its poles and zeros set the structure).
 - ``camera_rate_hz`` sets the horizon k = ceil(tau_d * rate); default the data's own rate.
 
 Raises ``IdentificationFailed`` when the result is unstable, runaway, unconverged, fits
@@ -26,12 +29,15 @@ badly or sits on the delay bound; ``ValueError`` for unusable arguments.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from sysid.delay import IdentificationFailed, check_model, estimate_delay, unit_gain_shape
 from sysid.filters import Held, is_regular
 from sysid.model_file import Model
-from sysid.srivc import SrivcResult, nrmse_fit, simulate, srivc
+from sysid.options import DelaySearch, IdentifyOptions, ModelStructure
+from sysid.srivc import SrivcResult, StopRule, nrmse_fit, simulate, srivc
 from sysid.stepinfo import horizon_steps, step_info
 
 __all__ = ["identify", "rest_offsets", "IdentificationFailed"]
@@ -134,7 +140,11 @@ def _resamplable(t) -> bool:
         np.median(h))
 
 
-def pilot_factor(t, u, y, n_poles, n_zeros, factor: int) -> int:
+PILOT_STOP = StopRule(max_iter=20, tol=1e-6)
+"""SRIVC of the pilot fit: only its fastest pole matters."""
+
+
+def pilot_factor(t, u, y, structure: ModelStructure, factor: int) -> int:
     """Bin length (samples) that resolves the fastest pole of a cheap delay-free fit.
 
     The fit runs on ``factor``-sample bins; if its fastest pole p has |p| h > MAX_POLE_STEP
@@ -144,7 +154,7 @@ def pilot_factor(t, u, y, n_poles, n_zeros, factor: int) -> int:
     """
     tb, ub, yb = block_average(t, u, y, factor)
     try:
-        res = srivc(tb, ub, yb, n_poles, n_zeros, 0.0, max_iter=20, tol=1e-6)
+        res = srivc(tb, ub, yb, structure.n_poles, structure.n_zeros, 0.0, stop=PILOT_STOP)
     except (np.linalg.LinAlgError, ValueError):
         return factor
     poles = res.poles
@@ -156,16 +166,43 @@ def pilot_factor(t, u, y, n_poles, n_zeros, factor: int) -> int:
     return max(int(factor * MAX_POLE_STEP / 2 / step), 1)
 
 
-def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid, rest_s,
-                   resample=True):
+@dataclass(frozen=True)
+class _Problem:
+    """What one fit estimates: the structure, the delay (a ``DelaySearch``, seconds, or None
+    for none), the held dynamics (poles, zeros) or None, and the end of the rest window (s)
+    whose mean was subtracted from y, or None."""
+
+    structure: ModelStructure
+    delay: DelaySearch | float | None
+    dynamics: tuple[np.ndarray, np.ndarray] | None
+    rest_until_s: float | None
+
+
+@dataclass(frozen=True)
+class _Fit:
+    """One fit's outcome: the model at its delay, the delay's interval and std (None when
+    the delay was not estimated), the covariance over ``parameter_names``, and whether the
+    delay iterations converged, with the not-identifiable warning if any."""
+
+    result: SrivcResult
+    delay_s: float
+    delay_ci_s: tuple[float, float] | None
+    covariance: np.ndarray
+    parameter_names: tuple[str, ...]
+    converged: bool
+    delay_std_s: float | None
+    delay_warning: str | None
+
+
+def _fit_decimated(t, u, y, problem: _Problem, resample=True) -> tuple[_Fit, int, bool]:
     """``_fit`` on the coarsest block average that keeps the fastest pole resolved, finer on
     failure; a record too short to decimate is resampled onto a regular grid when its stamps
-    only jitter.  (``_fit``'s tuple, decimation factor, True when fitted off the samples)."""
+    only jitter.  (``_fit``'s result, decimation factor, True when fitted off the samples)."""
     factor = t.size // DECIMATE_ABOVE
     if factor < MIN_BIN or np.count_nonzero(np.diff(u)) > MAX_HELD_SWITCHES:
         factor = 1
-    elif dynamics is None:
-        factor = pilot_factor(t, u, y, n_poles, n_zeros, factor)
+    elif problem.dynamics is None:
+        factor = pilot_factor(t, u, y, problem.structure, factor)
         factor = factor if factor >= MIN_BIN else 1
     t_full, u_full, y_full = t, u, y
     while True:
@@ -177,7 +214,7 @@ def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_gr
         else:
             t, u, y = t_full, u_full, y_full
         try:
-            out = _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid, rest_s)
+            out = _fit(t, u, y, problem)
         except IdentificationFailed:
             if resampled:  # the exact samples have the last word
                 resample = False
@@ -187,7 +224,8 @@ def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_gr
             factor = factor // 4 if factor // 4 >= MIN_BIN else 1  # failed: retry finer
             continue
         h_block = float(np.median(np.diff(t)))
-        fastest = float(np.max(np.abs(out[0].poles)))
+        fastest = float(np.max(np.abs(out.result.poles)))
+        # |p_max| h: how well the grid resolves the fastest mode
         if resampled:
             if fastest * h_block <= MAX_RESAMPLE_POLE_STEP:
                 return out, 1, True
@@ -195,120 +233,115 @@ def _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_gr
             continue
         if factor == 1 or fastest * h_block <= MAX_POLE_STEP:
             return out, factor, factor > 1
+        # bins shrunk so that |p_max| h = MAX_POLE_STEP / 2
         factor = int(factor * MAX_POLE_STEP / 2 / (fastest * h_block))
         factor = factor if factor >= MIN_BIN else 1
 
 
-def identify(
-    t,
-    u,
-    y,
-    n_poles: int = 3,
-    n_zeros: int = 0,
-    delay: str | float | None = "auto",
-    max_delay_s: float = 0.3,
-    dynamics=None,
-    camera_rate_hz: float | None = None,
-    min_fit: float = 0.5,
-    n_grid: int = 40,
-    subtract_rest: bool = True,
-    resample: bool = True,
-) -> Model:
-    """Identify e^(-tau s) B(s)/A(s) from a step record; see the module docstring."""
-    t = np.asarray(t, float)
-    u0, y0 = rest_offsets(u, y) if subtract_rest else (0.0, 0.0)
-    rest_s = rest_until(t, u) if subtract_rest else None
-    u = np.asarray(u, float) - u0
-    y = np.asarray(y, float) - y0
-    rate = 1.0 / float(np.median(np.diff(t)))
-    cam = rate if camera_rate_hz is None else float(camera_rate_hz)
+def _problem(structure, delay, dynamics, rest_until_s) -> _Problem:
+    """Check the delay argument and hold the dynamics as (poles, zeros), which set the
+    structure."""
     if isinstance(delay, str) and delay != "auto":
         raise ValueError(f"delay must be 'auto', None or seconds, not {delay!r}")
     if dynamics is not None:
         poles, zeros = (
             (dynamics.poles, dynamics.zeros) if isinstance(dynamics, Model) else dynamics
         )
-        n_poles, n_zeros = len(poles), len(zeros)
-    t_full, u_full, y_full = t, u, y
-    out, factor, off_samples = _fit_decimated(t, u, y, n_poles, n_zeros, delay, max_delay_s,
-                                              dynamics, n_grid, rest_s, resample)
-    res, tau, ci, cov, names, converged, dstd, ident = out
+        dynamics = (poles, zeros)
+        structure = ModelStructure(len(poles), len(zeros))
+    delay = DelaySearch() if isinstance(delay, str) else delay
+    return _Problem(structure, delay, dynamics, rest_until_s)
+
+
+def _on_full_record(res: SrivcResult, t, u, y, tau) -> SrivcResult:
+    """A model fitted on a decimated or resampled copy, with its fit on the full record."""
+    x, _ = simulate(res.num, res.den, t, u, tau)
+    return SrivcResult(num=res.num, den=res.den, covariance=res.covariance,
+                       iterations=res.iterations, converged=res.converged,
+                       fit=nrmse_fit(y, x), loss=float(np.mean((y - x) ** 2)),
+                       delay_s=tau, y_hat=x)
+
+
+def identify(
+    t,
+    u,
+    y,
+    structure: ModelStructure = ModelStructure(),
+    delay: str | DelaySearch | float | None = "auto",
+    dynamics=None,
+    camera_rate_hz: float | None = None,
+    options: IdentifyOptions = IdentifyOptions(),
+) -> Model:
+    """Identify e^(-tau s) B(s)/A(s) from a step record; see the module docstring.
+
+    The paper's DoF-3 loop behind its camera delay tau_d = 76.48 ms, a noise-free 200 Hz
+    record of a step up and back down, at the paper's 26 Hz camera:
+
+    >>> from sysid.paper import DOF3_DEN, TAU_D_S
+    >>> from sysid.synth import Sensor, step_record
+    >>> t, u, y = step_record(DOF3_DEN, Sensor(rate_hz=200.0), delay_s=TAU_D_S)
+    >>> m = identify(t, u, y, camera_rate_hz=26.0)
+    >>> round(1e3 * m.delay_s, 2), m.horizon_steps, round(m.fit_nrmse, 4)
+    (76.48, 2, 1.0)
+    """
+    t = np.asarray(t, float)
+    u0, y0 = rest_offsets(u, y) if options.subtract_rest else (0.0, 0.0)
+    rest_s = rest_until(t, u) if options.subtract_rest else None
+    u = np.asarray(u, float) - u0
+    y = np.asarray(y, float) - y0
+    rate = 1.0 / float(np.median(np.diff(t)))
+    cam = rate if camera_rate_hz is None else float(camera_rate_hz)
+    problem = _problem(structure, delay, dynamics, rest_s)
+    fit, factor, off_samples = _fit_decimated(t, u, y, problem, options.resample)
+    res, tau = fit.result, fit.delay_s
     if off_samples:  # report the fit of the decimated/resampled model on the full record
-        x, _ = simulate(res.num, res.den, t_full, u_full, tau)
-        res = SrivcResult(num=res.num, den=res.den, covariance=res.covariance,
-                          iterations=res.iterations, converged=res.converged,
-                          fit=nrmse_fit(y_full, x), loss=float(np.mean((y_full - x) ** 2)),
-                          delay_s=tau, y_hat=x)
-    check_model(res, rate, tau, max_delay_s if delay == "auto" else None, min_fit)
-    if not converged:
+        res = _on_full_record(res, t, u, y, tau)
+    search = problem.delay if isinstance(problem.delay, DelaySearch) else None
+    check_model(res, rate, tau, None if search is None else search.max_delay_s,
+                options.min_fit)
+    if not fit.converged:
         raise IdentificationFailed("delay Gauss–Newton did not converge")
     try:
         info = step_info(res.num, res.den)
     except ValueError as exc:
         raise IdentificationFailed(str(exc)) from exc
     return Model(
-        num=res.num,
-        den=res.den,
-        delay_s=tau,
-        delay_ci_s=ci,
-        fit_nrmse=res.fit,
-        sample_rate_hz=rate,
-        camera_rate_hz=cam,
-        horizon_steps=horizon_steps(tau, cam),
-        iterations=res.iterations,
-        converged=converged,
-        step_info=info,
-        covariance=cov,
-        parameter_names=names,
-        n_samples=int(t_full.size),
-        decimation=factor,
-        delay_std_s=dstd,
-        delay_warning=ident,
+        num=res.num, den=res.den, delay_s=tau, delay_ci_s=fit.delay_ci_s, fit_nrmse=res.fit,
+        sample_rate_hz=rate, camera_rate_hz=cam, horizon_steps=horizon_steps(tau, cam),
+        iterations=res.iterations, converged=fit.converged, step_info=info,
+        covariance=fit.covariance, parameter_names=fit.parameter_names,
+        n_samples=int(t.size), decimation=factor, delay_std_s=fit.delay_std_s,
+        delay_warning=fit.delay_warning,
     )
 
 
-def _fit(t, u, y, n_poles, n_zeros, delay, max_delay_s, dynamics, n_grid, rest_s=None):
-    """(result, tau, ci, cov, names, converged, delay std, warning) on one (decimated) record."""
-    ci = None
-    dstd = None
-    ident = None
-    if dynamics is not None:
-        poles, zeros = (
-            (dynamics.poles, dynamics.zeros) if isinstance(dynamics, Model) else dynamics
-        )
-    if delay == "auto":
-        if max_delay_s <= 0:
+def _fit(t, u, y, problem: _Problem) -> _Fit:
+    """The model, its delay and covariance on one (decimated) record."""
+    if isinstance(problem.delay, DelaySearch):
+        if problem.delay.max_delay_s <= 0:
             raise ValueError("max delay must be > 0")
-        est = estimate_delay(
-            t, u, y, n_poles, n_zeros, max_delay_s,
-            dynamics=None if dynamics is None else (poles, zeros), n_grid=n_grid,
-            rest_until_s=rest_s,
-        )
-        res, tau, ci = est.model, est.delay_s, est.delay_ci_s
-        dstd, ident = est.delay_std_s, est.warning
-        cov, names = est.covariance, est.parameter_names
-        converged = est.converged
-    else:
-        tau = 0.0 if delay is None else float(delay)
-        if tau < 0:
-            raise ValueError("delay must be >= 0")
-        if dynamics is not None:
-            num0, den0 = unit_gain_shape(poles, zeros)
-            g, _ = simulate(num0, den0, t, u, tau)
-            K = float(g @ y) / float(g @ g)
-            x = K * g
-            res = SrivcResult(
-                num=K * num0, den=den0, covariance=np.zeros((1, 1)), iterations=1,
-                converged=True, fit=nrmse_fit(y, x), loss=float(np.mean((y - x) ** 2)),
-                delay_s=tau, y_hat=x,
-            )
-            sigma2 = float(np.sum((y - x) ** 2)) / max(y.size - 1, 1)
-            cov, names = np.array([[sigma2 / float(g @ g)]]), ("gain",)
-        else:
-            res = srivc(t, u, y, n_poles, n_zeros, tau)
-            cov = res.covariance
-            names = tuple(f"a{i}" for i in range(1, n_poles + 1)) + tuple(
-                f"b{j}" for j in range(n_zeros + 1)
-            )
-        converged = res.converged
-    return res, tau, ci, cov, names, converged, dstd, ident
+        est = estimate_delay(t, u, y, problem.structure, problem.delay,
+                             dynamics=problem.dynamics, rest_until_s=problem.rest_until_s)
+        return _Fit(est.model, est.delay_s, est.delay_ci_s, est.covariance,
+                    est.parameter_names, est.converged, est.delay_std_s, est.warning)
+    tau = 0.0 if problem.delay is None else float(problem.delay)
+    if tau < 0:
+        raise ValueError("delay must be >= 0")
+    if problem.dynamics is None:
+        res = srivc(t, u, y, problem.structure.n_poles, problem.structure.n_zeros, tau)
+        return _Fit(res, tau, None, res.covariance, problem.structure.parameter_names,
+                    res.converged, None, None)
+    num0, den0 = unit_gain_shape(*problem.dynamics)
+    g, _ = simulate(num0, den0, t, u, tau)
+    # K = g'y / g'g: least-squares gain of the held shape
+    K = float(g @ y) / float(g @ g)
+    x = K * g
+    res = SrivcResult(
+        num=K * num0, den=den0, covariance=np.zeros((1, 1)), iterations=1,
+        converged=True, fit=nrmse_fit(y, x), loss=float(np.mean((y - x) ** 2)),
+        delay_s=tau, y_hat=x,
+    )
+    sigma2 = float(np.sum((y - x) ** 2)) / max(y.size - 1, 1)
+    # var(K) = sigma^2 / g'g
+    return _Fit(res, tau, None, np.array([[sigma2 / float(g @ g)]]), ("gain",), True, None,
+                None)
