@@ -13,14 +13,16 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Protocol, TextIO
+from typing import TYPE_CHECKING, Protocol, TextIO
 
 import numpy as np
 
-from predict.base import StreamingPredictor
 from stabilizer.arm.kinematics import START_PAN_RAD, clamp_goal
 from stabilizer.arm.model import NOMINAL_ARM, ArmModel
-from stabilizer.interfaces import Actuators, Frame, JointGoal, Tracker
+from stabilizer.interfaces import Actuators, Frame, JointGoal, JointState, Observation, Tracker
+
+if TYPE_CHECKING:
+    from predict.base import StreamingPredictor
 
 LOG_COLUMNS = (
     "t", "base_x", "base_y", "ee_x", "ee_y",
@@ -116,47 +118,84 @@ class _Predicted:
         return p if _finite(p) and p.shape == (2,) else self.last
 
 
+class _FaultWatch:
+    """The faults the loop says once when they start: the base tag unseen for longer than the
+    hold timeout (the loop holds the last goal until it is back) and an actuator fault."""
+
+    def __init__(self, hold_timeout_s: float, log: LoopLog, say: TextIO | None):
+        self.hold_timeout_s, self.log, self.say = hold_timeout_s, log, say
+        self.last_base_t: float | None = None
+        self.holding = False
+        self.fault: str | None = None
+
+    def event(self, text: str) -> None:
+        self.log.events.append(text)
+        if self.say is not None:
+            print(f"stabilize: {text}", file=self.say)
+
+    def holds(self, t: float, base_seen: bool) -> bool:
+        """Whether the loop holds at tick t: no base seen yet, or none for hold_timeout_s."""
+        if base_seen:
+            self.last_base_t = t
+        lost = self.last_base_t is None or t - self.last_base_t > self.hold_timeout_s
+        if lost and not self.holding and self.last_base_t is not None:
+            self.event(f"no base tag for {t - self.last_base_t:.2f} s at t={t:.2f} s: "
+                       "holding position")
+        elif not lost and self.holding:
+            self.event(f"base tag back at t={t:.2f} s: stabilizing again")
+        self.holding = lost
+        return lost
+
+    def actuator(self, t: float, fault: str | None) -> None:
+        if fault != self.fault and fault:
+            self.event(f"actuator fault at t={t:.2f} s: {fault}")
+        self.fault = fault
+
+
+def _correction(feedforward: Feedforward, t: float, goal: JointGoal, state: JointState,
+                obs: Observation) -> np.ndarray:
+    """The feedforward's next target offset (m); zeros when it returns no finite one."""
+    c = feedforward.update(t, (goal.pan_rad, goal.ext_motor_rad),
+                           (state.pan_rad, state.ext_motor_rad), _or_nan(obs.base_xy_m))
+    return np.asarray(c, float) if _finite(c) else np.zeros(2)
+
+
+def _ee_error(arm: ArmModel, obs: Observation, base_xy_m, target: np.ndarray | None
+              ) -> np.ndarray:
+    """Measured end-effector minus the target (m); NaN when either is unknown."""
+    ee = arm.end_effector_from_tags(obs.ee_xy_m, base_xy_m)
+    return (np.asarray(ee, float) - target
+            if _finite(ee) and target is not None else np.full(2, np.nan))
+
+
 def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPredictor,
              actuators: Actuators, config: LoopConfig = LoopConfig(),
              say: TextIO | None = sys.stderr) -> LoopLog:
     """Run the stabilizer over `frames` until they end; return the per-tick log."""
-    # the kinematics in use: the drawing's, or a calibrated build (--arm-calibration)
-    goal_for, start_end_effector = config.arm.goal_for, config.arm.start_end_effector
+    arm = config.arm  # the drawing's kinematics, or a calibrated build (--arm-calibration)
     log = LoopLog()
     target = None if config.ee_target_xy_m is None else np.asarray(config.ee_target_xy_m, float)
+    watch = _FaultWatch(config.hold_timeout_s, log, say)
     last_goal: JointGoal | None = None
-    last_base_t = None
     last_base = None
-    holding = False
-    fault = None
     correction = np.zeros(2)
-
-    def event(text: str) -> None:
-        log.events.append(text)
-        if say is not None:
-            print(f"stabilize: {text}", file=say)
-
     predictor.reset()
     for frame in frames:
+        # frame -> tracker -> predictor (told the frame was dropped when the base is not seen)
         obs = tracker.observe(frame)
         t = obs.t_s
         base_seen = _finite(obs.base_xy_m)
         predictor.update(t, np.asarray(obs.base_xy_m, float) if base_seen else None)
         if base_seen:
-            last_base_t, last_base = t, np.asarray(obs.base_xy_m, float)
+            last_base = np.asarray(obs.base_xy_m, float)
             if target is None:
-                target = start_end_effector(last_base)
-
-        lost = last_base_t is None or t - last_base_t > config.hold_timeout_s
-        if lost and not holding and last_base_t is not None:
-            event(f"no base tag for {t - last_base_t:.2f} s at t={t:.2f} s: holding position")
-        elif not lost and holding:
-            event(f"base tag back at t={t:.2f} s: stabilizing again")
-        holding = lost
+                target = arm.start_end_effector(last_base)
+        holding = watch.holds(t, base_seen)
 
         pred_pan = pred_ext = (np.nan, np.nan)
         clamped = False
         if not holding:
+            # -> the base k frames ahead per joint -> goal shaper, or eq. 1 IK per joint
             predicted = _Predicted(predictor, last_base)
             previous_pan = START_PAN_RAD if last_goal is None else last_goal.pan_rad
             p_pan, p_ext = predicted(config.horizon.pan), predicted(config.horizon.ext)
@@ -165,26 +204,20 @@ def run_loop(frames: Iterable[Frame], tracker: Tracker, predictor: StreamingPred
             if config.shaper is not None:
                 raw = config.shaper.shape(predicted, aim, previous_pan, config.horizon)
             else:
-                raw = JointGoal(goal_for(p_pan, aim, previous_pan).pan_rad,
-                                goal_for(p_ext, aim, previous_pan).ext_motor_rad)
+                raw = JointGoal(arm.goal_for(p_pan, aim, previous_pan).pan_rad,
+                                arm.goal_for(p_ext, aim, previous_pan).ext_motor_rad)
+            # -> clamp into the joint limits -> actuators (a goal not finite is never sent)
             goal, clamped = clamp_goal(raw)
             if np.isfinite(goal.pan_rad) and np.isfinite(goal.ext_motor_rad):
                 actuators.send(goal)
                 last_goal = goal
         state = actuators.read()
-        if state.fault != fault and state.fault:
-            event(f"actuator fault at t={t:.2f} s: {state.fault}")
-        fault = state.fault
+        watch.actuator(t, state.fault)
         if config.feedforward is not None and last_goal is not None:
-            c = config.feedforward.update(t, (last_goal.pan_rad, last_goal.ext_motor_rad),
-                                          (state.pan_rad, state.ext_motor_rad),
-                                          _or_nan(obs.base_xy_m))
-            correction = np.asarray(c, float) if _finite(c) else np.zeros(2)
+            correction = _correction(config.feedforward, t, last_goal, state, obs)
 
-        ee = config.arm.end_effector_from_tags(obs.ee_xy_m, obs.base_xy_m if base_seen
-                                               else last_base)
-        err = (np.asarray(ee, float) - target
-               if _finite(ee) and target is not None else np.full(2, np.nan))
+        # -> log
+        err = _ee_error(arm, obs, obs.base_xy_m if base_seen else last_base, target)
         sent = last_goal if last_goal is not None else JointGoal(np.nan, np.nan)
         log.rows.append((t, *_or_nan(obs.base_xy_m), *_or_nan(obs.ee_xy_m), *pred_pan, *pred_ext,
                          sent.pan_rad, sent.ext_motor_rad, float(clamped), float(holding),
