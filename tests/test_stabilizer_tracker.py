@@ -16,6 +16,7 @@ from stabilizer.vision.tracker import (
     LIBRARY_TO_OPENCV_PX,
     AprilTagTracker,
     CameraPosePlane,
+    DetectorSettings,
     HomographyPlane,
     TrackerConfigError,
     detect_tags,
@@ -62,6 +63,18 @@ def test_decode_sharpening_reaches_the_c_struct():
     assert detector.tag_detector_ptr.contents.decode_sharpening == pytest.approx(0.25)
 
 
+def test_detector_settings_reach_the_c_struct():
+    plane = HomographyPlane(np.eye(3))
+    for settings in (DetectorSettings(), DetectorSettings(quad_decimate=1.0, quad_sigma_px=0.0,
+                                                          refine_edges=False,
+                                                          decode_sharpening=0.5)):
+        detector = AprilTagTracker(plane, 4, 9, settings=settings).detector()
+        c = detector.tag_detector_ptr.contents      # valid while `detector` lives
+        assert (c.quad_decimate, c.quad_sigma, bool(c.refine_edges), c.decode_sharpening) == \
+            pytest.approx((settings.quad_decimate, settings.quad_sigma_px, settings.refine_edges,
+                           settings.decode_sharpening))
+
+
 def test_one_family_per_detector_and_known_ids():
     with pytest.raises(TrackerConfigError, match="one family"):
         make_detector("tag36h11 tag25h9")
@@ -85,6 +98,15 @@ def test_homography_plane_positions_to_submillimetre():
     assert obs.t_s == 1.5 and obs.seen_ids == (4, 9)
     np.testing.assert_allclose(obs.base_xy_m, TRUE_XY[0], atol=3e-4)
     np.testing.assert_allclose(obs.ee_xy_m, TRUE_XY[1], atol=3e-4)
+
+
+def test_decodes_past_max_hamming_bits_count_as_not_seen():
+    r, t = camera_pose()
+    image = render(TRUE_XY, (4, 9), r, t)
+    plane = HomographyPlane(np.linalg.inv(plane_to_pixel_h(r, t)))
+    strict = AprilTagTracker(plane, 4, 9, settings=DetectorSettings(max_hamming_bits=-1))
+    obs = strict.observe(Frame(0, 0.0, image))     # every decode has >= 0 corrected bits
+    assert obs.base_xy_m is None and obs.ee_xy_m is None and obs.seen_ids == ()
 
 
 def test_camera_pose_plane_ippe_square_matches():

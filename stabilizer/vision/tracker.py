@@ -8,25 +8,30 @@ Built on pupil-apriltags 1.0.4 with the workarounds of docs/reference.md §7:
 - library corners sit 0.5 px off OpenCV's pixel convention: shifted on the way out;
 - a Detector is not thread-safe: one per thread (threading.local);
 - `Detector.__del__` frees the tag families before the detector, whose destroy then walks
-  the freed families (use after free: an intermittent segfault when trackers come and go,
-  seen here after ~50 runs in one process): `SafeDetector` frees them in the right order.
+  the freed families (use after free: an intermittent segfault when trackers come and go
+  in one process): `SafeDetector` frees them in the right order.
 
 Pixel coordinates leaving this module use OpenCV's convention (centre of the top-left
 pixel at (0, 0)); `PlaneCalibration` objects take pixels in that convention.
+
+OpenCV and pupil-apriltags are imported where they are used (`SafeDetector` is built on
+first use), so importing this module is cheap.
 """
 
 from __future__ import annotations
 
+import functools
 import threading
-from dataclasses import dataclass
-from typing import Protocol
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Protocol
 
-import cv2
 import numpy as np
-import pupil_apriltags
 
 from stabilizer.interfaces import Frame, Observation
 from stabilizer.vision.homography import apply_homography
+
+if TYPE_CHECKING:
+    import pupil_apriltags
 
 LIBRARY_TO_OPENCV_PX = -0.5
 """pupil-apriltags corners minus 0.5 px = OpenCV pixel convention (docs/reference.md §7)."""
@@ -67,32 +72,49 @@ def check_tag_ids(family: str, *tag_ids: int) -> None:
         raise TrackerConfigError(f"base and end-effector tag ids must differ, got {tag_ids}")
 
 
-class SafeDetector(pupil_apriltags.Detector):
-    """pupil-apriltags Detector whose destructor frees the detector before its families
-    (apriltag_detector_destroy clears the families it holds, so they must still exist)."""
+@functools.cache
+def _safe_detector_class() -> type:
+    """SafeDetector, built on first use (importing pupil-apriltags is slow)."""
+    import pupil_apriltags
 
-    def __del__(self):
-        if self.tag_detector_ptr is None:
-            return
-        self.libc.apriltag_detector_destroy.restype = None
-        self.libc.apriltag_detector_destroy(self.tag_detector_ptr)
-        self.tag_detector_ptr = None
-        for family, tf in self.tag_families.items():
-            destroy = getattr(self.libc, f"{family}_destroy")
-            destroy.restype = None
-            destroy(tf)
-        self.tag_families = {}
+    class SafeDetector(pupil_apriltags.Detector):
+        """pupil-apriltags Detector whose destructor frees the detector before its families
+        (apriltag_detector_destroy clears the families it holds, so they must still exist)."""
+
+        def __del__(self):
+            if self.tag_detector_ptr is None:
+                return
+            self.libc.apriltag_detector_destroy.restype = None
+            self.libc.apriltag_detector_destroy(self.tag_detector_ptr)
+            self.tag_detector_ptr = None
+            for family, tf in self.tag_families.items():
+                destroy = getattr(self.libc, f"{family}_destroy")
+                destroy.restype = None
+                destroy(tf)
+            self.tag_families = {}
+
+    SafeDetector.__module__, SafeDetector.__qualname__ = __name__, "SafeDetector"
+    return SafeDetector
+
+
+def __getattr__(name: str):
+    # PEP 562: `from stabilizer.vision.tracker import SafeDetector` builds the class then.
+    if name == "SafeDetector":
+        return _safe_detector_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def make_detector(family: str = "tag36h11", quad_decimate: float = 1.0,
                   quad_sigma: float = 0.0, refine_edges: bool = True,
-                  decode_sharpening: float = 0.25, nthreads: int = 1) -> SafeDetector:
-    """A pupil-apriltags Detector for one family with decode_sharpening really applied."""
+                  decode_sharpening: float = 0.25, nthreads: int = 1
+                  ) -> pupil_apriltags.Detector:
+    """A pupil-apriltags Detector (a SafeDetector) for one family with decode_sharpening
+    really applied."""
     if len(family.split()) != 1:
         raise TrackerConfigError(
             f"one family per detector (pupil-apriltags registers only one of {family!r})")
     check_tag_ids(family)
-    detector = SafeDetector(
+    detector = _safe_detector_class()(
         families=family, nthreads=nthreads, quad_decimate=quad_decimate,
         quad_sigma=quad_sigma, refine_edges=int(refine_edges), decode_sharpening=0.0)
     # The binding casts decode_sharpening to int before passing it on; write the C field.
@@ -103,6 +125,8 @@ def make_detector(family: str = "tag36h11", quad_decimate: float = 1.0,
 def detect_tags(detector: pupil_apriltags.Detector, image: np.ndarray) -> list[TagDetection]:
     """All tags in a grey uint8 image, corners and centres shifted to OpenCV's convention."""
     if image.ndim == 3:
+        import cv2
+
         image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     grey = np.ascontiguousarray(image, dtype=np.uint8)
     return [TagDetection(int(d.tag_id), np.asarray(d.corners, float) + LIBRARY_TO_OPENCV_PX,
@@ -144,6 +168,8 @@ class CameraPosePlane:
 
     def tag_plane_xy_m(self, detection: TagDetection) -> np.ndarray:
         """Tag centre in plane metres: solvePnP(IPPE_SQUARE) in the camera, then into the plane."""
+        import cv2
+
         s = self.tag_size_m / 2
         # pupil-apriltags corner order: (-1, +1), (+1, +1), (+1, -1), (-1, -1) in the tag frame
         # with y down in the image; IPPE_SQUARE wants (-s, s), (s, s), (s, -s), (-s, -s).
@@ -154,43 +180,63 @@ class CameraPosePlane:
             return np.full(2, np.nan)
         p_cam = np.asarray(tvec, float).reshape(3)
         t_plane = np.asarray(self.plane_to_camera_t_m, float).reshape(3)
+        # p_cam = R p_plane + t  =>  p_plane = R^T (p_cam - t)
         p_plane = self.plane_to_camera_r.T @ (p_cam - t_plane)
         return p_plane[:2]
 
 
+@dataclass(frozen=True)
+class DetectorSettings:
+    """How the tracker's detector searches a frame and which decodes it accepts.
+
+    The defaults search quads on a half-size image blurred by sigma 0.8 px and refine the
+    edges on the full image: on noisy frames this is both faster and more accurate than the
+    full-size unblurred search, which pixel noise makes slow."""
+
+    quad_decimate: float = 2.0
+    """Image downscale factor of the quad search (1: full size)."""
+    quad_sigma_px: float = 0.8
+    """Gaussian blur (px) before the quad search (0: none)."""
+    refine_edges: bool = True
+    """Snap quad edges to the full-resolution image gradients."""
+    decode_sharpening: float = 0.25
+    """Sharpening of the decoded bit image (set on the C struct: the binding truncates it)."""
+    max_hamming_bits: int = 1
+    """A tag decoded with more corrected bits than this counts as not seen."""
+
+    def detector_args(self) -> dict:
+        """The keyword arguments of make_detector (all but max_hamming_bits)."""
+        args = asdict(self)
+        del args["max_hamming_bits"]
+        args["quad_sigma"] = args.pop("quad_sigma_px")
+        return args
+
+
 class AprilTagTracker:
-    """Tracker over the base and end-effector tags; one pupil-apriltags Detector per thread.
+    """Tracker over the base and end-effector tags of `family`; one pupil-apriltags Detector
+    per thread, made with `settings`.
 
     Tags with other ids are ignored (listed in `Observation.seen_ids`); a tag decoded with
-    more than `max_hamming` bit errors counts as not seen.
-
-    Defaults (quad search on a half-size image blurred by sigma 0.8, edges refined on the
-    full image): on the simulator's noisy 640x480 frames, 0.1 mm median plane error at
-    ~3 ms per frame, against 0.14 mm at 55+ ms with decimate 1, sigma 0 (pixel noise makes
-    the unblurred quad search slow)."""
+    more than `settings.max_hamming_bits` bit errors counts as not seen."""
 
     def __init__(self, plane: PlaneCalibration, base_id: int, ee_id: int,
-                 family: str = "tag36h11", quad_decimate: float = 2.0,
-                 quad_sigma: float = 0.8, refine_edges: bool = True,
-                 decode_sharpening: float = 0.25, max_hamming: int = 1):
+                 family: str = "tag36h11", settings: DetectorSettings = DetectorSettings()):
         check_tag_ids(family, base_id, ee_id)
         self.plane = plane
         self.base_id, self.ee_id = int(base_id), int(ee_id)
-        self.max_hamming = max_hamming
-        self._detector_args = dict(family=family, quad_decimate=quad_decimate,
-                                   quad_sigma=quad_sigma, refine_edges=refine_edges,
-                                   decode_sharpening=decode_sharpening)
+        self.family, self.settings = family, settings
         self._local = threading.local()
 
     def detector(self) -> pupil_apriltags.Detector:
         """This thread's own Detector (created on first use)."""
         if not hasattr(self._local, "detector"):
-            self._local.detector = make_detector(**self._detector_args)
+            self._local.detector = make_detector(self.family, **self.settings.detector_args())
         return self._local.detector
 
     def detect(self, image: np.ndarray) -> list[TagDetection]:
         """All tags of the family in the image (any id), OpenCV pixel convention."""
-        return [d for d in detect_tags(self.detector(), image) if d.hamming <= self.max_hamming]
+        return [d for d in detect_tags(self.detector(), image)
+                if d.hamming <= self.settings.max_hamming_bits]
 
     def observe(self, frame: Frame) -> Observation:
         """Plane positions of the base and end-effector tags in this frame (None if not seen)."""
