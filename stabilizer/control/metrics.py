@@ -1,5 +1,14 @@
 """Table-4 metrics of the paper: mean and std of |dx|, |dy| (cm) of the end-effector from its
-start position, plus the comparisons the reports print (reduction, gap to the oracle)."""
+start position, plus the comparisons the reports print (reduction, gap to the oracle).
+
+Two ticks seen (the third lost its end-effector), errors in metres:
+
+    >>> m = table4(np.array([[0.01, -0.02], [-0.03, 0.04], [np.nan, 0.0]]))
+    >>> m["samples"], round(m["mean_abs_dx_cm"], 3), round(m["std_abs_dx_cm"], 3)
+    (2, 2.0, 1.414)
+    >>> round(m["mean_abs_dy_cm"], 3), round(m["std_abs_dy_cm"], 3)
+    (3.0, 1.414)
+"""
 
 from __future__ import annotations
 
@@ -19,6 +28,7 @@ def table4(err_xy_m: np.ndarray) -> dict:
         nan = float("nan")
         return {"samples": len(err), "mean_abs_dx_cm": nan, "std_abs_dx_cm": nan,
                 "mean_abs_dy_cm": nan, "std_abs_dy_cm": nan}
+    # mean |e| and sample std (ddof=1) per axis, cm
     a = np.abs(err) * M_TO_CM
     return {"samples": len(err),
             "mean_abs_dx_cm": float(a[:, 0].mean()), "std_abs_dx_cm": float(a[:, 0].std(ddof=1)),
@@ -26,17 +36,29 @@ def table4(err_xy_m: np.ndarray) -> dict:
 
 
 def reduction_pct(baseline: float, value: float) -> float:
-    """Relative reduction of a mean error against a baseline, in % (paper: 19.4 / 20.1)."""
+    """Relative reduction of a mean error against a baseline, in %.
+
+    Table 4's mean |dx| without and with AR prediction (the paper quotes 19.4 %):
+
+    >>> round(reduction_pct(5.921, 4.765), 1)
+    19.5
+    """
+    # 100 (baseline - value) / baseline
     return float(100.0 * (baseline - value) / baseline)
 
 
 def gap_closed_pct(none: float, value: float, oracle: float) -> float:
-    """Share of the none-to-oracle improvement a configuration achieves, in %."""
+    """Share of the none-to-oracle improvement a configuration achieves, in %.
+
+    >>> gap_closed_pct(none=6.0, value=4.5, oracle=3.0)
+    50.0
+    """
+    # 100 (none - value) / (none - oracle)
     return float(100.0 * (none - value) / (none - oracle))
 
 
 def extension_saturated(goal_ext_rad: np.ndarray, tol_rad: float = 1e-9) -> int:
-    """Number of ticks whose extension goal sits on a limit of the 12 cm travel."""
+    """Number of ticks whose extension goal sits on a limit of its travel (EXT_MOTOR_RANGE_RAD)."""
     g = np.asarray(goal_ext_rad, float)
     g = g[np.isfinite(g)]
     lo, hi = EXT_MOTOR_RANGE_RAD
@@ -45,10 +67,12 @@ def extension_saturated(goal_ext_rad: np.ndarray, tol_rad: float = 1e-9) -> int:
 
 def reach_floor(base_xy_m: np.ndarray, target_xy_m) -> np.ndarray:
     """Per tick, the end-effector error (m, signed x and y) of the reachable point nearest the
-    target: zero while |target - base| is within the reach range [d3_min, d3_max] + 0.18 m,
+    target: zero while |target - base| is within the reach range [d3_min, d3_max] + EE_OFFSET_M,
     else the overshoot along the arm. No controller can do better on that tick."""
+    # v = target - base, r = |v|; the nearest reachable point is base + v clip(r, lo, hi) / r
     v = np.asarray(target_xy_m, float) - np.asarray(base_xy_m, float).reshape(-1, 2)
     r = np.hypot(v[:, 0], v[:, 1])
     lo, hi = (EXTENSION_RANGE_M[0] + EE_OFFSET_M, EXTENSION_RANGE_M[1] + EE_OFFSET_M)
     with np.errstate(invalid="ignore", divide="ignore"):
+        # e = reachable - target = -v (r - clip(r, lo, hi)) / r
         return -v * ((r - np.clip(r, lo, hi)) / r)[:, None]

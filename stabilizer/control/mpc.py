@@ -17,6 +17,8 @@ under --arm-calibration) of the predicted base, clipped into the joint range
 (the best any goal can do while the target is out of reach, which also makes the servo
 leave a limit ahead of the predicted exit). The model state is advanced by the goals
 actually sent (an internal model of the servo; no encoder feedback is needed).
+
+SciPy (expm, lsq_linear) is imported where it is used: importing this module stays cheap.
 """
 
 from __future__ import annotations
@@ -25,8 +27,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import expm
-from scipy.optimize import lsq_linear
 
 from stabilizer.arm.kinematics import EXT_MOTOR_RANGE_RAD, PAN_RANGE_RAD
 from stabilizer.arm.model import NOMINAL_ARM, ArmModel
@@ -38,6 +38,7 @@ from sysid.stepinfo import horizon_steps
 
 def state_space(model: ClosedLoopModel) -> tuple[np.ndarray, np.ndarray]:
     """Controllable canonical form of B0 / (s^3 + A2 s^2 + A1 s + A0): x = (y, y', y'')."""
+    # x' = A x + b u, whose last row is y''' = -A0 y - A1 y' - A2 y'' + B0 u
     a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-model.a0, -model.a1, -model.a2]])
     b = np.array([0.0, 0.0, model.b0])
     return a, b
@@ -45,9 +46,12 @@ def state_space(model: ClosedLoopModel) -> tuple[np.ndarray, np.ndarray]:
 
 def zoh(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation x+ = Ad x + Bd u over dt_s (augmented expm)."""
+    from scipy.linalg import expm
+
     n = len(a)
     m = np.zeros((n + 1, n + 1))
     m[:n, :n], m[:n, n] = a, b
+    # expm([[A, b], [0, 0]] dt) = [[Ad, Bd], [0, 1]]: Ad = e^(A dt), Bd = int_0^dt e^(A s) ds b
     e = expm(m * dt_s)
     return e[:n, :n], e[:n, n]
 
@@ -61,6 +65,7 @@ def prediction_matrices(model: ClosedLoopModel, frame_period_s: float, lead_s: f
     ad, bd = zoh(a, b, frame_period_s)
     # the first capture a goal sent now can influence is at least one frame ahead
     k0 = max(1, horizon_steps(lead_s, 1.0 / frame_period_s))
+    # goal j acts from t + lead_s + j T; capture k0 + j comes `phase` after that
     phase = k0 * frame_period_s - lead_s
     ap, bp = zoh(a, b, phase) if phase > 0 else (np.eye(3), np.zeros(3))
     f = np.zeros((n_out, 3))
@@ -68,10 +73,12 @@ def prediction_matrices(model: ClosedLoopModel, frame_period_s: float, lead_s: f
     sx = np.eye(3)                                  # state at switch j: sx @ x + su @ u
     su = np.zeros((3, n_moves))
     for j in range(n_out):
-        uj = min(j, n_moves - 1)
+        uj = min(j, n_moves - 1)                    # the last move is held
+        # y_{k0+j} = c (Ap x_j + bp u_j),  x_j = sx x + su u,  c = [1, 0, 0]
         f[j] = (ap @ sx)[0]
         g[j] = (ap @ su)[0]
         g[j, uj] += bp[0]
+        # x_{j+1} = Ad x_j + Bd u_j
         su = ad @ su
         su[:, uj] += bd
         sx = ad @ sx
@@ -101,6 +108,8 @@ class JointMPC:
             self.model, self.frame_period_s, self.lead_s, self.n_out, self.n_moves)
         self.ad, self.bd = zoh(*state_space(self.model), self.frame_period_s)
         d = np.eye(self.n_moves) - np.eye(self.n_moves, k=-1)      # u_j - u_{j-1}
+        # eq. MPC as one least-squares system |lhs u - rhs|^2:
+        #   lhs = [G; sqrt(lam) D],  rhs = [clip(r) - F x; sqrt(lam) (u_prev, 0, ..., 0)]
         self.lhs = np.vstack([self.g, np.sqrt(self.move_weight) * d])
 
     @property
@@ -111,15 +120,19 @@ class JointMPC:
     def goal(self, reference_rad: np.ndarray, now_rad: float) -> float:
         """Next goal from the joint reference at self.horizons (now_rad: the joint value for
         the latest measured base, which starts the internal model at rest)."""
+        from scipy.optimize import lsq_linear
+
         if self.state is None:
             self.state = np.array([now_rad, 0.0, 0.0])
             self.last_goal = now_rad
         else:
+            # x_{k+1} = Ad x_k + Bd u_sent: the internal model advanced by the goal sent
             self.state = self.ad @ self.state + self.bd * self.last_goal
         r = np.clip(reference_rad, *self.bounds_rad)
         rhs = np.concatenate([r - self.f @ self.state,
                               np.sqrt(self.move_weight) * np.r_[self.last_goal,
                                                                 np.zeros(self.n_moves - 1)]])
+        # u* = argmin_u |lhs u - rhs|^2  s.t.  u_lo <= u_j <= u_hi  (bounded-variable LS)
         u = lsq_linear(self.lhs, rhs, bounds=self.bounds_rad, method="bvls").x
         self.last_goal = float(u[0])
         return self.last_goal

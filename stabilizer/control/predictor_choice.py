@@ -9,9 +9,8 @@ configuration: no gate, deviations from the first sample, no mean (docs/referenc
 
 The oracle is not a bound on the loop's error: it is the same controller fed the true base
 at the same horizons, i.e. what a perfect predictor gives *to that controller*. A causal
-predictor can beat it where the controller's horizon or lag model is not optimal (e.g. an
-AR --preview run came out 0.184 cm against the oracle --preview's 0.188 cm on one real
-recording); it is never gated."""
+predictor can beat it where the controller's horizon or lag model is not optimal; it is
+never gated."""
 
 from __future__ import annotations
 
@@ -36,10 +35,10 @@ class PredictorChoiceError(ValueError):
 STABILIZE_DEMEAN = False
 """The loop's mean convention: the paper's (deviations from the first sample, constant 0),
 chosen by measurement (benchmarks/stabilize_bench.py gate --demean: the real recordings, each
-fitted on the other five, ideal camera, 5 seeds): with the mean removed the gated AR kept
-9-36 % less of its reduction on the held-out arm raises and --preview went above none on the
-shrugs (y 1.03-1.12x). A raise leaves the rest pose the run starts from and comes back to it,
-which the paper's convention reverts to; a training mean is a level the wearer is not at.
+fitted on the other five): with the mean removed the gated AR keeps less of its reduction on
+held-out arm raises and --preview does worse than none on shrugs. A raise leaves the rest
+pose the run starts from and comes back to it, which the paper's convention reverts to; a
+training mean is a level the wearer is not at.
 `predict` removes the mean by default: its figures are open-loop k-step errors."""
 
 

@@ -12,14 +12,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stabilizer.arm.model import NOMINAL_ARM, ArmModel
 from stabilizer.control.loop import Horizon
 from stabilizer.interfaces import JointGoal
-from sysid.model_file import ModelFile
 from sysid.paper import TABLE2, TAU_D_S
+
+if TYPE_CHECKING:
+    from sysid.model_file import ModelFile
 
 
 @dataclass(frozen=True)
@@ -40,6 +43,7 @@ class ClosedLoopModel:
 
 def table2_model(servo: str, delay_s: float = 0.0) -> ClosedLoopModel:
     """The paper's Table 2 closed loop of one servo (unit DC gain: B0 = A0)."""
+    # Table 2 lists s^3 + A2 s^2 + A1 s + A0 as (A2, A1, A0)
     a2, a1, a0 = TABLE2[servo]
     return ClosedLoopModel(a0, a0, a1, a2, delay_s)
 
@@ -57,9 +61,22 @@ def servo_model(f: ModelFile) -> ClosedLoopModel:
 
 def inverse_goal(q: np.ndarray, dt_s: float, model: ClosedLoopModel) -> float:
     """Goal from three predicted joint values q[k-1], q[k], q[k+1] (dt apart): the closed loop
-    inverted to second order, u = (A0 q + A1 q' + A2 q'') / B0."""
+    inverted to second order, u = (A0 q + A1 q' + A2 q'') / B0.
+
+    A joint at rest needs its own value as the goal (unit DC gain); on a ramp of 1 rad/s the
+    goal of Table 2's MX-64 leads by its group delay A1 / A0 = 0.1165 s:
+
+    >>> from predict.paper import PAPER_RATE_HZ
+    >>> t = 1 / PAPER_RATE_HZ
+    >>> inverse_goal(np.array([0.5, 0.5, 0.5]), t, PAN_MODEL)
+    0.5
+    >>> round(inverse_goal(np.array([-t, 0.0, t]), t, PAN_MODEL), 4)
+    0.1165
+    """
+    # q'_k = (q_{k+1} - q_{k-1}) / 2T,  q''_k = (q_{k+1} - 2 q_k + q_{k-1}) / T^2  (central)
     qd = (q[2] - q[0]) / (2 * dt_s)
     qdd = (q[2] - 2 * q[1] + q[0]) / dt_s**2
+    # u = (A0 q + A1 q' + A2 q'' + q''') / B0, truncated after q''
     return float((model.a0 * q[1] + model.a1 * qd + model.a2 * qdd) / model.b0)
 
 
