@@ -5,6 +5,9 @@
 Metadata and tables come from the file's attachments (exact float64); frames are the
 PNG images of the camera topic, decoded with the schema stored in the file
 (`mcap_protobuf.decoder`), each checked against its frames.csv time.
+
+mcap, its protobuf decoder and OpenCV are imported where they are used: importing this
+module (as `stabilize` does for `open_session`) stays cheap.
 """
 
 from __future__ import annotations
@@ -14,13 +17,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
-from mcap.reader import make_reader
-from mcap_protobuf.decoder import DecoderFactory
 
+import stabilizer.session.mcap_layout as L
 from stabilizer.interfaces import Frame
-from stabilizer.session import mcap_layout as L
 from stabilizer.session.meta import FRAMES, MOTORS, TRUTH, SessionError, SessionMeta
 from stabilizer.session.reader import Session, read_session
 
@@ -38,6 +38,9 @@ class McapSession(Session):
 
     def frames(self) -> Iterator[Frame]:
         """Frames in capture order; SessionError if images and frames.csv disagree."""
+        from mcap.reader import make_reader
+        from mcap_protobuf.decoder import DecoderFactory
+
         n = 0
         try:
             with open(self.path, "rb") as f:
@@ -65,6 +68,8 @@ class McapSession(Session):
         """A grey uint8 image of the session's size from a PNG payload."""
         if fmt != "png":
             raise SessionError(f"{self.path}: image {n} is {fmt!r}, expected lossless png")
+        import cv2
+
         img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
         shape = (self.meta.frame_height, self.meta.frame_width)
         if img is None or img.dtype != np.uint8 or img.shape != shape:
@@ -75,6 +80,8 @@ class McapSession(Session):
 
 def _attachments(path: Path) -> tuple[dict[str, bytes], dict]:
     """Attachments by name and the summary (schemas, channels, statistics) of an MCAP file."""
+    from mcap.reader import make_reader
+
     try:
         with open(path, "rb") as f:
             reader = make_reader(f)

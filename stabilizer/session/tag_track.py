@@ -1,6 +1,7 @@
-"""Recorded camera sessions as data: track the base and end-effector through a session's
-video (two threads, one Detector each), giving the recorded base motion for a
-counterfactual replay and the recorded end-effector error for `--evaluate`."""
+"""The tags tracked through a recorded session's video: the base and end-effector plane
+positions per frame (two threads, one Detector each, the tracker configured from
+session.json), giving the recorded base motion for a counterfactual replay
+(`stabilize --replay`) and the recorded end-effector error for `--evaluate`."""
 
 from __future__ import annotations
 

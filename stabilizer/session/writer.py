@@ -3,7 +3,7 @@
 Sessions are written atomically (a hidden temporary directory beside the target, renamed at
 the end, removed on any failure or interrupt) with the permissions the umask gives, and never
 replace an existing directory unless `force=True` -- and even then only a directory this tool
-wrote (`check_replaceable`): anything else may hold the user's data (issue 14).
+wrote (`check_replaceable`): anything else may hold the user's data.
 """
 
 from __future__ import annotations
