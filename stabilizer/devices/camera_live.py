@@ -4,7 +4,7 @@ Capture times: the driver's (CAP_PROP_POS_MSEC: V4L2 buffer timestamps, a file's
 presentation times) when it gives strictly increasing values, else the time the frame was
 received (monotonic clock). Times are relative to the first frame. A file is paced at its
 own timestamps by default, so the loop, and servos on a bus, see it in real time as they
-would a camera.
+would a camera. OpenCV is imported where it is used: importing this module stays cheap.
 """
 
 from __future__ import annotations
@@ -12,11 +12,14 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cv2
 import numpy as np
 
 from stabilizer.interfaces import Frame
+
+if TYPE_CHECKING:
+    import cv2
 
 
 class CameraError(ValueError):
@@ -36,6 +39,8 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     if np.array_equal(image[:, :, 0], image[:, :, 1]) and np.array_equal(image[:, :, 1],
                                                                          image[:, :, 2]):
         return image[:, :, 0].copy()  # lossless round trip of a grey recording
+    import cv2
+
     return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
@@ -63,6 +68,8 @@ class CameraFrames:
         self.size_wh, self.rate_hz = self.probe()
 
     def _open(self) -> cv2.VideoCapture:
+        import cv2
+
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
         cap = cv2.VideoCapture(self.device)
         if not cap.isOpened():
@@ -71,6 +78,8 @@ class CameraFrames:
 
     def probe(self) -> tuple[tuple[int, int], float]:
         """(width, height) and the nominal rate (Hz; 0 when the driver does not say)."""
+        import cv2
+
         cap = self._open()
         try:
             w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
@@ -89,6 +98,8 @@ class CameraFrames:
             cap.release()
 
     def _frames(self, cap: cv2.VideoCapture) -> Iterator[Frame]:
+        import cv2
+
         raw: list[tuple[np.ndarray, float, float]] = []  # (image, driver ms, receive s)
         start_wall = None
         t_first_driver = t_first_rx = None

@@ -13,10 +13,15 @@ construction:
 - torque goes off in close(), called on normal exit, on any exception and on Ctrl-C or
   SIGTERM (context manager or the caller's finally; SIGTERM is turned into
   KeyboardInterrupt from construction until close()).
+
+The only module that imports dynamixel-sdk, where it is used (`WaitingPortHandler` is built
+on first use): importing this module, e.g. for `BusFault`, stays cheap and works without the
+SDK installed.
 """
 
 from __future__ import annotations
 
+import functools
 import select
 import signal
 import termios
@@ -25,7 +30,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import dynamixel_sdk as sdk
 import numpy as np
 
 from clikit import BadInput
@@ -39,6 +43,7 @@ from stabilizer.dynamixel.control_table import (
     ADDR_PRESENT_POSITION,
     ADDR_PROFILE_VELOCITY,
     ADDR_TORQUE_ENABLE,
+    DEFAULT_BAUD,
     ERR_ALERT,
     MODEL_NUMBERS,
     PROTOCOL1_MODEL_NUMBERS,
@@ -106,23 +111,40 @@ def default_servos(ids: tuple[int, int] = (1, 2),
             ServoSpec("extension", ids[1], models[1], EXT_MAP, EXT_SPEED_LIMIT_RAD_S))
 
 
-_COMM_TEXT = {sdk.COMM_RX_TIMEOUT: "no reply (timeout)", sdk.COMM_RX_CORRUPT: "corrupt reply (CRC)",
-              sdk.COMM_TX_FAIL: "transmit failed", sdk.COMM_PORT_BUSY: "port busy"}
-
-
 def _comm_text(result: int) -> str:
-    return _COMM_TEXT.get(result, f"communication error {result}")
+    import dynamixel_sdk as sdk
+
+    text = {sdk.COMM_RX_TIMEOUT: "no reply (timeout)", sdk.COMM_RX_CORRUPT: "corrupt reply (CRC)",
+            sdk.COMM_TX_FAIL: "transmit failed", sdk.COMM_PORT_BUSY: "port busy"}
+    return text.get(result, f"communication error {result}")
 
 
-class WaitingPortHandler(sdk.PortHandler):
-    """The SDK's PortHandler, but a read with nothing to read waits up to 1 ms in select()
-    instead of spinning: replies arrive as fast (select wakes on the first byte), the SDK's
-    timeout checks still run every millisecond, and a CPU core is not burnt per transaction."""
+@functools.cache
+def _waiting_port_handler_class() -> type:
+    """WaitingPortHandler, built on first use (it subclasses the SDK's PortHandler)."""
+    import dynamixel_sdk as sdk
 
-    def readPort(self, length):  # noqa: N802 - the SDK's name
-        if self.ser.in_waiting == 0:
-            select.select([self.ser.fileno()], [], [], 0.001)
-        return self.ser.read(length)
+    class WaitingPortHandler(sdk.PortHandler):
+        """The SDK's PortHandler, but a read with nothing to read waits up to 1 ms in select()
+        instead of spinning: replies arrive as fast (select wakes on the first byte), the SDK's
+        timeout checks still run every millisecond, and a CPU core is not burnt per
+        transaction."""
+
+        def readPort(self, length):  # noqa: N802 - the SDK's name
+            if self.ser.in_waiting == 0:
+                select.select([self.ser.fileno()], [], [], 0.001)
+            return self.ser.read(length)
+
+    WaitingPortHandler.__module__ = __name__
+    WaitingPortHandler.__qualname__ = "WaitingPortHandler"
+    return WaitingPortHandler
+
+
+def __getattr__(name: str):
+    # PEP 562: `from stabilizer.devices.dynamixel_bus import WaitingPortHandler` builds it then.
+    if name == "WaitingPortHandler":
+        return _waiting_port_handler_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class DynamixelActuators:
@@ -132,14 +154,17 @@ class DynamixelActuators:
     straight to the emulator); by default the SDK opens `port` (e.g. /dev/ttyUSB0).
     """
 
-    def __init__(self, port: str, baud: int = 57600, servos: tuple[ServoSpec, ...] | None = None,
-                 retries: int = 3, error_poll_every: int = 25,
-                 clock: Callable[[], float] = time.monotonic, port_handler=None):
+    def __init__(self, port: str, baud: int = DEFAULT_BAUD,
+                 servos: tuple[ServoSpec, ...] | None = None, retries: int = 3,
+                 error_poll_every: int = 25, clock: Callable[[], float] = time.monotonic,
+                 port_handler=None):
+        import dynamixel_sdk as sdk
+
         self.servos = servos or default_servos()
         self.retries = retries
         self.error_poll_every = error_poll_every
         self.clock = clock
-        self.port = port_handler or WaitingPortHandler(port)
+        self.port = port_handler or _waiting_port_handler_class()(port)
         self.ph = sdk.PacketHandler(2.0)
         self.round_trips_s: list[float] = []
         self.retried = 0
@@ -215,6 +240,8 @@ class DynamixelActuators:
 
     def _retry(self, op, s: ServoSpec, what: str):
         """Run an SDK transaction returning (..., result, error) up to 1 + retries times."""
+        import dynamixel_sdk as sdk
+
         for attempt in range(self.retries + 1):
             out = op()
             result, error = out[-2], out[-1]
@@ -240,6 +267,8 @@ class DynamixelActuators:
         """Receive the status packet of dxl_id carrying `length` data bytes: (data, result,
         error). The SDK matches replies by id only; a late reply to an earlier request (other
         length) is skipped here instead of being taken for this one."""
+        import dynamixel_sdk as sdk
+
         while True:
             rx, result = self.ph.rxPacket(self.port, False)
             if result != sdk.COMM_SUCCESS:
@@ -248,6 +277,8 @@ class DynamixelActuators:
                 return bytes(rx[9:9 + length]), result, rx[8]
 
     def _write(self, s: ServoSpec, address: int, size: int, value: int) -> None:
+        import dynamixel_sdk as sdk
+
         data = list(int(value).to_bytes(size, "little", signed=value < 0))
 
         def op():
@@ -260,6 +291,8 @@ class DynamixelActuators:
         self._retry(op, s, f"write at {address}")
 
     def _read(self, s: ServoSpec, address: int, size: int) -> int:
+        import dynamixel_sdk as sdk
+
         def op():
             result = self.ph.readTx(self.port, s.dxl_id, address, size)
             if result != sdk.COMM_SUCCESS:
@@ -299,6 +332,8 @@ class DynamixelActuators:
         raise BusFault(self.fault)
 
     def _send(self, goal: JointGoal) -> None:
+        import dynamixel_sdk as sdk
+
         ticks = encode_goal(goal, tuple(s.joint for s in self.servos))
         self._tick_start_s = time.perf_counter()
         self._sync_write.clearParam()
@@ -324,6 +359,8 @@ class DynamixelActuators:
         return JointState(self.clock(), pan, ext, None)
 
     def _sync_read_positions(self) -> tuple[list[int], bool]:
+        import dynamixel_sdk as sdk
+
         last = ""
         for attempt in range(self.retries + 1):
             result = self._sync_read.txPacket()
@@ -347,6 +384,8 @@ class DynamixelActuators:
         self._stop(f"{last} after {self.retries + 1} tries")
 
     def _poll_hardware_errors(self) -> None:
+        import dynamixel_sdk as sdk
+
         for attempt in range(self.retries + 1):
             statuses = []
             result = self._error_read.txPacket()
@@ -407,6 +446,8 @@ class DynamixelActuators:
 
     def _torque_off(self) -> None:
         """Broadcast torque off, then confirm it per id; a dead port confirms nothing."""
+        import dynamixel_sdk as sdk
+
         confirmed: set[int] = set()
         try:
             self.port.is_using = False  # an interrupted transaction may have left it set

@@ -73,6 +73,8 @@ PROTOCOL1_MODEL_NUMBERS = {310: "mx64", 29: "mx28"}
 BAUD_RATES = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
               6: 4_000_000, 7: 4_500_000}
 """Baud rate register value -> bits per second."""
+DEFAULT_BAUD = BAUD_RATES[1]
+"""The servos' baud rate as shipped (register value 1), bits per second."""
 RETURN_DELAY_UNIT_S = 2e-6
 """Return delay time register unit."""
 
