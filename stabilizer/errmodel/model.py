@@ -1,10 +1,12 @@
-"""Error compensation (seed 000's idea, docs/reference.md §9, on this arm): a window of motor
-features predicts the end-effector's error k camera frames ahead, to be fed forward.
+"""Windowed error compensation (a learned error feedforward) on this arm: a window of motor
+features predicts the end-effector's error k camera frames ahead, to be fed forward. The
+method is that of "Design of A Robotic Arm Error Compensation System Based on the Transformer
+Model" (a UR5 on the NIST logs, docs/reference.md §9), with this arm's features and errors.
 
 Error at frame i: e_i = ee_i - FK(base_i, goal_i), plane metres: where the end-effector is
 (truth.csv in simulated sessions) minus where the goals in force say it should be. It holds
 the servo lag, the speed limits, the load-dependent deflection and every geometry the
-kinematics does not model (target-vs-actual like the seed's label, measured on the tool).
+kinematics does not model (target minus actual, the source's label, measured on the tool).
 
 Features per frame (FEATURES), all available live: per joint the goal, its velocity and
 acceleration, the present position and velocity, and goal - present (the joint's own
@@ -13,8 +15,8 @@ plus the base's velocity from the camera. LiveFeatures builds them one frame at 
 training windows are built by the same code, so training and the closed loop agree.
 
 Two errors (ERRORS), both plane metres at the frame times:
-- `tracking`: e_i = ee_i - FK(base_i, goal_i) above, the seed's target-vs-actual label
-  (Tables 1-2 offline). It is NOT what the loop can feed forward: under --predict the goal
+- `tracking`: e_i = ee_i - FK(base_i, goal_i) above, the source's target-vs-actual label
+  (evaluated offline). It is NOT what the loop can feed forward: under --predict the goal
   is aimed at the base k frames ahead, so e_i holds the servo lag the predictor (and
   --preview / --mpc) already lead by, and cancelling it would count that lag twice.
 - `loop`: r_i = ee_i - target, the residual of the controller that recorded the session
@@ -24,8 +26,7 @@ Two errors (ERRORS), both plane metres at the frame times:
   configuration: the recording notes it (controller_note) and the model file keeps it.
   Its features (LOOP_FEATURES) are the base's displacement from the first frame, velocity
   and acceleration only: motor features would carry the correction itself back into the
-  model (the goals and joints follow it), a feedback loop that in the first trial (goals
-  and joints as inputs, ar k=2, 30 s) drove mean |dx| from 3.6 to 50 cm. From the base
+  model (the goals and joints follow it), a feedback loop that can run away. From the base
   history the controller's residual is a fixed function (the controller is fixed), and the
   feedforward stays open loop. Its horizon, per axis, is the servo's lead (servo_horizons):
   a correction is aimed from the next tick and the servo follows it late, so the predictor's
@@ -60,7 +61,8 @@ LOOP_FEATURES = ("base_dx", "base_dy", "base_vx", "base_vy", "base_ax", "base_ay
 """Loop-error features: base - first base (m), its velocity and acceleration."""
 TARGETS = ("dx", "dy")
 WIDTH = 21
-"""Frames of history: 0.8 s at 26 Hz, the span of the seed's 100 steps at 125 Hz."""
+"""Frames of history: 0.8 s at the paper's camera rate (predict.paper.PAPER_RATE_HZ), the
+span of the source's windows of 100 steps at 125 Hz."""
 PURPOSE = "session-error"
 ERRORS = ("tracking", "loop")
 """The two session errors of the module docstring; a model file without `error` is tracking."""
@@ -112,8 +114,8 @@ def controller_label(predict: str, horizon_pan: int, horizon_ext: int, shaper: s
     """The controller configuration a loop error model belongs to: predictor, its online
     gate and mean convention (stabilizer.control.predictor_choice.PredictionOptions), horizon
     (frames), goal shaper (none, preview, mpc), the error models already in the loop and, when
-    the IK uses a calibrated build (`--arm-calibration`), that fact (the drawing's is unlabelled, so
-    files trained before the arm calibration existed keep their label)."""
+    the IK uses a calibrated build (`--arm-calibration`), that fact (the drawing's kinematics
+    add nothing, so the labels of models trained on them stay valid)."""
     ff = "+".join(feedforward) or "none"
     return (f"predict={predict} gate={'on' if gate else 'off'} "
             f"demean={'yes' if demean else 'no'} horizon={horizon_pan},{horizon_ext} "
