@@ -1,4 +1,4 @@
-"""The hardware path under hostile conditions (issue 14), on the emulated bus: a --port that
+"""The hardware path under hostile conditions, on the emulated bus: a --port that
 is no serial port is bad input (PortError, exit 2); the port failing mid-run ends as every
 bus fault does, one line and torque off where the bus still answers, and says so when it
 cannot confirm torque off."""

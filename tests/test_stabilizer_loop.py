@@ -10,12 +10,13 @@ import io
 import numpy as np
 import pytest
 
+from predict.paper import PAPER_RATE_HZ
 from stabilizer.arm import kinematics as kin
 from stabilizer.control.loop import LOG_COLUMNS, Horizon, LoopConfig, run_loop
 from stabilizer.control.metrics import table4
 from stabilizer.interfaces import Frame, JointGoal, JointState, Observation
 
-DT = 1 / 26
+DT = 1 / PAPER_RATE_HZ
 
 
 def base_motion(t):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from predict.paper import PAPER_RATE_HZ
 from stabilizer.app.plots import confidence_ellipse, plot_runs
 from stabilizer.arm.kinematics import EXT_MOTOR_RANGE_RAD
 from stabilizer.control.loop import LOG_COLUMNS
@@ -55,7 +56,7 @@ def test_fig16_plot_is_written(tmp_path):
     runs = {}
     for name, s in (("none", 0.05), ("ar", 0.03)):
         log = np.zeros((400, len(LOG_COLUMNS)))
-        log[:, LOG_COLUMNS.index("t")] = np.arange(400) / 26
+        log[:, LOG_COLUMNS.index("t")] = np.arange(400) / PAPER_RATE_HZ
         for c in ("err_dx", "err_dy", "base_x", "base_y", "pred_ext_x", "pred_ext_y"):
             log[:, LOG_COLUMNS.index(c)] = rng.normal(0, s, 400)
         runs[name] = log

@@ -7,6 +7,7 @@ import control
 import numpy as np
 import pytest
 
+from predict.paper import PAPER_RATE_HZ
 from stabilizer.arm.kinematics import EXT_MOTOR_RANGE_RAD, START_EXT_MOTOR_RAD, START_PAN_RAD
 from stabilizer.control.loop import Horizon
 from stabilizer.control.mpc import JointMPC, MPCShaper, prediction_matrices
@@ -33,7 +34,7 @@ def test_prediction_matrices_match_python_control(model):
 
 
 def test_goals_stay_in_bounds_and_follow_a_reachable_trajectory():
-    period = 1 / 26
+    period = 1 / PAPER_RATE_HZ
     mpc = JointMPC(EXT_MODEL, period, EXT_MOTOR_RANGE_RAD)
     q = lambda t: START_EXT_MOTOR_RAD + 0.4 * np.sin(2 * np.pi * 0.5 * t)  # noqa: E731
     ticks = np.arange(0, 12, period)
@@ -56,7 +57,7 @@ def test_goals_stay_in_bounds_and_follow_a_reachable_trajectory():
 
 
 def test_a_reference_beyond_the_limit_pins_the_goal_at_the_limit():
-    mpc = JointMPC(EXT_MODEL, 1 / 26, EXT_MOTOR_RANGE_RAD)
+    mpc = JointMPC(EXT_MODEL, 1 / PAPER_RATE_HZ, EXT_MOTOR_RANGE_RAD)
     hi = EXT_MOTOR_RANGE_RAD[1]
     for _ in range(60):
         g = mpc.goal(np.full(mpc.n_out, hi + 1.0), hi - 0.2)
@@ -68,7 +69,7 @@ def test_shaper_on_a_standing_base_holds_the_start_pose():
     from stabilizer.arm.kinematics import start_end_effector
     base = np.array([0.01, -0.02])
     target = start_end_effector(base)
-    shaper = MPCShaper(PAN_MODEL, EXT_MODEL, 1 / 26)
+    shaper = MPCShaper(PAN_MODEL, EXT_MODEL, 1 / PAPER_RATE_HZ)
     for _ in range(5):
         goal = shaper.shape(lambda k: base, target, START_PAN_RAD, Horizon(2, 2))
     assert goal.pan_rad == pytest.approx(START_PAN_RAD, abs=1e-9)
@@ -102,8 +103,8 @@ def test_lead_is_the_extension_models_camera_delay():
     first frame it can influence is ceil(tau_d / T) ahead, at least one."""
     from dataclasses import replace
 
-    shaper = MPCShaper(PAN_MODEL, EXT_MODEL, 1 / 26)
+    shaper = MPCShaper(PAN_MODEL, EXT_MODEL, 1 / PAPER_RATE_HZ)
     assert shaper.pan.lead_s == shaper.ext.lead_s == EXT_MODEL.delay_s
-    assert shaper.ext.k0 == shaper.pan.k0 == 2            # 76.48 ms x 26 Hz = 1.99 frames
-    assert MPCShaper(PAN_MODEL, replace(EXT_MODEL, delay_s=0.1), 1 / 26).ext.k0 == 3
-    assert MPCShaper(PAN_MODEL, replace(EXT_MODEL, delay_s=0.0), 1 / 26).ext.k0 == 1
+    assert shaper.ext.k0 == shaper.pan.k0 == 2            # tau_d 76.48 ms x 26 Hz = 1.99 frames
+    assert MPCShaper(PAN_MODEL, replace(EXT_MODEL, delay_s=0.1), 1 / PAPER_RATE_HZ).ext.k0 == 3
+    assert MPCShaper(PAN_MODEL, replace(EXT_MODEL, delay_s=0.0), 1 / PAPER_RATE_HZ).ext.k0 == 1

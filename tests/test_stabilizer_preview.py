@@ -7,6 +7,7 @@ import control
 import numpy as np
 import pytest
 
+from predict.paper import PAPER_RATE_HZ
 from stabilizer.arm.kinematics import START_PAN_RAD, start_end_effector
 from stabilizer.control.loop import Horizon
 from stabilizer.control.preview import (
@@ -17,14 +18,16 @@ from stabilizer.control.preview import (
     servo_model,
 )
 from sysid.model_file import ModelFileError, model_file_from_dict
+from sysid.paper import TABLE2
 
 
 def test_model_file_coefficients_and_group_delays():
-    m = servo_model(model_file_from_dict({"num": [2 * 4407.3459], "den": [
-        2, 2 * 31.9163, 2 * 513.2657, 2 * 4407.3459], "delay_s": 0.05}))
+    a2, a1, a0 = TABLE2["MX-64"]   # a file of the pan's model, scaled by 2
+    m = servo_model(model_file_from_dict({"num": [2 * a0], "den": [2, 2 * a2, 2 * a1, 2 * a0],
+                                          "delay_s": 0.05}))
     assert (m.b0, m.a0, m.a1, m.a2, m.delay_s) == pytest.approx(
         (PAN_MODEL.b0, PAN_MODEL.a0, PAN_MODEL.a1, PAN_MODEL.a2, 0.05))
-    # issue 6: low-frequency group delay A1/A0 ~ 0.12 s (pan), 0.23 s (extension)
+    # low-frequency group delay A1/A0 ~ 0.12 s (pan), 0.23 s (extension)
     assert PAN_MODEL.group_delay_s == pytest.approx(0.116, abs=0.001)
     assert EXT_MODEL.group_delay_s == pytest.approx(0.233, abs=0.001)
     with pytest.raises(ModelFileError):
@@ -35,7 +38,7 @@ def test_model_file_coefficients_and_group_delays():
 
 @pytest.mark.parametrize("model", [PAN_MODEL, EXT_MODEL])
 def test_inverse_goal_makes_the_servo_arrive_on_time(model):
-    dt, fine = 1 / 26, 20
+    dt, fine = 1 / PAPER_RATE_HZ, 20
     q = lambda t: 0.3 * np.sin(2 * np.pi * 0.6 * t) + 0.1 * np.sin(2 * np.pi * 0.25 * t)  # noqa
     ticks = np.arange(0, 20, dt)
     plain = q(ticks + dt / 2)                                # ZOH half-sample lead for both
@@ -54,7 +57,7 @@ def test_inverse_goal_makes_the_servo_arrive_on_time(model):
 def test_shaper_on_a_standing_base_is_plain_ik():
     base = np.array([0.01, 0.02])
     target = start_end_effector(base)
-    shaper = LagAwareShaper(PAN_MODEL, EXT_MODEL, 1 / 26)
+    shaper = LagAwareShaper(PAN_MODEL, EXT_MODEL, 1 / PAPER_RATE_HZ)
     goal = shaper.shape(lambda k: base, target, START_PAN_RAD, Horizon(2, 4))
     assert goal.pan_rad == pytest.approx(START_PAN_RAD)
     from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD

@@ -1,4 +1,4 @@
-"""One timebase (issue 9): a session the simulator records at 30 Hz replays at 30 Hz, the
+"""One timebase: a session the simulator records at 30 Hz replays at 30 Hz, the
 auto horizon is ceil(tau_d / T) at 30 Hz, and a predictor fitted at 26 Hz is refused."""
 
 from __future__ import annotations
