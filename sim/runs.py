@@ -24,6 +24,7 @@ from stabilizer.arm.kinematics import (
 from stabilizer.arm.pose_sweep import SweepDriver
 from stabilizer.interfaces import JointGoal
 from stabilizer.session.writer import SessionWriter, record_frames
+from stabilizer.vision.tracker import DetectorSettings
 
 STEP_TIME_S = 0.5
 """Step tests command the step at 0.5 s (camera sensor: at the first frame delivery after it),
@@ -32,8 +33,8 @@ transfer latency. A closed loop pays a further 0-20 ms waiting for the next tick
 
 JOINTS = ("pan", "extension")
 
-STEP_TRACKER_SETTINGS = dict(quad_decimate=2.0, quad_sigma=0.0, decode_sharpening=0.0,
-                             max_hamming=2)
+STEP_TRACKER_SETTINGS = DetectorSettings(quad_decimate=2.0, quad_sigma_px=0.0,
+                                         decode_sharpening=0.0, max_hamming_bits=2)
 """The tracker settings of the rendered-camera step tests: the detector pupil-apriltags builds
 by default (its binding truncates decode_sharpening 0.25 to 0; it accepts up to 2 corrected
 bits), not the stabilizer tracker's own defaults."""
@@ -177,7 +178,7 @@ def step_tracker(sim: SimBackend):
     from stabilizer.vision.tracker import AprilTagTracker, HomographyPlane
 
     return AprilTagTracker(HomographyPlane(sim.camera.model.px_to_plane()), sim.cfg.base_tag_id,
-                           sim.cfg.ee_tag_id, **STEP_TRACKER_SETTINGS)
+                           sim.cfg.ee_tag_id, settings=STEP_TRACKER_SETTINGS)
 
 
 def record_session(out: Path, cfg: SimConfig, hold_motors: bool, step: tuple[str, float] | None,

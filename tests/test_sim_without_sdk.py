@@ -30,7 +30,8 @@ def _run(env, *args):
 
 def test_the_shim_hides_the_sdk(no_sdk_env):
     """Without this the other test could not fail: the hardware backend must not import."""
-    proc = subprocess.run([sys.executable, "-c", "import stabilizer.devices.dynamixel_bus"],
+    proc = subprocess.run([sys.executable, "-c",
+                           "from stabilizer.devices.dynamixel_bus import WaitingPortHandler"],
                           env=no_sdk_env, capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0 and "dynamixel_sdk" in proc.stderr
 
