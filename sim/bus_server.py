@@ -16,6 +16,7 @@ from stabilizer.dynamixel.control_table import (
     ADDR_FIRMWARE_VERSION,
     ADDR_MODEL_NUMBER,
     ADDR_RETURN_DELAY_TIME,
+    DEFAULT_BAUD,
     ERR_ALERT,
     RETURN_DELAY_UNIT_S,
 )
@@ -46,7 +47,7 @@ class Faults:
 class Bus:
     """The devices on one bus and their answers to instruction packets (no I/O here)."""
 
-    def __init__(self, devices: dict[int, BusDevice], baud: int = 57600):
+    def __init__(self, devices: dict[int, BusDevice], baud: int = DEFAULT_BAUD):
         self.devices = devices
         self.baud = baud
         self.faults = Faults()

@@ -31,6 +31,7 @@ from sim.dynamixel import MX28, MX64, SimDynamixel
 from sim.servo_registers import BusDevice, ServoOnBus
 from stabilizer.dynamixel.control_table import (
     BAUD_RATES,
+    DEFAULT_BAUD,
     ERR_OVERLOAD,
     POSITION_MODE_TICKS,
     RAD_PER_TICK,
@@ -273,7 +274,7 @@ def _sleep_until(t_s: float) -> None:
         time.sleep(left - 3e-4 if left > 6e-4 else 0)
 
 
-def make_bus(ids: list[int], models: list[str], baud: int = 57600,
+def make_bus(ids: list[int], models: list[str], baud: int = DEFAULT_BAUD,
              start_ticks: list[int] | None = None, physics_dt_s: float = 0.001) -> Bus:
     """A bus of simulated servos with the given ids, models (mx64|mx28) and start ticks."""
     if len(ids) != len(models):

@@ -20,6 +20,7 @@ from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
 from stabilizer.dynamixel.control_table import (
     ADDR_TORQUE_ENABLE,
     BAUD_RATES,
+    DEFAULT_BAUD,
     MODEL_NUMBERS,
     TICKS_PER_REV,
 )
@@ -36,7 +37,7 @@ from stabilizer.dynamixel.control_table import (
               help="Servo ids, comma-separated.")
 @click.option("--models", default="mx64,mx28", show_default=True,
               help=f"Model per id ({', '.join(MODEL_NUMBERS)}).")
-@click.option("--baud", default=57600, show_default=True, type=int,
+@click.option("--baud", default=DEFAULT_BAUD, show_default=True, type=int,
               help="Bus baud rate; a client at another rate gets no replies, as on hardware.")
 @click.option("--start-ticks", type=IntList(min=0, max=TICKS_PER_REV - 1), default=None,
               help="Initial positions (ticks) per id; default: the arm's start pose.")
