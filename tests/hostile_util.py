@@ -1,4 +1,4 @@
-"""Shared fixtures of the hostile-input suite (issue 14): a directory of valid and broken
+"""Shared fixtures of the hostile-input suite: a directory of valid and broken
 inputs, a snapshot of a directory tree, and one in-process run of a console script that
 checks the CLI contract (exit code, one stderr line, no traceback, nothing written)."""
 
@@ -43,6 +43,11 @@ def _motion_rows(n: int, rate_hz: float, seed: int = 0) -> np.ndarray:
 def _csv(path: Path, header: str, rows: np.ndarray, fmt: str = "%.6f") -> Path:
     np.savetxt(path, rows, fmt=fmt, delimiter=",", header=header, comments="")
     return path
+
+
+def motion_csv(path: Path, n: int, rate_hz: float = 26.0) -> Path:
+    """A valid motion CSV (t,x,y in s and m) of n samples of a smooth random motion."""
+    return _csv(path, "t,x,y", _motion_rows(n, rate_hz))
 
 
 def trc_text(markers: tuple[str, ...], rows: np.ndarray, units: str = "mm") -> str:
@@ -168,15 +173,11 @@ def mains() -> dict[str, Callable[[list[str]], int]]:
     from predict.cli import main as predict
     from sim.cli import main as sim
     from stabilizer.app.calibrate_cli import main as calibrate
+    from stabilizer.app.stabilize_cli import main as stabilize
     from sysid.cli import main as sysid
 
-    out = {"sysid": sysid, "predict": predict, "sim": sim, "stabilize-calibrate": calibrate}
-    try:
-        from stabilizer.app.stabilize_cli import main as stabilize
-        out["stabilize"] = stabilize
-    except ImportError:  # pragma: no cover - while the cli split is in flight
-        pass
-    return out
+    return {"sysid": sysid, "predict": predict, "sim": sim, "stabilize-calibrate": calibrate,
+            "stabilize": stabilize}
 
 
 def check_case(case: Case, d: Path, capsys) -> str:

@@ -64,8 +64,24 @@ def sessions(tmp_path_factory):
 
 
 def _cli(*args):
+    """`python -m stabilizer.app.errmodel_cli ARGS` in a subprocess (the real entry point)."""
     return subprocess.run([sys.executable, "-m", "stabilizer.app.errmodel_cli", *map(str, args)],
                           capture_output=True, text=True)
+
+
+def _in_process(main, capsys, *args) -> subprocess.CompletedProcess:
+    """A console script's main(ARGS) in this process, shaped like a subprocess result (the
+    same exit code and streams; no interpreter start per call)."""
+    capsys.readouterr()
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return subprocess.CompletedProcess(args, code, out, err)
+
+
+def _errmodel(capsys, *args) -> subprocess.CompletedProcess:
+    from stabilizer.app.errmodel_cli import main
+
+    return _in_process(main, capsys, *args)
 
 
 def test_session_error_is_ee_minus_fk_of_goal(sessions):
@@ -78,7 +94,7 @@ def test_session_error_is_ee_minus_fk_of_goal(sessions):
     assert np.abs(errs[1]).max() > 1e-3  # a real, mm-size error
 
 
-def test_errmodel_train_eval_and_refusals(sessions, tmp_path):
+def test_errmodel_train_eval_and_refusals(sessions, tmp_path, capsys):
     d, _ = sessions
     out = tmp_path / "m.json"
     r = _cli("train", d / "s1", d / "s2", "--model", "linear", "--save", out, "--json")
@@ -87,26 +103,27 @@ def test_errmodel_train_eval_and_refusals(sessions, tmp_path):
     tab = js["models"]["linear"]["table"]
     assert set(tab) == {"dx", "dy", "mean"}
     assert tab["mean"]["improvement_pct"] > 50, tab
-    r = _cli("eval", out, d / "s3", "--json")
+    r = _errmodel(capsys, "eval", out, d / "s3", "--json")
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["models"]["linear"]["table"]["mean"]["improvement_pct"] > 50
     # refusals: one line, exit 2
     for args in (("train", d / "s1", "--model", "linear", "--save", out),  # exists
                  ("eval", out, d / "nomotors"),  # no motors.csv
                  ("train", d / "s1", "--model", "all", "--save", tmp_path / "x.json")):
-        r = _cli(*args)
+        r = _errmodel(capsys, *args)
         assert r.returncode == 2 and r.stderr.count("\n") == 1, (args, r.stderr)
     m = json.loads(out.read_text())
     m["features"] = m["features"][::-1]
     (tmp_path / "bad.json").write_text(json.dumps(m))
-    r = _cli("eval", tmp_path / "bad.json", d / "s3")
+    r = _errmodel(capsys, "eval", tmp_path / "bad.json", d / "s3")
     assert r.returncode == 2 and "features" in r.stderr and r.stderr.count("\n") == 1
 
 
-def test_feedforward_is_minus_the_predicted_error(sessions, tmp_path):
+def test_feedforward_is_minus_the_predicted_error(sessions, tmp_path, capsys):
     d, _ = sessions
     out = tmp_path / "m.json"
-    assert _cli("train", d / "s1", "--model", "linear", "--save", out).returncode == 0
+    assert _errmodel(capsys, "train", d / "s1", "--model", "linear", "--save",
+                     out).returncode == 0
     em = ErrorModel.read(out)
     s = read_session(d / "s2")
     _, f, _ = session_arrays(s)
@@ -232,11 +249,48 @@ def test_loop_error_is_ee_minus_the_start_target(sessions):
 
 
 def _stabilize(*args):
+    """`python -m stabilizer.app.stabilize_cli ARGS` in a subprocess (the real entry point)."""
     return subprocess.run([sys.executable, "-m", "stabilizer.app.stabilize_cli", *map(str, args)],
                           capture_output=True, text=True)
 
 
-def test_stabilize_error_model_records_checks_and_refuses(tmp_path):
+def _stabilize_here(capsys, *args) -> subprocess.CompletedProcess:
+    from stabilizer.app.stabilize_cli import main
+
+    return _in_process(main, capsys, *args)
+
+
+def _constant_error_model_moves_the_end_effector_by_minus_it(trained, tmp_path, capsys):
+    """A known model: the trained loop model with zero weights predicts its target mean c
+    for every window, so the loop aims at target - c once the window is full: the error
+    shifts by -c from the run without it (same seed), and not before."""
+    from dataclasses import replace
+
+    from predict.learned.model_file import WindowModel
+
+    c_m = np.array([0.004, -0.003])
+    wm = WindowModel.loads(trained.read_text())
+    wm.weights = {k: np.zeros_like(v) for k, v in wm.weights.items()}
+    wm.scaling = replace(wm.scaling, y_mean=c_m)
+    wm.meta["shrink"] = [1.0, 1.0]
+    constant = tmp_path / "constant.json"
+    constant.write_text(wm.dumps())
+    errors = []
+    for extra in ((), ("--error-model", constant)):
+        log = tmp_path / f"log{len(errors)}.csv"
+        r = _stabilize_here(capsys, "--duration", 4.5, "--seed", 4, "--camera", "ideal",
+                            "--log", log, *extra, "--json")
+        assert r.returncode == 0, r.stderr
+        assert json.loads(r.stdout)["error_model"] is bool(extra)
+        table = np.genfromtxt(log, delimiter=",", names=True)
+        errors.append(np.c_[table["err_dx"], table["err_dy"]])
+    shift = errors[1] - errors[0]
+    assert np.all(shift[:wm.width] == 0)          # no correction before the window is full
+    settled = table["t"] >= 2.5                    # the servos have followed the new aim
+    np.testing.assert_allclose(np.median(shift[settled], axis=0), -c_m, atol=6e-4)
+
+
+def test_stabilize_error_model_records_checks_and_refuses(tmp_path, capsys):
     from stabilizer.control.predictor_choice import PredictionOptions
     from stabilizer.errmodel.model import controller_label, recorded_controller
 
@@ -247,17 +301,15 @@ def test_stabilize_error_model_records_checks_and_refuses(tmp_path):
     label = controller_label("ar", 2, 2, "none", gate=default.gate, demean=default.demean)
     assert recorded_controller(read_session(rec).meta.notes) == label
     m = tmp_path / "loop.json"
-    r = _cli("train", rec, "--error", "loop", "--model", "linear", "--save", m, "--json")
+    r = _errmodel(capsys, "train", rec, "--error", "loop", "--model", "linear", "--save", m,
+                  "--json")
     assert r.returncode == 0, r.stderr
     meta = json.loads(m.read_text())["meta"]
     assert meta["controller"] == label and meta["rate_hz"] == RATE and meta["error"] == "loop"
-    r = _stabilize("--duration", 3, "--seed", 4, "--camera", "ideal", "--error-model", m,
-                   "--json")
-    assert r.returncode == 0, r.stderr
-    js = json.loads(r.stdout)
-    assert js["error_model"] is True and np.isfinite(js["mean_abs_dx_cm"])
+    _constant_error_model_moves_the_end_effector_by_minus_it(m, tmp_path, capsys)
     tracking = tmp_path / "tracking.json"
-    assert _cli("train", rec, "--model", "linear", "--save", tracking).returncode == 0
+    assert _errmodel(capsys, "train", rec, "--model", "linear", "--save",
+                     tracking).returncode == 0
     (tmp_path / "bad.json").write_text("{}")
     for args, words in ((("--preview", "--error-model", m), ("shaper=preview", "shaper=none")),
                         (("--horizon", "3", "--error-model", m), ("horizon=3,3",)),
@@ -266,7 +318,7 @@ def test_stabilize_error_model_records_checks_and_refuses(tmp_path):
                         (("--error-model", tracking), ("--error loop",)),
                         (("--error-model", tmp_path / "bad.json"), ("bad.json",)),
                         (("--error-model", tmp_path / "none.json"), ("none.json",))):
-        r = _stabilize("--duration", 2, "--camera", "ideal", *args)
+        r = _stabilize_here(capsys, "--duration", 2, "--camera", "ideal", *args)
         assert r.returncode == 2 and r.stderr.count("\n") == 1, (args, r.stderr)
         assert all(w in r.stderr for w in words), (args, r.stderr)
     # The calibrated IK (--arm-calibration) is another controller: a nominal model is refused.

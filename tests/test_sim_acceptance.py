@@ -1,4 +1,4 @@
-"""Acceptance checks of issue 4 that need the other subsystems (sysid) or long runs,
+"""Acceptance checks of the simulator that need the other subsystems (sysid) or long runs,
 the shipped recordings, and replay of a recorded motion."""
 
 from pathlib import Path
@@ -13,6 +13,7 @@ from sim.runs import record_session, run_step
 from stabilizer.session.reader import read_session
 from stabilizer.vision.homography import apply_homography
 from stabilizer.vision.tracker import SafeDetector
+from sysid import identify
 
 RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"
 
@@ -53,12 +54,11 @@ def test_frame_drops_are_seeded():
 
 @pytest.mark.slow
 def test_camera_step_tau_d_with_sysid():
-    sysid_identify = pytest.importorskip("sysid.identification")
     enc = run_step("extension", 1.0, "encoder", 3.0, 0)
-    dyn = sysid_identify.identify(enc.t_s, enc.u, enc.y, delay=None)
+    dyn = identify(enc.t_s, enc.u, enc.y, delay=None)
     for seed in range(3):
         cam = run_step("extension", 1.0, "camera", 3.0, seed)
-        m = sysid_identify.identify(cam.t_s, cam.u, cam.y, dynamics=dyn, camera_rate_hz=26.0)
+        m = identify(cam.t_s, cam.u, cam.y, dynamics=dyn, camera_rate_hz=26.0)
         assert abs(m.delay_s - 0.07648) < 0.008 and m.horizon_steps == 2
 
 

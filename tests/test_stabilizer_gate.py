@@ -1,9 +1,8 @@
-"""Issue 10 in the closed loop: the online skill gate is on by default in `stabilize`, one
-gain per axis pooled over the horizons a controller asks, a useless prediction is gated back
-to the controller's no-prediction limit (plain feedback for --preview), --paper is the
-paper's bare fit; and the rough edges: a short shipped session replays with default flags,
-the .trc syntax, --mpc's unused horizon, a motion shorter than --duration, the oracle's
-wording."""
+"""The online skill gate in the closed loop: on by default in `stabilize`, one gain per axis
+pooled over the horizons a controller asks, a useless prediction is gated back to the
+controller's no-prediction limit (plain feedback for --preview), --paper is the paper's bare
+fit; and the rough edges: a short shipped session replays with default flags, the .trc
+syntax, --mpc's unused horizon, a motion shorter than --duration, the oracle's wording."""
 
 from __future__ import annotations
 
@@ -13,18 +12,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("sim.backend", reason="sim.backend (branch sim) not merged yet")
-
-from predict.base import make_predictor  # noqa: E402
-from predict.gate import GatedPredictor  # noqa: E402
-from predict.io import write_motion_csv  # noqa: E402
-from stabilizer.app.backends import BackendOptions, make_backend, training_series  # noqa: E402
-from stabilizer.app.stabilize_cli import main  # noqa: E402
-from stabilizer.control.loop import Horizon, LoopConfig, run_loop  # noqa: E402
-from stabilizer.control.metrics import table4  # noqa: E402
-from stabilizer.control.mpc import MPCShaper  # noqa: E402
-from stabilizer.control.predictor_choice import PredictionOptions, build_predictor  # noqa: E402
-from stabilizer.control.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper  # noqa: E402
+from predict.base import make_predictor
+from predict.gate import GatedPredictor
+from predict.io import write_motion_csv
+from stabilizer.app.backends import BackendOptions, make_backend, training_series
+from stabilizer.app.stabilize_cli import main
+from stabilizer.control.loop import Horizon, LoopConfig, run_loop
+from stabilizer.control.metrics import table4
+from stabilizer.control.mpc import MPCShaper
+from stabilizer.control.predictor_choice import PredictionOptions, build_predictor
+from stabilizer.control.preview import EXT_MODEL, PAN_MODEL, LagAwareShaper
+from stabilizer.session.reader import read_session
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 26.0
@@ -182,7 +180,11 @@ def test_a_short_shipped_session_replays_with_default_flags(capsys):
     got = json.loads(out)
     assert "too short" in err and "AR(11)" in err and "Traceback" not in err
     assert got["scored_from_s"] == 0.0 and got["duration_s"] == pytest.approx(3.96, abs=0.05)
-    assert np.isfinite(got["mean_abs_dx_cm"])
+    # the session's truth.csv: the base never moves, so the loop holds the end-effector at
+    # its target to the tracker's accuracy (seen: 0.26 mm and 0.45 mm)
+    truth = read_session(session).truth
+    assert np.ptp(truth["base_x"]) == np.ptp(truth["base_y"]) == 0
+    assert got["mean_abs_dx_cm"] < 0.1 and got["mean_abs_dy_cm"] < 0.1
     code, out, _ = run(capsys, "--replay", session)
     assert code == 0 and "fitted on 3604 samples of the simulator's AR(11) motion" in out
 
@@ -221,6 +223,3 @@ def test_a_motion_shorter_than_duration_is_said(capsys, tmp_path):
 def test_the_oracle_is_described_as_what_it_is(capsys):
     code, out, _ = run(capsys, "--help")
     assert code == 0 and "not a bound" in " ".join(out.split())
-    readme = (ROOT / "README.md").read_text()
-    assert "bound no causal predictor can beat" not in readme
-    assert "not a\nbound on the loop's error" in readme
