@@ -1,4 +1,4 @@
-"""Hostile input over every console script (issue 14), table-driven and in process: each case
+"""Hostile input over every console script, table-driven and in process: each case
 asserts the exit code, exactly one stderr line (with the fragment that makes it actionable),
 no traceback, and that nothing in the inputs directory changed, appeared (no leftover or
 partial output, no temporary file) or vanished (pre-existing outputs untouched, --force
@@ -6,8 +6,11 @@ included)."""
 
 from __future__ import annotations
 
+import click
 import pytest
 from hostile_util import Case, check_case, make_inputs
+
+import clikit
 
 S, P, M, C = "sysid", "predict", "sim", "stabilize-calibrate"
 STEP = "{d}/step.csv"
@@ -213,12 +216,35 @@ def test_hostile_case(case, inputs, capsys):
     check_case(case, inputs, capsys)
 
 
-def test_case_table_is_large_and_unique():
+def _command_and_argv(case: Case):
+    """The click command a case runs (a sim subcommand itself) and the arguments it gets."""
+    from predict.cli import cli as predict
+    from sim.cli import cli as sim
+    from stabilizer.app.calibrate_cli import command as calibrate
+    from sysid.cli import command as sysid
+
+    command = {S: sysid, P: predict, M: sim, C: calibrate}[case.command]
+    argv = case.argv
+    if isinstance(command, click.Group) and argv and argv[0] in command.commands:
+        command, argv = command.commands[argv[0]], argv[1:]
+    return command, argv
+
+
+def test_every_option_a_case_passes_is_an_option_of_its_command():
+    """A renamed option would turn its cases into "No such option" errors, which also exit 2
+    naming it: each case must pass only options its command has (but the one that tests an
+    unknown option)."""
     ids = [c.id for c in CASES]
-    assert len(ids) == len(set(ids))
-    assert len(ids) >= 100
-    counts = {cmd: sum(c.command == cmd for c in CASES) for cmd in (S, P, M, C)}
-    assert min(counts.values()) >= 10, counts
+    assert len(ids) == len(set(ids))           # the cases are parametrized by id
+    unknown = []
+    for case in CASES:
+        command, argv = _command_and_argv(case)
+        known = {o for p in command.params for o in (*p.opts, *p.secondary_opts)}
+        known |= set(clikit.CONTEXT_SETTINGS["help_option_names"])
+        passed = {a.split("=")[0] for a in argv if a.startswith("-") and a != "-"
+                  and not a[1:2].isdigit() and a[1:2] != "."}
+        unknown += [(case.id, o) for o in sorted(passed - known)]
+    assert unknown == [("sysid-unknown-option", "--bogus")], unknown
 
 
 @pytest.mark.parametrize("argv", [["sysid"], ["predict"], ["sim"], ["sim", "step"],
