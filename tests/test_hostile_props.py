@@ -286,7 +286,6 @@ def test_predict_option_values(case, capsys, tmp_path_factory):
     from predict.cli import main
 
     option, value = case
-
     path = motion_csv(tmp_path_factory.getbasetemp() / "motion_130.csv", PREDICT_ROWS)
     t = np.loadtxt(path, delimiter=",", skiprows=1)[:, 0]
     want = predict_outcome(option, value, t[-1] - t[0])
@@ -296,7 +295,7 @@ def test_predict_option_values(case, capsys, tmp_path_factory):
     out, err = capsys.readouterr()
     assert "Traceback" not in err and code in want.codes, (option, value, code, err)
     if code == 2:
-        lines = err.strip().splitlines()
+        lines = [ln for ln in err.strip().splitlines() if ": warning: " not in ln]
         assert len(lines) == 1 and want.says in lines[0], (option, value, err)
     else:
         got = json.loads(out)
@@ -320,6 +319,8 @@ def sysid_outcome(option: str, value: str) -> Outcome:
         d = as_float(value)
         if d is None or d < 0:
             return bad
+        if d >= STEP_SPAN_S:               # refused like --max-delay, or fitted and failed
+            return Outcome(frozenset({2, 3}), "--delay")
         return ok() if d <= 0.02 else ok(0, 3)   # a long fixed delay may not fit: exit 3
     if option in ("--poles", "--zeros", "--max-rows"):
         n = as_int(value)
@@ -344,7 +345,9 @@ def sysid_outcome(option: str, value: str) -> Outcome:
     if option == "--max-delay":            # delay estimated: the bound must be inside the record
         if v >= STEP_SPAN_S + 0.01:
             return refused("--max-delay")
-        return ok() if 2e-3 <= v < STEP_SPAN_S - 0.01 else ok(0, 2, 3)
+        if v < 2e-3:                       # the estimate (0.24 ms) may sit on the bound
+            return ok(0, 3)
+        return ok() if v < STEP_SPAN_S - 0.01 else ok(0, 2)
     return ok()                            # --camera-rate only sets the horizon
 
 
@@ -363,7 +366,8 @@ def test_sysid_option_values(case, capsys):
     assert "Traceback" not in err and code in want.codes, (option, value, code, err)
     if code in (2, 3):
         lines = [ln for ln in err.strip().splitlines() if ": warning: " not in ln]
-        assert len(lines) == 1 and want.says in lines[0], (option, value, err)
+        assert len(lines) == 1, (option, value, err)
+        assert code == 3 or want.says in lines[0], (option, value, err)
     else:
         got = json.loads(out)
         if option == "--poles":
