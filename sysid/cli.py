@@ -181,6 +181,9 @@ def command(file, poles, zeros, delay, max_delay, camera_rate, dynamics, as_json
         click.echo(f"{PROG}: warning: {warning}", err=True)
     if delay == "auto" and max_delay >= rec.t[-1] - rec.t[0]:
         raise BadInput("--max-delay is not shorter than the record")
+    if isinstance(delay, float) and delay >= rec.t[-1] - rec.t[0]:
+        raise BadInput(f"--delay {delay:g} s is not shorter than the record "
+                       f"({rec.t[-1] - rec.t[0]:g} s)")
     from sysid.delay import IdentificationFailed
     from sysid.identification import identify
 
