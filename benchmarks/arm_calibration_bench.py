@@ -1,4 +1,4 @@
-"""Wearable-arm calibration benchmark (issue 11 item 6): five simulated as-built arms, each
+"""Wearable-arm calibration benchmark: five simulated as-built arms, each
 calibrated from a 40-pose sweep (`sim sweep` + `stabilize-calibrate --arm`), scored on a
 held-out sweep against the simulator's true end-effector, then the closed loop with the
 nominal and with the calibrated kinematics (errors on the true end-effector), beside the

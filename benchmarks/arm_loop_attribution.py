@@ -1,4 +1,4 @@
-"""Why the wearable arm's AR(11) closed loop hardly depends on its kinematics (issue 11 item 6):
+"""Why the wearable arm's AR(11) closed loop hardly depends on its kinematics:
 per seeded as-built arm, the loop with the build's own parameters (perfect kinematics), with
 the drawing's, with one parameter group put back to the drawing's at a time, and with the
 IK's pinion radius scaled by 1 -/+ GAIN_STEP (the extension's effective gain 1 +/- GAIN_STEP).

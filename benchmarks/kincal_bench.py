@@ -1,5 +1,6 @@
-"""kincal benchmark: every acceptance figure of the robot-accuracy issue (seeds 002 and 001) on
-the ipa UR10 laser-tracker data (docs/reference.md §9) and on synthetic as-built robots.
+"""kincal benchmark: every acceptance figure of kinematic calibration (MDH calibration with
+Monte Carlo uncertainty; the configuration-to-error forest protocol) on the ipa UR10
+laser-tracker data (docs/reference.md §9) and on synthetic as-built robots.
 
 Run from the project root:  python benchmarks/kincal_bench.py [--seeds 5] [--n-jobs 1]
 Needs ../shared/data/robot_accuracy/ipa. CPU heavy (a few minutes on one core).
@@ -23,32 +24,34 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from sysid.kincal import propagate, robots  # noqa: E402
-from sysid.kincal.chain import build_chain, compile_chain, fk  # noqa: E402
+from sysid.kincal.chain import fk  # noqa: E402
 from sysid.kincal.chain_fit import (  # noqa: E402
-    CalibrationFailed,
     FitOptions,
     calibrate,
     errors_mm,
     registered_chain,
 )
 from sysid.kincal.compensate import compensate  # noqa: E402
+from sysid.kincal.compiled_chain import compile_chain  # noqa: E402
 from sysid.kincal.data import load_ipa, load_ipa_handeye, split  # noqa: E402
+from sysid.kincal.dh import build_chain  # noqa: E402
+from sysid.kincal.fit import CalibrationFailed  # noqa: E402
 from sysid.kincal.handeye import solve as solve_handeye  # noqa: E402
 from sysid.kincal.residual_models import (  # noqa: E402
+    FOREST_TEST_SHARE,
     GP_MAX_TRAIN,
     GP_SPEC,
     R2_CONVENTIONS,
-    SEED001_TEST_SHARE,
     FlatForest,
     ForestSpec,
     cv_forest,
     cv_tree_settings,
     fit_forest,
-    format_seed001_table,
+    forest_mlp_table,
+    format_forest_mlp_table,
     gce_forest,
     r2,
     scores,
-    seed001_table,
 )
 from sysid.kincal.select import N_FOLDS, cv_folds, select_options  # noqa: E402
 from sysid.kincal.smooth import backfit  # noqa: E402
@@ -210,8 +213,9 @@ def real_data(data, seeds: int, n_jobs: int) -> None:
     click.echo("(the D chronological split scores one split: the halves are fixed)")
 
 
-def _seed001_errors(poses, handeye, tr) -> dict:
-    """The nominal-error variants measured for seed 001's protocol: {label: (N,3) mm}."""
+def _forest_protocol_errors(poses, handeye, tr) -> dict:
+    """The nominal-error variants measured for the forest study's protocol: {label: (N,3)
+    mm}."""
     base = build_chain(robots.UR10)
     meas_base = handeye.to_base(poses.xyz_mm)
     nom = registered_chain(robots.UR10, poses.take(tr))
@@ -224,16 +228,18 @@ def _seed001_errors(poses, handeye, tr) -> dict:
     }
 
 
-def seed001_protocol(data, seeds: int, n_jobs: int) -> None:
-    """Seed 001 §4.3 on B and D. Its nominal error is P_actual - P_nominal with the tracker
-    registered to the robot base in the measurement software before any sample is taken
-    (§4.1), P_nominal the controller's theoretical DH position: here the series' own hand-eye
-    registration file (calibration_handeye.csv, solved by handeye.solve) and the nominal FK of
-    the logged joints. The former registration, a rigid fit of the nominal model onto the
-    training poses, is not the seed's: it takes the rigid part of the robot's error out of
-    the nominal error. Inputs and targets z-scored (§4.3.1), R^2 scikit-learn's uniform
-    average; the other variants are printed beside it, none is chosen by its score."""
-    _hdr("Seed 001's protocol: RF100 vs MLP 6-150-75-3 on the nominal error, 80/20 random, "
+def forest_protocol(data, seeds: int, n_jobs: int) -> None:
+    """The configuration-to-error forest study's §4.3 on B and D. Its nominal error is
+    P_actual - P_nominal with the tracker registered to the robot base in the measurement
+    software before any sample is taken (§4.1), P_nominal the controller's theoretical DH
+    position: here the series' own hand-eye registration file (calibration_handeye.csv,
+    solved by handeye.solve) and the nominal FK of the logged joints. The former
+    registration, a rigid fit of the nominal model onto the training poses, is not the
+    study's: it takes the rigid part of the robot's error out of the nominal error. Inputs
+    and targets z-scored (§4.3.1), R^2 scikit-learn's uniform average; the other variants are
+    printed beside it, none is chosen by its score."""
+    _hdr("The forest study's protocol: RF100 vs MLP 6-150-75-3 on the nominal error, 80/20 "
+         "random, "
          "z-scored; tracker registered to the base by the series' hand-eye file; beside them "
          "the hybrid (gravity + harmonics calibration plus extra trees on its residual, "
          "predicting the same nominal error)")
@@ -250,15 +256,15 @@ def seed001_protocol(data, seeds: int, n_jobs: int) -> None:
         r2v: dict = {}
         r2_h, r2_cv, chosen = [], [], []
         for seed in range(seeds):
-            tr, te = split(poses, f"random:{1 - SEED001_TEST_SHARE}", seed)
+            tr, te = split(poses, f"random:{1 - FOREST_TEST_SHARE}", seed)
             train = poses.take(tr)
-            errs = _seed001_errors(poses, handeye, tr)
+            errs = _forest_protocol_errors(poses, handeye, tr)
             for label, err in errs.items():
                 f = gce_forest(seed, n_jobs).fit(poses.q[tr], err[tr])
                 pred = f.predict(poses.q[te])
                 r2v.setdefault(label, []).append([r2(err[te], pred, c) for c in R2_CONVENTIONS])
             err = next(iter(errs.values()))
-            # the stopping rule seed 001 leaves open, by 3-fold CV inside the training set
+            # the stopping rule the forest study leaves open, by 3-fold CV inside the training set
             setting, _ = cv_tree_settings(poses.q[tr], err[tr], cv_folds(train, "random",
                                                                          seed=seed), seed,
                                           n_jobs)
@@ -277,10 +283,10 @@ def seed001_protocol(data, seeds: int, n_jobs: int) -> None:
             hybrid = {"train": scores(err[tr], hyb[tr]), "test": scores(err[te], hyb[te])}
             r2_h.append(hybrid["test"]["r2"])
             if seed == 0:
-                table = seed001_table(poses.q[tr], err[tr], poses.q[te], err[te], seed, n_jobs)
+                table = forest_mlp_table(poses.q[tr], err[tr], poses.q[te], err[te], seed, n_jobs)
                 table["Hybrid"] = hybrid
                 click.echo(f"series {name}, seed 0 (Table-2 layout, adopted nominal error):")
-                click.echo(format_seed001_table(table))
+                click.echo(format_forest_mlp_table(table))
         for label, v in r2v.items():
             v = np.array(v)
             click.echo(f"  {label}: test R^2 over {seeds} seeds " + ", ".join(
@@ -290,8 +296,8 @@ def seed001_protocol(data, seeds: int, n_jobs: int) -> None:
         click.echo(f"  adopted, tree stopping rule by CV inside the training set (chose "
                    f"{', '.join(f'depth {d} leaf {m}' for d, m in chosen)}): test R^2 "
                    f"{np.mean(r2_cv):.4f}")
-        offset = float(np.linalg.norm(next(iter(_seed001_errors(poses, handeye, tr).values())
-                                           ).mean(axis=0)))
+        first = next(iter(_forest_protocol_errors(poses, handeye, tr).values()))
+        offset = float(np.linalg.norm(first.mean(axis=0)))
         click.echo(f"  (flattened R^2 counts the {offset:.1f} mm mean offset the hand-eye "
                    "registration leaves between the axes as explained variance: printed, not "
                    "used)")
@@ -304,7 +310,8 @@ def seed001_protocol(data, seeds: int, n_jobs: int) -> None:
 
 def monte_carlo(data, seeds: int, options: FitOptions = GRAVITY, detail: bool = True) -> None:
     model = "geometric+gravity" if options.gravity else "geometric"
-    _hdr(f"Monte Carlo (seed 002): B, 50 calibration poses, the rest held out ({model})")
+    _hdr(f"Monte Carlo (the MDH calibration study's): B, 50 calibration poses, the rest held "
+         f"out ({model})")
     cover, cover_g, cover_p, ratios = [], [], [], []
     for seed in range(seeds):
         poses = data["B"]
@@ -471,10 +478,10 @@ def cli_timings() -> None:
 @click.option("--seeds", default=5, show_default=True, help="Seeds (splits) per figure.")
 @click.option("--n-jobs", default=1, show_default=True, help="Forest threads.")
 @click.option("--only", "only", multiple=True,
-              type=click.Choice(["fk", "synthetic", "real", "seed001", "mc", "compensation",
+              type=click.Choice(["fk", "synthetic", "real", "forest-protocol", "mc", "compensation",
                                  "cli"]), help="Run only these sections (default: all).")
 def main(seeds: int, n_jobs: int, only) -> None:
-    """Print every acceptance figure of the kinematic-calibration issue."""
+    """Print every acceptance figure of the kinematic calibration."""
     if not IPA.is_dir():
         raise click.ClickException(f"data set not found at {IPA}")
     t0, c0 = time.perf_counter(), time.process_time()
@@ -483,7 +490,7 @@ def main(seeds: int, n_jobs: int, only) -> None:
         "fk": lambda: fk_vs_commanded(data),
         "synthetic": lambda: synthetic_recovery(seeds),
         "real": lambda: real_data(data, seeds, n_jobs),
-        "seed001": lambda: seed001_protocol(data, seeds, n_jobs),
+        "forest-protocol": lambda: forest_protocol(data, seeds, n_jobs),
         "mc": lambda: (monte_carlo(data, seeds),
                        monte_carlo(data, seeds, FitOptions(), detail=False)),
         "compensation": lambda: compensation(n_jobs),

@@ -1,4 +1,4 @@
-"""The wearable arm's build calibration (issue 11 item 6): the planar model against paper
+"""The wearable arm's build calibration: the planar model against paper
 Table 1 (kincal's pan + extension chain) and eq. 1, recovery of seeded builds (sim.as_built,
 independent truth), identifiability, the file `stabilize --arm-calibration` reads, and the
 as-built simulator's geometry."""
@@ -17,7 +17,7 @@ from stabilizer.arm import kinematics as kin
 from stabilizer.arm.calibration import (
     FORMAT,
     MEASURED_ON_PART,
-    SweepPoses,
+    StillPoses,
     calibrate_arm,
     load_arm_calibration,
     monte_carlo,
@@ -33,7 +33,8 @@ from stabilizer.arm.model import (
     tag_offset_m,
 )
 from stabilizer.arm.pose_sweep import sweep_poses
-from sysid.kincal.chain import build_chain, fk
+from sysid.kincal.chain import fk
+from sysid.kincal.dh import build_chain
 from sysid.kincal.robots import WEARABLE_PAN_EXT
 
 
@@ -44,14 +45,14 @@ def true_params(built: AsBuilt) -> np.ndarray:
                      d["pinion_radius_m"], 0.0, d["ee_tag_lateral_m"]])
 
 
-def synthetic_sweep(params: np.ndarray, n: int, noise_m: float, seed: int) -> SweepPoses:
+def synthetic_sweep(params: np.ndarray, n: int, noise_m: float, seed: int) -> StillPoses:
     """Tags of a sweep through the model itself with Gaussian tag noise (no simulator)."""
     q = sweep_poses(n, seed)
     rng = np.random.default_rng(seed + 1)
     base = np.array([0.01, -0.02]) + rng.normal(0, noise_m, (n, 2))
     ee = base + tag_offset_m(params, q[:, 0], q[:, 1]) + rng.normal(0, noise_m, (n, 2))
     true_ee = end_effector_m(params, np.array([0.01, -0.02]), q[:, 0], q[:, 1])
-    return SweepPoses(q[:, 0], q[:, 1], base, ee, np.full(n, 5), true_ee)
+    return StillPoses(q[:, 0], q[:, 1], base, ee, np.full(n, 5), true_ee)
 
 
 def test_nominal_model_is_paper_table1_and_eq1():
@@ -142,18 +143,18 @@ def test_identifiability_names_the_confounded_tag_offsets():
 def test_a_sweep_without_pan_motion_is_ill_conditioned():
     truth = true_params(as_built(0))
     poses = synthetic_sweep(truth, 30, 1e-4, 0)
-    flat = SweepPoses(np.full(30, kin.START_PAN_RAD), poses.ext_motor_rad, poses.base_tag_xy_m,
+    flat = StillPoses(np.full(30, kin.START_PAN_RAD), poses.ext_motor_rad, poses.base_tag_xy_m,
                       poses.base_tag_xy_m + tag_offset_m(truth, kin.START_PAN_RAD,
                                                          poses.ext_motor_rad), poses.frames)
     with pytest.raises(FailedCheck, match="does not identify"):
         calibrate_arm(flat)
-    narrow = SweepPoses(kin.START_PAN_RAD + 0.002 * (poses.pan_rad - kin.START_PAN_RAD),
+    narrow = StillPoses(kin.START_PAN_RAD + 0.002 * (poses.pan_rad - kin.START_PAN_RAD),
                         poses.ext_motor_rad, poses.base_tag_xy_m, poses.ee_tag_xy_m,
                         poses.frames)
     with pytest.raises(FailedCheck, match="ill-conditioned"):
         calibrate_arm(narrow)
     with pytest.raises(BadInput, match="too few"):
-        calibrate_arm(SweepPoses(*(a[:3] for a in (poses.pan_rad, poses.ext_motor_rad,
+        calibrate_arm(StillPoses(*(a[:3] for a in (poses.pan_rad, poses.ext_motor_rad,
                                                    poses.base_tag_xy_m, poses.ee_tag_xy_m,
                                                    poses.frames))))
 
@@ -162,7 +163,7 @@ def test_tags_of_another_arm_fail_the_fit_check():
     truth = true_params(as_built(0))
     truth[4] *= 1.3                                   # a 30 % larger pinion than any build
     poses = synthetic_sweep(truth, 30, 1e-4, 0)
-    wrong = SweepPoses(poses.pan_rad, poses.ext_motor_rad, poses.base_tag_xy_m,
+    wrong = StillPoses(poses.pan_rad, poses.ext_motor_rad, poses.base_tag_xy_m,
                        poses.ee_tag_xy_m + 0.004 * np.sin(7 * poses.pan_rad)[:, None],
                        poses.frames)
     with pytest.raises(FailedCheck, match="miss the fitted arm"):

@@ -1,4 +1,4 @@
-"""`--preview` and `--mpc` over the loop's kinematics (issue 11 item 6): with the seeded build
+"""`--preview` and `--mpc` over the loop's kinematics: with the seeded build
 as the `--arm-calibration` file their goals put the simulator's true end-effector on the
 target; with the drawing's values in that file they are today's eq.-1 shapers, bit for bit."""
 

@@ -1,4 +1,4 @@
-"""kincal calibration: synthetic recovery with known truth (issue acceptance), identifiability,
+"""kincal calibration: synthetic recovery with known truth, identifiability,
 ill-conditioning, outliers, and a quick check on the real UR10 data."""
 
 import numpy as np
@@ -6,14 +6,9 @@ import pytest
 
 from sysid.kincal import robots
 from sysid.kincal.chain import fk, fk_frames
-from sysid.kincal.chain_fit import (
-    CalibrationFailed,
-    FitOptions,
-    calibrate,
-    errors_mm,
-    rotation_residual_rad,
-)
+from sysid.kincal.chain_fit import FitOptions, calibrate, errors_mm, rotation_residual_rad
 from sysid.kincal.data import DataError, load_ipa, split
+from sysid.kincal.fit import CalibrationFailed
 from sysid.kincal.synth import as_built, measure, random_joints
 
 SERIES_B = "robot_accuracy/ipa/Series_B/measurements_joint_configurations.csv"

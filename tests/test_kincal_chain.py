@@ -9,16 +9,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from sysid.kincal import robots
-from sysid.kincal.chain import (
-    Link,
-    RobotTable,
-    build_chain,
-    fk,
-    fk_frames,
-    jacobians,
-    rotation_jacobian,
-)
+from sysid.kincal.chain import fk, fk_frames, jacobians, rotation_jacobian
 from sysid.kincal.data import load_ipa
+from sysid.kincal.dh import Link, RobotTable, build_chain
 
 SERIES_B = "robot_accuracy/ipa/Series_B/measurements_joint_configurations.csv"
 
@@ -78,8 +71,9 @@ def test_rotation_jacobian_matches_finite_differences():
 
 
 def test_mdh_chain_jacobian_and_planar_two_link():
-    # modified DH (seed 002): Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i) Tz(d_i); a planar 2R arm
-    # with a tool 100 mm along the last x: x = 300 c1 + 100 c12, y = 300 s1 + 100 s12
+    # modified DH (the MDH calibration study): Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i) Tz(d_i);
+    # a planar 2R arm with a tool 100 mm along the last x: x = 300 c1 + 100 c12,
+    # y = 300 s1 + 100 s12
     table = RobotTable("planar", "mdh", (Link(0, 0, 0, 0), Link(300, 0, 0, 0)), (100, 0, 0))
     chain = build_chain(table, base=False)
     q = np.array([[0.3, -0.7], [1.2, 0.4]])
@@ -94,21 +88,49 @@ def test_mdh_chain_jacobian_and_planar_two_link():
     assert np.allclose(jp, fjp, atol=1e-5 * np.abs(fjp).max())
 
 
-def test_wearable_chain_matches_the_stabilizer_kinematics():
-    # an independent implementation of paper Table 1 (stabilizer.arm.kinematics.fk_dh, metres)
-    from stabilizer.arm.kinematics import fk_dh
+PAPER_TABLE1_M = (
+    # (d (m), a (m), alpha (rad)) of the paper's Table 1, typed from the paper for this oracle;
+    # theta is the joint variable except DoF-3 (theta = 180 deg, d = d3)
+    (-0.08, 0.0, math.pi / 2),     # DoF-1 pan
+    (0.0, 0.0, math.pi / 2),       # DoF-2 pitch
+    (None, 0.0, 0.0),              # DoF-3 prismatic
+    (0.045, 0.0, math.pi / 2),     # DoF-4 wrist rotation
+    (0.0, 0.0, math.pi / 2),       # DoF-5 wrist pitch
+    (0.0, 0.135, 0.0),             # end-effector
+)
+
+
+def _dh_oracle(theta1, theta2, d3, theta4, theta5) -> np.ndarray:
+    """An independent DH forward kinematics of the paper's Table 1 (metres): the product of
+    the textbook link matrices Rz(theta) Tz(d) Tx(a) Rx(alpha), written out."""
+    pose = np.eye(4)
+    thetas = (theta1, theta2, math.pi, theta4, theta5, 0.0)
+    for theta, (d, a, alpha) in zip(thetas, PAPER_TABLE1_M, strict=True):
+        d = d3 if d is None else d
+        ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
+        pose = pose @ np.array([[ct, -st * ca, st * sa, a * ct],
+                                [st, ct * ca, -ct * sa, a * st],
+                                [0.0, sa, ca, d],
+                                [0.0, 0.0, 0.0, 1.0]])
+    return pose
+
+
+def test_wearable_chain_matches_an_independent_dh_of_paper_table1():
     chain = build_chain(robots.WEARABLE, base=False)
     rng = np.random.default_rng(2)
     for _ in range(5):
         t1, t2, t4, t5 = rng.uniform(-1.5, 1.5, 4)
         d3 = rng.uniform(0.33, 0.45)
-        ref = fk_dh(t1, t2, d3, t4, t5)[:3, 3] * 1e3
+        ref = _dh_oracle(t1, t2, d3, t4, t5)[:3, 3] * 1e3
         got = fk(chain, chain.nominal, np.array([[t1, t2, d3 * 1e3, t4, t5]]))[0]
         assert np.allclose(got, ref, atol=1e-9)
     planar = build_chain(robots.WEARABLE_PAN_EXT, base=False)
     got = fk(planar, planar.nominal, np.array([[0.4, 400.0]]))[0]
-    ref = fk_dh(0.4, math.pi / 2, 0.4, 0.0, math.pi / 2)[:3, 3] * 1e3
+    ref = _dh_oracle(0.4, math.pi / 2, 0.4, 0.0, math.pi / 2)[:3, 3] * 1e3
     assert np.allclose(got, ref, atol=1e-9)
+    # the level arm with a straight wrist: 0.4 m + d4 + a6 = 0.58 m from the pan axis, d1 down
+    np.testing.assert_allclose(ref, [580 * math.cos(0.4), 580 * math.sin(0.4), -80.0],
+                               atol=1e-9)
 
 
 def test_fk_frames_position_equals_fk():
@@ -144,7 +166,7 @@ def test_nominal_fk_reproduces_the_commanded_positions(shared_data):
 
 @pytest.mark.parametrize("gravity", [False, True])
 def test_compiled_chain_equals_the_general_one(gravity):
-    from sysid.kincal.chain import compile_chain
+    from sysid.kincal.compiled_chain import compile_chain
     chain = build_chain(robots.UR10, gravity=gravity).with_base0(np.eye(4))
     rng = np.random.default_rng(5)
     params = chain.nominal + rng.normal(0, 1e-2, len(chain.nominal))

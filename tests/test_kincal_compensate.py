@@ -4,9 +4,9 @@ the commanded points (measured on the synthetic truth)."""
 import numpy as np
 
 from sysid.kincal import robots
-from sysid.kincal.chain import compile_chain
 from sysid.kincal.chain_fit import calibrate
 from sysid.kincal.compensate import compensate
+from sysid.kincal.compiled_chain import compile_chain
 from sysid.kincal.synth import as_built, measure, random_joints
 
 

@@ -1,4 +1,4 @@
-"""kincal configuration->error forests (seed 001): the flat forest equals scikit-learn's, the
+"""kincal configuration->error forests: the flat forest equals scikit-learn's, the
 Table-2 report, splits that do not leak."""
 
 import numpy as np
@@ -8,8 +8,8 @@ from sysid.kincal.data import PoseSet, grid_groups, leak_fraction, split
 from sysid.kincal.residual_models import (
     FlatForest,
     fit_forest,
-    format_seed001_table,
-    seed001_table,
+    forest_mlp_table,
+    format_forest_mlp_table,
 )
 
 
@@ -29,17 +29,17 @@ def test_flat_forest_predicts_exactly_like_scikit_learn():
 
 
 @pytest.mark.filterwarnings("ignore::sklearn.exceptions.ConvergenceWarning")
-def test_seed001_table_reports_both_models_on_both_sets():
+def test_forest_mlp_table_reports_both_models_on_both_sets():
     rng = np.random.default_rng(1)
     q = rng.uniform(-2, 2, (500, 6))
     e = np.column_stack([0.2 * np.sin(q[:, 0]), 0.3 * np.cos(q[:, 1]), 0.1 * q[:, 0]])
     e = e + rng.normal(0, 0.01, e.shape)
-    table = seed001_table(q[:400], e[:400], q[400:], e[400:], seed=0, mlp_max_iter=40)
+    table = forest_mlp_table(q[:400], e[:400], q[400:], e[400:], seed=0, mlp_max_iter=40)
     assert set(table) == {"MLP", "GCE-Forest"}
     forest = table["GCE-Forest"]
     assert forest["test"]["r2"] > 0.8
     assert forest["train"]["rmse_mm"] < forest["test"]["rmse_mm"]
-    text = format_seed001_table(table)
+    text = format_forest_mlp_table(table)
     assert "Training Set" in text and "Test Set" in text and "R^2" in text
 
 

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 from sysid.kincal import robots
-from sysid.kincal.chain import build_chain, compile_chain, fk, jacobians
+from sysid.kincal.chain import fk, jacobians
 from sysid.kincal.chain_fit import FitOptions, calibrate, errors_mm
 from sysid.kincal.compensate import MAX_PASSES, compensate
+from sysid.kincal.compiled_chain import compile_chain
 from sysid.kincal.data import PoseSet, grid_groups
+from sysid.kincal.dh import build_chain
 from sysid.kincal.residual_models import (
     FOREST_CANDIDATES,
     FlatForest,

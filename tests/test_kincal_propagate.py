@@ -1,5 +1,5 @@
-"""kincal error propagation (seed 002): Monte Carlo vs linearisation, Table-3 layout, coverage
-on held-out synthetic poses, sensitivity ranking."""
+"""kincal error propagation (the MDH calibration study's): Monte Carlo vs linearisation,
+Table-3 layout, coverage on held-out synthetic poses, sensitivity ranking."""
 
 import numpy as np
 from scipy.stats import chi2

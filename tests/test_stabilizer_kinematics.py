@@ -1,5 +1,5 @@
 """Kinematics: eq. 1 against its inverse, the rack and pinion, limits and clamping, and the
-planar model against the full 5-DoF DH forward kinematics of paper Table 1."""
+planar model against the full 5-DoF DH forward kinematics of paper Table 1 (kincal's chain)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,9 @@ from hypothesis import strategies as st
 
 from stabilizer.arm import kinematics as kin
 from stabilizer.interfaces import JointGoal
+from sysid.kincal import robots
+from sysid.kincal.chain import fk_frames
+from sysid.kincal.dh import build_chain
 
 coord = st.floats(-0.5, 0.5, allow_nan=False)
 
@@ -65,9 +68,21 @@ def test_pan_unwraps_near_previous():
     assert goal.pan_rad == pytest.approx(np.arctan2(-0.001, -0.5) + 2 * np.pi)
 
 
+def _table1_pose(theta1, theta2, d3_m, theta4, theta5) -> np.ndarray:
+    """The 5-DoF arm's tool frame (metres) by kincal's DH chain of paper Table 1."""
+    chain = build_chain(robots.WEARABLE, base=False)
+    frame = fk_frames(chain, chain.nominal, [[theta1, theta2, d3_m * 1e3, theta4, theta5]])[0]
+    frame[:3, 3] *= 1e-3
+    return frame
+
+
+PLANAR = {i: np.radians(v) for i, v in robots.WEARABLE_PLANAR_FIXED_DEG.items()}
+"""DoF-2, DoF-4 and DoF-5 of the planar task (rad)."""
+
+
 @given(st.floats(-np.pi, np.pi), st.floats(0.33, 0.45))
 def test_planar_model_is_the_dh_chain_with_level_arm_and_straight_wrist(theta1, d3):
-    pose = kin.fk_dh(theta1, kin.PLANAR_PITCH_RAD, d3, 0.0, kin.PLANAR_WRIST_PITCH_RAD)
+    pose = _table1_pose(theta1, PLANAR[2], d3, PLANAR[4], PLANAR[5])
     planar = kin.fk_planar(np.zeros(2), theta1, d3 + kin.EE_OFFSET_M)
     np.testing.assert_allclose(pose[:2, 3], planar, atol=1e-12)
     assert pose[2, 3] == pytest.approx(-0.08)             # DoF-1 offset d1, height constant
@@ -75,7 +90,15 @@ def test_planar_model_is_the_dh_chain_with_level_arm_and_straight_wrist(theta1, 
 
 
 def test_dh_pitch_lifts_the_arm_out_of_the_plane():
-    level = kin.fk_dh(0.3, np.pi / 2, 0.39, 0.0, np.pi / 2)[:3, 3]
-    pitched = kin.fk_dh(0.3, np.pi / 2 - 0.2, 0.39, 0.0, np.pi / 2)[:3, 3]
+    level = _table1_pose(0.3, np.pi / 2, 0.39, 0.0, np.pi / 2)[:3, 3]
+    pitched = _table1_pose(0.3, np.pi / 2 - 0.2, 0.39, 0.0, np.pi / 2)[:3, 3]
     assert np.hypot(*pitched[:2]) < np.hypot(*level[:2])
     assert np.linalg.norm(pitched - [0, 0, -0.08]) == pytest.approx(0.57, abs=1e-9)
+
+
+def test_planar_constants_are_paper_table1():
+    # the start pose: base at the origin, Theta1 = pi/2, d3 = 0.39 m, reach 0.57 m
+    assert kin.EXTENSION_RANGE_M == (0.33, 0.45)
+    assert kin.EE_OFFSET_M == pytest.approx(0.045 + 0.135, abs=1e-15)
+    assert kin.START_D3_M == pytest.approx(0.39)
+    np.testing.assert_allclose(kin.start_end_effector((0.0, 0.0)), [0.0, 0.57], atol=1e-12)

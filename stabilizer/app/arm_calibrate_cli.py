@@ -1,6 +1,6 @@
-"""`stabilize-calibrate --arm SESSION`: the arm calibration of a recorded sweep, its report
-(human table or --json) and the file `stabilize --arm-calibration` reads
-(stabilizer.arm.calibration)."""
+"""`stabilize-calibrate --arm SESSION`: the arm calibration of a recorded pose sweep, its
+report (human table or --json) and the file `stabilize --arm-calibration` reads
+(stabilizer.arm.calibration); `stabilize --arm-sweep N`: record such a pose sweep."""
 
 from __future__ import annotations
 
@@ -16,14 +16,14 @@ from stabilizer.arm.model import PARAM_NAMES
 from stabilizer.arm.pose_sweep import sweep_poses
 from stabilizer.interfaces import TrackedSession
 from stabilizer.session.meta import SessionError
-from stabilizer.session.tag_track import ReplayError, track_frames
-from stabilizer.session.writer import SessionWriter, record_frames
-from sysid.kincal.propagate import MC_DRAWS
+from sysid.kincal.uncertainty import MC_DRAWS
 
 
 def track_still(session) -> TrackedSession:
-    """Track the tags in the frames a sweep held still only (the rest stay NaN): the moves are
-    most of a sweep's video and tell the calibration nothing."""
+    """Track the tags in the frames a pose sweep held still only (the rest stay NaN): the moves
+    are most of a pose sweep's video and tell the calibration nothing."""
+    from stabilizer.session.tag_track import track_frames  # AprilTags and OpenCV: when run
+
     if session.motors is None:
         raise ac.ArmCalibrationError(f"{session.path}: no motors.csv; an arm sweep needs the "
                                      "encoder readings (record it with `sim sweep` or "
@@ -38,8 +38,9 @@ def track_still(session) -> TrackedSession:
 def calibrate_arm_command(session_path: Path, save_path: Path | None, residual: str,
                           free_params: tuple[str, ...], draws: int | None, seed: int,
                           force: bool, as_json: bool) -> int:
-    """Track the sweep, calibrate, propagate, report and save."""
+    """Track the pose sweep, calibrate, propagate, report and save."""
     from stabilizer.session.mcap_import import open_session
+    from stabilizer.session.tag_track import ReplayError
 
     save = clikit.check_output(save_path, force, "--save")
     unknown = [n for n in free_params if n not in PARAM_NAMES]
@@ -116,11 +117,12 @@ def human(r: dict, save: Path | None) -> str:
 def arm_sweep_command(options, n_poses: int, seed: int, record: Path | None, force: bool,
                       as_json: bool) -> int:
     """`stabilize --arm-sweep N --record DIR`: drive the backend's servos (simulator or real)
-    over an N-pose sweep (stabilizer.arm.pose_sweep) and record it for --arm."""
+    over an N-pose pose sweep (stabilizer.arm.pose_sweep) and record it for --arm."""
     from dataclasses import replace
 
     from stabilizer.app.backends import BackendError, make_backend
     from stabilizer.arm.pose_sweep import SweepDriver
+    from stabilizer.session.writer import SessionWriter, record_frames
 
     if record is None:
         raise clikit.BadInput("--arm-sweep N needs --record DIR (the session to calibrate from)")

@@ -1,15 +1,18 @@
-"""Calibration of the wearable arm from a recorded sweep session (issue 11 item 6): the still
-poses of a pan/extension sweep (tags from the video, joints from motors.csv), Levenberg-
-Marquardt over the planar build parameters of `stabilizer.arm.model` with sysid.kincal's
-identifiability (pivoted QR of the scaled Jacobian, 1 mm ~ 1 mrad, docs/reference.md §9), its
-condition limit and correlation threshold, the parameter covariance, a seeded Monte Carlo of
-the end-effector (seed 002 §4.2, kincal's draw count and level), an optional residual forest
-(kincal.forest) and the calibration file `stabilize --arm-calibration` reads.
+"""Calibration of the wearable arm from a recorded pose sweep: the still poses of a pan /
+extension pose sweep (tags from the video, joints from motors.csv), the arm's problem for
+kincal's generic fit (`sysid.kincal.fit`: identifiability by a pivoted QR of the scaled
+Jacobian, 1 mm ~ 1 mrad, its condition limit, Levenberg-Marquardt, the parameter covariance)
+over the planar build parameters of `stabilizer.arm.model` (its forward map and analytic
+Jacobian), the Monte Carlo of the end-effector beside its linearisation
+(`sysid.kincal.uncertainty`, kincal's draw count and level), an optional residual forest
+(`sysid.kincal.residual_models`) and the calibration file `stabilize --arm-calibration` reads.
 
-Why not `kincal.calibrate` itself: its chains have no joint gain (the pinion radius is a
-transmission ratio, not a DH parameter), it fits 3-D tool points while the camera measures
-2-D, and its file stores DH tables; the planar model here is the pan + extension chain of
-paper Table 1 (`kincal.robots.WEARABLE_PAN_EXT`) with those two additions.
+What is the arm's own here: its parameters and which are fixed (the tag offsets a pose sweep
+cannot separate), its plausibility limits and its file format. Why not kincal's chain
+calibration: its chains have no joint gain (the pinion radius is a transmission ratio, not a
+DH parameter), it fits 3-D tool points while the camera measures 2-D, and its file stores DH
+tables; the planar model here is the pan + extension chain of paper Table 1
+(`kincal.robots.WEARABLE_PAN_EXT`) with those two additions.
 """
 
 from __future__ import annotations
@@ -19,9 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.stats import norm
 
+import sysid.kincal.uncertainty as uncertainty
 from clikit import BadInput, FailedCheck, InputFileError
 from stabilizer.arm.kinematics import PINION_RADIUS_M
 from stabilizer.arm.model import (
@@ -30,20 +32,15 @@ from stabilizer.arm.model import (
     PARAM_NAMES,
     PARAM_UNITS,
     ArmModel,
+    end_effector_jacobian,
     end_effector_m,
     tag_offset_jacobian,
     tag_offset_m,
 )
 from stabilizer.dynamixel.control_table import RAD_PER_TICK
 from stabilizer.interfaces import TrackedSession
-from sysid.kincal.chain_fit import (
-    COND_LIMIT,
-    RANK_TOL,
-    STRONG_CORRELATION,
-    identifiability,
-    strong_correlations,
-)
-from sysid.kincal.propagate import LEVEL, MC_DRAWS
+from sysid.kincal.fit import COND_LIMIT, RANK_TOL, FitReport, Problem, fit, identify
+from sysid.kincal.uncertainty import LEVEL, MC_DRAWS
 
 FORMAT = "arm-calibration/1"
 STILL_S = 0.2
@@ -52,7 +49,7 @@ not at all for this long before its capture; consecutive such frames of one goal
 STILL_TICKS = 1.0
 MIN_FRAMES_PER_POSE = 2
 MAX_FIT_RMS_M = 0.001
-"""A sweep whose tags miss the fitted model by more than 1 mm RMS is not this arm (or the
+"""A pose sweep whose tags miss the fitted model by more than 1 mm RMS is not this arm (or the
 session's plane calibration is wrong): the fit fails its check (exit 3)."""
 PLAUSIBLE = {"base_tag_x_m": 0.02, "base_tag_y_m": 0.02, "pan_offset_rad": 0.1,
              "ext_zero_m": 0.02, "ee_tag_along_m": 0.02, "ee_tag_lateral_m": 0.02}
@@ -60,23 +57,23 @@ PLAUSIBLE = {"base_tag_x_m": 0.02, "base_tag_y_m": 0.02, "pan_offset_rad": 0.1,
 within PLAUSIBLE_RADIUS_REL of the drawing's. Beyond them a file is not of this arm."""
 PLAUSIBLE_RADIUS_REL = 0.1
 SCALE = 1e-3
-"""Parameters in SI are scaled to mm and mrad for the identifiability and the LM (kincal's
-1 mm ~ 1 mrad)."""
+"""The fit's parameter scale (m or rad per fit unit: kincal's 1 mm ~ 1 mrad) and its row unit
+(the tag-offset residual in mm)."""
 
 
 MEASURED_ON_PART = ("ee_tag_along_m", "ee_tag_lateral_m")
-"""Held at their drawing values unless freed: the end-effector tag's offset, which a sweep
-cannot separate from the extension zero (along) or the horn offset (across, through the
+"""Held at their drawing values unless freed: the end-effector tag's offset, which a pose
+sweep cannot separate from the extension zero (along) or the horn offset (across, through the
 0.51-0.63 m lever only); measure it on the part (sim.as_built)."""
 
 
 class ArmCalibrationError(BadInput):
-    """A sweep session or calibration file that cannot be used (one line, exit 2)."""
+    """A pose-sweep session or calibration file that cannot be used (one line, exit 2)."""
 
 
 @dataclass(frozen=True)
-class SweepPoses:
-    """Still poses of a sweep: encoder readings (rad), median tag positions (m), frames used,
+class StillPoses:
+    """Still poses of a pose sweep: encoder readings (rad), median tag positions (m), frames used,
     and the simulator's truth (pivot, end-effector) where the session has truth.csv."""
 
     pan_rad: np.ndarray
@@ -114,7 +111,7 @@ def still_goals(motors: dict[str, np.ndarray], t_s: np.ndarray) -> list[tuple | 
 
 
 def still_poses(motors: dict[str, np.ndarray] | None, tracked: TrackedSession,
-                truth: dict[str, np.ndarray] | None = None, name: str = "session") -> SweepPoses:
+                truth: dict[str, np.ndarray] | None = None, name: str = "session") -> StillPoses:
     """Group the frames captured while both joints stood still into poses: per pose the
     encoders and the median of the tags over its frames (both tags seen)."""
     if motors is None:
@@ -147,109 +144,88 @@ def still_poses(motors: dict[str, np.ndarray] | None, tracked: TrackedSession,
         ee = np.c_[np.interp(tracked.t_s, truth["t"], truth["ee_x"]),
                    np.interp(tracked.t_s, truth["t"], truth["ee_y"])]
         true_ee = med(ee)
-    return SweepPoses(pose[:, 0], pose[:, 1], med(tracked.base_xy_m), med(tracked.ee_xy_m),
+    return StillPoses(pose[:, 0], pose[:, 1], med(tracked.base_xy_m), med(tracked.ee_xy_m),
                       np.array([len(g) for g in groups]), true_ee)
 
 
 @dataclass(frozen=True)
-class ArmCalibration:
-    """The fitted build parameters with their covariance and the fit's report."""
+class ArmCalibration(FitReport):
+    """The fitted build parameters: the fit's report (parameters, covariance,
+    identifiability) with the pose count, the fit's RMS and the residual covariance."""
 
-    params: np.ndarray
-    cov: np.ndarray
-    identifiable: tuple[str, ...]
-    unidentifiable: tuple[str, ...]
-    condition_number: float
-    converged: bool
     n_poses: int
     fit_rms_m: float
     residual_cov_m2: np.ndarray
     """Covariance of the per-pose tag-offset residual (2x2, m^2, dof-corrected)."""
     extra: dict = field(default_factory=dict)
 
-    @property
-    def std(self) -> np.ndarray:
-        """Standard deviation of every parameter (0 for the fixed ones)."""
-        return np.sqrt(np.clip(np.diag(self.cov), 0.0, None))
-
     def model(self, source: str = "calibration") -> ArmModel:
         """The calibrated kinematics for the loop."""
         return ArmModel(self.params.copy(), source)
 
-    def correlations(self, threshold: float = STRONG_CORRELATION) -> list[tuple[str, str, float]]:
-        """Pairs of identified parameters with |r| > threshold."""
-        return strong_correlations(self.cov, PARAM_NAMES, self.identifiable, threshold)
-
 
 REQUIRED = tuple(n for n in PARAM_NAMES if n not in MEASURED_ON_PART)
-"""Every one of these moves the end-effector: a sweep that cannot identify one of them (no pan
-or no extension motion) gives no calibration."""
+"""Every one of these moves the end-effector: a pose sweep that cannot identify one of them (no
+pan or no extension motion) gives no calibration."""
 
 
-def calibrate_arm(poses: SweepPoses, fixed: tuple[str, ...] = MEASURED_ON_PART,
+def arm_problem(poses: StillPoses) -> Problem:
+    """The generic fit's problem of a pose sweep: the tag-offset residual rows in mm, the
+    parameters scaled by SCALE (1 mm ~ 1 mrad), the model's analytic Jacobian."""
+    pan, ext, meas = poses.pan_rad, poses.ext_motor_rad, poses.offset_m
+    scale = np.full(len(PARAM_NAMES), SCALE)
+
+    def residual(p):
+        # r = (T(p) - T_meas) / 1 mm,  T = ee_tag - base_tag
+        return ((tag_offset_m(p, pan, ext) - meas) / SCALE).ravel()
+
+    def jacobian(p, cols):
+        # d r / d z = dT/dp S / 1 mm
+        j = tag_offset_jacobian(p, pan, ext).reshape(-1, len(PARAM_NAMES))
+        return j[:, cols] * scale[cols] / SCALE
+
+    return Problem(residual, jacobian, NOMINAL_PARAMS, scale, PARAM_NAMES)
+
+
+def calibrate_arm(poses: StillPoses, fixed: tuple[str, ...] = MEASURED_ON_PART,
                   cond_limit: float = COND_LIMIT,
                   required: tuple[str, ...] = REQUIRED) -> ArmCalibration:
-    """LM over the identifiable build parameters (the rest held at the drawing's values).
+    """Levenberg-Marquardt over the identifiable build parameters (the rest held at the
+    drawing's values).
 
     BadInput: too few poses; FailedCheck: a required parameter unidentifiable, an
-    ill-conditioned sweep, no convergence, or tags that do not fit the arm model
+    ill-conditioned pose sweep, no convergence, or tags that do not fit the arm model
     (MAX_FIT_RMS_M)."""
     unknown = [n for n in fixed if n not in PARAM_NAMES]
     if unknown:
         raise ArmCalibrationError(f"no parameter(s) {', '.join(unknown)} in the arm model")
-    pan, ext, meas = poses.pan_rad, poses.ext_motor_rad, poses.offset_m
+    problem = arm_problem(poses)
     free = np.array([i for i, n in enumerate(PARAM_NAMES) if n not in fixed])
-    # SI Jacobian = scaled one: d(mm) / d(mm or mrad)
-    js = tag_offset_jacobian(NOMINAL_PARAMS, pan, ext).reshape(-1, len(PARAM_NAMES))
-    keep, _, cond = identifiability(js[:, free], RANK_TOL)
-    keep = free[keep]
-    drop = np.setdiff1d(np.arange(len(PARAM_NAMES)), keep)
-    lost = [PARAM_NAMES[i] for i in drop if PARAM_NAMES[i] in required]
+    found = identify(problem.jacobian(NOMINAL_PARAMS, free), free, len(PARAM_NAMES), RANK_TOL)
+    lost = [PARAM_NAMES[i] for i in found.drop if PARAM_NAMES[i] in required]
     if lost:
         raise FailedCheck(f"the sweep does not identify {', '.join(lost)} (pivoted QR): sweep "
                           "pan and extension over their ranges")
-    need = int(np.ceil((len(keep) + 3) / 2))
+    need = int(np.ceil((len(found.keep) + 3) / 2))
     if len(poses) < need:
-        raise ArmCalibrationError(f"{len(poses)} still poses are too few for {len(keep)} "
-                                  f"identifiable parameters (need at least {need})")
-    if cond > cond_limit:
-        raise FailedCheck(f"ill-conditioned: condition number {cond:.0f} of the scaled "
-                          f"Jacobian exceeds {cond_limit:.0f}; sweep pan and extension wider")
-
-    def unpack(z):
-        p = NOMINAL_PARAMS.copy()
-        p[keep] += z * SCALE
-        return p
-
-    def fun(z):
-        return ((tag_offset_m(unpack(z), pan, ext) - meas) / SCALE).ravel()
-
-    def jac(z):
-        return tag_offset_jacobian(unpack(z), pan, ext).reshape(-1, len(PARAM_NAMES))[:, keep]
-
-    res = least_squares(fun, np.zeros(len(keep)), jac=jac, method="lm", xtol=1e-12,
-                        ftol=1e-12, gtol=1e-12)
-    if not res.success:
-        raise FailedCheck(f"Levenberg-Marquardt did not converge: {res.message}")
-    params = unpack(res.x)
-    resid = tag_offset_m(params, pan, ext) - meas
-    dof = max(resid.size - len(keep), 1)
-    s2 = float(np.sum(resid ** 2) / dof)
-    j = tag_offset_jacobian(params, pan, ext).reshape(-1, len(PARAM_NAMES))[:, keep]
-    cov = np.zeros((len(PARAM_NAMES),) * 2)
-    cov[np.ix_(keep, keep)] = s2 * np.linalg.inv(j.T @ j)
+        raise ArmCalibrationError(f"{len(poses)} still poses are too few for "
+                                  f"{len(found.keep)} identifiable parameters (need at least "
+                                  f"{need})")
+    found.check_conditioning(cond_limit, "sweep pan and extension wider")
+    report = fit(problem, found)
+    resid = tag_offset_m(report.params, poses.pan_rad, poses.ext_motor_rad) - poses.offset_m
     rms = float(np.sqrt(np.mean(np.sum(resid ** 2, axis=1))))
     if rms > MAX_FIT_RMS_M:
         raise FailedCheck(f"the tags miss the fitted arm by {rms * 1e3:.2f} mm RMS (> "
                           f"{MAX_FIT_RMS_M * 1e3:g} mm): not a sweep of this arm, or a wrong "
                           "plane calibration")
-    res_cov = resid.T @ resid / max(len(resid) - len(keep) / 2.0, 1.0)
-    return ArmCalibration(params, cov, tuple(PARAM_NAMES[i] for i in keep),
-                          tuple(PARAM_NAMES[i] for i in drop), cond, bool(res.success),
-                          len(poses), rms, res_cov)
+    # C_res = E^T E / (N - K / 2)
+    res_cov = resid.T @ resid / max(len(resid) - len(found.keep) / 2.0, 1.0)
+    return ArmCalibration(**vars(report), n_poses=len(poses), fit_rms_m=rms,
+                          residual_cov_m2=res_cov)
 
 
-def ee_errors_m(params: np.ndarray, poses: SweepPoses) -> np.ndarray:
+def ee_errors_m(params: np.ndarray, poses: StillPoses) -> np.ndarray:
     """Per pose, |predicted - true| end-effector (m): the base tag and the encoders through the
     model against the simulator's truth (None-safe: needs poses.true_ee_xy_m)."""
     pred = end_effector_m(params, poses.base_tag_xy_m, poses.pan_rad, poses.ext_motor_rad)
@@ -263,42 +239,29 @@ def monte_carlo(cal: ArmCalibration, pan_rad, ext_motor_rad, draws: int = MC_DRA
     central LEVEL interval and the linearised u (J Sigma J^T), RMS over the poses (m); and
     u_total with the fit's residual (what a new pose carries: encoder ticks, backlash, lens
     distortion, tracker noise - the per-pose tag-offset scatter)."""
-    rng = np.random.default_rng(seed)
-    w, v = np.linalg.eigh(cal.cov)
-    factor = v * np.sqrt(np.clip(w, 0.0, None))
-    samples = cal.params + rng.standard_normal((draws, len(cal.params))) @ factor.T
+    from scipy.stats import norm
+
     pan, ext = np.atleast_1d(pan_rad), np.atleast_1d(ext_motor_rad)
-    x = np.stack([end_effector_m(s, np.zeros(2), pan, ext) for s in samples])  # (D,N,2)
-    u = x.std(axis=0, ddof=1)
-    lo, hi = np.percentile(x, [50 * (1 - LEVEL), 50 * (1 + LEVEL)], axis=0)
-    k = (hi - lo) / (2 * np.where(u > 0, u, np.inf))
-    jac = _ee_jacobian(cal.params, pan, ext)
-    lin = np.sqrt(np.einsum("nip,pq,niq->ni", jac, cal.cov, jac))
-    rms = lambda a: np.sqrt(np.mean(a ** 2, axis=0)).tolist()  # noqa: E731
-    res_u = np.sqrt(np.diag(cal.residual_cov_m2))
-    return {"draws": draws, "seed": seed, "level": LEVEL, "u_m": rms(u),
-            "U_m": (np.mean(k, axis=0) * np.array(rms(u))).tolist(),
-            "k": np.mean(k, axis=0).tolist(), "u_linearised_m": rms(lin),
-            "u_residual_m": res_u.tolist(),
-            "u_total_m": np.hypot(rms(u), res_u).tolist(),
+
+    def forward(samples, points):
+        # x_dn = E(p_d, q_n) - base tag
+        return np.stack([end_effector_m(s, np.zeros(2), pan[points], ext[points])
+                         for s in samples])
+
+    _, cov_mc, interval = uncertainty.monte_carlo(forward, cal.params, cal.cov, len(pan),
+                                                  draws, seed, LEVEL,
+                                                  chunk_rows=draws * len(pan))
+    cov_lin = uncertainty.linearised(end_effector_jacobian(cal.params, pan, ext), cal.cov)
+    summary = uncertainty.summarise(cov_mc, interval, cov_lin, cal.residual_cov_m2)
+    return {"draws": draws, "seed": seed, "level": LEVEL, **summary.as_dict("m"),
             "k_normal": float(norm.ppf(0.5 + LEVEL / 2))}
 
 
-def _ee_jacobian(params: np.ndarray, pan, ext, h: float = 1e-7) -> np.ndarray:
-    """d end-effector / d params (N,2,7) by central differences (the map is smooth)."""
-    out = np.empty((len(pan), 2, len(params)))
-    for i in range(len(params)):
-        d = np.zeros(len(params))
-        d[i] = h
-        out[:, :, i] = (end_effector_m(params + d, np.zeros(2), pan, ext)
-                        - end_effector_m(params - d, np.zeros(2), pan, ext)) / (2 * h)
-    return out
-
-
-def residual_forest(poses: SweepPoses, cal: ArmCalibration, seed: int) -> dict:
+def residual_forest(poses: StillPoses, cal: ArmCalibration, seed: int) -> dict:
     """kincal's residual forest from the joints to the tag-offset residual (mm), scored by
-    leave-one-out-by-halves: fitted on every other pose, scored on the rest (seed 001's
-    R^2 / RMSE / MAE), then refitted on all. The loop does not apply it: on a sweep it
+    leave-one-out-by-halves: fitted on every other pose, scored on the rest (the
+    configuration-to-error forest's R^2 / RMSE / MAE), then refitted on all. The loop does not
+    apply it: on a pose sweep it
     mixes the camera's lens distortion (not the arm's) with backlash."""
     from sysid.kincal.residual_models import fit_forest, scores
 
@@ -314,7 +277,7 @@ def residual_forest(poses: SweepPoses, cal: ArmCalibration, seed: int) -> dict:
     return out
 
 
-def report(cal: ArmCalibration, poses: SweepPoses, session: str, mc: dict | None) -> dict:
+def report(cal: ArmCalibration, poses: StillPoses, session: str, mc: dict | None) -> dict:
     """The --json object of an arm calibration (and the body of the calibration file)."""
     out = {
         "format": FORMAT, "session": session, "n_poses": cal.n_poses,

@@ -1,6 +1,6 @@
-"""Driving an arm-calibration sweep over any actuators and frame source (the simulator's, or
-real servos and a camera): each pose's goal goes out, the sweep waits until the encoders
-reach it, lets the servos settle, keeps a few frames, then moves on. The recorded session
+"""Driving an arm-calibration pose sweep over any actuators and frame source (the simulator's,
+or real servos and a camera): each pose's goal goes out, the pose sweep waits until the
+encoders reach it, lets the servos settle, keeps a few frames, then moves on. The recorded session
 (video + motors.csv) is what `stabilize-calibrate --arm` reads (stabilizer.arm.calibration).
 """
 
@@ -16,10 +16,10 @@ from stabilizer.dynamixel.control_table import RAD_PER_TICK
 from stabilizer.interfaces import Actuators, Frame, JointGoal
 
 SWEEP_PAN_HALF_RAD = 0.6
-"""The sweep turns the pan +/-0.6 rad about the start pose: the end-effector stays in the
+"""The pose sweep turns the pan +/-0.6 rad about the start pose: the end-effector stays in the
 overhead camera's view (docs/design.md) and the pan offset separates from the tag offsets."""
 SWEEP_EXT_MARGIN_RAD = 0.05
-"""Keep the sweep this far from the DoF-3 hard stops."""
+"""Keep the pose sweep this far from the DoF-3 hard stops."""
 SETTLE_S = 0.5
 """Hold after the encoders reach a goal before frames count: the servos overshoot and creep
 for ~0.3 s more (stabilizer.arm.calibration then keeps frames with at most one tick of motion
@@ -33,7 +33,7 @@ MOVE_TIMEOUT_S = 3.0
 
 @dataclass(frozen=True)
 class SweepDriver:
-    """The poses (pan rad, DoF-3 motor rad) and the timing of a sweep."""
+    """The poses (pan rad, DoF-3 motor rad) and the timing of a pose sweep."""
 
     poses: np.ndarray
     frame_period_s: float
@@ -41,7 +41,7 @@ class SweepDriver:
     frames_per_pose: int = FRAMES_PER_POSE
 
     def max_duration_s(self) -> float:
-        """Longest the sweep can take (every move timing out)."""
+        """Longest the pose sweep can take (every move timing out)."""
         return len(self.poses) * (MOVE_TIMEOUT_S + self.settle_s
                                   + (self.frames_per_pose + 1) * self.frame_period_s) + 1.0
 
@@ -72,7 +72,7 @@ class SweepDriver:
 
 
 def sweep_poses(n: int, seed: int) -> np.ndarray:
-    """n (pan rad, DoF-3 motor rad) goals of a sweep: a seeded Latin hypercube over the pan
+    """n (pan rad, DoF-3 motor rad) goals of a pose sweep: a seeded Latin hypercube over the pan
     span and the extension travel, in random order (each pose approached from a random
     direction, so backlash shows as scatter, not as a bias)."""
     if n < 1:

@@ -1,5 +1,6 @@
 """Reader of the NIST UR5 "Degradation Measurement of Robot Arm Position Accuracy" logs (the
-data of seed 000, docs/reference.md §9) and the seed's features and pose-error labels.
+data of the windowed Transformer error compensation, docs/reference.md §9) and that method's
+features and pose-error labels.
 
 Format: no header; each line a timestamp and 12 bracketed groups of 6 values, e.g.
 `0.008, [0.1, ...], [...], ...` (commas or spaces between values). The 73 columns are named
@@ -9,19 +10,23 @@ I_control (per joint 1..6), Tool_vector_actual, TCP_speed_actual, TCP_force (x, 
 ry, rz). Joint angles are detected as degrees when any |q| exceeds 2 pi (a UR joint spans
 +-2 pi rad) and converted to radians (velocities and accelerations with them).
 
-Seed 000's model input per step is 36 features (per joint: target position, velocity,
-acceleration, torque, current and control current); its label is the 6-D pose error
-X_actual - X_target of the forward kinematics of the actual and target joints.
+The Transformer compensation's model input per step is 36 features (per joint: target
+position, velocity, acceleration, torque, current and control current); its label is the
+6-D pose error X_actual - X_target of the forward kinematics of the actual and target joints.
 """
 
 from __future__ import annotations
 
 import re
 from dataclasses import dataclass, field
+from functools import cache
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+
+from sysid.kincal.chain import fk_frames
+from sysid.kincal.dh import build_chain
+from sysid.kincal.robots import UR5
 
 JOINT_GROUPS = ("q_target", "qd_target", "qdd_target", "I_target", "M_target", "q_actual",
                 "qd_actual", "I_actual", "I_control")
@@ -35,13 +40,9 @@ SEED_FEATURE_GROUPS = ("q_target", "qd_target", "qdd_target", "M_target", "I_tar
 SEED_FEATURES = tuple(f"{g}_{j}" for g in SEED_FEATURE_GROUPS for j in range(1, 7))
 POSE_ERROR = tuple(f"d{a}" for a in CARTESIAN_AXES)
 SEED_WIDTH = 100
-"""Seed 000: a window of 100 time steps (0.8 s at the logs' 125 Hz)."""
+"""The Transformer compensation's window: 100 time steps (0.8 s at the logs' 125 Hz)."""
 ANGLE_GROUPS = ("q_target", "qd_target", "qdd_target", "q_actual", "qd_actual")
 
-UR5_DH = {"d_m": (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823),
-          "a_m": (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0),
-          "alpha_rad": (np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0)}
-"""UR5 (CB series) standard DH, ros-industrial/universal_robot `ur_kin.cpp`."""
 
 _GROUP = re.compile(r"\[([^\[\]]*)\]")
 _SEP = re.compile(r"[,\s]+")
@@ -134,26 +135,27 @@ def format_line(values) -> str:
     return f"{float(v[0])!r}, {groups}"
 
 
+@cache
+def _ur5_chain():
+    """kincal's UR5 chain (ur_kin.cpp's standard DH) in ur_kin's own base frame (not ROS
+    base_link's, which kincal's table turns by pi about z), no tool."""
+    return build_chain(UR5, base=False, tool=False).with_base0(np.eye(4))
+
+
 def ur5_fk(q_rad: np.ndarray) -> np.ndarray:
-    """(N, 6) joint angles -> (N, 4, 4) base-to-tool transforms (UR5_DH)."""
-    q = np.atleast_2d(np.asarray(q_rad, float))
-    T = np.broadcast_to(np.eye(4), (len(q), 4, 4)).copy()
-    for i in range(6):
-        ct, st = np.cos(q[:, i]), np.sin(q[:, i])
-        ca, sa = np.cos(UR5_DH["alpha_rad"][i]), np.sin(UR5_DH["alpha_rad"][i])
-        a, d = UR5_DH["a_m"][i], UR5_DH["d_m"][i]
-        A = np.zeros((len(q), 4, 4))
-        A[:, 0] = np.column_stack([ct, -st * ca, st * sa, a * ct])
-        A[:, 1] = np.column_stack([st, ct * ca, -ct * sa, a * st])
-        A[:, 2, 1:] = (sa, ca, d)
-        A[:, 3, 3] = 1.0
-        T = T @ A
+    """(N, 6) joint angles -> (N, 4, 4) base-to-tool transforms in metres (kincal's UR5
+    table, ros-industrial/universal_robot `ur_kin.cpp`)."""
+    chain = _ur5_chain()
+    T = fk_frames(chain, chain.nominal, np.atleast_2d(np.asarray(q_rad, float)))
+    T[:, :3, 3] *= 1e-3
     return T
 
 
 def pose_error(q_actual_rad: np.ndarray, q_target_rad: np.ndarray) -> np.ndarray:
-    """Seed 000's label X_actual - X_target: (N, 6) position (m) and rotation-vector (rad)
-    difference R_actual R_target^T of the forward kinematics."""
+    """The Transformer compensation's label X_actual - X_target: (N, 6) position (m) and
+    rotation-vector (rad) difference R_actual R_target^T of the forward kinematics."""
+    from scipy.spatial.transform import Rotation
+
     Ta, Tt = ur5_fk(q_actual_rad), ur5_fk(q_target_rad)
     dp = Ta[:, :3, 3] - Tt[:, :3, 3]
     dr = Rotation.from_matrix(Ta[:, :3, :3] @ np.transpose(Tt[:, :3, :3], (0, 2, 1))).as_rotvec()
@@ -161,6 +163,7 @@ def pose_error(q_actual_rad: np.ndarray, q_target_rad: np.ndarray) -> np.ndarray
 
 
 def seed_dataset(log: NistLog) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 36) seed features and (N, 6) pose-error labels of one log."""
+    """(N, 36) features and (N, 6) pose-error labels of one log (the Transformer
+    compensation's data set)."""
     feats = np.column_stack([log.columns[c] for c in SEED_FEATURES])
     return feats, pose_error(log.group("q_actual"), log.group("q_target"))

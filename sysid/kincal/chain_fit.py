@@ -1,6 +1,7 @@
-"""Kinematic calibration from measured tool positions (and, where measured, orientations): rigid
-registration, identifiability by a pivoted QR of the scaled Jacobian, Levenberg-Marquardt (seed
-002 §4.2), covariance, outlier rejection, optional ridge priors (on every parameter, or on the
+"""Kinematic calibration of a chain from measured tool positions (and, where measured,
+orientations): rigid registration, the chain's residual rows for the generic fit
+(`sysid.kincal.fit`: identifiability by a pivoted QR of the scaled Jacobian, Levenberg-Marquardt,
+covariance), outlier rejection, optional ridge priors (on every parameter, or on the
 joint-angle harmonics alone) and gravity-deflection terms.
 
 Scaling: 1 mrad counts as 1 mm (docs/reference.md §9), so the scaled Jacobian is in mm per
@@ -9,19 +10,12 @@ mm or mm per mrad and its condition number compares like with like.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.linalg import qr
-from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
-from scipy.stats import chi2
 
-from clikit import FailedCheck
 from sysid.kincal.chain import (
     Chain,
-    RobotTable,
-    build_chain,
     fk,
     fk_frames,
     gravity_torques,
@@ -29,25 +23,23 @@ from sysid.kincal.chain import (
     rotation_jacobian,
 )
 from sysid.kincal.data import DataError, PoseSet
-
-RANK_TOL = 1e-7
-"""|R_kk| / |R_00| of the pivoted QR below which a parameter is unidentifiable (exact
-redundancies such as d1 with the base z come out near 1e-13; genuine ones above 1e-4)."""
-
-COND_LIMIT = 1000.0
-"""Largest condition number of the scaled identifiable Jacobian accepted without a prior:
-with 1 mm ~ 1 mrad, a larger one lets the unmodelled residual (tenths of mm) move parameter
-combinations by millimetres."""
+from sysid.kincal.dh import RobotTable, build_chain
+from sysid.kincal.fit import (
+    COND_LIMIT,
+    RANK_TOL,
+    FitReport,
+    Identified,
+    Problem,
+    Solution,
+    covariance,
+    identify,
+    report_fields,
+    solve,
+)
 
 OUTLIER_FALSE_RATE = 0.01
 """Expected number of good poses rejected per data set under Gaussian residuals (the 3-D
 threshold is the chi(3) quantile at 1 - rate / N: Bonferroni)."""
-
-STRONG_CORRELATION = 0.95
-
-
-class CalibrationFailed(FailedCheck):
-    """A fit that failed its own checks (ill-conditioned, not converged): no model."""
 
 
 @dataclass(frozen=True)
@@ -75,17 +67,12 @@ class FitOptions:
 
 
 @dataclass(frozen=True)
-class Calibration:
-    """A calibrated chain: parameters, covariance, identifiability and the fit's report."""
+class Calibration(FitReport):
+    """A calibrated chain: the fit's report (parameters, covariance, identifiability) with the
+    robot, the chain and the residual statistics."""
 
     table: RobotTable
     chain: Chain
-    params: np.ndarray
-    cov: np.ndarray
-    identifiable: tuple[str, ...]
-    unidentifiable: tuple[str, ...]
-    condition_number: float
-    converged: bool
     residual_cov_mm2: np.ndarray
     """Covariance of the unmodelled residual per pose (3x3, mm^2, degrees-of-freedom corrected,
     rejected poses included)."""
@@ -102,32 +89,9 @@ class Calibration:
         """Residual degrees of freedom of the fit: 3 n_train minus the identified parameters."""
         return max(3 * self.n_train - len(self.identifiable), 1)
 
-    @property
-    def std(self) -> np.ndarray:
-        """Standard deviation of every parameter (0 for the fixed ones)."""
-        return np.sqrt(np.clip(np.diag(self.cov), 0.0, None))
-
     def predict(self, q: np.ndarray) -> np.ndarray:
         """Predicted tool positions (N,3) in the measurement frame."""
         return fk(self.chain, self.params, q)
-
-    def correlations(self, threshold: float = STRONG_CORRELATION):
-        """Pairs of identified parameters with |r| > threshold: (name_i, name_j, r)."""
-        return strong_correlations(self.cov, self.chain.names, self.identifiable, threshold)
-
-
-def strong_correlations(cov: np.ndarray, names, identified, threshold: float = STRONG_CORRELATION
-                        ) -> list[tuple[str, str, float]]:
-    """Pairs of identified parameters whose correlation r = C_ij / sqrt(C_ii C_jj) has
-    |r| > threshold: (name_i, name_j, r)."""
-    names = list(names)
-    idx = [names.index(n) for n in identified]
-    sub = cov[np.ix_(idx, idx)]
-    d = np.sqrt(np.diag(sub))
-    r = sub / np.outer(d, d)
-    return [(names[idx[i]], names[idx[j]], float(r[i, j]))
-            for i in range(len(idx)) for j in range(i + 1, len(idx))
-            if abs(r[i, j]) > threshold]
 
 
 def kabsch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
@@ -158,19 +122,11 @@ def tool_alignment(chain: Chain, params: np.ndarray, q: np.ndarray, rot: np.ndar
     return u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
 
 
-def identifiability(js: np.ndarray, rank_tol: float = RANK_TOL):
-    """Pivoted QR of the scaled Jacobian: (identifiable column indices in pivot order,
-    unidentifiable indices, condition number of the identifiable columns)."""
-    _, r, piv = qr(js, mode="economic", pivoting=True)
-    diag = np.abs(np.diag(r))
-    rank = int(np.sum(diag > rank_tol * diag[0]))
-    keep = np.sort(piv[:rank])
-    sv = np.linalg.svd(js[:, keep], compute_uv=False)
-    return keep, np.sort(piv[rank:]), float(sv[0] / sv[-1])
-
-
 def rotation_residual_rad(r_pred: np.ndarray, r_meas: np.ndarray) -> np.ndarray:
     """World-frame rotation vector (N,3) rad taking the measured frames to the predicted ones."""
+    from scipy.spatial.transform import Rotation
+
+    # omega = log(R_pred R_meas^T)
     return Rotation.from_matrix(np.einsum("nij,nkj->nik", r_pred, r_meas)).as_rotvec()
 
 
@@ -222,44 +178,142 @@ def prior_sigmas(chain: Chain, keep: np.ndarray, options: FitOptions) -> np.ndar
     return None if np.all(np.isinf(sigma)) else sigma
 
 
-def _solve(chain, rows: _Rows, keep, scale, z0, prior, sigma_mm, sigma_mrad):
-    """LM over the scaled deviations z of the kept parameters: position rows divided by
-    sigma_mm, orientation rows by sigma_mrad / weight, prior rows (prior_sigmas) when given."""
-    nominal = chain.nominal
-    with_prior = None if prior is None else np.flatnonzero(np.isfinite(prior))
+def chain_problem(chain: Chain, rows: _Rows, sigma_mm: float = 1.0, sigma_mrad: float = 1.0
+                  ) -> Problem:
+    """The generic fit's problem of a chain and its rows: position rows divided by sigma_mm,
+    orientation rows by sigma_mrad / weight, the parameters scaled 1 mm ~ 1 mrad."""
     tau = gravity_torques(chain, rows.q)  # nominal geometry's moments: fixed during the fit
+    scale = chain.unit_scale()
     w_rot = rows.weight / sigma_mrad
 
-    def unpack(z):
-        p = nominal.copy()
-        p[keep] += z * scale[keep]
-        return p
-
-    def fun(z):
-        rp, rw = _residuals(chain, unpack(z), rows, tau)
+    def residual(p):
+        # r = [(x(p) - x_meas) / sigma_mm ; w log(R(p) R_meas^T) / sigma_mrad]
+        rp, rw = _residuals(chain, p, rows, tau)
         parts = [rp.ravel() / sigma_mm]
         if rw is not None:
             parts.append(rw.ravel() * w_rot)
-        if prior is not None:
-            parts.append(z[with_prior] / prior[with_prior])
         return np.concatenate(parts)
 
-    def jac(z):
-        jp, jw = _scaled_jacobian(chain, unpack(z), rows, keep, scale, tau)
+    def jacobian(p, cols):
+        # d r / d z = [J_x S / sigma_mm ; w J_omega S / sigma_mrad]
+        jp, jw = _scaled_jacobian(chain, p, rows, cols, scale, tau)
         parts = [jp / sigma_mm]
         if jw is not None:
             parts.append(jw * w_rot)  # d rotvec ~ d omega for the small residuals here
-        if prior is not None:
-            parts.append(np.eye(len(keep))[with_prior] / prior[with_prior, None])
         return np.vstack(parts)
 
-    res = least_squares(fun, z0, jac=jac, method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    return res, unpack(res.x)
+    return Problem(residual, jacobian, chain.nominal, scale, tuple(chain.names))
 
 
 def _rms(r: np.ndarray) -> float:
     """Root mean square of every component."""
     return float(np.sqrt(np.mean(r ** 2)))
+
+
+def _prepared(table: RobotTable, poses: PoseSet, options: FitOptions,
+              base0: np.ndarray | None) -> tuple[Chain, _Rows, np.ndarray | None]:
+    """The registered chain, its rows (orientations turned by the probe alignment) and that
+    alignment; DataError for missing orientations or unknown fixed parameters."""
+    oriented = options.orientation_weight is not None
+    if oriented and poses.rot is None:
+        raise DataError(f"{poses.source}: no measured orientations for the orientation rows")
+    if base0 is None:
+        chain = registered_chain(table, poses, options.gravity, options.harmonics, oriented)
+    else:
+        chain = build_chain(table, gravity=options.gravity, harmonics=options.harmonics,
+                            tool_rotation=oriented).with_base0(base0)
+    unknown = [n for n in options.fixed if n not in chain.names]
+    if unknown:
+        raise DataError(f"no parameter(s) {', '.join(unknown)} in this model")
+    if not oriented:
+        return chain, _Rows(poses.q, poses.xyz_mm), None
+    alignment = tool_alignment(chain, chain.nominal, poses.q, poses.rot)
+    return chain, _Rows(poses.q, poses.xyz_mm, poses.rot @ alignment.T,
+                        options.orientation_weight), alignment
+
+
+def _identified(chain: Chain, data: _Rows, options: FitOptions) -> Identified:
+    """The identifiable free parameters (the unweighted rows' scaled Jacobian at the nominal
+    chain); DataError for too few poses, CalibrationFailed for an ill-conditioned problem
+    without a prior (with a harmonics-only prior: the rest must be well posed alone)."""
+    n_par = len(chain.params)
+    free = np.array([i for i, n in enumerate(chain.names) if n not in options.fixed])
+    jp, jw = _scaled_jacobian(chain, chain.nominal, data, np.arange(n_par), chain.unit_scale())
+    js = jp if jw is None else np.vstack([jp, jw])
+    found = identify(js[:, free], free, n_par, options.rank_tol)
+    keep = found.keep
+    rows_per_pose = 3 if jw is None else 6
+    n = len(data.q)
+    if rows_per_pose * n < len(keep) + 3 or n < 3:
+        raise DataError(f"{n} poses are too few for {len(keep)} identifiable "
+                        f"parameters (need at least "
+                        f"{max(3, int(np.ceil((len(keep) + 3) / rows_per_pose)))})")
+    if options.prior_sigma is not None:
+        return found
+    unregularised = found
+    if options.harmonic_prior_sigma is not None:
+        rest = keep[~np.isin(keep, chain.harmonic_params)]
+        sv = np.linalg.svd(js[:, rest], compute_uv=False)
+        unregularised = replace(found, condition_number=float(sv[0] / sv[-1]))
+    unregularised.check_conditioning(
+        options.cond_limit, "the poses do not excite the model (give --prior SIGMA)")
+    return found
+
+
+@dataclass
+class _Rounds:
+    """The state of the outlier rounds: rows in the fit, rejected rows, the last solution and
+    its residuals, the residual RMS of each kind of row."""
+
+    rows: np.ndarray
+    z: np.ndarray
+    outliers: list[int] = field(default_factory=list)
+    threshold: float = float("inf")
+    sigma: float = 1.0
+    sigma_rot: float = 1.0
+    solution: Solution | None = None
+    resid: np.ndarray | None = None
+    resid_rot: np.ndarray | None = None
+
+
+def _fit_rounds(chain: Chain, data: _Rows, keep: np.ndarray, prior: np.ndarray | None,
+                options: FitOptions) -> _Rounds:
+    """LM on the rows, refitted without the outliers until none is left (at most
+    max_outlier_rounds); the prior and the orientation rows' weight are relative to the
+    residual RMS: a second pass refits with the RMS of the first."""
+    state = _Rounds(np.arange(len(data.q)), np.zeros(len(keep)))
+    rounds = options.max_outlier_rounds if options.reject_outliers else 0
+    passes = 2 if prior is not None or data.rot is not None else 1
+    for _ in range(rounds + 1):
+        for _ in range(passes):
+            rows = data.take(state.rows)
+            state.solution = solve(chain_problem(chain, rows, state.sigma, state.sigma_rot),
+                                   keep, state.z, prior)
+            state.z = state.solution.z
+            state.resid, state.resid_rot = _residuals(chain, state.solution.params, rows)
+            state.sigma = _rms(state.resid)
+            if state.resid_rot is not None:
+                state.sigma_rot = _rms(state.resid_rot)
+        if not options.reject_outliers or not _reject(state):
+            break
+    return state
+
+
+def _reject(state: _Rounds) -> bool:
+    """Drop the rows whose residual exceeds the robust chi(3) threshold; whether any was."""
+    from scipy.stats import chi2
+
+    # sigma_robust = 1.4826 MAD;  threshold = sigma_robust sqrt(chi2_3^-1(1 - rate / N))
+    resid = state.resid
+    robust = 1.4826 * float(np.median(np.abs(resid - np.median(resid, axis=0))))
+    state.threshold = robust * float(np.sqrt(chi2.ppf(1.0 - OUTLIER_FALSE_RATE
+                                                      / len(state.rows), 3)))
+    bad = np.linalg.norm(resid, axis=1) > state.threshold
+    if not bad.any():
+        return False
+    state.outliers.extend(int(i) for i in state.rows[bad])
+    state.rows = state.rows[~bad]
+    return True
 
 
 def calibrate(table: RobotTable, poses: PoseSet, options: FitOptions = FitOptions(),
@@ -271,98 +325,29 @@ def calibrate(table: RobotTable, poses: PoseSet, options: FitOptions = FitOption
     Raises CalibrationFailed when the identifiable Jacobian is ill-conditioned and no prior is
     given, or when LM does not converge; DataError when there are too few poses.
     """
-    oriented = options.orientation_weight is not None
-    if oriented and poses.rot is None:
-        raise DataError(f"{poses.source}: no measured orientations for the orientation rows")
-    if base0 is None:
-        chain = registered_chain(table, poses, options.gravity, options.harmonics, oriented)
-    else:
-        chain = build_chain(table, gravity=options.gravity, harmonics=options.harmonics,
-                            tool_rotation=oriented).with_base0(base0)
-    n_par = len(chain.params)
-    unknown = [n for n in options.fixed if n not in chain.names]
-    if unknown:
-        raise DataError(f"no parameter(s) {', '.join(unknown)} in this model")
-    alignment = None
-    data = _Rows(poses.q, poses.xyz_mm)
-    if oriented:
-        alignment = tool_alignment(chain, chain.nominal, poses.q, poses.rot)
-        data = _Rows(poses.q, poses.xyz_mm, poses.rot @ alignment.T, options.orientation_weight)
-    free = np.array([i for i, n in enumerate(chain.names) if n not in options.fixed])
-    scale = chain.unit_scale()
-    jp, jw = _scaled_jacobian(chain, chain.nominal, data, np.arange(n_par), scale)
-    js = jp if jw is None else np.vstack([jp, jw])
-    keep, drop, cond = identifiability(js[:, free], options.rank_tol)
-    keep = free[keep]
-    drop = np.sort(np.setdiff1d(np.arange(n_par), keep))
-    rows_per_pose = 3 if jw is None else 6
-    if rows_per_pose * len(poses) < len(keep) + 3 or len(poses) < 3:
-        raise DataError(f"{len(poses)} poses are too few for {len(keep)} identifiable "
-                        f"parameters (need at least "
-                        f"{max(3, int(np.ceil((len(keep) + 3) / rows_per_pose)))})")
-    unregularised = cond
-    if options.prior_sigma is None and options.harmonic_prior_sigma is not None:
-        # the harmonics' prior regularises their directions: the rest must be well posed alone
-        rest = keep[~np.isin(keep, chain.harmonic_params)]
-        sv = np.linalg.svd(js[:, rest], compute_uv=False)
-        unregularised = float(sv[0] / sv[-1])
-    if options.prior_sigma is None and unregularised > options.cond_limit:
-        cond = unregularised
-        raise CalibrationFailed(
-            f"ill-conditioned: condition number {cond:.0f} of the scaled Jacobian exceeds "
-            f"{options.cond_limit:.0f}; the poses do not excite the model (give --prior SIGMA)")
-    rows = np.arange(len(poses))
-    z = np.zeros(len(keep))
-    sigma, sigma_rot = 1.0, 1.0
-    outliers: list[int] = []
-    threshold = float("inf")
-    rounds = options.max_outlier_rounds if options.reject_outliers else 0
-    # the prior and the orientation rows' weight are relative to the residual RMS: a second
-    # pass refits with the RMS of the first
+    chain, data, alignment = _prepared(table, poses, options, base0)
+    found = _identified(chain, data, options)
+    keep = found.keep
     prior = prior_sigmas(chain, keep, options)
-    passes = 2 if prior is not None or oriented else 1
-    for _ in range(rounds + 1):
-        for _ in range(passes):
-            res, params = _solve(chain, data.take(rows), keep, scale, z, prior,
-                                 sigma, sigma_rot)
-            z = res.x
-            resid, resid_rot = _residuals(chain, params, data.take(rows))
-            sigma = _rms(resid)
-            if resid_rot is not None:
-                sigma_rot = _rms(resid_rot)
-        if not options.reject_outliers:
-            break
-        robust = 1.4826 * float(np.median(np.abs(resid - np.median(resid, axis=0))))
-        threshold = robust * float(np.sqrt(chi2.ppf(1.0 - OUTLIER_FALSE_RATE / len(rows), 3)))
-        bad = np.linalg.norm(resid, axis=1) > threshold
-        if not bad.any():
-            break
-        outliers.extend(int(i) for i in rows[bad])
-        rows = rows[~bad]
-    if not res.success:
-        raise CalibrationFailed(f"Levenberg-Marquardt did not converge: {res.message}")
-    jp, jw = _scaled_jacobian(chain, params, data.take(rows), keep, scale)
-    n_res = resid.size + (0 if resid_rot is None else resid_rot.size)
-    # each kind of row carries its share of the fitted parameters' degrees of freedom
-    s2 = float(np.sum(resid ** 2) / max(resid.size * (1 - len(keep) / n_res), 1))
-    info = jp.T @ jp / s2
+    state = _fit_rounds(chain, data, keep, prior, options)
+    state.solution.require_converged()
+    params = state.solution.params
+    jp, jw = _scaled_jacobian(chain, params, data.take(state.rows), keep, chain.unit_scale())
+    blocks = [(jp, state.resid, 1.0)]
     if jw is not None:
-        s2_rot = float(np.sum(resid_rot ** 2) / max(resid_rot.size * (1 - len(keep) / n_res), 1))
-        info = info + jw.T @ jw * data.weight ** 2 / s2_rot
-    if prior is not None:
-        info = info + np.diag(1.0 / prior ** 2)
-    cov_z = np.linalg.inv(info)
-    cov = np.zeros((n_par, n_par))
-    cov[np.ix_(keep, keep)] = cov_z * np.outer(scale[keep], scale[keep])
-    n_rows = len(rows)
+        blocks.append((jw, state.resid_rot, data.weight))
+    cov = covariance(blocks, keep, chain.unit_scale(), prior)
     # the unmodelled error's covariance counts the rejected poses too: they leave the parameter
     # estimate, not the error statistics a prediction of a new pose must carry
+    # C_res = E^T E / (N - K / 3)
     resid_all = fk(chain, params, poses.q) - poses.xyz_mm
     resid_cov = resid_all.T @ resid_all / max(len(poses) - len(keep) / 3.0, 1.0)
-    names = chain.names
-    return Calibration(table, chain, params, cov, tuple(names[i] for i in keep),
-                       tuple(names[i] for i in drop), cond, bool(res.success), resid_cov,
-                       n_rows, tuple(sorted(outliers)), threshold, options, alignment)
+    return Calibration(**report_fields(chain.names, found, params, cov,
+                                       state.solution.converged),
+                       table=table, chain=chain, residual_cov_mm2=resid_cov,
+                       n_train=len(state.rows), outliers=tuple(sorted(state.outliers)),
+                       outlier_threshold_mm=state.threshold, options=options,
+                       tool_alignment=alignment)
 
 
 def errors_mm(predicted: np.ndarray, measured: np.ndarray) -> dict:

@@ -1,13 +1,13 @@
-"""``kincal``: kinematic calibration of a robot arm from measured tool positions (seeds 002 and
-001, docs/reference.md §9): ``fit``, ``mc``, ``compensate``, ``report``."""
+"""``kincal``: kinematic calibration of a robot arm from measured tool positions (MDH
+calibration with error propagation and Monte Carlo uncertainty; configuration-to-error forests
+with feedforward compensation; docs/reference.md §9): ``fit``, ``mc``, ``compensate``,
+``report``."""
 
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
-from dataclasses import replace
 
 import click
 import numpy as np
@@ -25,9 +25,9 @@ from clikit import (
     seed_option,
     write_atomic,
 )
-from sysid.kincal import model_file, propagate
-from sysid.kincal.chain import compile_chain, fk
-from sysid.kincal.chain_fit import FitOptions, calibrate, errors_mm, registered_chain
+from sysid.kincal import model_file, propagate, uncertainty
+from sysid.kincal.chain import fk
+from sysid.kincal.chain_fit import registered_chain
 from sysid.kincal.compensate import compensate
 from sysid.kincal.data import (
     DataError,
@@ -39,17 +39,15 @@ from sysid.kincal.data import (
     load_ipa,
     split,
 )
+from sysid.kincal.fit_pipeline import (
+    MODELS,
+    FitRequest,
+    calibrated,
+    fit_report,
+    kept_train_q,
+    predictions,
+)
 from sysid.kincal.robots import load_robot
-from sysid.kincal.select import cv_folds, select_options
-from sysid.kincal.smooth import backfit
-
-MODELS = {"geometric": FitOptions(), "geometric+gravity": FitOptions(gravity=True),
-          "geometric+harmonics": FitOptions(harmonics=2),
-          "geometric+gravity+harmonics": FitOptions(gravity=True, harmonics=2)}
-"""--model choices: the error-model terms on top of the geometry."""
-TRAIN_Q_KEPT = 50
-"""Training joint vectors kept in cal.json for the default Monte Carlo and the report's
-sensitivity (seed 002 calibrates and propagates over 50 poses)."""
 
 
 def _load(paths, fmt: str, n_joints: int) -> PoseSet:
@@ -94,7 +92,8 @@ def _dump(obj) -> str:
 
 @click.group(context_settings=CONTEXT_SETTINGS, epilog=epilog("kincal"))
 def cli():
-    """Kinematic calibration from measured tool positions (seeds 002 and 001)."""
+    """Kinematic calibration from measured tool positions: fit, Monte Carlo uncertainty,
+    compensation, report."""
 
 
 def _train_test(poses, test_files, split_spec, fmt, table, seed, warnings):
@@ -129,7 +128,8 @@ def _train_test(poses, test_files, split_spec, fmt, table, seed, warnings):
 @click.option("--residual",
               type=click.Choice(["none", "forest", "gp", "forest-cv", "smooth+forest"]),
               default="none", show_default=True,
-              help="Random forest on the calibration residual (hybrid, seed 001's forest); "
+              help="Random forest on the calibration residual (hybrid: the configuration-to-"
+                   "error forest); "
                    "gp: a Gaussian process on the joints' sin/cos (up to 2,000 training "
                    "poses); forest-cv: forest, extra trees, boosted trees or (up to 2,000 "
                    "poses) the Gaussian process by cross-validation inside the training set; "
@@ -162,12 +162,6 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
         raise BadInput("give --split or --test, not both")
     if harmonics is not None and model == "auto":
         raise BadInput("--harmonics fixes the model: give it with --model, not --model auto")
-
-    def chosen_options(o: FitOptions) -> FitOptions:
-        extra = {} if harmonics is None else {"harmonics": harmonics}
-        return replace(o, prior_sigma=prior_sigma, harmonic_prior_sigma=harmonic_prior,
-                       orientation_weight=orientation_weight, **extra)
-
     table = load_robot(robot)
     warnings = []  # printed once the fit has succeeded: a failure stays one line
     poses = _load(data, fmt, table.n_joints)
@@ -180,90 +174,25 @@ def fit(data, fmt, robot, model, residual, split_spec, test_files, prior_sigma, 
                            f"process is offered up to {GP_MAX_TRAIN} (use forest)")
     # cross-validation folds inside the training set follow the split (never leak), else
     # grouped by commanded point (equal to random folds when no point repeats)
-    fold_kind = split_spec.partition(":")[0] if split_spec else "grouped"
+    request = FitRequest(model, residual, prior_sigma, harmonics, harmonic_prior,
+                          orientation_weight, seed,
+                          split_spec.partition(":")[0] if split_spec else "grouped")
     t0 = time.perf_counter()
-    chosen = {}
-    if model == "auto":
-        best, scored = select_options(table, train_set, [chosen_options(o)
-                                                         for o in MODELS.values()],
-                                      fold_kind, seed=seed)
-        model = next(name for name, o in MODELS.items() if chosen_options(o) == best)
-        chosen["model_cv_mm"] = {name: s for name, (_, s) in zip(MODELS, scored)}
-    options = chosen_options(MODELS[model])
-    smooth = None
-    if residual == "smooth+forest":
-        cal, smooth = backfit(table, train_set, options)
-    else:
-        cal = calibrate(table, train_set, options)
+    out, request, chosen = calibrated(table, train_set, request)
     scored = test_set if test_set is not None else train_set
-    nominal_chain = registered_chain(table, train_set)
-    pred_nom = fk(nominal_chain, nominal_chain.nominal, scored.q)
-    pred_cal = cal.predict(scored.q)
-    keep = np.setdiff1d(np.arange(len(train_set)), cal.outliers)
-    res_data = None
-    pred_comp = None
-    if residual != "none":
-        from sysid.kincal import residual_models as fm  # scikit-learn when needed
-        res = train_set.xyz_mm[keep] - cal.predict(train_set.q[keep])
-        if smooth is not None:
-            res = res - smooth.predict(train_set.q[keep])
-        revolute = tuple(bool(lk.joint == "R") for lk in table.links if lk.joint in "RP")
-        spec = fm.SEED001_SPEC
-        if residual == "gp":
-            spec = fm.ForestSpec("gp", revolute=revolute)
-        if residual == "forest-cv":
-            kept = train_set.take(keep)
-            spec, scores = fm.cv_forest(kept.q, res, cv_folds(kept, fold_kind, seed=seed), seed,
-                                        candidates=fm.residual_candidates(len(keep), revolute))
-            chosen["forest_cv_mm"] = {f"{s.kind}:{s.max_features:g}": v
-                                      for s, v in scores.items()}
-        res_data = model_file.ResidualData(train_set.q[keep], res, seed, smooth, spec.kind,
-                                           spec.max_features, spec.revolute)
-    out = model_file.CalFile(cal, res_data)
-    if res_data is not None:
-        pred_comp = out.predict(scored.q)
-    elapsed = time.perf_counter() - t0
-    std = cal.std
-    report = {
-        "robot": table.name, "model": model, "residual": residual,
-        "n_train": cal.n_train, "n_test": 0 if test_set is None else len(test_set),
-        "scored_on": "train" if test_set is None else "test",
-        "nominal": errors_mm(pred_nom, scored.xyz_mm),
-        "calibrated": errors_mm(pred_cal, scored.xyz_mm),
-        "parameters": [{"name": n, "value": float(v), "nominal": float(v0), "std": float(s),
-                        "unit": p.unit}
-                       for n, v, v0, s, p in zip(cal.chain.names, cal.params, cal.chain.nominal,
-                                                 std, cal.chain.params)],
-        "identifiable": list(cal.identifiable), "unidentifiable": list(cal.unidentifiable),
-        "condition_number": cal.condition_number, "converged": cal.converged,
-        "correlations": [{"a": a, "b": b, "r": r} for a, b, r in cal.correlations()],
-        "outliers": {"count": len(cal.outliers), "rows": list(cal.outliers),
-                     "threshold_mm": cal.outlier_threshold_mm
-                     if math.isfinite(cal.outlier_threshold_mm) else None},
-        "prior_sigma": prior_sigma, "harmonics": options.harmonics,
-        "harmonic_prior_sigma": harmonic_prior, "orientation_weight": orientation_weight,
-        "seconds": elapsed, **chosen,
-        "per_pose_mm": {"nominal": np.linalg.norm(pred_nom - scored.xyz_mm, axis=1).tolist(),
-                        "calibrated": np.linalg.norm(pred_cal - scored.xyz_mm, axis=1).tolist()},
-    }
-    if pred_comp is not None:
-        report["compensated"] = errors_mm(pred_comp, scored.xyz_mm)
-        report["per_pose_mm"]["compensated"] = np.linalg.norm(pred_comp - scored.xyz_mm,
-                                                              axis=1).tolist()
-    out.report = report
-    rng = np.random.default_rng(seed)
-    kept = train_set.q if len(train_set) <= TRAIN_Q_KEPT else train_set.q[
-        np.sort(rng.choice(len(train_set), TRAIN_Q_KEPT, replace=False))]
-    out.train_q = kept
-    out.coverage_radius2 = propagate.conformal_radius2(cal, train_set.q, train_set.xyz_mm)
+    preds = predictions(table, train_set, scored, out)
+    out.report = fit_report(out.cal, request, chosen, test_set, scored, preds,
+                             time.perf_counter() - t0)
+    out.train_q = kept_train_q(train_set.q, seed)
+    out.coverage_radius2 = propagate.conformal_radius2(out.cal, train_set.q, train_set.xyz_mm)
     if save_path is not None:
         write_atomic(save_path, model_file.dumps(out))
     for message in warnings:
         _warn(message)
     if as_json:
-        click.echo(_dump({k: v for k, v in report.items() if k != "per_pose_mm"}))
+        click.echo(_dump({k: v for k, v in out.report.items() if k != "per_pose_mm"}))
     else:
-        click.echo(_human_fit(report))
+        click.echo(_human_fit(out.report))
     return 0
 
 
@@ -288,42 +217,46 @@ def _human_fit(r: dict) -> str:
 @click.argument("cal_file", type=click.Path(dir_okay=False))
 @click.option("--poses", "poses_file", type=click.Path(dir_okay=False), default=None,
               help="Poses to propagate to (ipa or CSV); measured ones are checked for coverage.")
-@click.option("--draws", type=POSITIVE_INT, default=propagate.MC_DRAWS, show_default=True,
+@click.option("--draws", type=POSITIVE_INT, default=uncertainty.MC_DRAWS, show_default=True,
               help="Monte Carlo parameter draws.")
 @seed_option()
 @json_option
 def mc(cal_file, poses_file, draws, seed, as_json):
-    """Monte Carlo and linearised uncertainty of the calibrated tool position (seed 002)."""
+    """Monte Carlo and linearised uncertainty of the calibrated tool position (the MDH
+    study's propagation)."""
     if draws < 2:
         raise BadInput("--draws must be at least 2")
     f = model_file.load(cal_file)
-    cal = f.cal
     measured = None
     if poses_file is not None:
         fmt = _auto_format(poses_file)
-        poses = _load([poses_file], fmt, cal.table.n_joints)
-        _checked(poses, cal.table, "--poses")
+        poses = _load([poses_file], fmt, f.cal.table.n_joints)
+        _checked(poses, f.cal.table, "--poses")
         q, measured = poses.q, poses.xyz_mm
     elif f.train_q is not None:
         q = f.train_q
     else:
         raise BadInput(f"{cal_file}: holds no poses; give --poses FILE")
+    out = _mc_report(f, q, measured, draws, seed)
+    click.echo(_dump(out) if as_json else _human_mc(out))
+    return 0
+
+
+def _mc_report(f: model_file.CalFile, q: np.ndarray, measured: np.ndarray | None, draws: int,
+               seed: int) -> dict:
+    """The Monte Carlo's report in the robot base frame: per-axis u, U, k, the linearised u,
+    the residual's, the first pose's Table 3, the sensitivity and, for measured poses, the
+    coverage."""
+    cal = f.cal
     frame = propagate.robot_frame(cal)
     mean, cov_mc, interval = propagate.monte_carlo(cal, q, draws, seed, frame)
     cov_lin = propagate.linearised_cov(cal, q, frame)
+    # C_res in the robot frame: R^T C_res R
     res_cov = frame[:3, :3].T @ cal.residual_cov_mm2 @ frame[:3, :3]
-    u_mc = np.sqrt(np.diagonal(cov_mc, axis1=1, axis2=2))
-    u_lin = np.sqrt(np.diagonal(cov_lin, axis1=1, axis2=2))
-    k = (interval[:, :, 1] - interval[:, :, 0]) / (2 * np.where(u_mc > 0, u_mc, np.inf))
-    u_res = np.sqrt(np.diag(res_cov))
-    rms = lambda a: np.sqrt(np.mean(a ** 2, axis=0))  # noqa: E731
+    summary = uncertainty.summarise(cov_mc, interval, cov_lin, res_cov)
     out = {
-        "n_poses": len(q), "draws": draws, "seed": seed,
-        "u_mm": rms(u_mc).tolist(), "U_mm": (k.mean(axis=0) * rms(u_mc)).tolist(),
-        "k": k.mean(axis=0).tolist(), "u_linearised_mm": rms(u_lin).tolist(),
-        "u_residual_mm": u_res.tolist(),
-        "u_total_mm": np.sqrt(rms(u_mc) ** 2 + u_res ** 2).tolist(),
-        "table3": propagate.table3(mean[0], u_mc[0], interval[0]),
+        "n_poses": len(q), "draws": draws, "seed": seed, **summary.as_dict("mm"),
+        "table3": propagate.table3(mean[0], summary.u_per_point[0], interval[0]),
         "sensitivity": propagate.sensitivity(cal, q),
     }
     out["ranking"] = propagate.ranking_per_axis(out["sensitivity"])
@@ -333,27 +266,28 @@ def mc(cal_file, poses_file, draws, seed, as_json):
         out["coverage"] = propagate.coverage(cov_mc, res_cov, propagate.to_frame(frame, pred),
                                              propagate.to_frame(frame, measured), dof=cal.dof,
                                              radius2=f.coverage_radius2)
-    if as_json:
-        click.echo(_dump(out))
-        return 0
-    click.echo(f"{len(q)} poses, {draws} draws (seed {seed}); robot base frame, per axis "
-               "x / y / z (RMS over poses):")
-    click.echo("u Monte Carlo  " + " / ".join(f"{v:.4f}" for v in out["u_mm"]) + " mm")
-    click.echo("u linearised   " + " / ".join(f"{v:.4f}" for v in out["u_linearised_mm"])
-               + " mm")
-    click.echo("U = k u        " + " / ".join(f"{v:.4f}" for v in out["U_mm"]) + " mm, k "
-               + " / ".join(f"{v:.3f}" for v in out["k"]))
-    click.echo("u residual     " + " / ".join(f"{v:.4f}" for v in u_res) + " mm")
-    click.echo("Table 3 (seed 002 layout), first pose:")
-    click.echo(propagate.format_table3(out["table3"]))
-    click.echo("Sensitivity by parameter group (ranked):")
-    click.echo(propagate.format_sensitivity(out["sensitivity"]))
+    return out
+
+
+def _human_mc(out: dict) -> str:
+    """The Monte Carlo's report as text."""
+    lines = [f"{out['n_poses']} poses, {out['draws']} draws (seed {out['seed']}); robot base "
+             "frame, per axis x / y / z (RMS over poses):",
+             "u Monte Carlo  " + " / ".join(f"{v:.4f}" for v in out["u_mm"]) + " mm",
+             "u linearised   " + " / ".join(f"{v:.4f}" for v in out["u_linearised_mm"]) + " mm",
+             "U = k u        " + " / ".join(f"{v:.4f}" for v in out["U_mm"]) + " mm, k "
+             + " / ".join(f"{v:.3f}" for v in out["k"]),
+             "u residual     " + " / ".join(f"{v:.4f}" for v in out["u_residual_mm"]) + " mm",
+             "Table 3 (the MDH study's layout), first pose:",
+             propagate.format_table3(out["table3"]),
+             "Sensitivity by parameter group (ranked):",
+             propagate.format_sensitivity(out["sensitivity"])]
     if "coverage" in out:
         c = out["coverage"]
-        click.echo(f"coverage at 95 %: {100 * c['with_residual']['ellipsoid']:.1f} % with the "
-                   f"residual variance, {100 * c['parameters']['ellipsoid']:.1f} % with the "
-                   "parameter covariance alone")
-    return 0
+        lines.append(f"coverage at 95 %: {100 * c['with_residual']['ellipsoid']:.1f} % with "
+                     f"the residual variance, {100 * c['parameters']['ellipsoid']:.1f} % with "
+                     "the parameter covariance alone")
+    return "\n".join(lines)
 
 
 @cli.command(name="compensate", epilog=epilog("kincal"))
@@ -380,6 +314,8 @@ def compensate_cmd(cal_file, targets, output, frame, force, as_json):
         base = cal.chain.base0
         goal = goal @ base[:3, :3].T + base[:3, 3]
     residual = f.residual_function()
+    from sysid.kincal.compiled_chain import compile_chain
+
     fast = compile_chain(cal.chain, cal.params)
     t0 = time.perf_counter()
     result = compensate(fast, poses.q, goal, residual)

@@ -1,6 +1,7 @@
 """Feedforward compensation: joint targets such that the calibrated model plus the learned
-error lands on the commanded point (seed 001 §5's feedforward correction, done by Jacobian
-iteration on the calibrated chain instead of subtracting the predicted error)."""
+error lands on the commanded point (the configuration-to-error forest study's §5 feedforward
+correction, done by Jacobian iteration on the calibrated chain instead of subtracting the
+predicted error)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sysid.kincal.chain import FastChain
+from sysid.kincal.compiled_chain import FastChain
 
 DAMPING_MM2 = 1e-6
 """Damped least squares: lambda^2 added to J J^T (mm^2), negligible against J J^T of an arm

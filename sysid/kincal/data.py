@@ -14,7 +14,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from clikit import BadInput, read_columns
 
@@ -145,6 +144,8 @@ def load_ipa(path: str | Path) -> PoseSet:
                                             "measurement_std_z"), True)
     rot = None
     if "measurement_rx" in header:
+        from scipy.spatial.transform import Rotation
+
         angles = _columns(path, header, rows, ("measurement_rx", "measurement_ry",
                                                "measurement_rz"), True)
         rot = Rotation.from_euler(IPA_EULER, angles, degrees=True).as_matrix()
@@ -175,6 +176,8 @@ def load_ipa_handeye(path: str | Path) -> HandEyeSet:
     probe = _columns(path, header, rows, ("measurement_x", "measurement_y", "measurement_z",
                                           "measurement_rx", "measurement_ry", "measurement_rz"),
                      True)
+    from scipy.spatial.transform import Rotation
+
     n = len(rows)
     f, p = np.tile(np.eye(4), (n, 1, 1)), np.tile(np.eye(4), (n, 1, 1))
     f[:, :3, :3] = Rotation.from_quat(flange[:, 3:]).as_matrix()

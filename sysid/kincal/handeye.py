@@ -1,10 +1,11 @@
 """Robot-world / hand-eye registration from paired frames: the measurement (tracker) frame's
 pose X in the robot base frame's place and the probe's pose Y on the flange, such that
 ``probe_i = X . flange_i . Y`` for every pose (the AX = YB problem, Zhuang, Roth and Sudhakar
-1994, IEEE Trans. Robotics and Automation 10(4)). It is the registration seed 001 §4.1 does in
-its measurement software before any sample is taken ("the precise registration of the
-measurement coordinate system and the robot base coordinate system"), and the one the ipa data
-set ships a separate measurement for (calibration_handeye.csv, docs/reference.md §9).
+1994, IEEE Trans. Robotics and Automation 10(4)). It is the registration the
+configuration-to-error forest study (§4.1) does in its measurement software before any sample
+is taken ("the precise registration of the measurement coordinate system and the robot base
+coordinate system"), and the one the ipa data set ships a separate measurement for
+(calibration_handeye.csv, docs/reference.md §9).
 
 Closed-form start (rotation axes of relative motions, then linear translations), then
 Levenberg-Marquardt on positions (mm) and rotations (mrad, 1 mrad ~ 1 mm as in calibrate.py).

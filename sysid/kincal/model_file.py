@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from clikit import InputFileError
-from sysid.kincal.chain import build_chain
 from sysid.kincal.chain_fit import Calibration, FitOptions
+from sysid.kincal.dh import build_chain
 from sysid.kincal.robots import RobotFileError, table_from_dict, table_to_dict
 from sysid.kincal.smooth import SmoothField
 
@@ -194,12 +194,15 @@ def load(path: str | Path) -> CalFile:
         if chain.names != d["names"]:
             raise InputFileError(path, "parameter names do not match the robot table")
         thr = d["outlier_threshold_mm"]
-        cal = Calibration(table, chain, np.array(d["params"], float), np.array(d["cov"], float),
-                          tuple(d["identifiable"]), tuple(d["unidentifiable"]),
-                          float(d["condition_number"]), bool(d["converged"]),
-                          np.array(d["residual_cov_mm2"], float), int(d["n_train"]),
-                          tuple(d["outliers"]), float("inf") if thr is None else float(thr),
-                          options, None if alignment is None else np.array(alignment, float))
+        cal = Calibration(
+            names=tuple(chain.names), params=np.array(d["params"], float),
+            cov=np.array(d["cov"], float), identifiable=tuple(d["identifiable"]),
+            unidentifiable=tuple(d["unidentifiable"]),
+            condition_number=float(d["condition_number"]), converged=bool(d["converged"]),
+            table=table, chain=chain, residual_cov_mm2=np.array(d["residual_cov_mm2"], float),
+            n_train=int(d["n_train"]), outliers=tuple(d["outliers"]),
+            outlier_threshold_mm=float("inf") if thr is None else float(thr), options=options,
+            tool_alignment=None if alignment is None else np.array(alignment, float))
         r = d.get("residual")
         sm = None if r is None else r.get("smooth")
         smooth = None if sm is None else SmoothField(np.array(sm["coef"], float),

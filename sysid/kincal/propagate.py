@@ -1,28 +1,25 @@
-"""Error propagation of a calibration (seed 002 §3.2 and §4.3): per-group sensitivity ranking,
-the combined standard uncertainty u and the expanded U per axis by Monte Carlo and by
-linearisation (J Sigma J^T), seed 002's Table-3 layout, and the coverage of held-out
-measured poses with the unmodelled residual variance included."""
+"""Error propagation of a chain calibration, after "calibration error propagation in the
+kinematic chain of a six-DOF robotic manipulator's end-effector pose" (the MDH calibration
+study with an AT960 laser tracker, docs/reference.md §9, its §3.2 and §4.3): per-group
+sensitivity ranking, the combined standard uncertainty u and the expanded U per axis by Monte
+Carlo and by linearisation (J Sigma J^T, `sysid.kincal.uncertainty`), the study's Table-3
+layout, and the coverage of held-out measured poses with the unmodelled residual variance
+included."""
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import chi2, norm
-from scipy.stats import f as f_dist
-from scipy.stats import t as t_dist
 
+import sysid.kincal.uncertainty as uncertainty
 from sysid.kincal.chain import GROUPS, base_frame, fk, gravity_torques, jacobians
 from sysid.kincal.chain_fit import Calibration
+from sysid.kincal.uncertainty import LEVEL, MC_DRAWS
 
-MC_DRAWS = 10_000
-"""Seed 002 §4.2: 10,000 Monte Carlo parameter sets."""
-LEVEL = 0.95
 AXES = ("x", "y", "z")
-_CHUNK_ROWS = 100_000
-"""Poses x draws evaluated per batch (bounds the memory of the Monte Carlo)."""
 
 
 def robot_frame(cal: Calibration) -> np.ndarray:
-    """The calibrated robot base frame in the measurement frame (4x4): seed 002 reports the
+    """The calibrated robot base frame in the measurement frame (4x4): the MDH study reports the
     end-effector position in the robot base frame (the table's reference frame: its nominal
     turn about the first axis, e.g. a UR's ROS base_link, undone)."""
     c, s = np.cos(cal.table.base_rz_rad), np.sin(cal.table.base_rz_rad)
@@ -42,14 +39,9 @@ def linearised_cov(cal: Calibration, q: np.ndarray, frame: np.ndarray | None = N
     (in frame's axes when given)."""
     _, jp, _ = jacobians(cal.chain, cal.params, q, joints=False)
     if frame is not None:
+        # J' = R^T J: the Jacobian in the frame's axes
         jp = np.einsum("ji,njp->nip", frame[:3, :3], jp)
-    return np.einsum("nip,pq,njq->nij", jp, cal.cov, jp)
-
-
-def _factor(cov: np.ndarray) -> np.ndarray:
-    """A matrix L with L L^T = cov for a positive semi-definite covariance (zero rows kept)."""
-    w, v = np.linalg.eigh(cov)
-    return v * np.sqrt(np.clip(w, 0.0, None))
+    return uncertainty.linearised(jp, cal.cov)
 
 
 def monte_carlo(cal: Calibration, q: np.ndarray, draws: int = MC_DRAWS, seed: int = 0,
@@ -58,35 +50,26 @@ def monte_carlo(cal: Calibration, q: np.ndarray, draws: int = MC_DRAWS, seed: in
     the central LEVEL interval (N,3,2) of the tool position, by nonlinear forward kinematics
     (in frame's coordinates when given, else the measurement frame's)."""
     q = np.atleast_2d(q)
-    n, n_par = len(q), len(cal.params)
-    rng = np.random.default_rng(seed)
-    samples = cal.params + rng.standard_normal((draws, n_par)) @ _factor(cal.cov).T
-    per = max(1, _CHUNK_ROWS // max(draws, 1))
-    mean = np.empty((n, 3))
-    cov = np.empty((n, 3, 3))
-    interval = np.empty((n, 3, 2))
-    lo, hi = 50 * (1 - LEVEL), 50 * (1 + LEVEL)
     tau_all = gravity_torques(cal.chain, q)
-    for start in range(0, n, per):
-        qs = q[start:start + per]
-        m = len(qs)
-        tau = None if tau_all is None else np.tile(tau_all[start:start + m], (draws, 1))
-        x = fk(cal.chain, np.repeat(samples, m, axis=0), np.tile(qs, (draws, 1)), tau)
-        x = x.reshape(draws, m, 3)
-        if frame is not None:
-            x = to_frame(frame, x)
-        mean[start:start + m] = x.mean(axis=0)
-        d = x - x.mean(axis=0)
-        cov[start:start + m] = np.einsum("dni,dnj->nij", d, d) / (draws - 1)
-        interval[start:start + m] = np.moveaxis(np.percentile(x, [lo, hi], axis=0), 0, -1)
-    return mean, cov, interval
+
+    def forward(samples, points):
+        # x_dn = fk(p_d, q_n) for every draw d and pose n of the batch
+        qs = q[points]
+        m, n_draws = len(qs), len(samples)
+        tau = None if tau_all is None else np.tile(tau_all[points], (n_draws, 1))
+        x = fk(cal.chain, np.repeat(samples, m, axis=0), np.tile(qs, (n_draws, 1)), tau)
+        x = x.reshape(n_draws, m, 3)
+        return x if frame is None else to_frame(frame, x)
+
+    return uncertainty.monte_carlo(forward, cal.params, cal.cov, len(q), draws, seed, LEVEL)
 
 
 def table3(mean_mm: np.ndarray, u_mm: np.ndarray, interval_mm: np.ndarray) -> list[dict]:
-    """Seed 002 Table 3 for one pose: mean, interval, u, U = k u, relative U / |mean| (%), with
-    k the half-width of the Monte Carlo interval over u."""
+    """The MDH study's Table 3 for one pose: mean, interval, u, U = k u, relative U / |mean|
+    (%), with k the half-width of the Monte Carlo interval over u."""
     rows = []
     for i, axis in enumerate(AXES):
+        # k = (x_hi - x_lo) / (2 u),  U = k u
         k = float((interval_mm[i, 1] - interval_mm[i, 0]) / (2 * u_mm[i])) if u_mm[i] > 0 else 0.0
         big_u = k * float(u_mm[i])
         rel = 100 * big_u / abs(mean_mm[i]) if mean_mm[i] != 0 else float("nan")
@@ -97,7 +80,7 @@ def table3(mean_mm: np.ndarray, u_mm: np.ndarray, interval_mm: np.ndarray) -> li
 
 
 def format_table3(rows: list[dict]) -> str:
-    """Seed 002 Table 3 as text."""
+    """The MDH study's Table 3 as text."""
     out = ["Axis | Mean Position (mm) | Uncertainty Interval (mm) | Standard Uncertainty (mm) | "
            "Expanded Uncertainty (mm) | Relative Uncertainty (%)"]
     for r in rows:
@@ -117,7 +100,13 @@ def coverage(cov_param: np.ndarray, residual_cov: np.ndarray, predicted: np.ndar
     normal. With radius2 (conformal_radius2 of the training poses) the ellipsoid with the
     residual has that squared Mahalanobis radius instead ('ellipsoid_gaussian' keeps the
     Gaussian one)."""
+    from scipy.stats import chi2, norm
+    from scipy.stats import f as f_dist
+    from scipy.stats import t as t_dist
+
     e = np.asarray(measured) - np.asarray(predicted)
+    # Gaussian: d^2 <= chi2_3(level), |z| <= Phi^-1((1 + level) / 2); variance estimated with
+    # dof degrees of freedom: d^2 <= 3 F_{3,dof}(level), |z| <= t_dof((1 + level) / 2)
     if dof is None:
         r2, half = chi2.ppf(level, 3), norm.ppf(0.5 + level / 2)
     else:
@@ -125,6 +114,7 @@ def coverage(cov_param: np.ndarray, residual_cov: np.ndarray, predicted: np.ndar
     out = {}
     for label, extra in (("parameters", 0.0), ("with_residual", residual_cov)):
         total = cov_param + extra
+        # d^2 = e^T C^-1 e,  z_i = |e_i| / sqrt(C_ii)
         d2 = np.einsum("ni,nij,nj->n", e, np.linalg.pinv(total), e)
         z = np.abs(e) / np.sqrt(np.clip(np.diagonal(total, axis1=1, axis2=2), 1e-300, None))
         out[label] = {"ellipsoid": float(np.mean(d2 <= r2)),
@@ -147,10 +137,12 @@ def loo_mahalanobis2(cal: Calibration, q: np.ndarray, measured_mm: np.ndarray) -
     sub = cal.cov[np.ix_(keep, keep)]
     e = np.asarray(measured_mm) - cal.predict(q)
     rows = np.setdiff1d(np.arange(len(q)), cal.outliers)
+    # s^2 = |e|^2 / (3 N - K) over the fitted poses
     s2 = float(np.sum(e[rows] ** 2) / max(e[rows].size - len(keep), 1))
     jsj = np.einsum("nip,pq,njq->nij", j, sub, j)
     hat = jsj / s2  # cov = s2 (J^T J + prior)^-1, so J cov J^T / s2 is the hat block
     hat[list(cal.outliers)] = 0.0
+    # e_(i) = (I - H_ii)^-1 e_i;  d_i^2 = e_(i)^T (J_i Sigma J_i^T + C_res)^-1 e_(i)
     e_loo = np.linalg.solve(np.eye(3) - hat, e[..., None])[..., 0]
     return np.einsum("ni,nij,nj->n", e_loo, np.linalg.inv(jsj + cal.residual_cov_mm2), e_loo)
 
@@ -162,6 +154,7 @@ def conformal_radius2(cal: Calibration, q: np.ndarray, measured_mm: np.ndarray,
     Tibshirani 2021, Annals of Statistics 49(1): the ceil((n+1) level)-th smallest of n):
     free of the Gaussian assumption the tracker residuals (heavy-tailed, systematic) break."""
     d2 = np.sort(loo_mahalanobis2(cal, q, measured_mm))
+    # r^2 = d^2_(k), k = ceil((n + 1) level)
     k = int(np.ceil((len(d2) + 1) * level))
     return float(d2[min(k, len(d2)) - 1])
 
@@ -180,6 +173,7 @@ def sensitivity(cal: Calibration, q: np.ndarray) -> list[dict]:
         if not len(idx):
             continue
         j = jp[:, :, idx]
+        # impact = rms_n(J_g dp_g);  u_g^2 = mean_n diag(J_g Sigma_gg J_g^T);  raw = rms(J_g S_g)
         impact = np.sqrt(np.mean((j @ dp[idx]) ** 2, axis=0))
         var = np.einsum("nip,pq,niq->ni", j, cal.cov[np.ix_(idx, idx)], j)
         raw = np.sqrt(np.mean((j * scale[idx]) ** 2, axis=(0, 2)))

@@ -1,8 +1,10 @@
-"""Configuration -> Cartesian error models (seed 001): a random forest from the joint angles to
-the 3-D error, on the nominal error (GCE-Forest, seed 001 §4) or on the residual after
-calibration (the hybrid), the seed's Table-2 report beside its MLP 6-150-75-3, a flat array
-form of the forest fast enough for one target per control cycle, and a Gaussian process on the
-joint angles' sines and cosines for the residual of small training sets.
+"""Configuration -> Cartesian error models: the configuration-to-error forest of "Data-Driven
+Method for Robotic Trajectory Error Prediction and Compensation Based on Digital Twin"
+(Machines 2025, 13(9), 771; KUKA KR4 R600; "the forest study" below), a random forest from the
+joint angles to the 3-D error, on the nominal error (GCE-Forest, its §4) or on the residual
+after calibration (the hybrid); its Table-2 report beside its MLP 6-150-75-3; a flat array
+form of the forest fast enough for one target per control cycle; and a Gaussian process on
+the joint angles' sines and cosines for the residual of small training sets.
 """
 
 from __future__ import annotations
@@ -20,21 +22,21 @@ from sklearn.neural_network import MLPRegressor
 from sklearn.preprocessing import StandardScaler
 
 N_TREES = 100
-"""Seed 001 §4.2: GCE-Forest of 100 decision trees."""
+"""The forest study §4.2: GCE-Forest of 100 decision trees."""
 MLP_LAYERS = (150, 75)
-"""Seed 001 §4.2: GCEM-Net, 6-150-75-3, ReLU, Adam on the MSE."""
-SEED001_TEST_SHARE = 0.2
-"""Seed 001 §4.3.2: 80/20 split with a fixed random seed."""
+"""The forest study §4.2: GCEM-Net, 6-150-75-3, ReLU, Adam on the MSE."""
+FOREST_TEST_SHARE = 0.2
+"""The forest study §4.3.2: 80/20 split with a fixed random seed."""
 
 
 @dataclass(frozen=True)
 class ForestSpec:
-    """Which residual model: 'rf' (bootstrap, best split: seed 001), 'et' (extremely randomised
-    trees, Geurts, Ernst and Wehenkel 2006, Machine Learning 63: random split points, a
-    smoother average for smooth error fields), 'gb' (gradient-boosted trees per axis,
-    Friedman 2001, Annals of Statistics 29(5): each tree fits what the others leave, so an
-    additive joint-by-joint error is built up term by term where an average of deep trees
-    blurs it) or 'gp' (GaussianProcessField); max_features: the share of features tried per
+    """Which residual model: 'rf' (bootstrap, best split: the forest study's), 'et'
+    (extremely randomised trees, Geurts, Ernst and Wehenkel 2006, Machine Learning 63: random
+    split points, a smoother average for smooth error fields), 'gb' (gradient-boosted trees
+    per axis, Friedman 2001, Annals of Statistics 29(5): each tree fits what the others leave,
+    so an additive joint-by-joint error is built up term by term where an average of deep
+    trees blurs it) or 'gp' (GaussianProcessField); max_features: the share of features tried per
     split (rf and et); revolute: which joints are angles (the GP's sin/cos features; None:
     all)."""
 
@@ -182,11 +184,12 @@ def _sqdist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.maximum(d, 0.0)
 
 
-SEED001_SPEC = ForestSpec()
+FOREST_SPEC = ForestSpec()
+"""The forest study's residual model: a random forest of N_TREES trees, every joint per split."""
 GP_SPEC = ForestSpec("gp")
 FOREST_CANDIDATES = (ForestSpec("rf", 0.5), ForestSpec("et", 1.0), ForestSpec("gb", 1.0))
 """The tree variants the cross-validation inside a training set chooses from (one per family:
-seed 001's forest with half the joints per split, which beat all six on the grid's folds,
+the study's forest with half the joints per split, which beat all six on the grid's folds,
 extra trees, boosting; a longer list costs a fit per fold each)."""
 
 
@@ -198,8 +201,8 @@ def residual_candidates(n_train: int, revolute=None) -> tuple[ForestSpec, ...]:
     return FOREST_CANDIDATES + gp
 
 
-def make_forest(seed: int, n_jobs: int = 1, spec: ForestSpec = SEED001_SPEC):
-    """A residual model of the given kind: a forest of N_TREES trees (seed 001 §4.2, other
+def make_forest(seed: int, n_jobs: int = 1, spec: ForestSpec = FOREST_SPEC):
+    """A residual model of the given kind: a forest of N_TREES trees (the forest study §4.2, other
     settings scikit-learn's defaults), boosted trees or the Gaussian process."""
     if spec.kind not in ("rf", "et", "gb", "gp"):
         raise ValueError(f"unknown residual model kind {spec.kind!r} (rf, et, gb or gp)")
@@ -213,7 +216,7 @@ def make_forest(seed: int, n_jobs: int = 1, spec: ForestSpec = SEED001_SPEC):
 
 
 def fit_forest(q: np.ndarray, error_mm: np.ndarray, seed: int, n_jobs: int = 1,
-               spec: ForestSpec = SEED001_SPEC):
+               spec: ForestSpec = FOREST_SPEC):
     """A forest from joint vectors (N,n) to errors (N,3) mm."""
     return make_forest(seed, n_jobs, spec).fit(np.asarray(q), np.asarray(error_mm))
 
@@ -332,9 +335,9 @@ class FlatForest:
 
 R2_CONVENTIONS = ("uniform_average", "variance_weighted", "flattened")
 """How a 3-D R^2 can be averaged: scikit-learn's r2_score default (the mean of the per-axis
-R^2: seed 001 §4.3 computes its metrics with scikit-learn), weighted by each axis's variance,
-or over all components as one variable (a mean offset between the axes then counts as
-explained variance)."""
+R^2: the forest study §4.3 computes its metrics with scikit-learn), weighted by each axis's
+variance, or over all components as one variable (a mean offset between the axes then counts
+as explained variance)."""
 
 
 def r2(y_true: np.ndarray, y_pred: np.ndarray, convention: str = "uniform_average") -> float:
@@ -345,22 +348,23 @@ def r2(y_true: np.ndarray, y_pred: np.ndarray, convention: str = "uniform_averag
 
 
 def scores(y_true: np.ndarray, y_pred: np.ndarray) -> dict:
-    """Seed 001 Table 2 metrics: R^2 (mean over the axes), RMSE and MAE over all components."""
+    """The forest study's Table 2 metrics: R^2 (mean over the axes), RMSE and MAE over all
+    components."""
     return {"r2": r2(y_true, y_pred),
             "rmse_mm": float(np.sqrt(mean_squared_error(y_true, y_pred))),
             "mae_mm": float(mean_absolute_error(y_true, y_pred))}
 
 
-SEED001_TREE_SETTINGS = ((None, 1), (None, 2), (None, 5), (12, 1), (12, 2), (12, 5), (8, 1),
-                         (8, 2), (8, 5))
-"""(max_depth, min_samples_leaf) pairs for the stopping rule seed 001 §4.2.1 names but does
+TREE_SETTINGS = ((None, 1), (None, 2), (None, 5), (12, 1), (12, 2), (12, 5), (8, 1), (8, 2),
+                 (8, 5))
+"""(max_depth, min_samples_leaf) pairs for the stopping rule the forest study §4.2.1 names but does
 not give ("a maximum depth or a minimum number of samples per leaf"); (None, 1), fully grown
 trees, is scikit-learn's default."""
 
 
 class ZScored:
     """A regressor on z-scored inputs and targets, the scalers fitted on the training set
-    (seed 001 §4.3.1), predicting in the targets' units."""
+    (the forest study §4.3.1), predicting in the targets' units."""
 
     def __init__(self, model):
         self.model = model
@@ -376,20 +380,20 @@ class ZScored:
 
 def gce_forest(seed: int, n_jobs: int = 1, max_depth: int | None = None,
                min_samples_leaf: int = 1) -> ZScored:
-    """Seed 001's GCE-Forest: N_TREES trees on z-scored joints and errors."""
+    """The forest study's GCE-Forest: N_TREES trees on z-scored joints and errors."""
     return ZScored(RandomForestRegressor(n_estimators=N_TREES, random_state=seed, n_jobs=n_jobs,
                                          max_depth=max_depth,
                                          min_samples_leaf=min_samples_leaf))
 
 
 def gcem_net(seed: int, max_iter: int = 2000) -> ZScored:
-    """Seed 001's baseline GCEM-Net: MLP 6-150-75-3, ReLU, Adam on the MSE, z-scored."""
+    """The forest study's baseline GCEM-Net: MLP 6-150-75-3, ReLU, Adam on the MSE, z-scored."""
     return ZScored(MLPRegressor(hidden_layer_sizes=MLP_LAYERS, activation="relu", solver="adam",
                                 max_iter=max_iter, random_state=seed))
 
 
 def cv_tree_settings(q: np.ndarray, error_mm: np.ndarray, folds, seed: int, n_jobs: int = 1,
-                     settings=SEED001_TREE_SETTINGS) -> tuple[tuple, dict]:
+                     settings=TREE_SETTINGS) -> tuple[tuple, dict]:
     """The GCE-Forest stopping rule with the highest mean validation R^2 (uniform average) over
     folds inside the training set: ((max_depth, min_samples_leaf), {setting: R^2})."""
     q, error_mm = np.asarray(q), np.asarray(error_mm)
@@ -398,9 +402,9 @@ def cv_tree_settings(q: np.ndarray, error_mm: np.ndarray, folds, seed: int, n_jo
     return max(score, key=score.get), score
 
 
-def seed001_table(q_train, e_train, q_test, e_test, seed: int, n_jobs: int = 1,
-                  mlp_max_iter: int = 2000) -> dict:
-    """Seed 001 Table 2: the MLP 6-150-75-3 and the GCE-Forest, R^2 / RMSE / MAE on the
+def forest_mlp_table(q_train, e_train, q_test, e_test, seed: int, n_jobs: int = 1,
+                     mlp_max_iter: int = 2000) -> dict:
+    """The forest study's Table 2: the MLP 6-150-75-3 and the GCE-Forest, R^2 / RMSE / MAE on the
     training and the test set, inputs and targets z-scored with the training statistics."""
     models = {"MLP": gcem_net(seed, mlp_max_iter), "GCE-Forest": gce_forest(seed, n_jobs)}
     table = {}
@@ -411,8 +415,8 @@ def seed001_table(q_train, e_train, q_test, e_test, seed: int, n_jobs: int = 1,
     return table
 
 
-def format_seed001_table(table: dict) -> str:
-    """The report in seed 001's Table-2 layout."""
+def format_forest_mlp_table(table: dict) -> str:
+    """The report in the forest study's Table-2 layout."""
     lines = ["Model       Dataset        R^2      RMSE (mm)  MAE (mm)"]
     for name, sets in table.items():
         for label, key in (("Training Set", "train"), ("Test Set", "test")):

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from clikit import BadInput
-from sysid.kincal.chain import Link, RobotTable
+from sysid.kincal.dh import Link, RobotTable
 
 _PI2 = math.pi / 2
 
@@ -20,20 +22,34 @@ UR10_PROBE_MM = 109.0
 """T-Mac probe 109.0 mm along the flange z axis (ipa data set, Trafo_TM_F_init.txt)."""
 
 
-def _ur(name: str, d1, a2, a3, d4, d5, d6, tool_mm, source) -> RobotTable:
+@dataclass(frozen=True)
+class URLengths:
+    """The lengths of a UR CB-series arm in ur_kin.cpp's standard DH layout (mm): d1, a2, a3,
+    d4, d5, d6 (the other a and d are zero; the twists are pi/2, 0, 0, pi/2, -pi/2, 0)."""
+
+    d1_mm: float
+    a2_mm: float
+    a3_mm: float
+    d4_mm: float
+    d5_mm: float
+    d6_mm: float
+
+
+def _ur(name: str, lengths: URLengths, tool_mm, source: str) -> RobotTable:
     """A UR CB-series table in the ur_kin.cpp standard DH layout."""
     alphas = (_PI2, 0.0, 0.0, _PI2, -_PI2, 0.0)
-    a = (0.0, a2, a3, 0.0, 0.0, 0.0)
-    d = (d1, 0.0, 0.0, d4, d5, d6)
+    a = (0.0, lengths.a2_mm, lengths.a3_mm, 0.0, 0.0, 0.0)
+    d = (lengths.d1_mm, 0.0, 0.0, lengths.d4_mm, lengths.d5_mm, lengths.d6_mm)
     return RobotTable(name, "std", tuple(Link(a[i], alphas[i], d[i], 0.0) for i in range(6)),
                       tool_mm, source, base_rz_rad=math.pi)
 
 
-UR10 = _ur("ur10", 127.3, -612.0, -572.3, 163.941, 115.7, 92.2, (0.0, 0.0, UR10_PROBE_MM),
+UR10 = _ur("ur10", URLengths(127.3, -612.0, -572.3, 163.941, 115.7, 92.2),
+           (0.0, 0.0, UR10_PROBE_MM),
            "ros-industrial/universal_robot ur_kinematics/src/ur_kin.cpp (UR10_PARAMS), the "
            "table that matches the ipa UR10 (docs/reference.md §9); tool = T-Mac probe; "
            "frame = ROS base_link (ur_kin's base turned by pi about z)")
-UR5 = _ur("ur5", 89.159, -425.0, -392.25, 109.15, 94.65, 82.3, (0.0, 0.0, 0.0),
+UR5 = _ur("ur5", URLengths(89.159, -425.0, -392.25, 109.15, 94.65, 82.3), (0.0, 0.0, 0.0),
           "ros-industrial/universal_robot ur_kinematics/src/ur_kin.cpp (UR5_PARAMS)")
 
 KR4_R600 = RobotTable(
@@ -45,18 +61,32 @@ KR4_R600 = RobotTable(
      Link(0.0, -_PI2, 0.0, 0.0),
      Link(0.0, _PI2, -75.0, 0.0)),
     (0.0, 0.0, 0.0),
-    "seed 001 Table 1 (standard DH of the KUKA KR4 R600; columns alpha, a, d, theta as "
-    "printed; theta3 offset 90 deg)")
+    "the configuration-to-error forest study's Table 1 (standard DH of the KUKA KR4 R600; "
+    "columns alpha, a, d, theta as printed; theta3 offset 90 deg)")
 
-WEARABLE_M = ((0.0, 90.0, -0.08, 0.0, "R"),     # DoF-1 horizontal panning
-              (0.0, 90.0, 0.0, 0.0, "R"),       # DoF-2 vertical pitching
-              (0.0, 0.0, 0.0, 180.0, "P"),      # DoF-3 extension, d3 in [0.33, 0.45] m
-              (0.0, 90.0, 0.045, 0.0, "R"),     # DoF-4 wrist rotation
-              (0.0, 90.0, 0.0, 0.0, "R"),       # DoF-5 wrist pitching
-              (0.135, 0.0, 0.0, 0.0, "F"))      # end-effector
-"""Paper Table 1 (docs/reference.md §1): (a m, alpha deg, d m, theta deg, joint)."""
 
-WEARABLE_EXTENSION_RANGE_MM = (330.0, 450.0)
+class Table1Row(NamedTuple):
+    """One row of the wearable arm's DH table as the paper prints it (m, deg)."""
+
+    a_m: float
+    alpha_deg: float
+    d_m: float
+    theta_deg: float
+    joint: str
+    """R revolute, P prismatic (d is the joint variable), F fixed."""
+
+
+WEARABLE_TABLE1 = (Table1Row(0.0, 90.0, -0.08, 0.0, "R"),     # DoF-1 horizontal panning
+                   Table1Row(0.0, 90.0, 0.0, 0.0, "R"),       # DoF-2 vertical pitching
+                   Table1Row(0.0, 0.0, 0.0, 180.0, "P"),      # DoF-3 extension, d = d3
+                   Table1Row(0.0, 90.0, 0.045, 0.0, "R"),     # DoF-4 wrist rotation
+                   Table1Row(0.0, 90.0, 0.0, 0.0, "R"),       # DoF-5 wrist pitching
+                   Table1Row(0.135, 0.0, 0.0, 0.0, "F"))      # end-effector
+"""The wearable arm's paper, Table 1 (docs/reference.md §1): the one home of its DH table
+(`stabilizer.arm.kinematics` takes its planar constants from here)."""
+
+WEARABLE_D3_RANGE_M = (0.33, 0.45)
+"""Table 1's range of the prismatic DoF-3's d3: 12 cm of travel."""
 WEARABLE_PLANAR_FIXED_DEG = {2: 90.0, 4: 0.0, 5: 90.0}
 """Angles of the joints that do not move in the planar task (arm level, wrist straight,
 docs/reference.md §1): DoF-2 and DoF-5 at 90 deg, DoF-4 at 0."""
@@ -65,7 +95,7 @@ docs/reference.md §1): DoF-2 and DoF-5 at 90 deg, DoF-4 at 0."""
 def _wearable(planar: bool) -> RobotTable:
     """The wearable arm; planar: only pan (rad) and extension d3 (mm) are joints."""
     links = []
-    for i, (a, alpha, d, theta, joint) in enumerate(WEARABLE_M, start=1):
+    for i, (a, alpha, d, theta, joint) in enumerate(WEARABLE_TABLE1, start=1):
         if planar and i in WEARABLE_PLANAR_FIXED_DEG:
             theta, joint = WEARABLE_PLANAR_FIXED_DEG[i], "F"
         links.append(Link(a * 1e3, math.radians(alpha), d * 1e3, math.radians(theta), joint))

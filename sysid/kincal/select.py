@@ -7,9 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from sysid.kincal.chain import RobotTable
-from sysid.kincal.chain_fit import CalibrationFailed, FitOptions, calibrate
+from sysid.kincal.chain_fit import FitOptions, calibrate
 from sysid.kincal.data import DataError, PoseSet
+from sysid.kincal.dh import RobotTable
+from sysid.kincal.fit import CalibrationFailed
 
 N_FOLDS = 3
 

@@ -11,9 +11,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sysid.kincal.chain import RobotTable
 from sysid.kincal.chain_fit import Calibration, FitOptions, calibrate
 from sysid.kincal.data import PoseSet
+from sysid.kincal.dh import RobotTable
 
 ORDERS = 2
 ROUNDS = 4

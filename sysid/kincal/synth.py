@@ -8,8 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sysid.kincal.chain import Chain, RobotTable, build_chain, fk, fk_frames
+from sysid.kincal.chain import Chain, fk, fk_frames
 from sysid.kincal.data import PoseSet, grid_groups
+from sysid.kincal.dh import RobotTable, build_chain
 
 
 @dataclass(frozen=True)
