@@ -28,6 +28,7 @@ from stabilizer.arm.model import (
     NOMINAL_PARAMS,
     PARAM_NAMES,
     ArmModel,
+    end_effector_jacobian,
     end_effector_m,
     tag_offset_jacobian,
     tag_offset_m,
@@ -71,15 +72,18 @@ def test_nominal_model_is_paper_table1_and_eq1():
                                       kin.start_end_effector(base))
 
 
-def test_jacobian_matches_differences():
+def test_jacobians_match_differences():
     p = true_params(as_built(4)) + np.array([0, 0, 0, 0, 0, 0.001, -0.002])
     q = sweep_poses(7, 1)
-    j = tag_offset_jacobian(p, q[:, 0], q[:, 1])
-    for i in range(len(p)):
-        d = np.zeros(len(p))
-        d[i] = 1e-7
-        num = (tag_offset_m(p + d, q[:, 0], q[:, 1]) - tag_offset_m(p - d, q[:, 0], q[:, 1])) / 2e-7
-        np.testing.assert_allclose(j[:, :, i], num, atol=1e-7)
+    ee = lambda params, pan, ext: end_effector_m(params, np.zeros(2), pan, ext)  # noqa: E731
+    for analytic, forward in ((tag_offset_jacobian, tag_offset_m),
+                              (end_effector_jacobian, ee)):
+        j = analytic(p, q[:, 0], q[:, 1])
+        for i in range(len(p)):
+            d = np.zeros(len(p))
+            d[i] = 1e-7
+            num = (forward(p + d, q[:, 0], q[:, 1]) - forward(p - d, q[:, 0], q[:, 1])) / 2e-7
+            np.testing.assert_allclose(j[:, :, i], num, atol=1e-7)
 
 
 def test_ik_lands_the_true_end_effector_and_tags_give_it_back():
