@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from sim.as_built import as_built  # noqa: E402
 from sim.backend import SimConfig  # noqa: E402
-from sim.runs import record_sweep  # noqa: E402
+from sim.runs import record_pose_sweep  # noqa: E402
 from stabilizer.app.arm_calibrate_cli import track_still  # noqa: E402
 from stabilizer.arm.calibration import (  # noqa: E402
     calibrate_arm,
@@ -84,7 +84,7 @@ def sweep(path: Path, build_seed: int, seed: int, n: int):
     """Record a sweep of the as-built arm and return its still poses."""
     cfg = SimConfig(motion="none", seed=seed, camera="render", blur=False,
                     as_built=as_built(build_seed))
-    record_sweep(path, cfg, SweepDriver(sweep_poses(n, seed), 1.0 / cfg.camera_rate_hz),
+    record_pose_sweep(path, cfg, SweepDriver(sweep_poses(n, seed), 1.0 / cfg.camera_rate_hz),
                  force=True)
     session = read_session(path)
     return still_poses(session.motors, track_still(session), session.truth, str(path))

@@ -191,7 +191,7 @@ def test_the_checks_fail_on_a_cycle_and_on_sim_from_the_library(tmp_path):
     assert not rule_violations(all_modules(tmp_path))
     kinematics = tmp_path / "stabilizer" / "arm" / "kinematics.py"
     kinematics.write_text(kinematics.read_text() + "\n\ndef _late():\n"
-                          "    from stabilizer.arm import model  # noqa\n")
+                          "    from stabilizer.arm.model import ArmModel  # noqa\n")
     assert ["stabilizer.arm.kinematics", "stabilizer.arm.model"] in strongly_connected(
         import_graph(all_modules(tmp_path)))
     tracker = tmp_path / "stabilizer" / "vision" / "tracker.py"
