@@ -7,17 +7,20 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from statsmodels.tsa.stattools import acf, adfuller, pacf
 
 from predict.base import Predictor, make_predictor
 from predict.stream import pause_frames
 
 CM = 100.0
 SEPARATOR = 64  # NaN rows between concatenated recordings (longer than any lag or coast)
+INNER_SPLIT = 0.7
+"""Training fraction of choose_method's inner chronological split (one training recording)."""
 
 
 def adf(x: np.ndarray) -> dict:
     """Augmented Dickey-Fuller test (constant, lags by AIC) on the non-missing samples."""
+    from statsmodels.tsa.stattools import adfuller  # heavy: only when a report is made
+
     v = np.asarray(x, float)
     v = v[~np.isnan(v)]
     stat, pvalue, lags, nobs, crit, _ = adfuller(v, autolag="AIC")
@@ -28,6 +31,8 @@ def adf(x: np.ndarray) -> dict:
 
 def acf_pacf(x: np.ndarray, nlags: int) -> dict:
     """ACF (Bartlett 2-SE band) and PACF (+-2/sqrt(N)) of the deviations, lags 0..nlags."""
+    from statsmodels.tsa.stattools import acf, pacf
+
     v = np.asarray(x, float)
     v = v[~np.isnan(v)]
     n = len(v)
@@ -105,7 +110,7 @@ def validate(p: Predictor, t_s: np.ndarray, xy_m: np.ndarray, k: int, start: int
 
 
 def choose_method(xy_m: np.ndarray, rate_hz: float, k: int, candidates: list[str],
-                  inner_split: float = 0.7, recordings: list[np.ndarray] | None = None,
+                  inner_split: float = INNER_SPLIT, recordings: list[np.ndarray] | None = None,
                   **kwargs) -> tuple[str, dict[str, float]]:
     """Pick the method with the lowest validation MAE (x + y, cm) on the training data alone.
 

@@ -1,6 +1,11 @@
 """The one predictor interface every method implements, and the registry that builds them by
 name or from a saved file (`predict --save`). The closed loop (`stabilizer`) uses only its
-streaming part (`StreamingPredictor`)."""
+streaming part (`StreamingPredictor`).
+
+The registry imports a predictor's module only when that predictor is built or loaded: the
+Kalman predictors need statsmodels, filterpy and scipy, the learned ones torch, and a
+command's `--help` or a closed loop with an AR model should not wait for them.
+"""
 
 from __future__ import annotations
 
@@ -9,10 +14,6 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from predict.ar import max_root_modulus
-from predict.gate import GatedPredictor
-from predict.kalman import KalmanPredictor
-from predict.predictors import FORMAT, HoldPredictor, LinearPredictor
-from predict.rls import RLSPredictor
 
 
 @runtime_checkable
@@ -48,8 +49,11 @@ class Predictor(StreamingPredictor, Protocol):
         ...
 
 
-PREDICTORS = ("hold", "ar", "ar-burg", "ar-ols", "ar-diff", "direct",
-              "kalman-cv", "kalman-ca", "ar-rls")
+LINEAR = ("ar", "ar-burg", "ar-ols", "ar-diff", "direct")
+"""The AR-family predictors (predict.predictors.LinearPredictor; KINDS gives each estimator)."""
+KALMAN = ("kalman-cv", "kalman-ca")
+"""Kinematic Kalman predictors (predict.kalman)."""
+PREDICTORS = ("hold", *LINEAR, *KALMAN, "ar-rls")
 LEARNED = ("transformer", "mlp")
 """Learned predictors (predict.learned_predictor; need torch, the `learned` extra)."""
 
@@ -77,18 +81,30 @@ def make_predictor(name: str, gate: bool = False, **kwargs) -> Predictor:
     never gated: it is what the gate falls back to). kwargs (only those that apply are used):
     max_order, order, demean, horizon, adjusted (AR family); horizon (direct, ar-rls)."""
     p = _make(name, **kwargs)
-    return GatedPredictor(p) if gate and name != "hold" else p
+    if not gate or name == "hold":
+        return p
+    from predict.gate import GatedPredictor
+
+    return GatedPredictor(p)
 
 
 def _make(name: str, **kwargs) -> Predictor:
     if name == "hold":
+        from predict.predictors import HoldPredictor
+
         return HoldPredictor()
-    if name in LinearPredictor.KINDS:
+    if name in LINEAR:
+        from predict.predictors import LinearPredictor
+
         keys = ("max_order", "order", "demean", "horizon", "adjusted")
         return LinearPredictor(name, **{k: v for k, v in kwargs.items() if k in keys})
-    if name in ("kalman-cv", "kalman-ca"):
+    if name in KALMAN:
+        from predict.kalman import KalmanPredictor
+
         return KalmanPredictor(name.split("-")[1])
     if name == "ar-rls":
+        from predict.rls import RLSPredictor
+
         keys = ("max_order", "order", "horizon", "demean")
         return RLSPredictor(**{k: v for k, v in kwargs.items() if k in keys})
     if name in LEARNED:
@@ -152,20 +168,32 @@ def load_predictor(d: dict) -> Predictor:
     """Rebuild a fitted predictor from its to_dict() (e.g. a `predict --save` file); ValueError
     naming the field when the file is not a usable predictor (`check_predictor_dict`); a file
     with a "gate" entry comes back wrapped in its online skill gate (`predict.gate`)."""
+    from predict.predictors import FORMAT
+
     if not isinstance(d, dict) or d.get("format") != FORMAT:
         raise ValueError(f"not a predictor file (expected format {FORMAT!r})")
     if isinstance(d.get("gate"), dict):
+        from predict.gate import GatedPredictor
+
         inner = load_predictor({k: v for k, v in d.items() if k != "gate"})
         return GatedPredictor(inner, **d["gate"])
     check_predictor_dict(d)
     name = d.get("name")
     if name == "hold":
+        from predict.predictors import HoldPredictor
+
         return HoldPredictor.from_dict(d)
-    if name in LinearPredictor.KINDS:
+    if name in LINEAR:
+        from predict.predictors import LinearPredictor
+
         return LinearPredictor.from_dict(d)
-    if name in ("kalman-cv", "kalman-ca"):
+    if name in KALMAN:
+        from predict.kalman import KalmanPredictor
+
         return KalmanPredictor.from_dict(d)
     if name == "ar-rls":
+        from predict.rls import RLSPredictor
+
         return RLSPredictor.from_dict(d)
     if name in LEARNED:
         from predict.learned.windows import require_torch

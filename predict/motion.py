@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from predict.paper import PAPER_RATE_HZ, TABLE3, simulate_ar
 
@@ -37,6 +36,9 @@ class Trajectory:
         if not np.all(np.diff(t) > 0):
             raise MotionError(f"{self.source}: times must strictly increase")
         self.t_s, self.xy_m = t, xy
+        # scipy.interpolate imports scipy.optimize: only when a motion is built, not for --help
+        from scipy.interpolate import CubicSpline
+
         self._spline = CubicSpline(t, xy, axis=0, bc_type="natural")
 
     @property

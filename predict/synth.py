@@ -1,12 +1,11 @@
 """Synthetic real-tracker-like recordings for tests and benchmarks: a Kinect-style skeleton
-track of a hand (issue 10 item 3): irregular frame steps (15-40 ms), a share of dropped
-frames, long pauses with no samples after which the hand rests elsewhere, and measurement
-noise, over the paper's Table-3 AR(11) motion (predict.paper) at an absolute offset."""
+track of a hand, with irregular frame steps (15-40 ms), a share of dropped frames, long
+pauses with no samples after which the hand rests elsewhere, and measurement noise, over the
+paper's Table-3 AR(11) motion (predict.paper) at an absolute offset."""
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from predict.paper import PAPER_RATE_HZ, TABLE3, simulate_ar
 
@@ -22,6 +21,8 @@ def kinect_like(seed: int, active_s: float = 120.0, pauses: int = 2) -> tuple[np
                                                                                 np.ndarray]:
     """(t_s, xy_m) of a Kinect-like hand track: active_s seconds of frames with `pauses` pauses
     at random times; returns the frames kept (dropped ones are absent, as a tracker logs)."""
+    from scipy.interpolate import CubicSpline
+
     rng = np.random.default_rng(seed)
     steps = rng.uniform(*KINECT_STEP_S, int(active_s / KINECT_STEP_S[0]) + 1)
     t = np.cumsum(steps)

@@ -218,3 +218,51 @@ def test_unstable_yule_walker_is_reported_not_used(tmp_path, capsys):
         assert d["fallback"][ax] and "unstable" in d["fallback"][ax]
         assert d["estimator"][ax] in ("burg", "ols") and d["stationary"][ax]
     assert "warning: ar x: yw" in err
+
+
+HEAVY = ("scipy.signal", "scipy.optimize", "scipy.stats", "scipy.interpolate", "statsmodels",
+         "filterpy", "torch", "matplotlib", "pandas")
+
+
+def _imported_by(code: str) -> tuple[list[str], list[str]]:
+    """(heavy modules, predictor modules) in sys.modules after running code in a fresh
+    interpreter."""
+    import subprocess
+    import sys
+
+    probe = (f"{code}\nimport json, sys\n"
+             f"print(json.dumps([sorted(m for m in sys.modules if m in {HEAVY!r} or "
+             f"m.split('.')[0] in {HEAVY!r}), "
+             "sorted(m for m in sys.modules if m.startswith('predict.'))]))")
+    r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    heavy, ours = json.loads(r.stdout.strip().splitlines()[-1])
+    return heavy, ours
+
+
+def test_help_imports_no_heavy_module():
+    code = ("from predict.cli import main\n"
+            "import contextlib, io\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    assert main(['--help']) == 0")
+    heavy, ours = _imported_by(code)
+    assert heavy == [], heavy
+    assert not {"predict.kalman", "predict.rls", "predict.learned_predictor",
+                "predict.plots"} & set(ours), ours
+
+
+def test_the_registry_imports_a_predictor_only_when_built():
+    heavy, ours = _imported_by("import predict\nfrom predict import make_predictor, "
+                               "load_predictor, read_predictor, PREDICTORS, GatedPredictor\n"
+                               "make_predictor('ar', gate=True)")
+    assert heavy == [] and "predict.kalman" not in ours, (heavy, ours)
+    heavy, _ = _imported_by("from predict import make_predictor\nmake_predictor('kalman-cv')")
+    assert "filterpy" in heavy and "statsmodels" in heavy
+
+
+def test_the_registry_names_every_linear_kind():
+    from predict.base import LINEAR, PREDICTORS
+    from predict.predictors import LinearPredictor
+
+    assert tuple(LinearPredictor.KINDS) == LINEAR
+    assert set(LINEAR) < set(PREDICTORS)
