@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import click
@@ -18,6 +19,7 @@ import numpy as np
 import clikit
 from clikit import POSITIVE_FLOAT, POSITIVE_INT, BadInput, FailedCheck, FiniteFloat
 from predict.analysis import (
+    INNER_SPLIT,
     acf_pacf,
     adf,
     choose_method,
@@ -36,6 +38,7 @@ from predict.io import (
     resample,
 )
 from predict.learned.windows import EXTRA_HINT
+from predict.paper import PAPER_RATE_HZ, TRAIN_FRACTION
 
 MIN_TRAIN = 20  # samples
 PER_ORDER = 5  # training samples per AR order at least
@@ -219,81 +222,149 @@ def _plot_prediction(job, horizon, name, path) -> None:
                     ho[sl.start - horizon: len(t) - horizon], horizon, name, path)
 
 
-def run(files, marker, horizon, method, max_order, order, rate, validate_files, split,
-        demean, gate, paper, max_gap, adjusted, as_json, plot, acf_plot, save, force,
-        max_rows=MAX_SAMPLES) -> None:
-    """Fit, validate and report; BadInput for unusable input, FailedCheck after the report
-    when a method failed its checks."""
-    save = clikit.check_output(save, force, "--save")
-    plot = clikit.check_output(plot, force, "--plot")
-    acf_plot = clikit.check_output(acf_plot, force, "--acf-plot")
-    if paper:  # the paper's literal convention: deviations from the first sample, no gate
-        demean, gate = False, False
+@dataclass(frozen=True)
+class RunOptions:
+    """One `predict` invocation: the command's options (their defaults and help are the
+    click options below), what to read, fit and write."""
+
+    files: tuple[str, ...]
+    marker: str | None
+    horizon_frames: int
+    method: str
+    max_order: int
+    order: int | None
+    rate_hz: float
+    validate_files: tuple[str, ...]
+    split_fraction: float
+    demean: bool
+    gate: bool
+    paper: bool
+    max_gap_frames: float
+    adjusted: bool
+    as_json: bool
+    plot: Path | None
+    acf_plot: Path | None
+    save: Path | None
+    force: bool
+    max_rows: int
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """The recordings read and cut: training series, validation jobs and their sizes."""
+
+    train_m: list[Motion]
+    val_m: list[Motion]
+    train_recs: list[np.ndarray]
+    jobs: list[tuple[np.ndarray, np.ndarray, int]]
+    train: np.ndarray
+    n_train: int
+    n_val: int
+    usable_order: int
+    gaps: dict
+
+
+def _checked(o: RunOptions) -> tuple[RunOptions, tuple[str, ...]]:
+    """The options with output paths checked before any work and the paper's convention
+    applied, and the methods this installation can run."""
+    o = replace(o, save=clikit.check_output(o.save, o.force, "--save"),
+                plot=clikit.check_output(o.plot, o.force, "--plot"),
+                acf_plot=clikit.check_output(o.acf_plot, o.force, "--acf-plot"))
+    if o.paper:  # the paper's literal convention: deviations from the first sample, no gate
+        o = replace(o, demean=False, gate=False)
     methods = available_predictors()
-    if method in LEARNED and method not in methods:
+    if o.method in LEARNED and o.method not in methods:
         raise BadInput(EXTRA_HINT)
-    if method in ("all", "best") and len(methods) < len(PREDICTORS) + len(LEARNED):
+    if o.method in ("all", "best") and len(methods) < len(PREDICTORS) + len(LEARNED):
         click.echo(f"{PROG}: warning: {', '.join(LEARNED)} skipped: {EXTRA_HINT}", err=True)
+    return o, methods
 
-    train_m = [_load(f, marker, rate, max_gap, max_rows) for f in files]
-    val_m = [_load(f, marker, rate, max_gap, max_rows) for f in validate_files]
+
+def _prepare(o: RunOptions) -> Prepared:
+    """Read, resample and cut the recordings; BadInput when they cannot support a fit."""
+    train_m = [_load(f, o.marker, o.rate_hz, o.max_gap_frames, o.max_rows) for f in o.files]
+    val_m = [_load(f, o.marker, o.rate_hz, o.max_gap_frames, o.max_rows)
+             for f in o.validate_files]
     gsum = _gap_summary(train_m + val_m)
-    train_recs, jobs = _train_and_jobs(train_m, val_m, split)
-    train = concat_recordings(train_recs, rate)
-    n_train, n_val, usable = _check_sizes(train, jobs, horizon, max_order, order)
-    opts = {"max_order": usable, "order": order, "demean": demean, "adjusted": adjusted,
-            "gate": gate}
+    train_recs, jobs = _train_and_jobs(train_m, val_m, o.split_fraction)
+    train = concat_recordings(train_recs, o.rate_hz)
+    n_train, n_val, usable = _check_sizes(train, jobs, o.horizon_frames, o.max_order, o.order)
+    return Prepared(train_m, val_m, train_recs, jobs, train, n_train, n_val, usable, gsum)
 
-    dev = train - train[int(np.argmax(~np.isnan(train).any(axis=1)))]
-    out: dict = {"inputs": [str(f) for f in files], "validate": [str(f) for f in validate_files],
-                 "horizon": horizon, "rate_hz": rate, "n_train": n_train, "n_validation": n_val,
-                 "gaps": gsum,
-                 "adf": {ax: adf(dev[:, j]) for j, ax in enumerate("xy")}}
-    failures = []
-    chosen = None
-    if method in ("all", "best"):
-        chosen, scores = choose_method(train, rate, horizon, list(methods),
-                                       recordings=train_recs, **opts)
-        out["selection"] = (f"leave one of {len(train_recs)} training recordings out"
-                            if len(train_recs) > 1 else "inner chronological split 70/30")
-        out["selection_mae_cm"] = scores
-    names = list(methods) if method == "all" else [chosen if method == "best" else method]
-    entries, fitted = {}, {}
+
+def _fit_entries(names, data: Prepared, o: RunOptions, opts: dict):
+    """Fit and validate each method: (entries by name, (predictor, predictions) by name of
+    those that passed their checks, the failures' messages)."""
+    entries, fitted, failures = {}, {}, []
     for name in names:
         try:
-            entries[name], p, preds = method_entry(name, train, rate, horizon, jobs, opts)
+            entries[name], p, preds = method_entry(name, data.train, o.rate_hz,
+                                                   o.horizon_frames, data.jobs, opts)
             fitted[name] = (p, preds)
         except FailedCheck as e:
             failures.append(str(e))
             entries[name] = {"method": name, "error": str(e)}
-    if method == "all":
+    return entries, fitted, failures
+
+
+def _save(o: RunOptions, data: Prepared, name: str, p, opts: dict) -> dict:
+    """Write the predictor file (fitted on all the data given) and say what it was fitted on."""
+    files = ", ".join(map(str, o.files))
+    if data.val_m:
+        what = f"fitted on all of {files} ({data.n_train} samples)"
+    else:  # validated on the split; the file is fitted on all the data given
+        whole = concat_recordings([m.xy_m for m in data.train_m], o.rate_hz)
+        p = fit_method(name, whole, o.rate_hz, o.horizon_frames, opts)
+        n_all = int((~np.isnan(whole).any(axis=1)).sum())
+        what = (f"fitted on all of {files} ({n_all} samples; the validation above used the "
+                f"first {o.split_fraction:g} of each)")
+    clikit.write_atomic(o.save, json.dumps(clikit.json_ready(p.to_dict()), indent=1))
+    return {"path": str(o.save), "fitted_on": what}
+
+
+def run(o: RunOptions) -> None:
+    """Fit, validate and report; BadInput for unusable input, FailedCheck after the report
+    when a method failed its checks."""
+    o, methods = _checked(o)
+    data = _prepare(o)
+    opts = {"max_order": data.usable_order, "order": o.order, "demean": o.demean,
+            "adjusted": o.adjusted, "gate": o.gate}
+    train = data.train
+    dev = train - train[int(np.argmax(~np.isnan(train).any(axis=1)))]
+    out: dict = {"inputs": [str(f) for f in o.files],
+                 "validate": [str(f) for f in o.validate_files],
+                 "horizon": o.horizon_frames, "rate_hz": o.rate_hz, "n_train": data.n_train,
+                 "n_validation": data.n_val, "gaps": data.gaps,
+                 "adf": {ax: adf(dev[:, j]) for j, ax in enumerate("xy")}}
+    chosen = None
+    if o.method in ("all", "best"):
+        chosen, scores = choose_method(train, o.rate_hz, o.horizon_frames, list(methods),
+                                       recordings=data.train_recs, **opts)
+        n_recs = len(data.train_recs)
+        out["selection"] = (f"leave one of {n_recs} training recordings out" if n_recs > 1
+                            else f"inner chronological split {100 * INNER_SPLIT:.0f}/"
+                                 f"{100 * (1 - INNER_SPLIT):.0f}")
+        out["selection_mae_cm"] = scores
+    names = list(methods) if o.method == "all" else [chosen if o.method == "best" else o.method]
+    entries, fitted, failures = _fit_entries(names, data, o, opts)
+    if o.method == "all":
         out.update({"method": "all", "methods": entries, "chosen": chosen})
     else:
         out.update(entries[names[0]])
-        if method == "best":
+        if o.method == "best":
             out["chosen"] = chosen
-    primary = chosen if method in ("all", "best") else method
-    if plot and primary in fitted:
-        _plot_prediction(fitted[primary][1][0], horizon, primary, plot)
-    if acf_plot:
+    primary = chosen if o.method in ("all", "best") else o.method
+    if o.plot and primary in fitted:
+        _plot_prediction(fitted[primary][1][0], o.horizon_frames, primary, o.plot)
+    if o.acf_plot:
         from predict.plots import plot_acf_pacf
 
-        plot_acf_pacf({ax: acf_pacf(dev[:, j], usable + 10) for j, ax in enumerate("xy")},
-                      acf_plot)
-    if save and primary in fitted:
-        p = fitted[primary][0]
-        if val_m:
-            what = f"fitted on all of {', '.join(map(str, files))} ({n_train} samples)"
-        else:  # validated on the split; the file is fitted on all the data given
-            whole = concat_recordings([m.xy_m for m in train_m], rate)
-            p = fit_method(primary, whole, rate, horizon, opts)
-            n_all = int((~np.isnan(whole).any(axis=1)).sum())
-            what = (f"fitted on all of {', '.join(map(str, files))} ({n_all} samples; the "
-                    f"validation above used the first {split:g} of each)")
-        clikit.write_atomic(save, json.dumps(clikit.json_ready(p.to_dict()), indent=1))
-        out["saved"] = {"path": str(save), "fitted_on": what}
+        plot_acf_pacf({ax: acf_pacf(dev[:, j], data.usable_order + 10)
+                       for j, ax in enumerate("xy")}, o.acf_plot)
+    if o.save and primary in fitted:
+        out["saved"] = _save(o, data, primary, fitted[primary][0], opts)
     out = clikit.json_ready(out)
-    if as_json:
+    if o.as_json:
         click.echo(json.dumps(out))
     elif not (failures and len(entries) == 1):
         click.echo(_human(out))
@@ -304,7 +375,7 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
 @click.command(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG))
 @click.argument("files", nargs=-1, required=True, type=click.Path())
 @click.option("--marker", default=None, help="Marker name in a .trc file (e.g. centelbow).")
-@click.option("--horizon", "-k", type=POSITIVE_INT, default=2, show_default=True,
+@click.option("--horizon", "-k", "horizon_frames", type=POSITIVE_INT, default=2, show_default=True,
               help="Prediction horizon (frames).")
 @click.option("--method", type=click.Choice([*PREDICTORS, *LEARNED, "best", "all"]),
               default="ar", show_default=True,
@@ -313,12 +384,12 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
 @click.option("--max-order", type=POSITIVE_INT, default=20, show_default=True,
               help="Largest AR order for BIC.")
 @click.option("--order", type=POSITIVE_INT, default=None, help="Fix the AR order instead of BIC.")
-@click.option("--rate", type=POSITIVE_FLOAT, default=26.0, show_default=True,
+@click.option("--rate", "rate_hz", type=POSITIVE_FLOAT, default=PAPER_RATE_HZ, show_default=True,
               help="Resample to this rate (Hz).")
 @click.option("--validate", "validate_files", multiple=True, type=click.Path(),
               help="Validation recording(s); otherwise a chronological --split of FILES.")
-@click.option("--split", type=FiniteFloat(0.0, 1.0, min_open=True, max_open=True), default=0.77,
-              show_default=True,
+@click.option("--split", "split_fraction", type=FiniteFloat(0.0, 1.0, min_open=True, max_open=True),
+              default=TRAIN_FRACTION, show_default=True,
               help="Training fraction of each FILE (chronological) without --validate.")
 @click.option("--demean/--no-demean", default=True, show_default=True,
               help="Estimate and remove the mean (per segment; streamed as a running mean); "
@@ -328,7 +399,8 @@ def run(files, marker, horizon, method, max_order, order, rate, validate_files, 
                    "recent k-step skill against hold does not pay (predict.gate).")
 @click.option("--paper", is_flag=True,
               help="The paper's literal convention (Table 3): --no-demean --no-gate.")
-@click.option("--max-gap", type=POSITIVE_FLOAT, default=MAX_GAP_FRAMES, show_default=True,
+@click.option("--max-gap", "max_gap_frames", type=POSITIVE_FLOAT, default=MAX_GAP_FRAMES,
+              show_default=True,
               help="A time step longer than this many frame periods (at --rate) is a dropout "
                    "(missing samples), not jitter to interpolate.")
 @click.option("--adjusted", is_flag=True,
@@ -347,7 +419,7 @@ def cli(**kw):
     pooled for training, each as deviations from its own first sample."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # statsmodels optimiser chatter; our checks decide
-        run(**kw)
+        run(RunOptions(**kw))
 
 
 def main(argv: list[str] | None = None) -> int:
