@@ -32,8 +32,8 @@ IRREGULAR_REL = 0.05  # timestamp spread (max-min of dt, relative to the median)
 MAX_GAP_FRAMES = 2.0
 MAX_SAMPLES = 50_000
 """Default limit on the rows of a recording and on the samples after resampling
-(`--max-rows`): 32 min at 26 Hz, ~1.2 GB peak. The ADF test and the order search grow superlinearly
-(issue 14: 200k samples took 83 s and 6.3 GB in the ADF alone)."""
+(`--max-rows`): 32 min at 26 Hz, ~1.2 GB peak. The time and memory of the ADF test and of
+the order search grow faster than the length (the ADF's lag regression above all)."""
 MAX_ABS_POSITION_M = 100.0
 """Largest |x| or |y| accepted as plane metres (a file in millimetres fails here)."""
 MAX_STEP_S = 1.0

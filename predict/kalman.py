@@ -23,14 +23,18 @@ def kinematic_F(n: int, dt: float) -> np.ndarray:
     F = np.eye(n)
     for i in range(n):
         for j in range(i + 1, n):
+            # F_ij = dt^(j-i) / (j-i)!  (Taylor series of the chain: [[1, dt], [0, 1]] for cv)
             F[i, j] = dt ** (j - i) / np.prod(np.arange(1, j - i + 1))
     return F
 
 
 def steady_state_pole(F: np.ndarray, H: np.ndarray, Q: np.ndarray, R: np.ndarray) -> float:
     """Largest |eigenvalue| of the steady-state filter (I - K H) F (< 1: the filter is stable)."""
+    # P = F P F' - F P H' (H P H' + R)^-1 H P F' + Q  (the prior covariance's fixed point)
     P = solve_discrete_are(F.T, H.T, Q, R)
+    # K = P H' (H P H' + R)^-1
     K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+    # x_{t|t} = (I - K H) F x_{t-1|t-1} + K z_t: stable iff eig((I - K H) F) lie in |z| < 1
     return float(np.abs(np.linalg.eigvals((np.eye(len(F)) - K @ H) @ F)).max())
 
 
@@ -146,7 +150,10 @@ class KalmanPredictor:
         if not self._started or self._gap >= pause_frames(self.rate_hz):
             self._start(s)  # first frame, or a gap too long to trust the coasted state
             return
+        # x_{t|t-1} = F x_{t-1},  P_{t|t-1} = F P F' + Q
         kf.predict()
+        # K = P H' (H P H' + R)^-1,  x_t = x_{t|t-1} + K (z - H x_{t|t-1}),
+        # P_t = (I - K H) P (I - K H)' + K R K'  (filterpy's Joseph form)
         kf.update(np.array([[s[0]], [s[1]]]))
         self._gap = 0
 
@@ -162,6 +169,7 @@ class KalmanPredictor:
             raise RuntimeError(f"{self.name}: predict() before any measurement")
         if k not in self._Fk:
             self._Fk[k] = self._kf.H @ np.linalg.matrix_power(self._kf.F, k)
+        # z_{t+k|t} = H F^k x_{t|t}
         return (self._Fk[k] @ self._kf.x)[:, 0]
 
     def describe(self) -> dict:

@@ -86,6 +86,7 @@ class RLSPredictor(Coasting):
         return float(np.nanmean(e[:, 0])), float(np.nanmean(e[:, 1]))
 
     def _P0(self, ax: str) -> np.ndarray:
+        # P_0 = (X'X / N)^-1 / N_eff, N_eff = 1 / (1 - lambda) samples in the forgetting window
         n_eff = 1.0 / (1.0 - self.lam) if self.lam < 1 else max(self.fits[ax].n, 1)
         return np.linalg.pinv(self.R[ax]) / n_eff
 
@@ -123,11 +124,14 @@ class RLSPredictor(Coasting):
                 self._h[ax] = [s[i]] * p
                 continue
             if self._gap == 0:  # adapt only on a regressor made of real measurements
-                phi = np.asarray(h) - lv
+                phi = np.asarray(h) - lv  # regressor: the last p deviations
                 P, th = self._P[ax], self._theta[ax]
                 Pphi = P @ phi
+                # g = P phi / (lambda + phi' P phi)
                 g = Pphi / (self.lam + phi @ Pphi)
+                # theta <- theta + g (d - theta' phi)
                 th += g * (d - th @ phi)
+                # P <- (P - g phi' P) / lambda
                 P -= np.outer(g, Pphi)
                 P /= self.lam
                 if np.trace(P) > P_TRACE_MAX:

@@ -62,6 +62,7 @@ class Level:
             self.value, self._n = s, 1
         elif self.demean:
             self._n = min(self._n + 1, self.window)
+            # L_n = L_{n-1} + (s - L_{n-1}) / n, n capped at window (then exponential)
             a = 1.0 / self._n
             self.value = (self.value[0] + a * (s[0] - self.value[0]),
                           self.value[1] + a * (s[1] - self.value[1]))
