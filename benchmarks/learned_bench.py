@@ -1,5 +1,6 @@
-"""Benchmark of the learned window models (issue 12; seed 000, docs/reference.md §9): every
-acceptance figure except the closed-loop `stabilize --error-model` one, in one run.
+"""Benchmark of the learned window models (windowed Transformer error compensation,
+docs/reference.md §9): every acceptance figure except the closed-loop
+`stabilize --error-model` one, in one run.
 
 1. Determinism: the same seed twice -> byte-identical model files and predictions.
 (The closed-loop `stabilize --error-model` figure is benchmarks/error_model_bench.py.)
@@ -7,9 +8,9 @@ acceptance figure except the closed-loop `stabilize --error-model` one, in one r
    of the explainable variance recovered by linear, MLP, Transformer (target >= 90 %, beat
    linear).
 3. Error compensation on simulated closed-loop sessions (`stabilize --record`, sim backend):
-   train on seeds TRAIN, test on seeds TEST; seed 000 Tables 1-2 layout for linear, MLP,
-   Transformer. Cost: training on one 60 s session (wall and CPU seconds), inference per
-   tick (median of single calls).
+   train on seeds TRAIN, test on seeds TEST; the error-compensation Tables 1-2 layout for
+   linear, MLP, Transformer. Cost: training on one 60 s session (wall and CPU seconds),
+   inference per tick (median of single calls).
 4. Motion: Vicon arm raises (ABD*, FLX*), leave one recording out, 2-step MAE of
    transformer and mlp beside hold, ar, kalman-cv (target <= 0.6 x hold); the method `best`
    picks per fold by inner validation on the training folds.
@@ -35,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from predict.analysis import leave_one_out  # noqa: E402
 from predict.io import read_motion, resample  # noqa: E402
-from predict.learned.model_file import fit_window_model  # noqa: E402
+from predict.learned.model_file import WindowData, fit_window_model  # noqa: E402
 from predict.learned.windows import (  # noqa: E402
     backlash_lag_problem,
     chrono_split,
@@ -79,8 +80,8 @@ def determinism(threads: int) -> None:
     print("== 1. Determinism (same seed twice, CPU)")
     for kind in ("transformer", "mlp"):
         cfg = {"epochs": 5, "threads": threads}
-        a = fit_window_model(kind, X, Y, *names, 0, seed=7, config=cfg)
-        b = fit_window_model(kind, X, Y, *names, 0, seed=7, config=cfg)
+        a = fit_window_model(kind, WindowData(X, Y, *names, 0), seed=7, config=cfg)
+        b = fit_window_model(kind, WindowData(X, Y, *names, 0), seed=7, config=cfg)
         same_file = a.dumps() == b.dumps()
         same_pred = a.predict(X).tobytes() == b.predict(X).tobytes()
         print(f"  {kind:11s} model files identical: {same_file} ({len(a.dumps())} bytes); "
@@ -97,12 +98,13 @@ def synthetic(threads: int) -> None:
     cfg = {"d_model": 32, "heads": 2, "layers": 1, "ff": 64, "dropout": 0.0,
            "mlp_hidden": (64, 64), "epochs": 60, "threads": threads}
     for kind in ("linear", "mlp", "transformer"):
-        m = fit_window_model(kind, X, Y, ("q0", "q1", "v0", "v1"), ("e0", "e1"), 0, seed=0,
-                             config=cfg)
+        m = fit_window_model(kind, WindowData(X, Y, ("q0", "q1", "v0", "v1"), ("e0", "e1"), 0),
+                             seed=0, config=cfg)
         ev = explained_variance(Y[te], m.predict(X[te]))
         print(f"  {kind:11s} explained variance {ev:.4f} = {100 * ev / ev_max:5.1f} % of the "
               "explainable   [target transformer >= 90 % and > linear]")
-    print("  (the same problem at the seed's full size, d_model 128 x 2 layers, is not run here)")
+    print("  (the same problem at the source's full size, d_model 128 x 2 layers, is not run "
+          "here)")
 
 
 def compensation(folder: Path, threads: int) -> None:
@@ -117,7 +119,7 @@ def compensation(folder: Path, threads: int) -> None:
     print(f"    {'model':11s} {'axis':5s} {'before':>9s} {'after':>9s} {'improvement':>12s}")
     fitted = {}
     for kind in ("linear", "mlp", "transformer"):
-        m = fit_window_model(kind, X, Y, FEATURES, TARGETS, HORIZON, seed=0,
+        m = fit_window_model(kind, WindowData(X, Y, FEATURES, TARGETS, HORIZON), seed=0,
                              config={"threads": threads}, meta={"purpose": PURPOSE})
         fitted[kind] = m
         t = mae_table(Yt, m.predict(Xt), TARGETS)
@@ -127,7 +129,8 @@ def compensation(folder: Path, threads: int) -> None:
         if kind != "linear":
             print(f"    {'':11s} epochs run {m.training['epochs_run']}, best "
                   f"{m.training['best_epoch']}")
-    print("  seed 000 (UR5 logs): mean MAE improvement Transformer 39.93 % (Table 2), "
+    print("  windowed Transformer error compensation (UR5 logs): mean MAE improvement "
+          "Transformer 39.93 % (Table 2), "
           "MLP 16.71 % (Table 1)")
     print("  closed loop `stabilize --error-model`: benchmarks/error_model_bench.py (the loop "
           "error, not this tracking error)")
@@ -138,7 +141,7 @@ def compensation(folder: Path, threads: int) -> None:
           f"machine load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores:")
     for kind in ("mlp", "transformer"):
         w0, c0 = time.perf_counter(), time.process_time()
-        m = fit_window_model(kind, X1, Y1, FEATURES, TARGETS, HORIZON, seed=0,
+        m = fit_window_model(kind, WindowData(X1, Y1, FEATURES, TARGETS, HORIZON), seed=0,
                              config={"threads": threads}, meta={"purpose": PURPOSE})
         wall, cpu = time.perf_counter() - w0, time.process_time() - c0
         print(f"    {kind:11s} wall {wall:6.1f} s, CPU {cpu:6.1f} s, {m.training['epochs_run']} "

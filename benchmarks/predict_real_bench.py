@@ -1,5 +1,5 @@
-"""Benchmark of `predict` on real-data rough edges (issue 10 items 3-5); each figure is printed
-beside its acceptance target.
+"""Benchmark of `predict` on real-data rough edges; each figure is printed beside its
+acceptance target.
 
 1. The mean: simulated Table-3 AR(11) and an AR(6) of our choice (poles 0.9 e^{+-0.3i},
    0.8 e^{+-0.9i}, 0.7, -0.5), an offset added to every sample, 40 seeds each: the default

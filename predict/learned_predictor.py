@@ -1,14 +1,15 @@
 """Learned predictors of the wearer's motion (`transformer`, `mlp`) behind the Predictor
-interface: seed 000's window models (docs/reference.md §9) over the recent plane positions.
+interface: the window models of windowed Transformer error compensation (predict.learned)
+over the recent plane positions.
 
 Input window: the last WIDTH frames, each as (x - x_now, y - y_now, dx, dy) in metres
 (positions relative to the newest frame, and frame-to-frame steps), so the model is
 translation invariant like the AR family. Output: the displacements x_{t+h} - x_t,
 y_{t+h} - y_t for h = 1..max_horizon (one fit serves every horizon up to it; beyond it
-predict() returns NaN, as stabilizer.control.predictor_choice.PerHorizon does). Training uses the
-learned models' recipe with a chronological 85/15 train / validation split: the caller
-scores on held-out data itself. Dropped frames are coasted on the model's own 1-step
-prediction. torch is imported only when a model is fitted or run.
+predict() returns NaN, as stabilizer.control.predictor_choice.PerHorizon does). Training uses
+the learned models' recipe with a chronological train / validation split and no test part
+(FIT_SPLIT): the caller scores on held-out data itself. Dropped frames are coasted on the
+model's own 1-step prediction. torch is imported only when a model is fitted or run.
 """
 
 from __future__ import annotations
@@ -17,20 +18,21 @@ from collections import deque
 
 import numpy as np
 
-from predict.learned.model_file import WindowModel, fit_window_model
-from predict.learned.windows import windows
+from predict.learned.model_file import WindowData, WindowModel, fit_window_model
+from predict.learned.windows import LEARNED_KINDS, windows
 from predict.predictors import FORMAT
 from predict.stream import Coasting, Level
 
-LEARNED_PREDICTORS = ("transformer", "mlp")
 WIDTH = 16
 """Frames of history (0.6 s at the paper's 26 Hz: longer than the AR orders BIC picks)."""
 MAX_HORIZON = 5
+MIN_WINDOWS = 20  # complete training windows at least (fewer cannot fill a validation part)
 FIT_SPLIT = (0.85, 0.15, 0.0)
 FEATURES = ("dx_rel_m", "dy_rel_m", "step_x_m", "step_y_m")
 MOTION_CONFIG = {"d_model": 64, "heads": 4, "layers": 2, "ff": 128, "dropout": 0.1,
                  "mlp_hidden": (128, 64), "epochs": 100, "split": FIT_SPLIT}
-"""Smaller than the seed's 128 wide encoder: a few thousand frames of a 2-D signal."""
+"""Smaller than the error-compensation encoder (TrainConfig): a few thousand frames of a 2-D
+signal, not long logs of many joints."""
 
 
 def motion_features(xy_m: np.ndarray) -> np.ndarray:
@@ -59,7 +61,7 @@ class LearnedPredictor(Coasting):
 
     def __init__(self, kind: str = "transformer", horizon: int = 2, seed: int = 0,
                  width: int = WIDTH, config: dict | None = None) -> None:
-        if kind not in LEARNED_PREDICTORS:
+        if kind not in LEARNED_KINDS:
             raise ValueError(f"unknown learned predictor {kind!r}")
         self.name = kind
         self.max_horizon = max(int(horizon), MAX_HORIZON)
@@ -72,11 +74,12 @@ class LearnedPredictor(Coasting):
 
     def fit(self, series_xy_m: np.ndarray, rate_hz: float) -> LearnedPredictor:
         X, Y = motion_windows(series_xy_m, self.width, self.max_horizon)
-        if len(X) < 20:
-            raise ValueError(f"{len(X)} complete windows of {self.width} frames; need 20")
+        if len(X) < MIN_WINDOWS:
+            raise ValueError(f"{len(X)} complete windows of {self.width} frames; "
+                             f"need {MIN_WINDOWS}")
         targets = [f"d{ax}_h{h}_m" for h in range(1, self.max_horizon + 1) for ax in "xy"]
-        self.model = fit_window_model(self.name, X, Y, FEATURES, targets, 0, self.seed,
-                                      self.config, meta={"purpose": "motion"})
+        self.model = fit_window_model(self.name, WindowData(X, Y, FEATURES, tuple(targets), 0),
+                                      self.seed, self.config, meta={"purpose": "motion"})
         self.rate_hz = float(rate_hz)
         return self
 

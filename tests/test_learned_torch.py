@@ -7,7 +7,11 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from predict.learned.model_file import WindowModel, fit_window_model  # noqa: E402
+from predict.learned.model_file import (  # noqa: E402
+    WindowData,
+    WindowModel,
+    fit_window_model,
+)
 from predict.learned.windows import backlash_lag_problem, chrono_split, explained_variance, windows  # noqa: E402
 
 TINY = {"d_model": 16, "heads": 2, "layers": 1, "ff": 32, "mlp_hidden": (32,), "epochs": 3,
@@ -29,9 +33,9 @@ def _data(n=600, seed=0, width=8):
 @pytest.mark.parametrize("kind", ["transformer", "mlp"])
 def test_same_seed_same_bytes_and_predictions(kind):
     X, Y, _ = _data()
-    a = fit_window_model(kind, X, Y, *NAMES, 0, seed=3, config=TINY)
-    b = fit_window_model(kind, X, Y, *NAMES, 0, seed=3, config=TINY)
-    c = fit_window_model(kind, X, Y, *NAMES, 0, seed=4, config=TINY)
+    a = fit_window_model(kind, WindowData(X, Y, *NAMES, 0), seed=3, config=TINY)
+    b = fit_window_model(kind, WindowData(X, Y, *NAMES, 0), seed=3, config=TINY)
+    c = fit_window_model(kind, WindowData(X, Y, *NAMES, 0), seed=4, config=TINY)
     assert a.dumps() == b.dumps()
     assert a.dumps() != c.dumps()
     pa, pb = a.predict(X), b.predict(X)
@@ -44,7 +48,7 @@ def test_same_seed_same_bytes_and_predictions(kind):
 
 def test_weights_that_do_not_fit_the_configuration_are_refused():
     X, Y, _ = _data()
-    a = fit_window_model("mlp", X, Y, *NAMES, 0, seed=0, config=TINY)
+    a = fit_window_model("mlp", WindowData(X, Y, *NAMES, 0), seed=0, config=TINY)
     d = a.to_dict()
     d["config"]["mlp_hidden"] = [16]
     with pytest.raises(ValueError, match="do not fit"):
@@ -60,7 +64,7 @@ def test_transformer_recovers_explainable_variance_and_beats_linear():
            "mlp_hidden": (64, 64), "epochs": 60, "threads": 1}
     ev = {}
     for kind in ("linear", "mlp", "transformer"):
-        m = fit_window_model(kind, X, Y, *NAMES, 0, seed=0, config=cfg)
+        m = fit_window_model(kind, WindowData(X, Y, *NAMES, 0), seed=0, config=cfg)
         ev[kind] = explained_variance(Y[te], m.predict(X[te])) / ev_max
     print(ev)
     assert ev["transformer"] >= 0.90, ev

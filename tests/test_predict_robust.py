@@ -1,7 +1,6 @@
-"""Real-data rough edges of `predict` (issue 10 items 3-6): short segments for every
-estimator, dropouts vs jitter vs pauses, the mean (against statsmodels and the AR(1)
-conditional mean), the online skill gate, leave-one-recording-out selection, --save on all
-data, clean reports."""
+"""Real-data rough edges of `predict`: short segments for every estimator, dropouts vs jitter
+vs pauses, the mean (against statsmodels and the AR(1) conditional mean), the online skill
+gate, leave-one-recording-out selection, --save on all data, clean reports."""
 
 import json
 

@@ -159,25 +159,37 @@ def fit_linear(X: np.ndarray, Y: np.ndarray, features, targets, horizon: int,
     return model
 
 
-def fit_window_model(kind: str, X: np.ndarray, Y: np.ndarray, features, targets, horizon: int,
-                     seed: int = 0, config: dict | None = None, progress=None,
-                     meta: dict | None = None) -> WindowModel:
+@dataclass(frozen=True)
+class WindowData:
+    """A window regression problem: feature windows X (M, width, F) and targets Y (M, D) in
+    their own units (`predict.learned.windows.windows`), the names of the F features and D
+    targets, and how many steps the targets lie ahead of a window's last row."""
+
+    X: np.ndarray
+    Y: np.ndarray
+    features: tuple[str, ...]
+    targets: tuple[str, ...]
+    horizon_steps: int
+
+
+def fit_window_model(kind: str, data: WindowData, seed: int = 0, config: dict | None = None,
+                     progress=None, meta: dict | None = None) -> WindowModel:
     """Fit a window model of any kind; torch is imported only for the learned kinds.
     config: TrainConfig fields (predict.learned.torch_models) for mlp / transformer; split for
-    all."""
+    all. progress(epoch, max_epochs, validation_mse) after every epoch of a learned kind."""
     config = dict(config or {})
     split = tuple(config.get("split", SPLIT))
+    X, Y = data.X, data.Y
     if kind == "linear":
-        return fit_linear(X, Y, features, targets, horizon, split, meta)
+        return fit_linear(X, Y, data.features, data.targets, data.horizon_steps, split, meta)
     if kind not in LEARNED_KINDS:
         raise ValueError(f"unknown window model {kind!r}; choose from {', '.join(KINDS)}")
     require_torch()
     from predict.learned.torch_models import TrainConfig, train
 
     fit = train(kind, X, Y, TrainConfig.from_dict(config), seed, progress)
-    model = WindowModel(kind, tuple(features), tuple(targets), X.shape[1], horizon, fit.scaling,
-                        fit.weights, fit.config, fit.training, meta or {})
+    model = WindowModel(kind, tuple(data.features), tuple(data.targets), X.shape[1],
+                        data.horizon_steps, fit.scaling, fit.weights, fit.config, fit.training,
+                        meta or {})
     model._module = fit.module
     return model
-
-

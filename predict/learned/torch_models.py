@@ -1,17 +1,20 @@
-"""The learned window regressors of seed 000 (docs/reference.md §9), in PyTorch on the CPU:
-its Transformer encoder regressor and its MLP baseline, with its training recipe.
+"""The learned window regressors of windowed Transformer error compensation, in PyTorch on
+the CPU: the Transformer encoder regressor and the MLP baseline of "Design of A Robotic Arm
+Error Compensation System Based on the Transformer Model" (UR5, NIST logs; docs/reference.md
+§9), with its training recipe.
 
 Transformer: Linear(F -> d_model), sinusoidal positional encoding, a Transformer encoder,
 the last time step's hidden state through a linear head to the D targets. MLP: the window
-flattened, fully connected layers with ReLU, a linear output. Training: chronological
-70/15/15 split (predict.learned.windows.SPLIT), MSE on z-scored targets, AdamW with a cosine
-learning-rate schedule, batch 256, up to 100 epochs, gradient-norm clipping, early stopping
-with patience 20 restoring the best validation weights.
+flattened, fully connected layers with ReLU, a linear output. Training: the chronological
+split (predict.learned.windows.SPLIT), MSE on z-scored targets, AdamW with a cosine
+learning-rate schedule, mini-batches, gradient-norm clipping, early stopping restoring the
+best validation weights (TrainConfig: the source's batch size, epochs and patience).
 
-The seed does not give the learning rate, the weight decay, the number of heads and layers,
-the feed-forward width, the dropout, the clipping norm or the MLP's layer sizes; the values
-in TrainConfig are chosen here (common defaults for a 128-wide encoder) and stored in every
-model file. Mini-batches are drawn in a seeded random order from the training part only.
+The source does not give the learning rate, the weight decay, the number of heads and
+layers, the feed-forward width, the dropout, the clipping norm or the MLP's layer sizes; the
+values in TrainConfig are chosen here (common defaults for an encoder of its width) and
+stored in every model file. Mini-batches are drawn in a seeded random order from the
+training part only.
 
 Deterministic: the seed fixes the initial weights, dropout and batch order;
 torch.use_deterministic_algorithms and a fixed thread count (TrainConfig.threads) fix the
@@ -37,9 +40,9 @@ from predict.learned.windows import LEARNED_KINDS, SPLIT, Scaling, chrono_split
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Architecture and training hyper-parameters (seed 000 where it gives them)."""
+    """Architecture and training hyper-parameters (the source's where it gives them)."""
 
-    d_model: int = 128  # seed: Linear(36 -> 128)
+    d_model: int = 128  # source: Linear(36 -> 128)
     heads: int = 4
     layers: int = 2
     ff: int = 256
@@ -47,9 +50,9 @@ class TrainConfig:
     mlp_hidden: tuple[int, ...] = (256, 128)
     lr: float = 1e-3
     weight_decay: float = 1e-2
-    epochs: int = 100  # seed: up to 100
-    batch: int = 256  # seed
-    patience: int = 20  # seed
+    epochs: int = 100  # source: up to 100
+    batch: int = 256  # source
+    patience: int = 20  # source
     clip_norm: float = 1.0
     threads: int = 1
     split: tuple[float, float, float] = SPLIT
@@ -81,7 +84,7 @@ class PositionalEncoding(nn.Module):
 
 
 class WindowTransformer(nn.Module):
-    """Seed 000's Transformer encoder regressor over a (batch, width, F) window."""
+    """The source's Transformer encoder regressor over a (batch, width, F) window."""
 
     def __init__(self, n_features: int, n_targets: int, width: int, cfg: TrainConfig):
         super().__init__()
@@ -98,7 +101,7 @@ class WindowTransformer(nn.Module):
 
 
 class WindowMLP(nn.Module):
-    """Seed 000's MLP baseline: the window flattened into fully connected layers."""
+    """The source's MLP baseline: the window flattened into fully connected layers."""
 
     def __init__(self, n_features: int, n_targets: int, width: int, cfg: TrainConfig):
         super().__init__()

@@ -1,8 +1,9 @@
 """Window data without torch: windows over a feature history, the chronological split,
 feature scaling, the scores of a fit, and a synthetic problem with a known answer.
 
-Seed 000 (docs/reference.md §9) regresses a target on the last `width` time steps of many
-features; every window model (`predict.learned.model_file`) is fitted on these windows.
+Windowed Transformer error compensation (docs/reference.md §9) regresses a target on the
+last `width` time steps of many features; every window model (`predict.learned.model_file`)
+is fitted on these windows.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import numpy as np
 KINDS = ("linear", "mlp", "transformer")
 LEARNED_KINDS = ("mlp", "transformer")
 SPLIT = (0.70, 0.15, 0.15)
-"""Seed 000's chronological train / validation / test fractions (no shuffling across them)."""
+"""Chronological train / validation / test fractions of windowed Transformer error
+compensation (no shuffling across them)."""
 MIN_STD = 1e-12
 
 
@@ -55,7 +57,7 @@ def windows(features: np.ndarray, targets: np.ndarray, width: int, horizon: int
 
 def chrono_split(n: int, fractions: tuple[float, float, float] = SPLIT
                  ) -> tuple[slice, slice, slice]:
-    """Chronological train / validation / test slices of n samples (seed 000: 70/15/15)."""
+    """Chronological train / validation / test slices of n samples (SPLIT by default)."""
     a = int(round(fractions[0] * n))
     b = int(round((fractions[0] + fractions[1]) * n))
     return slice(0, a), slice(a, b), slice(b, n)
@@ -98,8 +100,9 @@ def explained_variance(y: np.ndarray, pred: np.ndarray) -> float:
 
 
 def mae_table(y: np.ndarray, pred: np.ndarray, names) -> dict:
-    """Seed 000 Tables 1-2 layout per target: MAE before (the error's own MAE, i.e. no
-    compensation), after (MAE of error - prediction) and the % improvement; plus the mean."""
+    """The error-compensation tables' layout (docs/reference.md §9, Tables 1-2) per target:
+    MAE before (the error's own MAE, i.e. no compensation), after (MAE of error -
+    prediction) and the % improvement; plus the mean."""
     y, pred = np.asarray(y, float), np.asarray(pred, float)
     before = np.mean(np.abs(y), axis=0)
     after = np.mean(np.abs(y - pred), axis=0)
