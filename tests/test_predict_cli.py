@@ -222,6 +222,8 @@ def test_unstable_yule_walker_is_reported_not_used(tmp_path, capsys):
 
 HEAVY = ("scipy.signal", "scipy.optimize", "scipy.stats", "scipy.interpolate", "statsmodels",
          "filterpy", "torch", "matplotlib", "pandas")
+"""What a predictor may need and the registry must not import before it is built (`predict
+--help` as a whole: tests/test_startup.py)."""
 
 
 def _imported_by(code: str) -> tuple[list[str], list[str]]:
@@ -238,17 +240,6 @@ def _imported_by(code: str) -> tuple[list[str], list[str]]:
     assert r.returncode == 0, r.stderr
     heavy, ours = json.loads(r.stdout.strip().splitlines()[-1])
     return heavy, ours
-
-
-def test_help_imports_no_heavy_module():
-    code = ("from predict.cli import main\n"
-            "import contextlib, io\n"
-            "with contextlib.redirect_stdout(io.StringIO()):\n"
-            "    assert main(['--help']) == 0")
-    heavy, ours = _imported_by(code)
-    assert heavy == [], heavy
-    assert not {"predict.kalman", "predict.rls", "predict.learned_predictor",
-                "predict.plots"} & set(ours), ours
 
 
 def test_the_registry_imports_a_predictor_only_when_built():
