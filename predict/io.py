@@ -144,17 +144,22 @@ def read_motion(path: str | Path, marker: str | None = None,
     return m
 
 
-def resampled_count(m: Motion, rate_hz: float) -> int:
-    """Number of samples `resample` gives at rate_hz (computed before allocating them)."""
-    return int(np.floor((m.t_s[-1] - m.t_s[0]) * rate_hz + 1e-9)) + 1
+def resampled_count(m: Motion, rate_hz: float) -> float:
+    """Number of samples `resample` gives at rate_hz, computed before allocating them (a
+    float: infinite when span * rate overflows)."""
+    # n = floor(span * rate) + 1
+    return float(np.floor((m.t_s[-1] - m.t_s[0]) * rate_hz + 1e-9)) + 1.0
 
 
 def check_resample(m: Motion, rate_hz: float, max_samples: int | None = MAX_SAMPLES) -> None:
-    """BadInput when resampling m at rate_hz would give more than max_samples samples."""
+    """BadInput when resampling m at rate_hz would give more than max_samples samples (or
+    more than any machine could hold, whatever the limit)."""
     n = resampled_count(m, rate_hz)
-    if max_samples is not None and n > max_samples:
-        raise BadInput(f"{m.source}: {m.t_s[-1] - m.t_s[0]:g} s at {rate_hz:g} Hz is {n} "
-                       f"samples, more than the limit of {max_samples}; raise it with "
+    limit = np.iinfo(np.int64).max if max_samples is None else max_samples
+    if not n <= limit:
+        count = f"{int(n)}" if n < 1e15 else f"{n:.3g}"
+        raise BadInput(f"{m.source}: {m.t_s[-1] - m.t_s[0]:g} s at {rate_hz:g} Hz is {count} "
+                       f"samples, more than the limit of {limit}; raise it with "
                        f"{ROWS_OPTION} N, lower --rate, or cut the recording")
 
 
