@@ -1,4 +1,6 @@
-"""Acceptance measurements of `stabilize` (issue 6). Prints figures and ratios.
+"""Acceptance measurements of `stabilize`: the closed loop against the paper, the
+configuration search, real recordings, the online gate, replays and the tracker. Prints
+figures and ratios.
 
     python benchmarks/stabilize_bench.py paper     # --compare --predict ar --horizon 2, 120 s
     python benchmarks/stabilize_bench.py search    # configuration grid (tuning seed, ideal camera)
@@ -31,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from stabilizer.app.backends import FOV_HALF_M, BackendOptions, training_series  # noqa: E402
-from stabilizer.app.experiment import NONE_SPEC, RunSpec, Setup, run_spec  # noqa: E402
+from stabilizer.app.runs import NONE_SPEC, RunSpec, Setup, run_spec  # noqa: E402
 from stabilizer.control.loop import LOG_COLUMNS, Horizon  # noqa: E402
 from stabilizer.control.metrics import gap_closed_pct, reach_floor, reduction_pct  # noqa: E402
 from stabilizer.control.predictor_choice import PredictionOptions  # noqa: E402
@@ -77,13 +79,14 @@ def paper(args):
               f"   |dy| {r['mean_abs_dy_cm']:.3f} +/- {r['std_abs_dy_cm']:.3f} cm   "
               f"clamped {r['clamped_setpoints']}  RT {r['realtime_factor']:.1f}x")
     print(f"  reduction ar vs none: x {got['reduction_x_pct']:.1f} %  "
-          f"y {got['reduction_y_pct']:.1f} %   (paper 19.4 % / 20.1 %)")
+          f"y {got['reduction_y_pct']:.1f} %   (paper {got['paper_reduction_x_pct']} % / "
+          f"{got['paper_reduction_y_pct']} %)")
     print(f"  oracle k=2 reduction: x {got['oracle_reduction_x_pct']:.1f} %  "
           f"y {got['oracle_reduction_y_pct']:.1f} %")
 
 
 def search(args):
-    """The configuration grid as `stabilize` cells on the sweep (stabilizer.sweep.cli, Dask): the
+    """The configuration grid as `stabilize` cells of a grid of runs (stabilizer.sweep, Dask): the
     same runs as run_spec over the tuning seed's options (ar11: a separate training
     realisation, so the CLI's default fit equals training_series(options, 30.0))."""
     def cell(predict, hp, he, preview=False):
@@ -311,14 +314,15 @@ def real(args):
 
 GATE_CONFIGS = {"paper k=2": RunSpec("ar", Horizon(2, 2), False), "best": best_spec(),
                 "mpc": MPC}
-"""The closed-loop configurations of issue 10's acceptance: the paper's (AR, k = 2, the
+"""The closed-loop configurations the online gate is accepted on: the paper's (AR, k = 2, the
 default of `stabilize`), the best one (BEST) and --mpc."""
 GATE_MODES = {"before (--paper)": PredictionOptions.paper(), "after (default)": PredictionOptions(),
               "after, mean removed": PredictionOptions(gate=True, demean=True)}
 SHRUG_MAX_RATIO = 1.05
-"""Issue 10: on shrugs the default and the best configuration are within 5 % of none."""
+"""Gate acceptance: on shrugs the default and the best configuration are within 5 % of none."""
 RAISE_MIN_KEPT = 0.90
-"""Issue 10: on arm raises the gated configurations keep 90 % of today's reductions."""
+"""Gate acceptance: on arm raises the gated configurations keep 90 % of the ungated
+reductions (--paper)."""
 
 
 def _pooled_cm(runs: list[dict]) -> dict:
@@ -328,10 +332,10 @@ def _pooled_cm(runs: list[dict]) -> dict:
 
 
 def gate(args):
-    """Issue 10 acceptance in the closed loop: every real recording fitted on the other five
-    (the `real` protocol, FOV scale), per configuration, before (the paper's: no gate, no
-    mean) and after (the default: gated); shrugs as ratios to none per recording, arm raises
-    as pooled reductions; pass/fail of the acceptance ratios."""
+    """The online gate's acceptance in the closed loop: every real recording fitted on the
+    other five (the `real` protocol, FOV scale), per configuration, before (the paper's: no
+    gate, no mean) and after (the default: gated); shrugs as ratios to none per recording,
+    arm raises as pooled reductions; pass/fail of the acceptance ratios."""
     recs, rate = recordings_26hz()
     modes = {k: v for k, v in GATE_MODES.items() if args.demean or "mean removed" not in k}
     print(f"gate: real recordings (centelbow, FOV scale), each fitted on the other five, "
@@ -422,7 +426,7 @@ def replay(args):
     import tempfile
 
     from predict.base import make_predictor
-    from stabilizer.app.experiment import track
+    from stabilizer.app.recorded import track
     from stabilizer.session.tag_track import fill_gaps
     tracked, rate_hz = track(Path(args.fit_on))          # fitted at the session's camera rate
     base = fill_gaps(tracked.t_s, tracked.base_xy_m)

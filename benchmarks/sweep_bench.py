@@ -1,8 +1,9 @@
-"""Acceptance of `stabilize-sweep` (issue 13): a 24-cell grid (2 predictors x 2 horizons x
-2 controllers x 3 seeds, 30 s, ideal camera) on a LocalCluster of 1 and of 2 workers in one
-run (wall time and speed-up; workers started and warmed before the clock starts, and the
-cluster start-up reported apart), and every cell against the standalone console script
-`stabilize ARGV --json` (each in its own process; all keys but realtime_factor).
+"""Acceptance of `stabilize-sweep`, the grid of runs on Dask: a 24-cell grid (2 predictors
+x 2 horizons x 2 controllers x 3 seeds, 30 s, ideal camera) on a LocalCluster of 1 and of 2
+workers in one run (wall time and speed-up; workers started and warmed before the clock
+starts, and the cluster start-up reported apart), and every cell against the standalone
+console script `stabilize ARGV --json` (each in its own process; all keys but
+realtime_factor).
 
     python benchmarks/sweep_bench.py [--duration 30] [--seeds 3] [--no-check]
 """
@@ -28,8 +29,11 @@ TIMING_KEYS = {"realtime_factor"}
 
 
 def warm(_=None) -> int:
-    """Import the experiment on a worker before the clock starts."""
+    """Import the command and its experiment (what a worker's first cell imports) on a
+    worker before the clock starts."""
+    import stabilizer.app.compare  # noqa: F401
     import stabilizer.app.stabilize_cli  # noqa: F401
+    import stabilizer.app.training  # noqa: F401
     return os.getpid()
 
 

@@ -1,5 +1,6 @@
-"""Where the loop runs: a small factory from options to a backend (camera frames, tracker,
-actuators, and for the simulator the true base motion for the oracle).
+"""Where the loop runs: a small factory from options (stabilizer.app.backend_options) to a
+backend (camera frames, tracker, actuators, and for the simulator the true base motion for
+the oracle).
 
 Three backends: the embedded simulator (`sim`), a recorded session (replay) and real
 servos with a live camera (`dynamixel`, wired in `stabilizer.app.hardware`).
@@ -13,64 +14,20 @@ from pathlib import Path
 
 import numpy as np
 
-from predict.paper import N_TRAIN, PAPER_RATE_HZ
-from stabilizer.arm.calibration import arm_model
+from predict.paper import N_TRAIN
+from stabilizer.app.backend_options import FOV_HALF_M, MOTION_ALIASES, BackendOptions
 from stabilizer.arm.joint_maps import PROFILE_VELOCITY_LIMITS
-from stabilizer.arm.model import ArmModel
 from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
 from stabilizer.session.meta import SessionMeta
 from stabilizer.session.writer import SessionWriter, record_frames
 from stabilizer.vision.tracker import AprilTagTracker, HomographyPlane
 
-MOTION_ALIASES = {"ar11": "ar"}
-"""CLI names of the sim's motion specs (`ar11`: paper Table 3 AR(11) models)."""
-FOV_HALF_M = 0.075
-"""The camera's field of view fits ~15 cm of arm motion (paper): `scale="fov"` shrinks a
-recorded motion so its largest deviation from the start is 7.5 cm (never enlarges it)."""
 TRAINING_SEED_OFFSET = 100_003
 """The training realisation of a seeded disturbance uses seed + this: never the scored one."""
 
 
 class BackendError(ValueError):
     """A backend cannot be built from the options (bad motion source, unknown backend)."""
-
-
-@dataclass(frozen=True)
-class BackendOptions:
-    """Everything that selects and configures a backend."""
-
-    kind: str = "sim"
-    motion: str = "ar11"
-    seed: int = 0
-    camera: str = "render"
-    duration_s: float = 60.0
-    motion_t_s: np.ndarray | None = None
-    motion_xy_m: np.ndarray | None = None
-    scale: float | str = 1.0
-    port: str | None = None
-    baud: int = 57600
-    ids: tuple[int, int] = (1, 2)
-    models: tuple[str, str] = ("mx64", "mx28")
-    camera_device: str | None = None
-    calibration: Path | None = None
-    camera_rate_hz: float = PAPER_RATE_HZ
-    """The simulated camera's rate (Hz): the paper's 26 Hz, or a replayed session's nominal
-    rate; the predictor's training data is sampled at it. A live camera has its own rate."""
-    as_built: int | None = None
-    """Simulator: the seed of an as-built arm (sim.as_built); None: the drawing's arm."""
-    arm_calibration: Path | None = None
-    """The arm's calibrated build (stabilize-calibrate --arm) for the loop's kinematics."""
-
-    def arm_kinematics(self) -> ArmModel:
-        """The loop's kinematics: the drawing's, or the calibrated build of arm_calibration."""
-        return arm_model(self.arm_calibration)
-
-    @property
-    def true_error(self) -> bool:
-        """Score the simulator's true end-effector, not the camera's tag (as-built arm or a
-        calibrated build: the tags are not the end-effector)."""
-        return self.kind == "sim" and (self.as_built is not None
-                                       or self.arm_calibration is not None)
 
 
 class PassThroughTracker:

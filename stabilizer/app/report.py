@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from stabilizer.app.backends import BackendOptions
-from stabilizer.app.experiment import chosen_run, run_label
+from stabilizer.app.backend_options import BackendOptions
+from stabilizer.app.compare import chosen_run, run_label
 
 
 def source_text(options: BackendOptions, replay: Path | None = None,

@@ -1,6 +1,8 @@
 """`stabilize`: the closed loop on the simulator (default), on recorded camera sessions
 (`--replay`, `--evaluate`), compared against no prediction and the oracle (`--compare`).
-The options only: the runs are stabilizer.app.experiment's, the text stabilizer.app.report's.
+The options only: one run is stabilizer.app.runs', the comparison stabilizer.app.compare's,
+the training data stabilizer.app.training's, the text stabilizer.app.report's; they are imported
+once the options are parsed, so `--help` loads none of the loop.
 
 Exit codes (clikit, docs/design.md): 0 ok, 2 bad input or usage (one line on stderr), 3 the
 run finished but failed its own checks (no end-effector measurement, a NaN in the metrics)
@@ -17,15 +19,8 @@ import click
 
 import clikit
 from clikit import BadInput
-from stabilizer.app import experiment as ex
-from stabilizer.app import report
-from stabilizer.app.backends import BackendOptions
-from stabilizer.arm.calibration import load_arm_calibration
-from stabilizer.control.loop import LOG_COLUMNS, Horizon
-from stabilizer.control.predictor_choice import LOOP_PREDICTORS, PredictionOptions
-from stabilizer.devices.dynamixel_bus import BusFault
-from stabilizer.session.csv_table import format_csv
-from stabilizer.session.writer import check_session_output
+from stabilizer.app.backend_options import FOV_HALF_M, BackendOptions
+from stabilizer.control.predictor_choice import LOOP_PREDICTORS
 
 MAX_DURATION_S = 86_400.0
 """Longest run accepted (a day); --duration 1e9 would only allocate until memory runs out."""
@@ -39,6 +34,8 @@ class HorizonType(click.ParamType):
     name = "horizon"
 
     def convert(self, value, param, ctx):
+        from stabilizer.control.loop import Horizon
+
         if value is None or isinstance(value, Horizon) or value == "auto":
             return None if value == "auto" else value
         try:
@@ -70,6 +67,9 @@ class ScaleType(click.ParamType):
 
 def check_combinations(o: dict) -> None:
     """The output paths, and the option combinations click cannot check one at a time."""
+    from stabilizer.arm.calibration import load_arm_calibration
+    from stabilizer.session.writer import check_session_output
+
     clikit.check_output(o["log_path"], o["force"], "--log")
     clikit.check_output(o["plot_path"], o["force"], "--plot")
     check_session_output(o["record_dir"], o["force"], "--record")
@@ -98,12 +98,15 @@ def backend_options(o: dict) -> BackendOptions:
 
 def evaluate(path: Path, tracked, as_json: bool, plot_path: Path | None) -> int:
     """--evaluate: the session's own Table-4 errors from its video."""
-    out, err = ex.evaluate_session(path, tracked)
+    from stabilizer.app.recorded import evaluate_log, evaluate_session
+    from stabilizer.app.report import evaluate_text
+
+    out, err = evaluate_session(path, tracked)
     if plot_path is not None:
         from stabilizer.app.plots import plot_runs
-        plot_runs({"recorded": ex.evaluate_log(tracked, err)}, plot_path,
+        plot_runs({"recorded": evaluate_log(tracked, err)}, plot_path,
                   title=f"evaluate {path}")
-    click.echo(json.dumps(out) if as_json else report.evaluate_text(path, out))
+    click.echo(json.dumps(out) if as_json else evaluate_text(path, out))
     return 0
 
 
@@ -114,36 +117,43 @@ def run(o: dict) -> int:
         from stabilizer.app.arm_calibrate_cli import arm_sweep_command
         return arm_sweep_command(backend_options(o), o["arm_sweep"], o["seed"], o["record_dir"],
                                  o["force"], o["as_json"])
-    models = ex.load_models(o["model_path"], o["pan_model_path"])
-    error_models = ex.load_error_models(o["error_model_paths"])
+    from stabilizer.app.compare import chosen_run, run_all, run_specs
+    from stabilizer.app.recorded import Replay, track
+    from stabilizer.app.report import fitted_text, gate_text, source_text
+    from stabilizer.app.runs import Setup, load_error_models, load_models
+    from stabilizer.app.training import prepare
+    from stabilizer.control.predictor_choice import PredictionOptions
+
+    models = load_models(o["model_path"], o["pan_model_path"])
+    error_models = load_error_models(o["error_model_paths"])
     options = backend_options(o)
     replay = None
     if o["replay_path"] is not None:
-        tracked, rate_hz = ex.track(o["replay_path"])
+        tracked, rate_hz = track(o["replay_path"])
         if o["evaluate"]:
             return evaluate(o["replay_path"], tracked, o["as_json"], o["plot_path"])
-        replay = ex.Replay(tracked, rate_hz, str(o["replay_path"]))
+        replay = Replay(tracked, rate_hz, str(o["replay_path"]))
     fit_on = o["fit_on"] if o["predictor_path"] is None else None
     needs_fit = (o["predict_name"] not in ("none", "oracle") and o["predictor_path"] is None
                  and fit_on is None)
-    training, rate_hz, options, score_from_s, note = ex.prepare(
+    training, rate_hz, options, score_from_s, note = prepare(
         options, needs_fit, o["fit_s"], fit_on, replay)
     prediction = (PredictionOptions.paper() if o["paper"]
                   else PredictionOptions(gate=o["gate"]))
-    setup = ex.Setup(options, training, rate_hz, models, o["hold_timeout_s"],
-                     (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s,
-                     prediction=prediction, error_models=error_models)
-    user, specs = ex.run_specs(o["predict_name"], o["horizon"], o["preview"], o["mpc"],
-                               o["compare"], bool(o["error_model_paths"]))
-    runs = ex.run_all(user, specs, setup, o["record_dir"], o["force"])
+    setup = Setup(options, training, rate_hz, models, o["hold_timeout_s"],
+                  (o["drop_rate"], o["burst"]), o["predictor_path"], score_from_s,
+                  prediction=prediction, error_models=error_models)
+    user, specs = run_specs(o["predict_name"], o["horizon"], o["preview"], o["mpc"],
+                            o["compare"], bool(o["error_model_paths"]))
+    runs = run_all(user, specs, setup, o["record_dir"], o["force"])
     for warning in note.warnings:
         click.echo(f"stabilize: {warning}", err=True)
-    source = report.source_text(options, o["replay_path"],
-                                0 if replay is None else len(replay.tracked.t_s))
+    source = source_text(options, o["replay_path"],
+                         0 if replay is None else len(replay.tracked.t_s))
     write_outputs(runs, o["log_path"], o["plot_path"], source)
-    fitted = report.fitted_text(o["predictor_path"], len(training), note.fitted_on,
-                                needs_fit or fit_on is not None)
-    fitted += report.gate_text(ex.chosen_run(runs))
+    fitted = fitted_text(o["predictor_path"], len(training), note.fitted_on,
+                         needs_fit or fit_on is not None)
+    fitted += gate_text(chosen_run(runs))
     echo_runs(runs, f"stabilize: {options.duration_s:g} s, {source}, {fitted}", o["compare"],
               o["as_json"])
     return 0
@@ -152,28 +162,35 @@ def run(o: dict) -> int:
 def write_outputs(runs: list[dict], log_path: Path | None, plot_path: Path | None,
                   title: str) -> None:
     """--log (the chosen run's ticks) and --plot (every run); drops the logs from the runs."""
-    chosen = ex.chosen_run(runs)
+    from stabilizer.app.compare import chosen_run, run_label
+    from stabilizer.control.loop import LOG_COLUMNS
+    from stabilizer.session.csv_table import format_csv
+
+    chosen = chosen_run(runs)
     if log_path is not None:
         clikit.write_atomic(log_path, format_csv(LOG_COLUMNS, chosen["_log"]))
     if plot_path is not None:
         from stabilizer.app.plots import plot_runs
-        plot_runs({ex.run_label(r): r["_log"] for r in runs}, plot_path, title=title)
+        plot_runs({run_label(r): r["_log"] for r in runs}, plot_path, title=title)
     for r in runs:
         r.pop("_log")
 
 
 def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> None:
     """The runs on stdout: one JSON object, or the table (and comparison, bus figures)."""
+    from stabilizer.app.compare import comparison
+    from stabilizer.app.report import bus_text, comparison_text, table
+
     if compare:
-        c = ex.comparison(runs)
+        c = comparison(runs)
         click.echo(json.dumps({"runs": runs, **c}) if as_json
-                   else report.table(runs, header) + report.comparison_text(runs, c))
+                   else table(runs, header) + comparison_text(runs, c))
     elif as_json:
         click.echo(json.dumps(runs[0]))
     else:
-        click.echo(report.table(runs, header))
+        click.echo(table(runs, header))
         if "bus" in runs[0]:
-            click.echo(report.bus_text(runs[0]["bus"]))
+            click.echo(bus_text(runs[0]["bus"]))
 
 
 @click.command(context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog("stabilize"))
@@ -211,23 +228,25 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
 @click.option("--paper", is_flag=True,
               help="the paper's configuration exactly (like predict --paper): no gate, "
                    "deviations from the first sample, no mean removed")
-@click.option("--motion", default="ar11", show_default=True,
+@click.option("--motion", default=BackendOptions.motion, show_default=True,
               help="disturbance: ar11 (paper Table 3) or a motion CSV (t,x,y) / .trc file")
-@click.option("--scale", "scale", type=ScaleType(), default="1", show_default=True,
+@click.option("--scale", "scale", type=ScaleType(), default=f"{BackendOptions.scale:g}",
+              show_default=True,
               help="scale a recorded --motion or --replay disturbance: a factor, or fov "
-                   "(largest deviation fitted into the camera's +/-7.5 cm)")
-@clikit.duration_option(60.0, max_s=MAX_DURATION_S)
-@clikit.seed_option()
-@click.option("--camera", type=click.Choice(["render", "ideal"]), default="render",
+                   f"(largest deviation fitted into the camera's +/-{FOV_HALF_M * 100:g} cm)")
+@clikit.duration_option(BackendOptions.duration_s, max_s=MAX_DURATION_S)
+@clikit.seed_option(BackendOptions.seed)
+@click.option("--camera", type=click.Choice(["render", "ideal"]), default=BackendOptions.camera,
               show_default=True, help="rendered AprilTag frames + tracker, or exact positions")
-@click.option("--backend", type=click.Choice(["sim", "dynamixel"]), default="sim",
+@click.option("--backend", type=click.Choice(["sim", "dynamixel"]), default=BackendOptions.kind,
               show_default=True,
               help="where the loop runs: the simulator, or Dynamixel servos + a camera")
 @click.option("--port", default=None, help="dynamixel: serial port of the U2D2 (/dev/ttyUSB0) "
               "or an emulator link (sim emulate --link)")
-@click.option("--baud", type=clikit.POSITIVE_INT, default=57600, show_default=True,
+@click.option("--baud", type=clikit.POSITIVE_INT, default=BackendOptions.baud, show_default=True,
               help="dynamixel: bus baud rate (the servos' baud rate register)")
-@click.option("--ids", type=clikit.IntList(min=0, max=252), default="1,2", show_default=True,
+@click.option("--ids", type=clikit.IntList(min=0, max=252),
+              default=",".join(map(str, BackendOptions.ids)), show_default=True,
               help="dynamixel: ids of the pan (MX-64) and extension (MX-28) servos")
 @click.option("--camera-device", default=None,
               help="dynamixel: camera index (0), device (/dev/video2), video file, or "
@@ -243,8 +262,8 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
               "(also of --preview and --mpc), target and measured end-effector; sim: errors "
               "on the true end-effector")
 @click.option("--arm-sweep", "arm_sweep", type=click.IntRange(1, 2000), default=None,
-              metavar="N", help="instead: drive the servos over an N-pose calibration sweep "
-              "and --record it (for stabilize-calibrate --arm; sim: add --motion none)")
+              metavar="N", help="instead: a pose sweep: drive the servos through N calibration "
+              "poses and --record it (for stabilize-calibrate --arm; sim: add --motion none)")
 @click.option("--compare", is_flag=True,
               help="run none, the chosen predictor and oracle on the identical disturbance "
                    "(oracle: the same controller fed the true future base; not a bound)")
@@ -276,6 +295,18 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
 def command(**o):
     """Hold the arm's end-effector still while the wearer moves; report Table-4 errors."""
     return run(o)
+
+
+class _BusFaultCheck(type):
+    def __instancecheck__(cls, exc) -> bool:
+        driver = sys.modules.get("stabilizer.devices.dynamixel_bus")
+        return driver is not None and isinstance(exc, driver.BusFault)
+
+
+class BusFault(metaclass=_BusFaultCheck):
+    """Matches stabilizer.devices.dynamixel_bus.BusFault in `isinstance` without importing the
+    driver (and dynamixel-sdk) for every `stabilize`: a BusFault exists only once its module
+    has been imported."""
 
 
 def main(argv=None) -> int:

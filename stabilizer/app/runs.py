@@ -1,15 +1,14 @@
-"""The `stabilize` experiment, without its command line: run specifications, one run of the
-loop on a fresh backend, the comparison against no prediction and the oracle, and the
-Table-4 metrics of each run. The `stabilize` command (stabilizer.app.stabilize_cli) and the
-benchmarks use it; the text it prints is stabilizer.app.report's.
+"""One run of the `stabilize` loop: its specification (predictor, horizon, controller), what
+every run of an experiment shares (Setup), the run on a fresh backend, and its --json object
+with the Table-4 metrics. The comparison of runs is stabilizer.app.compare's, the disturbance
+and training data stabilizer.app.training's, the text stabilizer.app.report's.
 
 One timebase: every period here is the backend's `frame_period_s` (the simulator's camera
 rate, a replayed session's nominal rate, the live camera's). The predictor's training data
 is sampled at that rate, and a predictor fitted at another rate is refused
-(stabilizer.control.predictor_choice.build_predictor), never silently run at the wrong rate. The
-predictor runs inside the online skill gate unless Setup.prediction says otherwise
-(stabilizer.control.predictor_choice.PredictionOptions; `--no-gate`, `--paper`). A recorded
-disturbance too short to fit on is run whole with a predictor fitted on FALLBACK_FIT.
+(stabilizer.control.predictor_choice.build_predictor), never silently run at the wrong rate.
+The predictor runs inside the online skill gate unless Setup.prediction says otherwise
+(stabilizer.control.predictor_choice.PredictionOptions; `--no-gate`, `--paper`).
 """
 
 from __future__ import annotations
@@ -24,20 +23,13 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from clikit import BadInput, FailedCheck
+from clikit import BadInput
 from predict.learned.windows import FeatureMismatch, LearnedUnavailable, require_torch
-from stabilizer.app.backends import (
-    BackendError,
-    BackendOptions,
-    make_backend,
-    motion_scale,
-    recorded_split,
-    training_series,
-)
+from stabilizer.app.backends import BackendError, BackendOptions, make_backend
 from stabilizer.arm.model import ArmModel
 from stabilizer.control.faults import DroppingTracker
 from stabilizer.control.loop import LOG_COLUMNS, Horizon, LoopConfig, LoopLog, run_loop
-from stabilizer.control.metrics import extension_saturated, gap_closed_pct, reduction_pct, table4
+from stabilizer.control.metrics import extension_saturated, table4
 from stabilizer.control.mpc import MPCShaper
 from stabilizer.control.predictor_choice import (
     PredictionOptions,
@@ -58,17 +50,14 @@ from stabilizer.errmodel.model import (
     controller_note,
     loop_feedforward,
 )
-from stabilizer.interfaces import TrackedSession
-from stabilizer.session.mcap_import import MCAP_SUFFIX, open_session
 from stabilizer.session.meta import SessionError
-from stabilizer.session.tag_track import ReplayError, fill_gaps, recorded_errors, track_session
+from stabilizer.session.tag_track import ReplayError
 from stabilizer.vision.tracker import TrackerConfigError
 from sysid.model_file import ModelFile, ModelFileError, read_model_file
 from sysid.stepinfo import horizon_steps
 
-PAPER_TABLE4 = {"reduction_x_pct": 19.4, "reduction_y_pct": 20.1}
-"""Paper Table 4: AR predictor, k = 2, reduction of the mean |dx| / |dy| against none (%)."""
 METRIC_KEYS = ("mean_abs_dx_cm", "std_abs_dx_cm", "mean_abs_dy_cm", "std_abs_dy_cm")
+"""The Table-4 metrics of a run's --json object (stabilizer.control.metrics.table4)."""
 
 
 @contextmanager
@@ -136,7 +125,7 @@ class Setup:
     training_xy_m: np.ndarray | None = None
     training_rate_hz: float | None = None
     models: ServoModels = field(default_factory=ServoModels)
-    hold_timeout_s: float = 0.5
+    hold_timeout_s: float = LoopConfig.hold_timeout_s
     drop: tuple[float, int] = (0.0, 1)
     predictor_file: Path | None = None
     score_from_s: float = 0.0
@@ -295,216 +284,3 @@ def summarise(spec: RunSpec, horizon: Horizon, log: LoopLog, wall_s: float,
            "events": log.events}
     out["_log"] = a[scored]
     return out
-
-
-def run_specs(predict: str, horizon: Horizon | None, preview: bool, mpc: bool,
-              compare: bool, feedforward: bool = False) -> tuple[RunSpec, list[RunSpec]]:
-    """(the user's configuration, every configuration to run): with compare, none and the
-    oracle around it (each once; the error models only in the user's)."""
-    user = NONE_SPEC if predict == "none" and not feedforward else \
-        RunSpec(predict, horizon, preview, mpc, feedforward)
-    if not compare:
-        return user, [user]
-    specs = [NONE_SPEC, user, RunSpec("oracle", horizon, preview, mpc)]
-    return user, [s for i, s in enumerate(specs) if s not in specs[:i]]
-
-
-def run_all(user: RunSpec, specs: list[RunSpec], setup: Setup, record: Path | None = None,
-            force: bool = False) -> list[dict]:
-    """Every spec on the same setup (the user's recorded to `record`); runs whose metrics are
-    not finite fail the check."""
-    runs = []
-    for spec in specs:
-        runs.append(run_spec(spec, setup, record if spec == user else None, force))
-        runs[-1]["chosen"] = spec == user
-    for r in runs:
-        if not all(np.isfinite(r[k]) for k in METRIC_KEYS):
-            raise FailedCheck(f"{run_label(r)}: the end-effector was never measured; no metrics")
-    return runs
-
-
-def run_label(run: dict) -> str:
-    """Short name of a run's configuration: `ar k=2 preview`, `ar mpc`, `none`."""
-    ff = " +error-model" if run.get("error_model") else ""
-    if run.get("mpc"):
-        return run["predict"] + " mpc" + ff
-    h = run["horizon"]
-    h = f"{h[0]},{h[1]}" if isinstance(h, list) else str(h)
-    name = run["predict"] + ("" if run["predict"] == "none" else f" k={h}")
-    return name + (" preview" if run.get("preview") else "") + ff
-
-
-def chosen_run(runs: list[dict]) -> dict:
-    """The user's configuration among the runs (--compare adds none and oracle)."""
-    return next(r for r in runs if r["chosen"])
-
-
-def comparison(runs: list[dict]) -> dict:
-    """Reductions of the chosen configuration against none, and the gap closed to oracle."""
-    by: dict[str, dict] = {}
-    for r in runs:  # the first run of a name: none before `none --error-model`
-        by.setdefault(r["predict"], r)
-    none, chosen = by["none"], chosen_run(runs)
-    out = {f"reduction_{a}_pct": reduction_pct(none[f"mean_abs_d{a}_cm"],
-                                               chosen[f"mean_abs_d{a}_cm"]) for a in "xy"}
-    if "oracle" in by:
-        o = by["oracle"]
-        for a in "xy":
-            out[f"oracle_reduction_{a}_pct"] = reduction_pct(none[f"mean_abs_d{a}_cm"],
-                                                             o[f"mean_abs_d{a}_cm"])
-        for a in "xy":
-            out[f"gap_closed_{a}_pct"] = gap_closed_pct(
-                none[f"mean_abs_d{a}_cm"], chosen[f"mean_abs_d{a}_cm"], o[f"mean_abs_d{a}_cm"])
-    out["paper_reduction_x_pct"] = PAPER_TABLE4["reduction_x_pct"]
-    out["paper_reduction_y_pct"] = PAPER_TABLE4["reduction_y_pct"]
-    return out
-
-
-def _is_mcap(path: Path) -> bool:
-    return Path(path).suffix.lower() == MCAP_SUFFIX and not Path(path).is_dir()
-
-
-def track(path: Path) -> tuple[TrackedSession, float]:
-    """A recorded session (directory or MCAP) tracked from its frames, and its nominal camera
-    rate (Hz)."""
-    with setup_errors():
-        session = open_session(path)
-        bar = progress_bar(len(session.frame_t_s), "tracking")
-        try:
-            tracked = track_session(session, progress=bar.update)
-        finally:
-            bar.close()
-    return tracked, float(session.meta.nominal_rate_hz)
-
-
-@dataclass(frozen=True)
-class Replay:
-    """A recorded session to replay: its tracked tags, nominal camera rate (Hz) and name."""
-
-    tracked: TrackedSession
-    rate_hz: float
-    name: str
-
-
-def replay_options(options: BackendOptions, replay: Replay, fit_s: float | None):
-    """(training xy, training rate, run options, scored from): the replayed session drives
-    the simulated arm at its own camera rate (its nominal rate); BackendError if too short."""
-    options = replace(options, camera_rate_hz=replay.rate_hz)
-    t = replay.tracked.t_s
-    return recorded_split(options, t, fill_gaps(t, replay.tracked.base_xy_m), fit_s,
-                          replay.name)
-
-
-FALLBACK_FIT = "the simulator's AR(11) motion (paper Table 3)"
-"""What a predictor is fitted on when the recorded disturbance is too short to fit on a
-third of it: the motion model of the simulator's default disturbance (backends.
-training_series of `ar11`), sampled at the run's camera rate."""
-
-
-def _split(options: BackendOptions, fit_s: float | None, replay: Replay | None):
-    if replay is not None:
-        return replay_options(options, replay, fit_s)
-    return training_series(options, fit_s)
-
-
-@dataclass(frozen=True)
-class FitNote:
-    """What prepare() tells the user: what the predictor was fitted on (None: the
-    disturbance itself) and one-line warnings, said once the runs have succeeded (a bad
-    input later on stays a single line)."""
-
-    fitted_on: str | None = None
-    warnings: tuple[str, ...] = ()
-
-
-def _split_or_fallback(options: BackendOptions, fit_s: float | None, default_fit: bool,
-                       replay: Replay | None):
-    """(training, rate, run options, scored from, FitNote): a recorded disturbance too short
-    for the default fit (a third of it, default_fit) is run and scored whole, the predictor
-    fitted on FALLBACK_FIT at its camera rate, and the note says so."""
-    try:
-        return (*_split(options, fit_s, replay), FitNote())
-    except BackendError as exc:
-        if not default_fit:
-            raise
-        _, _, run, score_from_s = _split(options, 0.0, replay)   # too short even to score
-        training, rate, _, _ = training_series(replace(run, motion="ar11"), None)
-        return training, rate, run, score_from_s, FitNote(FALLBACK_FIT, (
-            f"{exc}; the predictor is fitted instead on {len(training)} samples of "
-            f"{FALLBACK_FIT} at {rate:g} Hz and the whole run is scored",))
-
-
-def cut_warning(requested_s: float, run: BackendOptions, score_from_s: float) -> str | None:
-    """The warning when a recorded motion ends before --duration seconds are scored."""
-    scored_s = run.duration_s - score_from_s
-    if scored_s < requested_s - 1e-6:
-        return (f"the motion ends after {run.duration_s:.2f} s: the run stops there "
-                f"({scored_s:.2f} s scored), not after --duration {requested_s:g} s")
-    return None
-
-
-def fit_series(path: Path, scale, rate_hz: float) -> tuple[np.ndarray, float]:
-    """Training data and its rate from a motion-only session (tracked from its video, at its
-    nominal rate) or a motion file (sampled at rate_hz, the run's camera rate)."""
-    from predict.motion import MotionError, motion_from_spec
-
-    if Path(path).is_dir() or _is_mcap(path):
-        tracked, rate_hz = track(path)
-        t, xy = tracked.t_s, fill_gaps(tracked.t_s, tracked.base_xy_m)
-    else:
-        try:
-            m = motion_from_spec(str(path), 0.0, 0)
-        except MotionError as exc:
-            raise BadInput(str(exc)) from None
-        t = np.arange(0, m.end_s, 1 / rate_hz)
-        xy = np.array([m.position(ti) for ti in t])
-    with setup_errors():
-        recorded_split(BackendOptions(scale=scale, camera_rate_hz=rate_hz), t, xy, 0.0,
-                       str(path))
-    return (xy - xy[0]) * motion_scale(xy - xy[0], scale), rate_hz
-
-
-def prepare(options: BackendOptions, needs_fit: bool, fit_s: float | None,
-            fit_on: Path | None, replay: Replay | None):
-    """(training xy, training rate, run options, scored from, FitNote) of an experiment:
-    from the replayed session, the synthetic or recorded --motion (stabilizer.app.backends),
-    --fit-on, or FALLBACK_FIT when the recorded disturbance is too short for the default
-    fit; the note also warns when a recorded motion is shorter than --duration."""
-    requested_s = options.duration_s
-    default_fit = needs_fit and fit_s is None
-    fit_s = fit_s if needs_fit else 0.0
-    with setup_errors():
-        training, rate, options, score_from_s, note = _split_or_fallback(
-            options, fit_s, default_fit, replay)
-    cut = None if options.motion_xy_m is None else cut_warning(requested_s, options,
-                                                                score_from_s)
-    if cut is not None:
-        note = replace(note, warnings=(*note.warnings, cut))
-    if fit_on is not None:
-        training, rate = fit_series(fit_on, options.scale, options.camera_rate_hz)
-        note = replace(note, fitted_on=str(fit_on))
-    return training, rate, options, score_from_s, note
-
-
-def evaluate_session(path: Path, tracked: TrackedSession) -> tuple[dict, np.ndarray]:
-    """--evaluate: the session's own Table-4 errors from its video, and the error series."""
-    err = recorded_errors(tracked)
-    m = table4(err)
-    if not np.isfinite(m["mean_abs_dx_cm"]):
-        raise FailedCheck(f"{path}: too few end-effector sightings to evaluate")
-    lost = int(np.sum(~np.all(np.isfinite(tracked.base_xy_m), axis=1)
-                      | ~np.all(np.isfinite(tracked.ee_xy_m), axis=1)))
-    out = {"session": str(path), "frames": len(tracked.t_s),
-           "duration_s": float(tracked.t_s[-1] - tracked.t_s[0]),
-           **{k: m[k] for k in METRIC_KEYS}, "dropped_frames": lost, "samples": m["samples"]}
-    return out, err
-
-
-def evaluate_log(tracked: TrackedSession, err: np.ndarray) -> np.ndarray:
-    """A LOG_COLUMNS array of a recorded session (for the plots): times, base, errors."""
-    log = np.full((len(tracked.t_s), len(LOG_COLUMNS)), np.nan)
-    for name, col in (("t", tracked.t_s), ("base_x", tracked.base_xy_m[:, 0]),
-                      ("base_y", tracked.base_xy_m[:, 1]), ("err_dx", err[:, 0]),
-                      ("err_dy", err[:, 1])):
-        log[:, LOG_COLUMNS.index(name)] = col
-    return log
