@@ -1,4 +1,5 @@
-"""Closed-loop figure of `stabilize --error-model` (issue 12; seed 000, docs/reference.md §9):
+"""Closed-loop figure of `stabilize --error-model` (windowed Transformer error compensation,
+docs/reference.md §9):
 train loop-error models on simulated sessions of some seeds, test on held-out seeds, mean
 |dx| and |dy| with and without the feedforward for the same controller configuration.
 

@@ -1,20 +1,24 @@
-"""`errmodel`: train and evaluate error-compensation models (seed 000, docs/reference.md §9).
+"""`errmodel`: train and evaluate window models of the end-effector error: windowed
+Transformer error compensation (stabilizer.errmodel, docs/reference.md §9), on this arm's
+sessions and, as published, on the NIST UR5 logs.
 
     errmodel train SESSION... [--model linear|mlp|transformer|all] [--horizon 2] [--save F]
     errmodel eval MODEL SESSION...        (Tables 1-2 on held-out sessions)
-    errmodel nist LOG... [--model ...]    (the seed's own set-up on NIST UR5 logs)
+    errmodel nist LOG... [--model ...]    (the method's own set-up on NIST UR5 logs)
     errmodel nist-eval MODEL LOG...
 
 `train` and `nist` split the windows chronologically 70/15/15 and report the Tables 1-2
 layout (per-axis MAE before = the error's own MAE, after compensation, % improvement) on
 the test part. torch is needed for mlp and transformer only (the `learned` extra).
 Exit codes: 0 ok, 2 bad input, 3 a fit that failed its checks (diverged, non-finite).
+The models and the session and log readers are imported once the options are parsed.
 """
 
 from __future__ import annotations
 
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import click
@@ -22,38 +26,9 @@ import numpy as np
 
 import clikit
 from clikit import BadInput, FailedCheck
-from predict.learned.model_file import WindowModel, fit_window_model
-from predict.learned.windows import (
-    KINDS,
-    FeatureMismatch,
-    LearnedUnavailable,
-    chrono_split,
-    mae_table,
-    windows,
-)
-from stabilizer.errmodel.model import (
-    ERRORS,
-    PURPOSE,
-    TARGETS,
-    WIDTH,
-    ErrorModel,
-    SessionDataError,
-    features_for,
-    recorded_controller,
-    servo_horizons,
-    session_windows,
-    validation_shrink,
-)
-from stabilizer.errmodel.nist_log import (
-    POSE_ERROR,
-    SEED_FEATURES,
-    SEED_WIDTH,
-    NistFormatError,
-    read_nist,
-    seed_dataset,
-)
-from stabilizer.session.meta import SessionError
-from stabilizer.session.reader import read_session
+from predict.learned.windows import KINDS
+from stabilizer.errmodel.model import ERRORS, WIDTH
+from stabilizer.errmodel.nist_log import SEED_WIDTH
 
 PROG = "errmodel"
 NIST_PURPOSE = "nist-pose-error"
@@ -91,10 +66,50 @@ def _progress_bar(kind: str):
     return cb, bar.close
 
 
-def _fit(kind, X, Y, features, targets, horizon, seed, config, meta) -> WindowModel:
+@dataclass(frozen=True)
+class WindowSet:
+    """Windows to fit or score: inputs (n, width, n_features), the errors to predict
+    (n, n_targets), their names, and how many frames ahead of its window each error lies."""
+
+    inputs: np.ndarray
+    errors: np.ndarray
+    features: tuple[str, ...]
+    targets: tuple[str, ...]
+    horizon_frames: int
+
+
+@dataclass(frozen=True)
+class Training:
+    """How to fit: the model kinds (one when saving), the seed, the fit's settings (epochs,
+    threads) and the model file's metadata."""
+
+    kinds: list[str]
+    seed: int
+    config: dict
+    meta: dict
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """Where results go: the model file (--save), the PNG (--plot), JSON or text on stdout,
+    and the units of the MAE table's text."""
+
+    save: Path | None
+    plot: Path | None
+    as_json: bool
+    mae_units: str
+
+
+def _fit(kind: str, data: WindowSet, training: Training):
+    """A fitted WindowModel (predict.learned.model_file); a diverged fit fails its check."""
+    from predict.learned.model_file import fit_window_model
+    from predict.learned.windows import LearnedUnavailable
+
     cb, close = _progress_bar(kind)
     try:
-        m = fit_window_model(kind, X, Y, features, targets, horizon, seed, config, cb, meta)
+        m = fit_window_model(kind, data.inputs, data.errors, data.features, data.targets,
+                             data.horizon_frames, training.seed, training.config, cb,
+                             training.meta)
     except LearnedUnavailable as exc:
         raise BadInput(str(exc)) from None
     except ValueError as exc:
@@ -140,6 +155,9 @@ def _plot(path: Path, y: np.ndarray, preds: dict, targets) -> None:
 
 
 def _sessions(paths) -> list:
+    from stabilizer.session.meta import SessionError
+    from stabilizer.session.reader import read_session
+
     try:
         return [read_session(Path(p)) for p in paths]
     except SessionError as exc:
@@ -148,6 +166,8 @@ def _sessions(paths) -> list:
 
 def _loop_meta(sessions) -> dict:
     """The camera rate (Hz) and recorded controller the sessions share (BadInput otherwise)."""
+    from stabilizer.errmodel.model import recorded_controller
+
     rates = sorted({float(s.meta.nominal_rate_hz) for s in sessions})
     if len(rates) > 1:
         raise BadInput(f"sessions at different camera rates {rates} Hz; the horizon is in frames")
@@ -158,30 +178,37 @@ def _loop_meta(sessions) -> dict:
     return {"rate_hz": rates[0], "controller": ctrl.pop()}
 
 
-def _train_and_report(X, Y, features, targets, horizon, kinds, seed, config, meta, save, plot,
-                      as_json, units, extra: dict) -> None:
+def _train_and_report(data: WindowSet, training: Training, outputs: Outputs,
+                      extra: dict) -> None:
+    """Fit each kind on the training part, score it on the test part, save and plot."""
+    from predict.learned.windows import chrono_split, mae_table
+    from stabilizer.errmodel.model import PURPOSE, validation_shrink
+
+    X, Y, config = data.inputs, data.errors, training.config
     if len(X) < 20:
         raise BadInput(f"{len(X)} complete windows; need at least 20")
     _, _, te = chrono_split(len(X), tuple(config.get("split", (0.7, 0.15, 0.15))))
-    out = {**extra, "n_windows": len(X), "n_test": te.stop - te.start, "horizon": horizon,
-           "width": X.shape[1], "features": list(features), "seed": seed, "models": {}}
+    out = {**extra, "n_windows": len(X), "n_test": te.stop - te.start,
+           "horizon": data.horizon_frames, "width": X.shape[1],
+           "features": list(data.features), "seed": training.seed, "models": {}}
     preds, fitted = {}, {}
-    for kind in kinds:
-        m = _fit(kind, X, Y, features, targets, horizon, seed, config, meta)
+    for kind in training.kinds:
+        m = _fit(kind, data, training)
         p = m.predict(X[te])
         _check_finite(p, kind)
         preds[kind], fitted[kind] = p, m
-        out["models"][kind] = {"table": mae_table(Y[te], p, targets), "training": m.training}
-        if meta.get("purpose") == PURPOSE:  # the feedforward's shrink, from validation only
+        out["models"][kind] = {"table": mae_table(Y[te], p, data.targets),
+                               "training": m.training}
+        if training.meta.get("purpose") == PURPOSE:  # the feedforward's shrink: validation only
             _, va, _ = chrono_split(len(X), tuple(config.get("split", (0.7, 0.15, 0.15))))
             m.meta["shrink"] = [float(g) for g in validation_shrink(Y[va], m.predict(X[va]))]
             out["models"][kind]["shrink"] = m.meta["shrink"]
-    if save:
-        clikit.write_atomic(save, fitted[kinds[0]].dumps())
-        out["saved"] = str(save)
-    if plot:
-        _plot(plot, Y[te], preds, targets)
-    _emit(out, as_json, units)
+    if outputs.save:
+        clikit.write_atomic(outputs.save, fitted[training.kinds[0]].dumps())
+        out["saved"] = str(outputs.save)
+    if outputs.plot:
+        _plot(outputs.plot, Y[te], preds, data.targets)
+    _emit(out, outputs.as_json, outputs.mae_units)
 
 
 def _emit(out: dict, as_json: bool, units: str) -> None:
@@ -215,7 +242,10 @@ def _config(epochs, threads) -> dict:
     return {"epochs": epochs, "threads": threads}
 
 
-def _load_model(path: Path, purpose: str) -> WindowModel:
+def _load_model(path: Path, purpose: str):
+    """A saved WindowModel of this purpose (session error or NIST pose error)."""
+    from predict.learned.model_file import WindowModel
+
     try:
         m = WindowModel.loads(Path(path).read_text())
     except OSError as exc:
@@ -227,25 +257,29 @@ def _load_model(path: Path, purpose: str) -> WindowModel:
     return m
 
 
-def _eval(m: WindowModel, X, Y, features, targets, as_json, plot, units, extra) -> None:
+def _eval(m, data: WindowSet, outputs: Outputs, extra: dict) -> None:
+    """Score a saved model on every window of data (Tables 1-2), and plot."""
+    from predict.learned.windows import FeatureMismatch, LearnedUnavailable, mae_table
+
     try:
-        m.check_features(features, X.shape[1])
-        p = m.predict(X)
+        m.check_features(data.features, data.inputs.shape[1])
+        p = m.predict(data.inputs)
     except (FeatureMismatch, LearnedUnavailable) as exc:
         raise BadInput(str(exc)) from None
     _check_finite(p, m.kind)
-    if plot:
-        _plot(plot, Y, {m.kind: p}, targets)
-    _emit({**extra, "n_windows": len(X), "n_test": len(X), "horizon": m.horizon,
-           "width": m.width, "features": list(features),
-           "models": {m.kind: {"table": mae_table(Y, p, targets)}}}, as_json, units)
+    if outputs.plot:
+        _plot(outputs.plot, data.errors, {m.kind: p}, data.targets)
+    _emit({**extra, "n_windows": len(data.inputs), "n_test": len(data.inputs),
+           "horizon": m.horizon, "width": m.width, "features": list(data.features),
+           "models": {m.kind: {"table": mae_table(data.errors, p, data.targets)}}},
+          outputs.as_json, outputs.mae_units)
 
 
 _common = [
     click.option("--model", "model", type=click.Choice([*KINDS, "all"]), default="all",
                  show_default=True, help="Window model; 'all' compares linear, mlp, transformer."),
     click.option("--epochs", type=clikit.POSITIVE_INT, default=100, show_default=True,
-                 help="Largest number of epochs (mlp, transformer; seed 000: 100)."),
+                 help="Largest number of epochs (mlp, transformer; the method's own set-up: 100)."),
     click.option("--threads", type=clikit.POSITIVE_INT, default=1, show_default=True,
                  help="torch threads (results are reproducible for a fixed count)."),
     clikit.seed_option(0),
@@ -272,7 +306,8 @@ def _with(options):
 
 @click.group(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG))
 def cli():
-    """Train and evaluate window models of the arm's end-effector error (seed 000)."""
+    """Train and evaluate window models of the arm's end-effector error (windowed Transformer
+    error compensation)."""
 
 
 @cli.command("train", epilog=clikit.epilog(PROG))
@@ -284,12 +319,22 @@ def cli():
 @click.option("--width", type=clikit.POSITIVE_INT, default=WIDTH, show_default=True,
               help="Window length (frames).")
 @click.option("--error", type=click.Choice(ERRORS), default="tracking", show_default=True,
-              help="tracking: ee - FK(base, goal) (seed 000's label); loop: ee - target, the "
-                   "residual `stabilize --error-model` cancels (sessions of one controller)")
+              help="tracking: ee - FK(base, goal) (the method's target-vs-actual label); loop: "
+                   "ee - target, the residual `stabilize --error-model` cancels (sessions of "
+                   "one controller)")
 @_with(_common)
 def train_cmd(sessions, horizon, width, error, model, epochs, threads, seed, save, plot,
               as_json, force):
     """Fit on recorded SESSIONS (motors.csv + truth.csv), in the given order, split 70/15/15."""
+    from stabilizer.errmodel.model import (
+        PURPOSE,
+        TARGETS,
+        SessionDataError,
+        features_for,
+        servo_horizons,
+        session_windows,
+    )
+
     save, plot, kinds = _outputs_and_kinds(save, plot, force, model)
     read = _sessions(sessions)
     if horizon == "servo":
@@ -300,11 +345,11 @@ def train_cmd(sessions, horizon, width, error, model, epochs, threads, seed, sav
         raise BadInput(str(exc)) from None
     meta = {"purpose": PURPOSE, "error": error, **_loop_meta(read), "horizons": list(horizon),
             "sessions": [str(s) for s in sessions]}
-    _train_and_report(X, Y, features_for(error), TARGETS, max(horizon), kinds, seed,
-                      _config(epochs, threads), meta, save, plot, as_json, "m",
+    _train_and_report(WindowSet(X, Y, features_for(error), TARGETS, max(horizon)),
+                      Training(kinds, seed, _config(epochs, threads), meta),
+                      Outputs(save, plot, as_json, "m"),
                       {"inputs": [str(s) for s in sessions], "error": error,
-                       "horizons": list(horizon),
-                       "controller": meta["controller"]})
+                       "horizons": list(horizon), "controller": meta["controller"]})
 
 
 @cli.command("eval", epilog=clikit.epilog(PROG))
@@ -313,6 +358,16 @@ def train_cmd(sessions, horizon, width, error, model, epochs, threads, seed, sav
 @_with(_eval_options)
 def eval_cmd(model_file, sessions, plot, as_json, force):
     """Tables 1-2 of a saved session error model on held-out SESSIONS (all windows)."""
+    from predict.learned.windows import FeatureMismatch
+    from stabilizer.errmodel.model import (
+        PURPOSE,
+        TARGETS,
+        ErrorModel,
+        SessionDataError,
+        features_for,
+        session_windows,
+    )
+
     plot = clikit.check_output(plot, force, "--plot")
     m = _load_model(model_file, PURPOSE)
     try:
@@ -321,11 +376,16 @@ def eval_cmd(model_file, sessions, plot, as_json, force):
         X, Y = session_windows(_sessions(sessions), m.width, em.horizons, error)
     except (SessionDataError, FeatureMismatch) as exc:
         raise BadInput(str(exc)) from None
-    _eval(m, X, Y, features_for(error), TARGETS, as_json, plot, "m",
+    _eval(m, WindowSet(X, Y, features_for(error), TARGETS, m.horizon),
+          Outputs(None, plot, as_json, "m"),
           {"model": str(model_file), "inputs": [str(s) for s in sessions]})
 
 
 def _nist_windows(logs, width: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """The windows of every NIST log (features and pose errors) and notes on their units."""
+    from predict.learned.windows import windows
+    from stabilizer.errmodel.nist_log import NistFormatError, read_nist, seed_dataset
+
     Xs, Ys, notes = [], [], []
     for f in logs:
         try:
@@ -340,20 +400,26 @@ def _nist_windows(logs, width: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
     return np.concatenate(Xs), np.concatenate(Ys), notes
 
 
+def _nist_windowset(X: np.ndarray, Y: np.ndarray, horizon_frames: int) -> WindowSet:
+    from stabilizer.errmodel.nist_log import POSE_ERROR, SEED_FEATURES
+
+    return WindowSet(X, Y, SEED_FEATURES, POSE_ERROR, horizon_frames)
+
+
 @cli.command("nist", epilog=clikit.epilog(PROG))
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @click.option("--width", type=clikit.POSITIVE_INT, default=SEED_WIDTH, show_default=True,
-              help="Window length (time steps; seed 000: 100).")
+              help="Window length (time steps; the method's own set-up: 100).")
 @_with(_common)
 def nist_cmd(logs, width, model, epochs, threads, seed, save, plot, as_json, force):
-    """The seed's set-up on NIST UR5 LOGs: 36 features, window 100, 6-D pose error."""
+    """NIST UR5 LOGs in the method's own set-up: 36 features, window 100, 6-D pose error."""
     save, plot, kinds = _outputs_and_kinds(save, plot, force, model)
     X, Y, notes = _nist_windows(logs, width)
     for n in notes:
         click.echo(f"{PROG}: note: {n}", err=True)
-    _train_and_report(X, Y, SEED_FEATURES, POSE_ERROR, 0, kinds, seed, _config(epochs, threads),
-                      {"purpose": NIST_PURPOSE}, save, plot, as_json, "m, rad",
-                      {"inputs": [str(f) for f in logs]})
+    _train_and_report(_nist_windowset(X, Y, 0),
+                      Training(kinds, seed, _config(epochs, threads), {"purpose": NIST_PURPOSE}),
+                      Outputs(save, plot, as_json, "m, rad"), {"inputs": [str(f) for f in logs]})
 
 
 @cli.command("nist-eval", epilog=clikit.epilog(PROG))
@@ -365,7 +431,7 @@ def nist_eval_cmd(model_file, logs, plot, as_json, force):
     plot = clikit.check_output(plot, force, "--plot")
     m = _load_model(model_file, NIST_PURPOSE)
     X, Y, _ = _nist_windows(logs, m.width)
-    _eval(m, X, Y, SEED_FEATURES, POSE_ERROR, as_json, plot, "m, rad",
+    _eval(m, _nist_windowset(X, Y, m.horizon), Outputs(None, plot, as_json, "m, rad"),
           {"model": str(model_file), "inputs": [str(f) for f in logs]})
 
 
