@@ -13,7 +13,6 @@ import sys
 from pathlib import Path
 
 import click
-from tqdm import tqdm
 
 from clikit import (
     CONTEXT_SETTINGS,
@@ -25,12 +24,6 @@ from clikit import (
     read_columns,
     run,
 )
-from stabilizer.control.loop import LOG_COLUMNS
-from stabilizer.session.mcap_export import export_session
-from stabilizer.session.mcap_import import open_session
-from stabilizer.session.meta import SessionError
-from stabilizer.session.tag_track import ReplayError
-from stabilizer.vision.tracker import TrackerConfigError
 
 
 @click.command(context_settings=CONTEXT_SETTINGS, epilog=epilog("stabilize-export"))
@@ -47,6 +40,15 @@ def command(session: Path, output: Path, log_path: Path | None, force: bool,
     """Export a recorded camera SESSION (directory, or an exported .mcap) to MCAP: PNG frames,
     tracked tags, base/end-effector tracks, joint states and goals, truth and errors."""
     output = check_output(output, force, "-o")
+    from tqdm import tqdm
+
+    from stabilizer.control.loop import LOG_COLUMNS
+    from stabilizer.session.mcap_export import export_session
+    from stabilizer.session.mcap_import import open_session
+    from stabilizer.session.meta import SessionError
+    from stabilizer.session.tag_track import ReplayError
+    from stabilizer.vision.tracker import TrackerConfigError
+
     try:
         sess = open_session(session)
         loop_log = None

@@ -1,7 +1,7 @@
-"""One sweep cell on a Dask worker: `stabilize ARGV --json` run in the worker's process, by
-the command itself (stabilizer.app.stabilize_cli under clikit.run: the same parsing, checks,
-experiment and JSON text as the console script), so a cell's result is, by construction, what
-running the cell alone prints.
+"""One cell of a grid of runs (`stabilize-sweep`) on a Dask worker: `stabilize ARGV --json`
+run in the worker's process, by the command itself (stabilizer.app.stabilize_cli under
+clikit.run: the same parsing, checks, experiment and JSON text as the console script), so a
+cell's result is, by construction, what running the cell alone prints.
 """
 
 from __future__ import annotations
@@ -49,14 +49,13 @@ def run_cell(argv: Sequence[str]) -> CellOutcome:
     """`stabilize ARGV --json` in this process: exit 0 gives the JSON object; 2 and 3 (bad
     input, failed checks: the same on every retry) their one-line message; any other exit (1,
     a bug or a lost resource) raises CellCrashed, for Dask's retries."""
-    from stabilizer.app import (
-        stabilize_cli as cli,  # the workers import the experiment once, on their first cell
-    )
+    # a worker imports the command, and with its first run the experiment, once per process
+    from stabilizer.app.stabilize_cli import main
 
     out, err = io.StringIO(), io.StringIO()
     start = time.perf_counter()
     with _STDIO, contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli.main([*argv, "--json"])
+        code = main([*argv, "--json"])
     wall_s = time.perf_counter() - start
     message = " ".join(err.getvalue().strip().splitlines()[-1:])
     if code not in (clikit.EXIT_OK, clikit.EXIT_BAD_INPUT, clikit.EXIT_FAILED_CHECK):

@@ -1,6 +1,6 @@
 """`stabilize-sweep`: a grid of `stabilize` runs as independent tasks on Dask distributed (a
 LocalCluster of --workers processes, or the cluster of --scheduler ADDRESS), the results a
-tidy CSV table appended as cells finish (--resume continues an interrupted sweep), the
+tidy CSV table appended as cells finish (--resume continues an interrupted grid), the
 summary (best configuration per source, spread over seeds) and a plot.
 
 A cell is a `stabilize` argument list, and a worker runs it through the `stabilize` command
@@ -25,11 +25,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import click
-from tqdm import tqdm
 
 import clikit
+import stabilizer.sweep.grid as grid
 from clikit import BadInput, FailedCheck
-from stabilizer.sweep import grid
 from stabilizer.sweep.cell import CellOutcome, run_cell
 from stabilizer.sweep.table import (
     ResultsTable,
@@ -47,7 +46,7 @@ CONNECT_TIMEOUT_S = 30.0
 @contextlib.contextmanager
 def dask_client(workers: int | None, scheduler: str | None) -> Iterator:
     """A Dask client: of the cluster at `scheduler`, or of a LocalCluster of `workers`
-    processes with one thread each (a cell holds the GIL; sweep_cell runs one at a time per
+    processes with one thread each (a cell holds the GIL; run_cell runs one at a time per
     process)."""
     from distributed import Client, LocalCluster
 
@@ -72,8 +71,8 @@ def dask_client(workers: int | None, scheduler: str | None) -> Iterator:
 
 @dataclass
 class SweepRun:
-    """What a sweep did: the finished outcomes by cell key (this run's), the failed cells
-    with their one-line reasons and exit codes, and its wall time (s)."""
+    """What one pass over the grid did: the finished outcomes by cell key (this pass's), the
+    failed cells with their one-line reasons and exit codes, and its wall time (s)."""
 
     outcomes: dict[str, CellOutcome] = field(default_factory=dict)
     failed: list[tuple[grid.Cell, str, int]] = field(default_factory=list)
@@ -82,6 +81,8 @@ class SweepRun:
 
 def progress(total: int, label: str = "cells"):
     """tqdm on stderr, silent when stderr is not a terminal."""
+    from tqdm import tqdm
+
     return tqdm(total=total, desc=label, unit="cell", file=sys.stderr, leave=False,
                 disable=not sys.stderr.isatty())
 

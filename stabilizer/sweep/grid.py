@@ -1,7 +1,8 @@
-"""The grid of a sweep: axes (from `stabilize-sweep` flags or a small TOML file) expanded into
-cells, each cell one complete `stabilize` argument list. A cell's result is what
-`stabilize ARGV --json` prints (stabilizer.sweep.cell), so every value is checked by
-`stabilize`'s own option types (stabilizer.app.stabilize_cli), never by a second copy of them here.
+"""The grid of runs of `stabilize-sweep`: axes (from its flags or a small TOML file)
+expanded into cells, each cell one complete `stabilize` argument list. A cell's result is
+what `stabilize ARGV --json` prints (stabilizer.sweep.cell), so every value is checked by
+`stabilize`'s own option types (stabilizer.app.stabilize_cli), never by a second copy of them
+here.
 """
 
 from __future__ import annotations
@@ -15,8 +16,8 @@ from pathlib import Path
 
 import click
 
+import stabilizer.app.stabilize_cli as cli
 from clikit import BadInput, read_option_file
-from stabilizer.app import stabilize_cli as cli
 
 try:
     import tomllib

@@ -1,7 +1,7 @@
-"""The sweep's results: a tidy CSV table, one row per finished cell (its grid coordinates and
-every key of its `stabilize --json` object), appended and fsynced as each cell finishes so
-that an interrupted sweep loses no finished cell and resumes from the table; the summary
-(best configuration per source, spread over seeds) and its plot.
+"""The results of a grid of runs: a tidy CSV table, one row per finished cell (its grid
+coordinates and every key of its `stabilize --json` object), appended and fsynced as each
+cell finishes so that an interrupted grid loses no finished cell and resumes from the table;
+the summary (best configuration per source, spread over seeds) and its plot.
 
 Values: strings as they are, everything else as JSON text (numbers at full precision, so a
 row reads back equal to the cell's JSON object; lists such as a per-joint horizon as
@@ -58,7 +58,7 @@ def cell_values(cell: Cell) -> list:
 
 
 class ResultsTable:
-    """The CSV file of a sweep: read (to resume), then appended to, one row per cell."""
+    """The CSV file of a grid of runs: read (to resume), then appended to, one row per cell."""
 
     def __init__(self, path: Path, resume: bool) -> None:
         self.path = Path(path)
