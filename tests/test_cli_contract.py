@@ -1,4 +1,4 @@
-"""The CLI contract over all five console scripts (clikit; docs/design.md): a bad option value
+"""The CLI contract over every console script (clikit; docs/design.md): a bad option value
 is one line on stderr and exit 2, -h works everywhere, the shared options have one help text,
 and an interrupt (SIGINT or SIGTERM) is one line and exit 130 with nothing left behind."""
 

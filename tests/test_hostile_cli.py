@@ -1,4 +1,4 @@
-"""Hostile input over every console script (issue 14), table-driven and in process: each case
+"""Hostile input over every console script, table-driven and in process: each case
 asserts the exit code, exactly one stderr line (with the fragment that makes it actionable),
 no traceback, and that nothing in the inputs directory changed, appeared (no leftover or
 partial output, no temporary file) or vanished (pre-existing outputs untouched, --force

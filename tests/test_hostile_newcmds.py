@@ -1,5 +1,5 @@
-"""Hostile input for the console scripts added after the first hostile table (kincal,
-stabilize-export, errmodel, stabilize-sweep): each case asserts the exit code, exactly one
+"""Hostile input for kincal, stabilize-export, errmodel and stabilize-sweep (the other
+console scripts are in tests/test_hostile_cli.py): each case asserts the exit code, exactly one
 stderr line with the fragment that makes it actionable, no traceback, and that nothing in
 the inputs directory changed, appeared or vanished (`hostile_util.snapshot`)."""
 

@@ -1,4 +1,4 @@
-"""Hostile input to `stabilize` (issue 14), table-driven and in process like
+"""Hostile input to `stabilize`, table-driven and in process like
 tests/test_hostile_cli.py: exit code, one stderr line naming the option or file, no traceback,
 nothing in the inputs directory changed, appeared or vanished (--force included). Every case
 fails before a run starts, so the table stays fast."""

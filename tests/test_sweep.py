@@ -1,4 +1,4 @@
-"""`stabilize-sweep` (issue 13): every cell equals the standalone `stabilize --json` run, a
+"""`stabilize-sweep`, the grid of runs: every cell equals the standalone `stabilize --json` run, a
 worker killed mid-sweep loses no cell and duplicates none, --resume after an interruption
 runs only the missing cells, a cluster of separate `dask scheduler` / `dask worker`
 processes on 127.0.0.1 runs a grid through --scheduler, and the CLI contract."""
