@@ -9,25 +9,12 @@ the closed loop uses. Names are imported from their modules on first use
 
 from clikit.lazy import lazy_exports
 
-_HOMES = {
-    "PREDICTORS": "predict.base",
-    "LEARNED": "predict.base",
-    "Predictor": "predict.base",
-    "StreamingPredictor": "predict.base",
-    "available_predictors": "predict.base",
-    "load_predictor": "predict.base",
-    "make_predictor": "predict.base",
-    "GatedPredictor": "predict.gate",
-    "ARFit": "predict.ar",
-    "fit_ar": "predict.ar",
-    "Motion": "predict.io",
-    "read_motion": "predict.io",
-    "read_predictor": "predict.io",
-    "TABLE3": "predict.paper",
-    "PAPER_RATE_HZ": "predict.paper",
-    "simulate_table3": "predict.paper",
-    "Trajectory": "predict.motion",
-    "motion_from_spec": "predict.motion",
-}
-__all__ = sorted(_HOMES)
-__getattr__, __dir__ = lazy_exports(__name__, _HOMES)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "predict.base": ("available_predictors", "LEARNED", "load_predictor", "make_predictor",
+                     "Predictor", "PREDICTORS", "StreamingPredictor"),
+    "predict.gate": ("GatedPredictor",),
+    "predict.ar": ("ARFit", "fit_ar"),
+    "predict.io": ("Motion", "read_motion", "read_predictor"),
+    "predict.paper": ("PAPER_RATE_HZ", "simulate_table3", "TABLE3"),
+    "predict.motion": ("motion_from_spec", "Trajectory"),
+})

@@ -28,28 +28,15 @@ Names import lazily: `import sim` loads none of pymunk, OpenCV or scipy.
 
 from clikit.lazy import lazy_exports
 
-_HOMES = {
-    "SimConfig": "sim.backend",
-    "SimBackend": "sim.backend",
-    "make_sim": "sim.backend",
-    "World": "sim.world",
-    "SimDynamixel": "sim.dynamixel",
-    "MX64": "sim.dynamixel",
-    "MX28": "sim.dynamixel",
-    "PinholeCamera": "sim.camera",
-    "TagRenderer": "sim.camera",
-    "AsBuilt": "sim.as_built",
-    "StepRun": "sim.runs",
-    "run_step": "sim.runs",
-    "record_session": "sim.runs",
-    "record_pose_sweep": "sim.runs",
-    "ServoOnBus": "sim.servo_registers",
-    "Bus": "sim.bus_server",
-    "make_bus": "sim.emulator",
-    "PtyEmulator": "sim.emulator",
-    "LoopbackPort": "sim.emulator",
-    "ScheduledFault": "sim.emulator",
-    "WorldSession": "sim.emulator_world",
-}
-__all__ = sorted(_HOMES)
-__getattr__, __dir__ = lazy_exports(__name__, _HOMES)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "sim.backend": ("make_sim", "SimBackend", "SimConfig"),
+    "sim.world": ("World",),
+    "sim.dynamixel": ("MX28", "MX64", "SimDynamixel"),
+    "sim.camera": ("PinholeCamera", "TagRenderer"),
+    "sim.as_built": ("AsBuilt",),
+    "sim.runs": ("record_pose_sweep", "record_session", "run_step", "StepRun"),
+    "sim.servo_registers": ("ServoOnBus",),
+    "sim.bus_server": ("Bus",),
+    "sim.emulator": ("LoopbackPort", "make_bus", "PtyEmulator", "ScheduledFault"),
+    "sim.emulator_world": ("WorldSession",),
+})

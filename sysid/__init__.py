@@ -13,16 +13,10 @@ sub-package such as ``sysid.kincal`` loads no SRIVC, scipy.signal or python-cont
 
 from clikit.lazy import lazy_exports
 
-_HOMES = {
-    "DelaySearch": "sysid.options",
-    "IdentificationFailed": "sysid.delay",
-    "IdentifyOptions": "sysid.options",
-    "Model": "sysid.model_file",
-    "ModelStructure": "sysid.options",
-    "StepInfo": "sysid.stepinfo",
-    "horizon_steps": "sysid.stepinfo",
-    "identify": "sysid.identification",
-    "step_info": "sysid.stepinfo",
-}
-__all__ = sorted(_HOMES)
-__getattr__, __dir__ = lazy_exports(__name__, _HOMES)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "sysid.options": ("DelaySearch", "IdentifyOptions", "ModelStructure"),
+    "sysid.delay": ("IdentificationFailed",),
+    "sysid.model_file": ("Model",),
+    "sysid.stepinfo": ("horizon_steps", "step_info", "StepInfo"),
+    "sysid.identification": ("identify",),
+})

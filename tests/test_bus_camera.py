@@ -8,10 +8,11 @@ import cv2
 import numpy as np
 import pytest
 
-from stabilizer.app.calibrate_cli import fit_plane_homography, main
+from stabilizer.app.calibrate_cli import main
 from stabilizer.devices.camera_live import CameraError, CameraFrames
 from stabilizer.session.reader import read_session
 from stabilizer.vision.homography import apply_homography
+from stabilizer.vision.plane_fit import fit_plane_homography
 from tests.stabilizer_scene import camera_pose, plane_to_pixel_h, render, write_session
 
 KNOWN = {2: (-0.25, -0.05), 3: (0.25, -0.05), 4: (0.25, 0.3), 5: (-0.25, 0.3), 6: (0.0, 0.12),

@@ -16,7 +16,7 @@ from stabilizer.errmodel.nist_log import (
     format_line,
     pose_error,
     read_nist,
-    seed_dataset,
+    transformer_dataset,
     ur5_fk,
 )
 
@@ -88,10 +88,13 @@ def test_nist_fixture_round_trips(tmp_path):
     text = (tmp_path / "log.csv").read_text()
     assert not text[0].isalpha() and text.splitlines()[0].count("[") == 12
     log = read_nist(tmp_path / "log.csv")
-    assert log.angle_unit == "rad" and len(COLUMNS) == 73
+    assert log.angle_unit == "rad"
+    # the data set's layout: a timestamp, then 12 groups of 6 (q_actual is the 6th group)
+    assert (COLUMNS[0], COLUMNS[31], COLUMNS[55], COLUMNS[-1]) == (
+        "Timestamp", "q_actual_1", "Tool_vector_actual_x", "TCP_force_rz")
     got = np.column_stack([log.columns[c] for c in COLUMNS])
     np.testing.assert_array_equal(got, rows)
-    feats, err = seed_dataset(log)
+    feats, err = transformer_dataset(log)
     assert feats.shape == (50, 36) and err.shape == (50, 6)
 
 

@@ -10,25 +10,13 @@ The commands are console scripts (pyproject.toml); their modules are `*_cli.py` 
 
 from clikit.lazy import lazy_exports
 
-_HOMES = {
-    "BackendOptions": "stabilizer.app.backend_options",
-    "make_backend": "stabilizer.app.backends",
-    "training_series": "stabilizer.app.backends",
-    "NONE_SPEC": "stabilizer.app.runs",
-    "RunSpec": "stabilizer.app.runs",
-    "ServoModels": "stabilizer.app.runs",
-    "Setup": "stabilizer.app.runs",
-    "load_models": "stabilizer.app.runs",
-    "run_spec": "stabilizer.app.runs",
-    "comparison": "stabilizer.app.compare",
-    "run_all": "stabilizer.app.compare",
-    "run_label": "stabilizer.app.compare",
-    "run_specs": "stabilizer.app.compare",
-    "Replay": "stabilizer.app.recorded",
-    "evaluate_session": "stabilizer.app.recorded",
-    "track": "stabilizer.app.recorded",
-    "prepare": "stabilizer.app.training",
-    "plot_runs": "stabilizer.app.plots",
-}
-__all__ = sorted(_HOMES)
-__getattr__, __dir__ = lazy_exports(__name__, _HOMES)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "stabilizer.app.backend_options": ("BackendOptions",),
+    "stabilizer.app.backends": ("make_backend", "training_series"),
+    "stabilizer.app.runs": ("load_models", "NONE_SPEC", "run_spec", "RunSpec", "ServoModels",
+                            "Setup"),
+    "stabilizer.app.compare": ("comparison", "run_all", "run_label", "run_specs"),
+    "stabilizer.app.recorded": ("evaluate_session", "Replay", "track"),
+    "stabilizer.app.training": ("prepare",),
+    "stabilizer.app.plots": ("plot_runs",),
+})

@@ -26,9 +26,10 @@ import numpy as np
 
 import clikit
 from clikit import BadInput, FailedCheck
+from predict.learned.model_file import WindowData
 from predict.learned.windows import KINDS
 from stabilizer.errmodel.model import ERRORS, WIDTH
-from stabilizer.errmodel.nist_log import SEED_WIDTH
+from stabilizer.errmodel.nist_log import TRANSFORMER_WINDOW_STEPS
 
 PROG = "errmodel"
 NIST_PURPOSE = "nist-pose-error"
@@ -67,18 +68,6 @@ def _progress_bar(kind: str):
 
 
 @dataclass(frozen=True)
-class WindowSet:
-    """Windows to fit or score: inputs (n, width, n_features), the errors to predict
-    (n, n_targets), their names, and how many frames ahead of its window each error lies."""
-
-    inputs: np.ndarray
-    errors: np.ndarray
-    features: tuple[str, ...]
-    targets: tuple[str, ...]
-    horizon_frames: int
-
-
-@dataclass(frozen=True)
 class Training:
     """How to fit: the model kinds (one when saving), the seed, the fit's settings (epochs,
     threads) and the model file's metadata."""
@@ -100,16 +89,14 @@ class Outputs:
     mae_units: str
 
 
-def _fit(kind: str, data: WindowSet, training: Training):
+def _fit(kind: str, data: WindowData, training: Training):
     """A fitted WindowModel (predict.learned.model_file); a diverged fit fails its check."""
     from predict.learned.model_file import fit_window_model
     from predict.learned.windows import LearnedUnavailable
 
     cb, close = _progress_bar(kind)
     try:
-        m = fit_window_model(kind, data.inputs, data.errors, data.features, data.targets,
-                             data.horizon_frames, training.seed, training.config, cb,
-                             training.meta)
+        m = fit_window_model(kind, data, training.seed, training.config, cb, training.meta)
     except LearnedUnavailable as exc:
         raise BadInput(str(exc)) from None
     except ValueError as exc:
@@ -178,18 +165,18 @@ def _loop_meta(sessions) -> dict:
     return {"rate_hz": rates[0], "controller": ctrl.pop()}
 
 
-def _train_and_report(data: WindowSet, training: Training, outputs: Outputs,
+def _train_and_report(data: WindowData, training: Training, outputs: Outputs,
                       extra: dict) -> None:
     """Fit each kind on the training part, score it on the test part, save and plot."""
     from predict.learned.windows import chrono_split, mae_table
     from stabilizer.errmodel.model import PURPOSE, validation_shrink
 
-    X, Y, config = data.inputs, data.errors, training.config
+    X, Y, config = data.X, data.Y, training.config
     if len(X) < 20:
         raise BadInput(f"{len(X)} complete windows; need at least 20")
     _, _, te = chrono_split(len(X), tuple(config.get("split", (0.7, 0.15, 0.15))))
     out = {**extra, "n_windows": len(X), "n_test": te.stop - te.start,
-           "horizon": data.horizon_frames, "width": X.shape[1],
+           "horizon": data.horizon_steps, "width": X.shape[1],
            "features": list(data.features), "seed": training.seed, "models": {}}
     preds, fitted = {}, {}
     for kind in training.kinds:
@@ -257,21 +244,21 @@ def _load_model(path: Path, purpose: str):
     return m
 
 
-def _eval(m, data: WindowSet, outputs: Outputs, extra: dict) -> None:
+def _eval(m, data: WindowData, outputs: Outputs, extra: dict) -> None:
     """Score a saved model on every window of data (Tables 1-2), and plot."""
     from predict.learned.windows import FeatureMismatch, LearnedUnavailable, mae_table
 
     try:
-        m.check_features(data.features, data.inputs.shape[1])
-        p = m.predict(data.inputs)
+        m.check_features(data.features, data.X.shape[1])
+        p = m.predict(data.X)
     except (FeatureMismatch, LearnedUnavailable) as exc:
         raise BadInput(str(exc)) from None
     _check_finite(p, m.kind)
     if outputs.plot:
-        _plot(outputs.plot, data.errors, {m.kind: p}, data.targets)
-    _emit({**extra, "n_windows": len(data.inputs), "n_test": len(data.inputs),
+        _plot(outputs.plot, data.Y, {m.kind: p}, data.targets)
+    _emit({**extra, "n_windows": len(data.X), "n_test": len(data.X),
            "horizon": m.horizon, "width": m.width, "features": list(data.features),
-           "models": {m.kind: {"table": mae_table(data.errors, p, data.targets)}}},
+           "models": {m.kind: {"table": mae_table(data.Y, p, data.targets)}}},
           outputs.as_json, outputs.mae_units)
 
 
@@ -345,7 +332,7 @@ def train_cmd(sessions, horizon, width, error, model, epochs, threads, seed, sav
         raise BadInput(str(exc)) from None
     meta = {"purpose": PURPOSE, "error": error, **_loop_meta(read), "horizons": list(horizon),
             "sessions": [str(s) for s in sessions]}
-    _train_and_report(WindowSet(X, Y, features_for(error), TARGETS, max(horizon)),
+    _train_and_report(WindowData(X, Y, features_for(error), TARGETS, max(horizon)),
                       Training(kinds, seed, _config(epochs, threads), meta),
                       Outputs(save, plot, as_json, "m"),
                       {"inputs": [str(s) for s in sessions], "error": error,
@@ -376,7 +363,7 @@ def eval_cmd(model_file, sessions, plot, as_json, force):
         X, Y = session_windows(_sessions(sessions), m.width, em.horizons, error)
     except (SessionDataError, FeatureMismatch) as exc:
         raise BadInput(str(exc)) from None
-    _eval(m, WindowSet(X, Y, features_for(error), TARGETS, m.horizon),
+    _eval(m, WindowData(X, Y, features_for(error), TARGETS, m.horizon),
           Outputs(None, plot, as_json, "m"),
           {"model": str(model_file), "inputs": [str(s) for s in sessions]})
 
@@ -384,7 +371,7 @@ def eval_cmd(model_file, sessions, plot, as_json, force):
 def _nist_windows(logs, width: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """The windows of every NIST log (features and pose errors) and notes on their units."""
     from predict.learned.windows import windows
-    from stabilizer.errmodel.nist_log import NistFormatError, read_nist, seed_dataset
+    from stabilizer.errmodel.nist_log import NistFormatError, read_nist, transformer_dataset
 
     Xs, Ys, notes = [], [], []
     for f in logs:
@@ -393,23 +380,24 @@ def _nist_windows(logs, width: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
         except NistFormatError as exc:
             raise BadInput(str(exc)) from None
         notes += [f"{f}: joint angles in {log.angle_unit}"] + [f"{f}: {w}" for w in log.warnings]
-        feats, err = seed_dataset(log)
+        feats, err = transformer_dataset(log)
         X, Y, _ = windows(feats, err, width, 0)
         Xs.append(X)
         Ys.append(Y)
     return np.concatenate(Xs), np.concatenate(Ys), notes
 
 
-def _nist_windowset(X: np.ndarray, Y: np.ndarray, horizon_frames: int) -> WindowSet:
-    from stabilizer.errmodel.nist_log import POSE_ERROR, SEED_FEATURES
+def _nist_data(X: np.ndarray, Y: np.ndarray, horizon_steps: int) -> WindowData:
+    """NIST windows and pose errors as a window regression problem."""
+    from stabilizer.errmodel.nist_log import POSE_ERROR, TRANSFORMER_FEATURES
 
-    return WindowSet(X, Y, SEED_FEATURES, POSE_ERROR, horizon_frames)
+    return WindowData(X, Y, TRANSFORMER_FEATURES, POSE_ERROR, horizon_steps)
 
 
 @cli.command("nist", epilog=clikit.epilog(PROG))
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
-@click.option("--width", type=clikit.POSITIVE_INT, default=SEED_WIDTH, show_default=True,
-              help="Window length (time steps; the method's own set-up: 100).")
+@click.option("--width", type=clikit.POSITIVE_INT, default=TRANSFORMER_WINDOW_STEPS,
+              show_default=True, help="Window length (time steps; the method's own set-up).")
 @_with(_common)
 def nist_cmd(logs, width, model, epochs, threads, seed, save, plot, as_json, force):
     """NIST UR5 LOGs in the method's own set-up: 36 features, window 100, 6-D pose error."""
@@ -417,7 +405,7 @@ def nist_cmd(logs, width, model, epochs, threads, seed, save, plot, as_json, for
     X, Y, notes = _nist_windows(logs, width)
     for n in notes:
         click.echo(f"{PROG}: note: {n}", err=True)
-    _train_and_report(_nist_windowset(X, Y, 0),
+    _train_and_report(_nist_data(X, Y, 0),
                       Training(kinds, seed, _config(epochs, threads), {"purpose": NIST_PURPOSE}),
                       Outputs(save, plot, as_json, "m, rad"), {"inputs": [str(f) for f in logs]})
 
@@ -431,7 +419,7 @@ def nist_eval_cmd(model_file, logs, plot, as_json, force):
     plot = clikit.check_output(plot, force, "--plot")
     m = _load_model(model_file, NIST_PURPOSE)
     X, Y, _ = _nist_windows(logs, m.width)
-    _eval(m, _nist_windowset(X, Y, m.horizon), Outputs(None, plot, as_json, "m, rad"),
+    _eval(m, _nist_data(X, Y, m.horizon), Outputs(None, plot, as_json, "m, rad"),
           {"model": str(model_file), "inputs": [str(f) for f in logs]})
 
 

@@ -5,17 +5,13 @@ of its modules (clikit.lazy)."""
 
 from clikit.lazy import lazy_exports
 
-_HOMES = {
-    **dict.fromkeys(("ik_planar", "fk_planar", "reach_to_motor", "motor_to_reach",
-                     "start_end_effector", "goal_for", "clamp_goal", "wrap_angle",
-                     "EXTENSION_RANGE_M", "EE_OFFSET_M", "PINION_RADIUS_M"),
-                    "stabilizer.arm.kinematics"),
-    **dict.fromkeys(("ArmModel", "NOMINAL_ARM", "NOMINAL_PARAMS", "PARAM_NAMES"),
-                    "stabilizer.arm.model"),
-    **dict.fromkeys(("PAN_MAP", "EXT_MAP"), "stabilizer.arm.joint_maps"),
-    **dict.fromkeys(("SweepDriver", "sweep_poses"), "stabilizer.arm.pose_sweep"),
-    **dict.fromkeys(("ArmCalibration", "calibrate_arm", "load_arm_calibration", "arm_model"),
-                    "stabilizer.arm.calibration"),
-}
-__all__ = sorted(_HOMES)
-__getattr__, __dir__ = lazy_exports(__name__, _HOMES)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "stabilizer.arm.kinematics": ("clamp_goal", "EE_OFFSET_M", "EXTENSION_RANGE_M", "fk_planar",
+                                  "goal_for", "ik_planar", "motor_to_reach", "PINION_RADIUS_M",
+                                  "reach_to_motor", "start_end_effector", "wrap_angle"),
+    "stabilizer.arm.model": ("ArmModel", "NOMINAL_ARM", "NOMINAL_PARAMS", "PARAM_NAMES"),
+    "stabilizer.arm.joint_maps": ("EXT_MAP", "PAN_MAP"),
+    "stabilizer.arm.pose_sweep": ("sweep_poses", "SweepDriver"),
+    "stabilizer.arm.calibration": ("arm_model", "ArmCalibration", "calibrate_arm",
+                                   "load_arm_calibration"),
+})

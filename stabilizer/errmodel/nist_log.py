@@ -35,11 +35,11 @@ CARTESIAN_AXES = ("x", "y", "z", "rx", "ry", "rz")
 COLUMNS = ("Timestamp",
            *(f"{g}_{j}" for g in JOINT_GROUPS for j in range(1, 7)),
            *(f"{g}_{a}" for g in CARTESIAN_GROUPS for a in CARTESIAN_AXES))
-SEED_FEATURE_GROUPS = ("q_target", "qd_target", "qdd_target", "M_target", "I_target",
+TRANSFORMER_FEATURE_GROUPS = ("q_target", "qd_target", "qdd_target", "M_target", "I_target",
                        "I_control")
-SEED_FEATURES = tuple(f"{g}_{j}" for g in SEED_FEATURE_GROUPS for j in range(1, 7))
+TRANSFORMER_FEATURES = tuple(f"{g}_{j}" for g in TRANSFORMER_FEATURE_GROUPS for j in range(1, 7))
 POSE_ERROR = tuple(f"d{a}" for a in CARTESIAN_AXES)
-SEED_WIDTH = 100
+TRANSFORMER_WINDOW_STEPS = 100
 """The Transformer compensation's window: 100 time steps (0.8 s at the logs' 125 Hz)."""
 ANGLE_GROUPS = ("q_target", "qd_target", "qdd_target", "q_actual", "qd_actual")
 
@@ -162,8 +162,8 @@ def pose_error(q_actual_rad: np.ndarray, q_target_rad: np.ndarray) -> np.ndarray
     return np.hstack([dp, dr])
 
 
-def seed_dataset(log: NistLog) -> tuple[np.ndarray, np.ndarray]:
+def transformer_dataset(log: NistLog) -> tuple[np.ndarray, np.ndarray]:
     """(N, 36) features and (N, 6) pose-error labels of one log (the Transformer
     compensation's data set)."""
-    feats = np.column_stack([log.columns[c] for c in SEED_FEATURES])
+    feats = np.column_stack([log.columns[c] for c in TRANSFORMER_FEATURES])
     return feats, pose_error(log.group("q_actual"), log.group("q_target"))

@@ -8,17 +8,9 @@ stabilizer.arm.)
 
 from clikit.lazy import lazy_exports
 
-_HOMES = {
-    "Axes": "stabilizer.sweep.grid",
-    "Cell": "stabilizer.sweep.grid",
-    "expand": "stabilizer.sweep.grid",
-    "CellOutcome": "stabilizer.sweep.cell",
-    "run_cell": "stabilizer.sweep.cell",
-    "ResultsTable": "stabilizer.sweep.table",
-    "summarise": "stabilizer.sweep.table",
-    "dask_client": "stabilizer.sweep.cli",
-    "run_cells": "stabilizer.sweep.cli",
-    "sweep_results": "stabilizer.sweep.cli",
-}
-__all__ = sorted(_HOMES)
-__getattr__, __dir__ = lazy_exports(__name__, _HOMES)
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "stabilizer.sweep.grid": ("Axes", "Cell", "expand"),
+    "stabilizer.sweep.cell": ("CellOutcome", "run_cell"),
+    "stabilizer.sweep.table": ("ResultsTable", "summarise"),
+    "stabilizer.sweep.cli": ("dask_client", "run_cells", "sweep_results"),
+})

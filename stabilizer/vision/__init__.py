@@ -1,16 +1,14 @@
-"""Vision: the AprilTag tracker (image -> base and end-effector in plane metres) and plane
-homographies."""
+"""Vision: the AprilTag tracker (image -> base and end-effector in plane metres), plane
+homographies, and the plane fit from tags laid at known positions (`stabilize-calibrate`)."""
 
 from clikit.lazy import lazy_exports
 
-_MODULES = {
-    "stabilizer.vision.tracker": ("AprilTagTracker", "CameraPosePlane", "DetectorSettings",
-                                  "HomographyPlane", "PlaneCalibration", "TagDetection",
-                                  "TrackerConfigError", "check_tag_ids", "detect_tags",
-                                  "make_detector"),
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "stabilizer.vision.tracker": ("AprilTagTracker", "CameraPosePlane", "check_tag_ids",
+                                  "detect_tags", "DetectorSettings", "HomographyPlane",
+                                  "make_detector", "PlaneCalibration", "TagDetection",
+                                  "TrackerConfigError"),
     "stabilizer.vision.homography": ("apply_homography", "plane_to_pixel_homography"),
-}
-"""module -> the public names it is the home of."""
-_HOMES = {name: module for module, names in _MODULES.items() for name in names}
-__all__ = sorted(_HOMES)
-__getattr__, __dir__ = lazy_exports(__name__, _HOMES)
+    "stabilizer.vision.plane_fit": ("default_camera_matrix", "fit_plane_from_image",
+                                    "fit_plane_homography", "PlaneFit", "PlaneFitError"),
+})
