@@ -32,11 +32,11 @@ from sim.runs import STEP_TIME_S, record_session, run_step  # noqa: E402
 from stabilizer.session.reader import read_session  # noqa: E402
 from stabilizer.vision.homography import apply_homography  # noqa: E402
 from stabilizer.vision.tracker import SafeDetector  # noqa: E402
-from sysid.paper import TAU_D_S  # noqa: E402
+from sysid.paper import STEP_INFO_FIELDS, TABLE2_STEPS, TAU_D_S  # noqa: E402
 
-TABLE2 = {"pan": dict(rise=0.133, settling=0.539, overshoot=10.79, peak=0.293, bw=2.726),
-          "extension": dict(rise=0.294, settling=0.489, overshoot=0.487, peak=0.650,
-                            bw=1.174)}
+TABLE2 = {joint: dict(zip(("rise", "settling", "overshoot", "peak", "bw"),
+                          (TABLE2_STEPS[servo][k] for k in STEP_INFO_FIELDS)))
+          for joint, servo in (("pan", "MX-64"), ("extension", "MX-28"))}
 """The paper's Table 2 step characteristics (s, %, Hz) the simulated servos must reproduce."""
 
 

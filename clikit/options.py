@@ -34,6 +34,10 @@ class FiniteFloat(click.FloatRange):
             self.fail(f"{value!r} is not a finite number.", param, ctx)
         return super().convert(rv, param, ctx)
 
+    def _describe_range(self) -> str:
+        # click describes an unbounded range as "x<=None" in --help
+        return "" if self.min is None and self.max is None else super()._describe_range()
+
 
 POSITIVE_FLOAT = FiniteFloat(min=0.0, min_open=True)
 NON_NEGATIVE_FLOAT = FiniteFloat(min=0.0)

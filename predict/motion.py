@@ -110,8 +110,14 @@ def recorded_motion(path, marker: str | None = None) -> Trajectory:
     return series_motion(m.t_s, m.xy_m, m.source)
 
 
+MOTION_ALIASES = {"ar11": "ar"}
+"""Other names of the motion specs (`ar11`: the paper's Table-3 AR(11) models)."""
+
+
 def motion_from_spec(spec: str, duration_s: float, seed: int) -> Trajectory:
-    """CLI spec: `ar` (default), `sines`, `none`, `FILE.csv`, `FILE.trc:MARKER` or a session dir."""
+    """CLI spec: `ar` or `ar11` (default), `sines`, `none`, `FILE.csv`, `FILE.trc:MARKER` or a
+    session dir."""
+    spec = MOTION_ALIASES.get(spec, spec)
     if spec == "ar":
         return ar_motion(duration_s + 1.0, seed)
     if spec == "sines":

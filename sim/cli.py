@@ -25,14 +25,16 @@ from sim.emulator_cli import emulate
 from stabilizer.arm.joint_maps import PROFILE_VELOCITY_LIMITS
 from stabilizer.arm.kinematics import EXT_SPEED_LIMIT_RAD_S, PAN_SPEED_LIMIT_RAD_S
 from stabilizer.arm.pose_sweep import FRAMES_PER_POSE, SETTLE_S, SWEEP_PAN_HALF_RAD
+from sysid.paper import TABLE2_STEPS
 
 PROG = "sim"
 MAX_DURATION_S = 3600.0
 """Longest simulated run a command accepts (an hour of 26 Hz frames is already 94k frames)."""
-STEP_AMPLITUDE_RAD = {"pan": 0.2, "extension": 1.0}
-"""Default step of `sim step` per joint (rad of the joint's motor), the steps of the recorded
-step tests (recordings/README.md); the extension's is centred in the DoF-3 travel
-(sim.runs.step_start)."""
+STEP_AMPLITUDE_RAD = {"pan": TABLE2_STEPS["MX-64"]["step_rad"],
+                      "extension": TABLE2_STEPS["MX-28"]["step_rad"]}
+"""Default step of `sim step` per joint (rad of the joint's motor): the paper's Table-2 steps,
+as in the recorded step tests (recordings/README.md); the extension's is centred in the DoF-3
+travel (sim.runs.step_start)."""
 
 
 def _as_built(seed: int | None):

@@ -28,8 +28,6 @@ from stabilizer.arm.joint_maps import PROFILE_VELOCITY_LIMITS
 from stabilizer.devices.camera_socket import encode_message
 from stabilizer.dynamixel.control_table import DEFAULT_BAUD
 
-MOTION_ALIASES = {"ar11": "ar"}
-
 
 class WorldSession:
     """A SimBackend whose servos are on a Bus and whose clock is the wall clock.
@@ -41,7 +39,7 @@ class WorldSession:
     def __init__(self, motion: str = "ar11", seed: int = 0, camera: str = "ideal",
                  duration_s: float = 60.0, camera_link: Path | None = None,
                  baud: int = DEFAULT_BAUD):
-        trajectory = motion_from_spec(MOTION_ALIASES.get(motion, motion), duration_s, seed)
+        trajectory = motion_from_spec(motion, duration_s, seed)
         self.sim = make_sim(SimConfig(motion=trajectory, camera=camera, seed=seed,
                                       duration_s=duration_s,
                                       profile_velocity=PROFILE_VELOCITY_LIMITS))

@@ -13,18 +13,20 @@ from sim.dynamixel import MX64
 from sim.runs import run_step
 from stabilizer.arm.kinematics import START_EXT_MOTOR_RAD, START_PAN_RAD
 from stabilizer.interfaces import Actuators, FrameSource, JointGoal
+from sysid.paper import STEP_INFO_FIELDS, TABLE2_STEPS
 
-TABLE2 = {"pan": (0.133, 0.539, 10.79, 0.293), "extension": (0.294, 0.489, 0.487, 0.650)}
+SERVO = {"pan": "MX-64", "extension": "MX-28"}
 
 
-@pytest.mark.parametrize("joint, amp", [("pan", 0.2), ("extension", 1.0)])
+@pytest.mark.parametrize("joint, amp", [(j, TABLE2_STEPS[s]["step_rad"]) for j, s in SERVO.items()])
 def test_step_through_bus_and_world_matches_table2(joint, amp):
     """Fine (1 kHz) probe of the world's joint: Table 2 within 5 % / 1.5 pp. The quantised
     encoder record is checked too, except the DoF-1 peak time (see the sim README)."""
     run = run_step(joint, amp, "encoder", 3.0, seed=0, rate_hz=1000)
     after = run.t_s >= 0.5
     t = run.t_s[after] - 0.5
-    rise, settle, overshoot, peak = TABLE2[joint]
+    row = TABLE2_STEPS[SERVO[joint]]
+    rise, settle, overshoot, peak = (row[k] for k in STEP_INFO_FIELDS[:4])
     for y, check_peak in ((run.y_shaft, True), (run.y, joint != "pan")):
         info = control.step_info(y[after] / amp, t)
         assert info["RiseTime"] == pytest.approx(rise, rel=0.05)

@@ -10,8 +10,6 @@ from sim.dynamixel import MX28, MX64, ControlTableError, SimDynamixel
 from stabilizer.dynamixel.control_table import ERR_OVERHEATING, ERR_OVERLOAD, RAD_PER_TICK
 from sysid import paper
 
-TABLE2 = {"MX-64": (0.133, 0.539, 10.79, 0.293), "MX-28": (0.294, 0.489, 0.487, 0.650)}
-
 
 def test_model_numbers_and_defaults():
     pan, ext = SimDynamixel(MX64), SimDynamixel(MX28)
@@ -62,7 +60,8 @@ def test_calibrated_closed_loop_is_table2(model):
         s.step(1e-3)
         y[i] = (s.theta / RAD_PER_TICK - 2048) / amp_ticks
     info = control.step_info(y, t + 1e-3)
-    rise, settle, overshoot, peak = TABLE2[model.name]
+    row = paper.TABLE2_STEPS[model.name]
+    rise, settle, overshoot, peak = (row[k] for k in paper.STEP_INFO_FIELDS[:4])
     assert info["RiseTime"] == pytest.approx(rise, rel=0.05)
     assert info["SettlingTime"] == pytest.approx(settle, rel=0.05)
     assert info["PeakTime"] == pytest.approx(peak, rel=0.05)

@@ -6,14 +6,15 @@ import scipy.signal
 
 from sysid import DelaySearch, identify
 from sysid.filters import bank_foh, bank_zoh
-from sysid.paper import DOF1_DEN, DOF3_DEN, TAU_D_S
+from sysid.paper import DOF1_DEN, DOF3_DEN, STEP_INFO_FIELDS, TABLE2_STEPS, TAU_D_S
 from sysid.srivc import StopRule, srivc, stabilise
 from sysid.stepinfo import step_info
 from sysid.synth import RAO_GARNIER_DEN, RAO_GARNIER_NUM, Sensor, prbs, step_record, zoh_response
 
-TABLE2 = {  # paper Table 2: rise, settling, overshoot, peak, bandwidth
-    "dof1": (DOF1_DEN, 0.2, (0.133, 0.539, 10.79, 0.293, 2.726)),
-    "dof3": (DOF3_DEN, 1.0, (0.294, 0.489, 0.487, 0.650, 1.174)),
+TABLE2 = {  # paper Table 2: model, step, (rise, settling, overshoot, peak, bandwidth)
+    dof: (den, TABLE2_STEPS[servo]["step_rad"],
+          tuple(TABLE2_STEPS[servo][k] for k in STEP_INFO_FIELDS))
+    for dof, den, servo in (("dof1", DOF1_DEN, "MX-64"), ("dof3", DOF3_DEN, "MX-28"))
 }
 RG_REF_STD_10DB = np.array([0.062, 1.21, 4.13, 9.45, 44.7, 76.2])
 

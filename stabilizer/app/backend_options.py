@@ -16,8 +16,6 @@ from predict.paper import PAPER_RATE_HZ
 if TYPE_CHECKING:
     from stabilizer.arm.model import ArmModel
 
-MOTION_ALIASES = {"ar11": "ar"}
-"""CLI names of the sim's motion specs (`ar11`: paper Table 3 AR(11) models)."""
 FOV_HALF_M = 0.075
 """The camera's field of view fits ~15 cm of arm motion (paper): `scale="fov"` shrinks a
 recorded motion so its largest deviation from the start is 7.5 cm (never enlarges it)."""

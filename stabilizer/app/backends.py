@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from predict.paper import N_TRAIN
-from stabilizer.app.backend_options import FOV_HALF_M, MOTION_ALIASES, BackendOptions
+from stabilizer.app.backend_options import FOV_HALF_M, BackendOptions
 from stabilizer.arm.joint_maps import PROFILE_VELOCITY_LIMITS
 from stabilizer.interfaces import Actuators, Frame, Observation, Tracker
 from stabilizer.session.meta import SessionMeta
@@ -108,8 +108,7 @@ def _sim_backend(options: BackendOptions) -> Backend:
         if options.motion_xy_m is not None:
             motion = series_motion(options.motion_t_s, options.motion_xy_m, source="replay")
         else:
-            motion = motion_from_spec(MOTION_ALIASES.get(options.motion, options.motion),
-                                      options.duration_s, options.seed)
+            motion = motion_from_spec(options.motion, options.duration_s, options.seed)
     except (MotionError, OSError) as exc:
         raise BackendError(str(exc)) from None
     sim = make_sim(SimConfig(motion=motion, camera=options.camera, seed=options.seed,
@@ -170,8 +169,7 @@ def training_series(options: BackendOptions, fit_s: float | None):
             motion = motion_from_spec("ar", n / rate, options.seed + TRAINING_SEED_OFFSET)
             t = np.arange(n) / rate
             return np.array([motion.position(ti) for ti in t]), rate, options, 0.0
-        full = motion_from_spec(MOTION_ALIASES.get(options.motion, options.motion),
-                                options.duration_s, options.seed)
+        full = motion_from_spec(options.motion, options.duration_s, options.seed)
     except (MotionError, OSError) as exc:
         raise BackendError(str(exc)) from None
     t = np.arange(0, full.end_s, 1 / rate)
