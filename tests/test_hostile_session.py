@@ -1,4 +1,4 @@
-"""Session outputs under hostile conditions (issue 14): --force replaces only a session the tool
+"""Session outputs under hostile conditions: --force replaces only a session the tool
 wrote, never the user's directory or file; sessions get the permissions the umask gives; an
 interrupted `sim record` (SIGINT, SIGTERM) exits 130 with one line and leaves nothing."""
 
