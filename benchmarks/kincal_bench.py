@@ -31,12 +31,12 @@ from sysid.kincal.chain_fit import (  # noqa: E402
     errors_mm,
     registered_chain,
 )
-from sysid.kincal.compensate import compensate  # noqa: E402
+from sysid.kincal.compensation import compensate  # noqa: E402
 from sysid.kincal.compiled_chain import compile_chain  # noqa: E402
 from sysid.kincal.data import load_ipa, load_ipa_handeye, split  # noqa: E402
 from sysid.kincal.dh import build_chain  # noqa: E402
-from sysid.kincal.fit import CalibrationFailed  # noqa: E402
 from sysid.kincal.handeye import solve as solve_handeye  # noqa: E402
+from sysid.kincal.lm_fit import CalibrationFailed  # noqa: E402
 from sysid.kincal.residual_models import (  # noqa: E402
     FOREST_TEST_SHARE,
     GP_MAX_TRAIN,

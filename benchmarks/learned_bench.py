@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from predict.analysis import leave_one_out  # noqa: E402
 from predict.io import read_motion, resample  # noqa: E402
 from predict.learned.model_file import WindowData, fit_window_model  # noqa: E402
-from predict.learned.windows import (  # noqa: E402
+from predict.learned.window_data import (  # noqa: E402
     backlash_lag_problem,
     chrono_split,
     explained_variance,

@@ -450,13 +450,20 @@ def replay(args):
 
 
 def tracker(args):
+    from dataclasses import replace
+
     import cv2
 
-    from stabilizer.vision.tracker import LIBRARY_TO_OPENCV_PX, detect_tags, make_detector
+    from stabilizer.vision.tracker import (
+        FULL_RESOLUTION,
+        LIBRARY_TO_OPENCV_PX,
+        detect_tags,
+        make_detector,
+    )
     sys.path.insert(0, str(ROOT / "tests"))
     from test_stabilizer_tracker import read_reference
     for refine in (False, True):
-        det = make_detector(refine_edges=refine)
+        det = make_detector(settings=replace(FULL_RESOLUTION, refine_edges=refine))
         errs, found, total, times = [], 0, 0, []
         for img_path in sorted((SHARED / "apriltag" / "aprilrobotics").glob("*.jpg")):
             img = cv2.imread(str(img_path), cv2.IMREAD_GRAYSCALE)

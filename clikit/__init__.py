@@ -11,7 +11,9 @@ One small layer, importing nothing of the project, so that the pure-numerics pac
   out-of-range values naming the option (`clikit.options`);
 - output paths: early checks, refuse-to-overwrite without --force, atomic writes honouring
   the umask (`clikit.output`);
-- one CSV column reader with one input error carrying FILE:LINE (`clikit.csvread`).
+- one CSV column reader with one input error carrying FILE:LINE (`clikit.csvread`);
+- the progress bar of long work, on a terminal only (`clikit.progress`);
+- lazy public names for packages (`clikit.lazy`).
 """
 
 from clikit.csvread import (
@@ -57,6 +59,7 @@ from clikit.output import (
     save_png,
     write_atomic,
 )
+from clikit.progress import progress_bar
 from clikit.runner import run
 
 __all__ = [
@@ -66,6 +69,7 @@ __all__ = [
     "InputFileError", "IntList", "MAX_ABS_TIME_S", "MISSING_CELLS", "NON_NEGATIVE_FLOAT",
     "NON_NEGATIVE_INT", "POSITIVE_FLOAT", "POSITIVE_INT", "ROWS_OPTION", "Table", "atomic_path",
     "check_magnitude", "check_output", "check_seconds", "duration_option", "epilog", "force_option",
-    "json_option", "json_ready", "read_columns", "read_option_file", "run", "save_png",
+    "json_option", "json_ready", "progress_bar", "read_columns", "read_option_file", "run",
+    "save_png",
     "seed_option", "write_atomic",
 ]

@@ -14,6 +14,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from predict.ar import max_root_modulus
+from predict.predictors import HoldPredictor, LinearPredictor
 
 
 @runtime_checkable
@@ -49,7 +50,7 @@ class Predictor(StreamingPredictor, Protocol):
         ...
 
 
-LINEAR = ("ar", "ar-burg", "ar-ols", "ar-diff", "direct")
+LINEAR = tuple(LinearPredictor.KINDS)
 """The AR-family predictors (predict.predictors.LinearPredictor; KINDS gives each estimator)."""
 KALMAN = ("kalman-cv", "kalman-ca")
 """Kinematic Kalman predictors (predict.kalman)."""
@@ -90,12 +91,8 @@ def make_predictor(name: str, gate: bool = False, **kwargs) -> Predictor:
 
 def _make(name: str, **kwargs) -> Predictor:
     if name == "hold":
-        from predict.predictors import HoldPredictor
-
         return HoldPredictor()
     if name in LINEAR:
-        from predict.predictors import LinearPredictor
-
         keys = ("max_order", "order", "demean", "horizon", "adjusted")
         return LinearPredictor(name, **{k: v for k, v in kwargs.items() if k in keys})
     if name in KALMAN:
@@ -108,7 +105,7 @@ def _make(name: str, **kwargs) -> Predictor:
         keys = ("max_order", "order", "horizon", "demean")
         return RLSPredictor(**{k: v for k, v in kwargs.items() if k in keys})
     if name in LEARNED:
-        from predict.learned.windows import require_torch
+        from predict.learned.window_data import require_torch
         from predict.learned_predictor import LearnedPredictor
 
         require_torch()
@@ -180,12 +177,8 @@ def load_predictor(d: dict) -> Predictor:
     check_predictor_dict(d)
     name = d.get("name")
     if name == "hold":
-        from predict.predictors import HoldPredictor
-
         return HoldPredictor.from_dict(d)
     if name in LINEAR:
-        from predict.predictors import LinearPredictor
-
         return LinearPredictor.from_dict(d)
     if name in KALMAN:
         from predict.kalman import KalmanPredictor
@@ -196,7 +189,7 @@ def load_predictor(d: dict) -> Predictor:
 
         return RLSPredictor.from_dict(d)
     if name in LEARNED:
-        from predict.learned.windows import require_torch
+        from predict.learned.window_data import require_torch
         from predict.learned_predictor import LearnedPredictor
 
         require_torch()

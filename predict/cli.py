@@ -37,7 +37,7 @@ from predict.io import (
     read_motion,
     resample,
 )
-from predict.learned.windows import EXTRA_HINT
+from predict.learned.window_data import EXTRA_HINT
 from predict.paper import PAPER_RATE_HZ, TRAIN_FRACTION
 
 MIN_TRAIN = 20  # samples

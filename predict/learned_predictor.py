@@ -19,7 +19,7 @@ from collections import deque
 import numpy as np
 
 from predict.learned.model_file import WindowData, WindowModel, fit_window_model
-from predict.learned.windows import LEARNED_KINDS, windows
+from predict.learned.window_data import LEARNED_KINDS, windows
 from predict.predictors import FORMAT
 from predict.stream import Coasting, Level
 

@@ -13,7 +13,6 @@ loads only click, numpy and the arm's constants.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import click
@@ -143,7 +142,6 @@ def step(joint, amplitude, sensor, duration_s, seed, rate, camera_mode, profile_
 @clikit.json_option
 def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, noise,
            as_built_seed, force, as_json):
-    from tqdm import tqdm
 
     from predict.motion import MotionError
     from sim.backend import SimConfig
@@ -166,8 +164,7 @@ def record(output, duration_s, motion, hold_motors, step_spec, seed, no_blur, no
     try:
         cfg = SimConfig(motion=motion, seed=seed, camera="render", duration_s=duration_s,
                         blur=not no_blur, noise_grey=noise, as_built=_as_built(as_built_seed))
-        bar = tqdm(total=round(duration_s, 1), unit="sim s", file=sys.stderr,
-                   disable=not sys.stderr.isatty())
+        bar = clikit.progress_bar(round(duration_s, 1), None, "sim s")
         with bar:
             sim = record_session(output, cfg, hold_motors, step, force,
                                  lambda t: bar.update(round(t, 1) - bar.n))
@@ -217,7 +214,6 @@ def _report(summary: dict, faults: list, during: str, as_json: bool) -> None:
 @clikit.json_option
 def sweep(output, n_poses, as_built_seed, seed, settle_s, frames_per_pose, noise, force,
           as_json):
-    from tqdm import tqdm
 
     from sim.backend import SimConfig
     from sim.runs import record_pose_sweep
@@ -230,7 +226,7 @@ def sweep(output, n_poses, as_built_seed, seed, settle_s, frames_per_pose, noise
     cfg = SimConfig(motion="none", seed=seed, camera="render", blur=False, noise_grey=noise,
                     as_built=_as_built(as_built_seed))
     driver = SweepDriver(poses, 1.0 / cfg.camera_rate_hz, settle_s, frames_per_pose)
-    bar = tqdm(total=n_poses, unit="pose", file=sys.stderr, disable=not sys.stderr.isatty())
+    bar = clikit.progress_bar(n_poses, None, "pose")
     try:
         with bar:
             sim = record_pose_sweep(output, cfg, driver, force,

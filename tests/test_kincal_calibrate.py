@@ -8,7 +8,7 @@ from sysid.kincal import robots
 from sysid.kincal.chain import fk, fk_frames
 from sysid.kincal.chain_fit import FitOptions, calibrate, errors_mm, rotation_residual_rad
 from sysid.kincal.data import DataError, load_ipa, split
-from sysid.kincal.fit import CalibrationFailed
+from sysid.kincal.lm_fit import CalibrationFailed
 from sysid.kincal.synth import as_built, measure, random_joints
 
 SERIES_B = "robot_accuracy/ipa/Series_B/measurements_joint_configurations.csv"

@@ -5,7 +5,7 @@ import numpy as np
 
 from sysid.kincal import robots
 from sysid.kincal.chain_fit import calibrate
-from sysid.kincal.compensate import compensate
+from sysid.kincal.compensation import compensate
 from sysid.kincal.compiled_chain import compile_chain
 from sysid.kincal.synth import as_built, measure, random_joints
 

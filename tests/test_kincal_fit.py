@@ -1,4 +1,4 @@
-"""The generic fit and propagation (sysid.kincal.fit, sysid.kincal.uncertainty) against closed
+"""The generic fit and propagation (sysid.kincal.lm_fit, sysid.kincal.uncertainty) against closed
 forms: a linear model's least squares and ridge solutions and their covariances, the
 identifiability of a duplicated column, the per-kind residual variance, and the Monte Carlo of
 a linear model against J Sigma J^T."""
@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from sysid.kincal import uncertainty
-from sysid.kincal.fit import (
+from sysid.kincal.lm_fit import (
     CalibrationFailed,
     Problem,
     covariance,
     fit,
-    identify,
+    identifiable_parameters,
     solve,
 )
 
@@ -41,7 +41,7 @@ def test_fit_is_ordinary_least_squares_in_any_scale():
     for scale, sigma in ((np.full(3, 1e-3), 1e-3), (np.array([1.0, 1e-3, 10.0]), 1.0)):
         problem = _linear(a, y, sigma, scale)
         free = np.arange(3)
-        found = identify(problem.jacobian(problem.nominal, free), free, 3)
+        found = identifiable_parameters(problem.jacobian(problem.nominal, free), free, 3)
         report = fit(problem, found)
         np.testing.assert_allclose(report.params, p_ols, rtol=1e-9, atol=1e-15)
         np.testing.assert_allclose(report.cov, cov_ols, rtol=1e-8)
@@ -66,12 +66,13 @@ def test_a_duplicated_column_is_unidentifiable_and_a_narrow_one_ill_conditioned(
     dup = np.c_[a, 2.0 * a[:, 1]]
     problem = _linear(dup, y, 1e-3, np.full(4, 1e-3))
     free = np.arange(4)
-    found = identify(problem.jacobian(problem.nominal, free), free, 4)
+    found = identifiable_parameters(problem.jacobian(problem.nominal, free), free, 4)
     assert len(found.keep) == 3 and len(found.drop) == 1
     assert found.drop[0] in (1, 3)
     narrow = np.c_[a[:, :2], a[:, 1] + 1e-6 * a[:, 2]]
     problem = _linear(narrow, y, 1e-3, np.full(3, 1e-3))
-    found = identify(problem.jacobian(problem.nominal, np.arange(3)), np.arange(3), 3)
+    found = identifiable_parameters(problem.jacobian(problem.nominal, np.arange(3)),
+                                    np.arange(3), 3)
     assert found.condition_number > 1e5
     with pytest.raises(CalibrationFailed, match="ill-conditioned: condition number .* exceeds "
                                                 "1000; widen the poses"):

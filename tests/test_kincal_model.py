@@ -8,7 +8,7 @@ import pytest
 from sysid.kincal import robots
 from sysid.kincal.chain import fk, jacobians
 from sysid.kincal.chain_fit import FitOptions, calibrate, errors_mm
-from sysid.kincal.compensate import MAX_PASSES, compensate
+from sysid.kincal.compensation import MAX_PASSES, compensate
 from sysid.kincal.compiled_chain import compile_chain
 from sysid.kincal.data import PoseSet, grid_groups
 from sysid.kincal.dh import build_chain

@@ -12,7 +12,12 @@ from predict.learned.model_file import (  # noqa: E402
     WindowModel,
     fit_window_model,
 )
-from predict.learned.windows import backlash_lag_problem, chrono_split, explained_variance, windows  # noqa: E402
+from predict.learned.window_data import (  # noqa: E402
+    backlash_lag_problem,
+    chrono_split,
+    explained_variance,
+    windows,
+)
 
 TINY = {"d_model": 16, "heads": 2, "layers": 1, "ff": 32, "mlp_hidden": (32,), "epochs": 3,
         "threads": 1}

@@ -1,4 +1,4 @@
-"""Window regression core without torch (predict.learned.windows, predict.learned.model_file):
+"""Window regression core without torch (predict.learned.window_data, predict.learned.model_file):
 windows, the linear floor, the model file and its feature check; the NIST UR5 reader on a
 synthetic fixture written in the data set's layout; torch stays out of every import of the
 project."""
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from predict.learned.model_file import WindowModel, fit_linear
-from predict.learned.windows import FeatureMismatch, chrono_split, mae_table, windows
+from predict.learned.window_data import FeatureMismatch, chrono_split, mae_table, windows
 from stabilizer.errmodel.nist_log import (
     COLUMNS,
     format_line,

@@ -11,6 +11,7 @@ from predict.base import available_predictors
 from predict.cli import main
 from predict.io import write_motion_csv
 from predict.paper import N_TRAIN, N_VALIDATION, PAPER_RATE_HZ, TABLE3, simulate_table3
+from tests.test_startup import heavy_among
 
 KEYS = {"method", "horizon", "order", "coefficients", "sigma2", "bic", "stationary",
         "validation"}
@@ -220,26 +221,17 @@ def test_unstable_yule_walker_is_reported_not_used(tmp_path, capsys):
     assert "warning: ar x: yw" in err
 
 
-HEAVY = ("scipy.signal", "scipy.optimize", "scipy.stats", "scipy.interpolate", "statsmodels",
-         "filterpy", "torch", "matplotlib", "pandas")
-"""What a predictor may need and the registry must not import before it is built (`predict
---help` as a whole: tests/test_startup.py)."""
-
-
 def _imported_by(code: str) -> tuple[list[str], list[str]]:
     """(heavy modules, predictor modules) in sys.modules after running code in a fresh
-    interpreter."""
+    interpreter (the heavy ones of tests/test_startup.py)."""
     import subprocess
     import sys
 
-    probe = (f"{code}\nimport json, sys\n"
-             f"print(json.dumps([sorted(m for m in sys.modules if m in {HEAVY!r} or "
-             f"m.split('.')[0] in {HEAVY!r}), "
-             "sorted(m for m in sys.modules if m.startswith('predict.'))]))")
+    probe = f"{code}\nimport json, sys\nprint(json.dumps(sorted(sys.modules)))"
     r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    heavy, ours = json.loads(r.stdout.strip().splitlines()[-1])
-    return heavy, ours
+    modules = json.loads(r.stdout.strip().splitlines()[-1])
+    return heavy_among(modules), [m for m in modules if m.startswith("predict.")]
 
 
 def test_the_registry_imports_a_predictor_only_when_built():
@@ -249,11 +241,3 @@ def test_the_registry_imports_a_predictor_only_when_built():
     assert heavy == [] and "predict.kalman" not in ours, (heavy, ours)
     heavy, _ = _imported_by("from predict import make_predictor\nmake_predictor('kalman-cv')")
     assert "filterpy" in heavy and "statsmodels" in heavy
-
-
-def test_the_registry_names_every_linear_kind():
-    from predict.base import LINEAR, PREDICTORS
-    from predict.predictors import LinearPredictor
-
-    assert tuple(LinearPredictor.KINDS) == LINEAR
-    assert set(LINEAR) < set(PREDICTORS)

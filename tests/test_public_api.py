@@ -23,8 +23,12 @@ def test_every_public_name_resolves_from_its_own_package(package):
     assert pkg.__doc__, f"{package} has no docstring"
     names = getattr(pkg, "__all__", None)
     assert names, f"{package}/__init__.py names no public API (__all__)"
+    submodules = {f.stem for f in (ROOT / package.replace(".", "/")).glob("*.py")}
+    shadowed = sorted(set(names) & submodules)
+    assert not shadowed, f"{package} exports names of its own submodules: {shadowed}"
     for name in names:
         value = getattr(pkg, name)
+        assert not inspect.ismodule(value), (name, value)
         if inspect.isfunction(value) or inspect.isclass(value):
             home = value.__module__
             assert home == package or home.startswith(package + "."), (name, home)

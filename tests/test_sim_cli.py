@@ -1,8 +1,6 @@
 """`sim` CLI: step CSVs for sysid, recorded sessions, exit codes, determinism."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -74,22 +72,3 @@ def test_record_session_deterministic(tmp_path, capsys):
     assert s.meta.source == "sim" and s.meta.nominal_rate_hz == PAPER_RATE_HZ
     code, _, err = run(capsys, "record", "-o", str(a), "--duration", "1")
     assert code == 2 and "exists" in err
-
-
-HEAVY = {"pymunk", "cv2", "scipy", "pupil_apriltags", "statsmodels", "control", "torch",
-         "sklearn", "matplotlib", "dask", "distributed", "mcap", "filterpy", "dynamixel_sdk",
-         "pandas", "tqdm"}
-
-
-def test_help_imports_no_heavy_module():
-    """`sim --help` (and `sim emulate --help`) load click, numpy and constants only: the
-    simulator, the emulator and their libraries are imported inside the commands."""
-    code = ("import sys\nfrom sim.cli import main\n"
-            "for args in (['--help'], ['emulate', '--help'], ['step', '--help']):\n"
-            "    assert main(args) == 0\n"
-            "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})), file=sys.stderr)")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    loaded = set(proc.stderr.split())
-    assert "click" in loaded and not loaded & HEAVY, sorted(loaded & HEAVY)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 import threading
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -13,6 +14,7 @@ from stabilizer_scene import TAG_SIZE_M, K, camera_pose, plane_to_pixel_h, rende
 
 from stabilizer.interfaces import Frame
 from stabilizer.vision.tracker import (
+    FULL_RESOLUTION,
     LIBRARY_TO_OPENCV_PX,
     AprilTagTracker,
     CameraPosePlane,
@@ -52,14 +54,15 @@ def conformance_errors(folder, detector):
 
 def test_reference_photos_every_tag_found_corners_match(shared_data):
     folder = shared_data / "apriltag" / "aprilrobotics"
-    errors, missing = conformance_errors(folder, make_detector(refine_edges=False))
+    detector = make_detector(settings=replace(FULL_RESOLUTION, refine_edges=False))
+    errors, missing = conformance_errors(folder, detector)
     assert missing == []
     assert len(errors) == 4 * 47
     assert np.median(errors) < 0.01
 
 
 def test_decode_sharpening_reaches_the_c_struct():
-    detector = make_detector(decode_sharpening=0.25)
+    detector = make_detector(settings=replace(FULL_RESOLUTION, decode_sharpening=0.25))
     assert detector.tag_detector_ptr.contents.decode_sharpening == pytest.approx(0.25)
 
 

@@ -31,14 +31,29 @@ HEAVY = ("scipy.signal", "scipy.optimize", "scipy.stats", "scipy.interpolate", "
 """Modules (and their submodules) that `--help` must not import."""
 
 PROBE = """\
-import json, sys
+import contextlib, io, json, sys
 from {module} import {function} as main
-try:
-    code = main(["--help"])
-except SystemExit as exc:
-    code = exc.code
-print("\\n" + json.dumps({{"code": code, "modules": sorted(sys.modules)}}))
+
+
+def helped(args):
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        try:
+            code = main(args)
+        except SystemExit as exc:
+            code = exc.code
+    return code, out.getvalue()
+
+
+code, text = helped(["--help"])
+_, _, listed = text.partition("Commands:")
+subcommands = [line.split()[0] for line in listed.split("\\n\\n")[0].splitlines()
+               if line.startswith("  ") and line.split()]
+codes = [helped([sub, "--help"])[0] for sub in subcommands]
+print(text + "\\n" + json.dumps({{"code": code, "subcommands": subcommands, "codes": codes,
+                                  "modules": sorted(sys.modules)}}))
 """
+"""`X --help`, then `X SUB --help` for every subcommand a group lists, in one interpreter."""
 
 
 def heavy_among(modules) -> list[str]:
@@ -48,7 +63,8 @@ def heavy_among(modules) -> list[str]:
 
 
 def help_modules(script: str) -> tuple[int, str, list[str]]:
-    """(exit code, help text, sorted sys.modules) of `script --help` in a fresh interpreter."""
+    """(exit code, help text, sorted sys.modules) of `script --help` and of every subcommand's
+    `--help` in a fresh interpreter; every one must exit 0."""
     module, function = SCRIPTS[script].split(":")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
@@ -57,6 +73,8 @@ def help_modules(script: str) -> tuple[int, str, list[str]]:
     assert proc.returncode == 0, proc.stderr
     text, _, last = proc.stdout.rstrip("\n").rpartition("\n")
     got = json.loads(last)
+    assert all(c == 0 for c in got["codes"]), got
+    assert ("Commands:" in text) == bool(got["subcommands"]), (text, got["subcommands"])
     return got["code"], text, got["modules"]
 
 

@@ -6,7 +6,7 @@ Names are imported from their modules on first use (`clikit.lazy.lazy_exports`).
 from clikit.lazy import lazy_exports
 
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
-    "predict.learned.windows": ("chrono_split", "FeatureMismatch", "KINDS", "LEARNED_KINDS",
+    "predict.learned.window_data": ("chrono_split", "FeatureMismatch", "KINDS", "LEARNED_KINDS",
                                 "LearnedUnavailable", "require_torch", "Scaling", "windows"),
     "predict.learned.model_file": ("fit_linear", "fit_window_model", "WindowData", "WindowModel"),
 })

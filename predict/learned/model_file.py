@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from clikit.output import json_ready
-from predict.learned.windows import (
+from predict.learned.window_data import (
     KINDS,
     LEARNED_KINDS,
     SPLIT,
@@ -162,7 +162,7 @@ def fit_linear(X: np.ndarray, Y: np.ndarray, features, targets, horizon: int,
 @dataclass(frozen=True)
 class WindowData:
     """A window regression problem: feature windows X (M, width, F) and targets Y (M, D) in
-    their own units (`predict.learned.windows.windows`), the names of the F features and D
+    their own units (`predict.learned.window_data.windows`), the names of the F features and D
     targets, and how many steps the targets lie ahead of a window's last row."""
 
     X: np.ndarray

@@ -6,7 +6,7 @@ Error Compensation System Based on the Transformer Model" (UR5, NIST logs; docs/
 Transformer: Linear(F -> d_model), sinusoidal positional encoding, a Transformer encoder,
 the last time step's hidden state through a linear head to the D targets. MLP: the window
 flattened, fully connected layers with ReLU, a linear output. Training: the chronological
-split (predict.learned.windows.SPLIT), MSE on z-scored targets, AdamW with a cosine
+split (predict.learned.window_data.SPLIT), MSE on z-scored targets, AdamW with a cosine
 learning-rate schedule, mini-batches, gradient-norm clipping, early stopping restoring the
 best validation weights (TrainConfig: the source's batch size, epochs and patience).
 
@@ -21,7 +21,7 @@ torch.use_deterministic_algorithms and a fixed thread count (TrainConfig.threads
 arithmetic, so the same seed and data give byte-identical model files on the same build.
 
 This module imports torch at import time: import it only when a learned model is used
-(require_torch() turns a missing torch into predict.learned.windows.LearnedUnavailable).
+(require_torch() turns a missing torch into predict.learned.window_data.LearnedUnavailable).
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from predict.learned.windows import LEARNED_KINDS, SPLIT, Scaling, chrono_split
+from predict.learned.window_data import LEARNED_KINDS, SPLIT, Scaling, chrono_split
 
 
 @dataclass(frozen=True)

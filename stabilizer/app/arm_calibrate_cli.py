@@ -24,11 +24,8 @@ def track_still(session) -> TrackedSession:
     are most of a pose sweep's video and tell the calibration nothing."""
     from stabilizer.session.tag_track import track_frames  # AprilTags and OpenCV: when run
 
-    if session.motors is None:
-        raise ac.ArmCalibrationError(f"{session.path}: no motors.csv; an arm sweep needs the "
-                                     "encoder readings (record it with `sim sweep` or "
-                                     "`stabilize --arm-sweep`)")
-    keep = np.array([g is not None for g in ac.still_goals(session.motors, session.frame_t_s)])
+    motors = ac.require_motors(session.motors, str(session.path))
+    keep = np.array([g is not None for g in ac.still_goals(motors, session.frame_t_s)])
     if not keep.any():
         raise ac.ArmCalibrationError(f"{session.path}: the joints never stood still for "
                                      f"{ac.STILL_S:g} s: not a sweep")

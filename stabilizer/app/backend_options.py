@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from predict.paper import PAPER_RATE_HZ
+from stabilizer.dynamixel.control_table import DEFAULT_BAUD
 
 if TYPE_CHECKING:
     from stabilizer.arm.model import ArmModel
@@ -34,7 +35,7 @@ class BackendOptions:
     motion_xy_m: np.ndarray | None = None
     scale: float | str = 1.0
     port: str | None = None
-    baud: int = 57600
+    baud: int = DEFAULT_BAUD
     ids: tuple[int, int] = (1, 2)
     models: tuple[str, str] = ("mx64", "mx28")
     camera_device: str | None = None

@@ -160,11 +160,11 @@ def training_series(options: BackendOptions, fit_s: float | None):
     the run is scored: a separate seeded realisation of a synthetic disturbance
     (paper-size, N_TRAIN samples; scored throughout), or the first fit_s seconds of a
     recorded one (see recorded_split); sampled at the camera rate options.camera_rate_hz."""
-    from predict.motion import MotionError, motion_from_spec
+    from predict.motion import MOTION_ALIASES, MotionError, motion_from_spec
 
     rate = options.camera_rate_hz
     try:
-        if options.motion == "ar11":
+        if MOTION_ALIASES.get(options.motion, options.motion) == "ar":
             n = N_TRAIN
             motion = motion_from_spec("ar", n / rate, options.seed + TRAINING_SEED_OFFSET)
             t = np.arange(n) / rate

@@ -22,6 +22,8 @@ import numpy as np
 import clikit
 from clikit import NON_NEGATIVE_INT, POSITIVE_FLOAT, BadInput, FailedCheck
 from predict.paper import PAPER_RATE_HZ
+from stabilizer.vision.plane_fit import MIN_TAGS
+from sysid.kincal.uncertainty import MC_DRAWS
 
 MAX_RESIDUAL_M = 0.003
 """A calibration whose worst tag misses its measured position by more than 3 mm is refused."""
@@ -69,7 +71,8 @@ def _first_frame(source: str) -> np.ndarray:
 @click.command(PROG, context_settings=clikit.CONTEXT_SETTINGS, epilog=clikit.epilog(PROG))
 @click.argument("source", required=False)
 @click.option("--tag", "tags", multiple=True, metavar="ID:X,Y",
-              help="A tag of known centre position in the plane (m); at least 4, 5+ checks.")
+              help=f"A tag of known centre position in the plane (m); at least {MIN_TAGS}, "
+                   f"{MIN_TAGS + 1}+ checks.")
 @click.option("--family", default="tag36h11", show_default=True)
 @click.option("--base-id", type=NON_NEGATIVE_INT, default=0, show_default=True,
               help="Tag id on the wearer's base.")
@@ -95,7 +98,8 @@ def _first_frame(source: str) -> np.ndarray:
               help="--arm: also identify a parameter held by default (ee_tag_along_m, "
                    "ee_tag_lateral_m).")
 @click.option("--draws", type=clikit.POSITIVE_INT, default=None,
-              help="--arm: Monte Carlo draws of the end-effector uncertainty [default: 10000].")
+              help="--arm: Monte Carlo draws of the end-effector uncertainty "
+                   f"[default: {MC_DRAWS}].")
 @clikit.seed_option()
 @clikit.force_option
 @clikit.json_option
@@ -111,7 +115,8 @@ def command(source, tags, family, base_id, ee_id, tag_size_m, rate_hz, out_path,
         return calibrate_arm_command(arm_session, save_path, residual, free_params, draws,
                                      seed, force, as_json)
     if source is None or not tags or out_path is None:
-        raise BadInput("give SOURCE, at least 4 --tag ID:X,Y and --out (or --arm SESSION)")
+        raise BadInput(f"give SOURCE, at least {MIN_TAGS} --tag ID:X,Y and --out (or --arm "
+                       "SESSION)")
     if save_path is not None or residual != "none" or free_params or draws is not None:
         raise BadInput("--save, --residual, --free and --draws go with --arm SESSION")
     clikit.check_output(out_path, force, "--out")
@@ -148,8 +153,8 @@ def _write_checked(fit, meta, out_path: Path, as_json: bool) -> None:
                           f"mm (> {MAX_RESIDUAL_M * 1e3:.0f} mm): re-measure the tags")
     clikit.write_atomic(out_path, meta.to_json())
     if not fit.checked:
-        click.echo(f"{PROG}: warning: only 4 tags, the fit is exact and unchecked; "
-                   "use 5 or more", err=True)
+        click.echo(f"{PROG}: warning: only {MIN_TAGS} tags, the fit is exact and unchecked; "
+                   f"use {MIN_TAGS + 1} or more", err=True)
     if as_json:
         click.echo(json.dumps(out))
     else:

@@ -12,10 +12,7 @@ import numpy as np
 from clikit import FailedCheck
 from stabilizer.app.runs import METRIC_KEYS, NONE_SPEC, RunSpec, Setup, run_spec
 from stabilizer.control.loop import Horizon
-from stabilizer.control.metrics import gap_closed_pct, reduction_pct
-
-PAPER_TABLE4 = {"reduction_x_pct": 19.4, "reduction_y_pct": 20.1}
-"""Paper Table 4: AR predictor, k = 2, reduction of the mean |dx| / |dy| against none (%)."""
+from stabilizer.control.metrics import PAPER_TABLE4, gap_closed_pct, reduction_pct
 
 
 def run_specs(predict: str, horizon: Horizon | None, preview: bool, mpc: bool,

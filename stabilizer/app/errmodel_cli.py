@@ -17,7 +17,6 @@ The models and the session and log readers are imported once the options are par
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,7 +26,7 @@ import numpy as np
 import clikit
 from clikit import BadInput, FailedCheck
 from predict.learned.model_file import WindowData
-from predict.learned.windows import KINDS
+from predict.learned.window_data import KINDS
 from stabilizer.errmodel.model import ERRORS, WIDTH
 from stabilizer.errmodel.nist_log import TRANSFORMER_WINDOW_STEPS
 
@@ -54,10 +53,7 @@ class HorizonsType(click.ParamType):
 
 def _progress_bar(kind: str):
     """A tqdm bar over epochs on stderr when it is a terminal; (callback, close)."""
-    from tqdm import tqdm
-
-    bar = tqdm(total=None, desc=f"{kind} epochs", unit="epoch", file=sys.stderr,
-               disable=not sys.stderr.isatty())
+    bar = clikit.progress_bar(None, f"{kind} epochs", "epoch")
 
     def cb(epoch: int, total: int, val: float) -> None:
         bar.total = total
@@ -92,7 +88,7 @@ class Outputs:
 def _fit(kind: str, data: WindowData, training: Training):
     """A fitted WindowModel (predict.learned.model_file); a diverged fit fails its check."""
     from predict.learned.model_file import fit_window_model
-    from predict.learned.windows import LearnedUnavailable
+    from predict.learned.window_data import LearnedUnavailable
 
     cb, close = _progress_bar(kind)
     try:
@@ -168,7 +164,7 @@ def _loop_meta(sessions) -> dict:
 def _train_and_report(data: WindowData, training: Training, outputs: Outputs,
                       extra: dict) -> None:
     """Fit each kind on the training part, score it on the test part, save and plot."""
-    from predict.learned.windows import chrono_split, mae_table
+    from predict.learned.window_data import chrono_split, mae_table
     from stabilizer.errmodel.model import PURPOSE, validation_shrink
 
     X, Y, config = data.X, data.Y, training.config
@@ -246,7 +242,7 @@ def _load_model(path: Path, purpose: str):
 
 def _eval(m, data: WindowData, outputs: Outputs, extra: dict) -> None:
     """Score a saved model on every window of data (Tables 1-2), and plot."""
-    from predict.learned.windows import FeatureMismatch, LearnedUnavailable, mae_table
+    from predict.learned.window_data import FeatureMismatch, LearnedUnavailable, mae_table
 
     try:
         m.check_features(data.features, data.X.shape[1])
@@ -345,7 +341,7 @@ def train_cmd(sessions, horizon, width, error, model, epochs, threads, seed, sav
 @_with(_eval_options)
 def eval_cmd(model_file, sessions, plot, as_json, force):
     """Tables 1-2 of a saved session error model on held-out SESSIONS (all windows)."""
-    from predict.learned.windows import FeatureMismatch
+    from predict.learned.window_data import FeatureMismatch
     from stabilizer.errmodel.model import (
         PURPOSE,
         TARGETS,
@@ -370,7 +366,7 @@ def eval_cmd(model_file, sessions, plot, as_json, force):
 
 def _nist_windows(logs, width: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """The windows of every NIST log (features and pose errors) and notes on their units."""
-    from predict.learned.windows import windows
+    from predict.learned.window_data import windows
     from stabilizer.errmodel.nist_log import NistFormatError, read_nist, transformer_dataset
 
     Xs, Ys, notes = [], [], []

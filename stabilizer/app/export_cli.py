@@ -21,6 +21,7 @@ from clikit import (
     epilog,
     force_option,
     json_option,
+    progress_bar,
     read_columns,
     run,
 )
@@ -40,7 +41,6 @@ def command(session: Path, output: Path, log_path: Path | None, force: bool,
     """Export a recorded camera SESSION (directory, or an exported .mcap) to MCAP: PNG frames,
     tracked tags, base/end-effector tracks, joint states and goals, truth and errors."""
     output = check_output(output, force, "-o")
-    from tqdm import tqdm
 
     from stabilizer.control.loop import LOG_COLUMNS
     from stabilizer.session.mcap_export import export_session
@@ -55,8 +55,7 @@ def command(session: Path, output: Path, log_path: Path | None, force: bool,
         if log_path is not None:
             loop_log = read_columns(log_path, LOG_COLUMNS, all_columns=True,
                                     allow_missing=True).columns
-        bar = tqdm(total=len(sess.frame_t_s), desc="exporting", unit="frame", file=sys.stderr,
-                   leave=False, disable=not sys.stderr.isatty())
+        bar = progress_bar(len(sess.frame_t_s), "exporting", "frame")
         try:
             summary = export_session(sess, output, force=force, loop_log=loop_log,
                                      progress=bar.update)

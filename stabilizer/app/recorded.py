@@ -9,18 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
-from clikit import FailedCheck
-from stabilizer.app.runs import METRIC_KEYS, progress_bar, setup_errors
+from clikit import FailedCheck, progress_bar
+from stabilizer.app.runs import METRIC_KEYS, setup_errors
 from stabilizer.control.loop import LOG_COLUMNS
 from stabilizer.control.metrics import table4
 from stabilizer.interfaces import TrackedSession
-from stabilizer.session.mcap_import import MCAP_SUFFIX, open_session
+from stabilizer.session.mcap_import import open_session
 from stabilizer.session.tag_track import recorded_errors, track_session
-
-
-def is_mcap(path: Path) -> bool:
-    """An exported session file (stabilize-export), not a session directory."""
-    return Path(path).suffix.lower() == MCAP_SUFFIX and not Path(path).is_dir()
 
 
 def track(path: Path) -> tuple[TrackedSession, float]:
@@ -28,7 +23,7 @@ def track(path: Path) -> tuple[TrackedSession, float]:
     rate (Hz)."""
     with setup_errors():
         session = open_session(path)
-        bar = progress_bar(len(session.frame_t_s), "tracking")
+        bar = progress_bar(len(session.frame_t_s), "tracking", "frame")
         try:
             tracked = track_session(session, progress=bar.update)
         finally:

@@ -21,10 +21,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from clikit import BadInput
-from predict.learned.windows import FeatureMismatch, LearnedUnavailable, require_torch
+from clikit import BadInput, progress_bar
+from predict.learned.window_data import FeatureMismatch, LearnedUnavailable, require_torch
 from stabilizer.app.backends import BackendError, BackendOptions, make_backend
 from stabilizer.arm.model import ArmModel
 from stabilizer.control.faults import DroppingTracker
@@ -149,12 +148,6 @@ def load_error_models(paths) -> tuple[ErrorModel, ...]:
     return tuple(models)
 
 
-def progress_bar(total: int, label: str):
-    """tqdm on stderr, silent when stderr is not a terminal."""
-    return tqdm(total=total, desc=label, unit="frame", file=sys.stderr, leave=False,
-                disable=not sys.stderr.isatty())
-
-
 def _shaper(spec: RunSpec, models: ServoModels, frame_period_s: float, arm: ArmModel):
     """The GoalShaper of --mpc / --preview over the loop's kinematics `arm`; None: eq.-1 IK."""
     if spec.mpc:
@@ -208,7 +201,7 @@ def run_spec(spec: RunSpec, setup: Setup, record: Path | None = None,
             notes = " ".join(filter(None, (backend.metadata.notes, controller_note(controller))))
             backend.metadata = replace(backend.metadata, notes=notes)
         frames = backend.recording(frames, record, force)
-    bar = progress_bar(backend.n_frames, spec.predict)
+    bar = progress_bar(backend.n_frames, spec.predict, "frame")
     start = time.perf_counter()
     try:
         with setup_errors():

@@ -21,6 +21,7 @@ import clikit
 from clikit import BadInput
 from stabilizer.app.backend_options import FOV_HALF_M, BackendOptions
 from stabilizer.control.predictor_choice import LOOP_PREDICTORS
+from stabilizer.devices.dynamixel_bus import BusFault
 
 MAX_DURATION_S = 86_400.0
 """Longest run accepted (a day); --duration 1e9 would only allocate until memory runs out."""
@@ -295,18 +296,6 @@ def echo_runs(runs: list[dict], header: str, compare: bool, as_json: bool) -> No
 def command(**o):
     """Hold the arm's end-effector still while the wearer moves; report Table-4 errors."""
     return run(o)
-
-
-class _BusFaultCheck(type):
-    def __instancecheck__(cls, exc) -> bool:
-        driver = sys.modules.get("stabilizer.devices.dynamixel_bus")
-        return driver is not None and isinstance(exc, driver.BusFault)
-
-
-class BusFault(metaclass=_BusFaultCheck):
-    """Matches stabilizer.devices.dynamixel_bus.BusFault in `isinstance` without importing the
-    driver (and dynamixel-sdk) for every `stabilize`: a BusFault exists only once its module
-    has been imported."""
 
 
 def main(argv=None) -> int:

@@ -19,8 +19,9 @@ from stabilizer.app.backends import (
     recorded_split,
     training_series,
 )
-from stabilizer.app.recorded import Replay, is_mcap, track
+from stabilizer.app.recorded import Replay, track
 from stabilizer.app.runs import setup_errors
+from stabilizer.session.mcap_import import is_mcap
 from stabilizer.session.tag_track import fill_gaps
 
 

@@ -1,6 +1,6 @@
 """Calibration of the wearable arm from a recorded pose sweep: the still poses of a pan /
 extension pose sweep (tags from the video, joints from motors.csv), the arm's problem for
-kincal's generic fit (`sysid.kincal.fit`: identifiability by a pivoted QR of the scaled
+kincal's generic fit (`sysid.kincal.lm_fit`: identifiability by a pivoted QR of the scaled
 Jacobian, 1 mm ~ 1 mrad, its condition limit, Levenberg-Marquardt, the parameter covariance)
 over the planar build parameters of `stabilizer.arm.model` (its forward map and analytic
 Jacobian), the Monte Carlo of the end-effector beside its linearisation
@@ -18,7 +18,7 @@ tables; the planar model here is the pan + extension chain of paper Table 1
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +39,13 @@ from stabilizer.arm.model import (
 )
 from stabilizer.dynamixel.control_table import RAD_PER_TICK
 from stabilizer.interfaces import TrackedSession
-from sysid.kincal.fit import COND_LIMIT, RANK_TOL, FitReport, Problem, fit, identify
+from sysid.kincal.lm_fit import (
+    COND_LIMIT,
+    FitReport,
+    Problem,
+    fit,
+    identifiable_parameters,
+)
 from sysid.kincal.uncertainty import LEVEL, MC_DRAWS
 
 FORMAT = "arm-calibration/1"
@@ -110,15 +116,20 @@ def still_goals(motors: dict[str, np.ndarray], t_s: np.ndarray) -> list[tuple | 
     return out
 
 
-def still_poses(motors: dict[str, np.ndarray] | None, tracked: TrackedSession,
-                truth: dict[str, np.ndarray] | None = None, name: str = "session") -> StillPoses:
-    """Group the frames captured while both joints stood still into poses: per pose the
-    encoders and the median of the tags over its frames (both tags seen)."""
+def require_motors(motors: dict[str, np.ndarray] | None, name: str) -> dict[str, np.ndarray]:
+    """The session's motors.csv columns; ArmCalibrationError if the session has none."""
     if motors is None:
         raise ArmCalibrationError(f"{name}: no motors.csv; an arm sweep needs the encoder "
                                   "readings (record it with `sim sweep` or "
                                   "`stabilize --arm-sweep`)")
-    mt = motors["t"]
+    return motors
+
+
+def still_poses(motors: dict[str, np.ndarray] | None, tracked: TrackedSession,
+                truth: dict[str, np.ndarray] | None = None, name: str = "session") -> StillPoses:
+    """Group the frames captured while both joints stood still into poses: per pose the
+    encoders and the median of the tags over its frames (both tags seen)."""
+    mt = require_motors(motors, name)["t"]
     cols = [motors[c] for c in ("goal_pan", "present_pan", "goal_ext", "present_ext")]
     seen = np.all(np.isfinite(tracked.base_xy_m), 1) & np.all(np.isfinite(tracked.ee_xy_m), 1)
     goal = still_goals(motors, tracked.t_s)
@@ -157,7 +168,6 @@ class ArmCalibration(FitReport):
     fit_rms_m: float
     residual_cov_m2: np.ndarray
     """Covariance of the per-pose tag-offset residual (2x2, m^2, dof-corrected)."""
-    extra: dict = field(default_factory=dict)
 
     def model(self, source: str = "calibration") -> ArmModel:
         """The calibrated kinematics for the loop."""
@@ -188,7 +198,6 @@ def arm_problem(poses: StillPoses) -> Problem:
 
 
 def calibrate_arm(poses: StillPoses, fixed: tuple[str, ...] = MEASURED_ON_PART,
-                  cond_limit: float = COND_LIMIT,
                   required: tuple[str, ...] = REQUIRED) -> ArmCalibration:
     """Levenberg-Marquardt over the identifiable build parameters (the rest held at the
     drawing's values).
@@ -201,7 +210,8 @@ def calibrate_arm(poses: StillPoses, fixed: tuple[str, ...] = MEASURED_ON_PART,
         raise ArmCalibrationError(f"no parameter(s) {', '.join(unknown)} in the arm model")
     problem = arm_problem(poses)
     free = np.array([i for i, n in enumerate(PARAM_NAMES) if n not in fixed])
-    found = identify(problem.jacobian(NOMINAL_PARAMS, free), free, len(PARAM_NAMES), RANK_TOL)
+    found = identifiable_parameters(problem.jacobian(NOMINAL_PARAMS, free), free,
+                                    len(PARAM_NAMES))
     lost = [PARAM_NAMES[i] for i in found.drop if PARAM_NAMES[i] in required]
     if lost:
         raise FailedCheck(f"the sweep does not identify {', '.join(lost)} (pivoted QR): sweep "
@@ -211,7 +221,7 @@ def calibrate_arm(poses: StillPoses, fixed: tuple[str, ...] = MEASURED_ON_PART,
         raise ArmCalibrationError(f"{len(poses)} still poses are too few for "
                                   f"{len(found.keep)} identifiable parameters (need at least "
                                   f"{need})")
-    found.check_conditioning(cond_limit, "sweep pan and extension wider")
+    found.check_conditioning(COND_LIMIT, "sweep pan and extension wider")
     report = fit(problem, found)
     resid = tag_offset_m(report.params, poses.pan_rad, poses.ext_motor_rad) - poses.offset_m
     rms = float(np.sqrt(np.mean(np.sum(resid ** 2, axis=1))))
@@ -282,17 +292,13 @@ def report(cal: ArmCalibration, poses: StillPoses, session: str, mc: dict | None
     out = {
         "format": FORMAT, "session": session, "n_poses": cal.n_poses,
         "frames_per_pose": float(np.mean(poses.frames)),
-        "parameters": [{"name": n, "value": float(v), "nominal": float(v0), "std": float(s),
-                        "unit": u, "fixed": n in cal.unidentifiable}
-                       for n, v, v0, s, u in zip(PARAM_NAMES, cal.params, NOMINAL_PARAMS,
-                                                 cal.std, PARAM_UNITS)],
-        "identifiable": list(cal.identifiable), "unidentifiable": list(cal.unidentifiable),
-        "condition_number": cal.condition_number, "converged": cal.converged,
-        "correlations": [{"a": a, "b": b, "r": r} for a, b, r in cal.correlations()],
+        **cal.summary(NOMINAL_PARAMS, PARAM_UNITS),
         "fit_rms_mm": cal.fit_rms_m * 1e3,
         "params": cal.params.tolist(), "cov": cal.cov.tolist(),
         "residual_cov_m2": cal.residual_cov_m2.tolist(),
     }
+    for p in out["parameters"]:
+        p["fixed"] = p["name"] in cal.unidentifiable
     if mc is not None:
         out["uncertainty"] = mc
     if poses.true_ee_xy_m is not None:
@@ -303,7 +309,6 @@ def report(cal: ArmCalibration, poses: StillPoses, session: str, mc: dict | None
                         "calibrated_max_mm": float(calibrated.max() * 1e3),
                         "note": "end-effector from the base tag and encoders against the "
                                 "simulator's truth.csv, on the sweep's own poses"}
-    out.update(cal.extra)
     return out
 
 

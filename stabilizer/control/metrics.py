@@ -18,6 +18,16 @@ from stabilizer.arm.kinematics import EE_OFFSET_M, EXT_MOTOR_RANGE_RAD, EXTENSIO
 
 M_TO_CM = 100.0
 
+PAPER_TABLE4 = {
+    "none": {"mean_abs_dx_cm": 5.921, "std_abs_dx_cm": 3.732,
+             "mean_abs_dy_cm": 3.706, "std_abs_dy_cm": 2.402},
+    "ar": {"mean_abs_dx_cm": 4.765, "std_abs_dx_cm": 3.398,
+           "mean_abs_dy_cm": 2.959, "std_abs_dy_cm": 2.768},
+    "reduction_x_pct": 19.4, "reduction_y_pct": 20.1,
+}
+"""Paper Table 4 (docs/reference.md §4): the end-effector error without prediction and with the
+AR predictor at k = 2, and the reductions of the mean |dx| / |dy| the paper quotes (%)."""
+
 
 def table4(err_xy_m: np.ndarray) -> dict:
     """Paper Table 4 over the ticks where the end-effector was seen: mean/std |dx|, |dy| in cm
@@ -40,7 +50,8 @@ def reduction_pct(baseline: float, value: float) -> float:
 
     Table 4's mean |dx| without and with AR prediction (the paper quotes 19.4 %):
 
-    >>> round(reduction_pct(5.921, 4.765), 1)
+    >>> none, ar = PAPER_TABLE4["none"], PAPER_TABLE4["ar"]
+    >>> round(reduction_pct(none["mean_abs_dx_cm"], ar["mean_abs_dx_cm"]), 1)
     19.5
     """
     # 100 (baseline - value) / baseline

@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from predict.learned.model_file import WindowModel
-from predict.learned.windows import FeatureMismatch, windows
+from predict.learned.window_data import FeatureMismatch, windows
 from stabilizer.arm.kinematics import fk_planar, motor_to_reach, start_end_effector
 from stabilizer.control.preview import EXT_MODEL, PAN_MODEL, ClosedLoopModel
 from sysid.model_file import same_rate

@@ -13,5 +13,6 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "stabilizer.session.tag_track": ("recorded_errors", "ReplayError", "track_session",
                                      "tracker_for_session"),
     "stabilizer.session.mcap_export": ("export_session", "ExportSummary"),
-    "stabilizer.session.mcap_import": ("McapSession", "open_session", "read_mcap_session"),
+    "stabilizer.session.mcap_import": ("is_mcap", "McapSession", "open_session",
+                                       "read_mcap_session"),
 })

@@ -145,9 +145,12 @@ def read_mcap_session(path: Path) -> McapSession:
     return McapSession(path=path, meta=meta, frame_t_s=t, motors=motors, truth=truth)
 
 
+def is_mcap(path: Path) -> bool:
+    """An exported session file (stabilize-export), not a session directory."""
+    return Path(path).suffix.lower() == MCAP_SUFFIX and not Path(path).is_dir()
+
+
 def open_session(path: Path) -> Session:
     """A session directory (read_session) or a `.mcap` file (read_mcap_session)."""
     path = Path(path)
-    if path.suffix.lower() == MCAP_SUFFIX and not path.is_dir():
-        return read_mcap_session(path)
-    return read_session(path)
+    return read_mcap_session(path) if is_mcap(path) else read_session(path)

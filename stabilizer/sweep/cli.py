@@ -79,14 +79,6 @@ class SweepRun:
     wall_s: float = 0.0
 
 
-def progress(total: int, label: str = "cells"):
-    """tqdm on stderr, silent when stderr is not a terminal."""
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=label, unit="cell", file=sys.stderr, leave=False,
-                disable=not sys.stderr.isatty())
-
-
 def run_cells(cells: Sequence[grid.Cell], client, retries: int = 2,
               table: ResultsTable | None = None,
               on_finished: Callable[[grid.Cell, CellOutcome], None] | None = None) -> SweepRun:
@@ -99,7 +91,7 @@ def run_cells(cells: Sequence[grid.Cell], client, retries: int = 2,
     start = time.perf_counter()
     futures = {client.submit(run_cell, c.argv, key=f"stabilize-{c.key}", retries=retries,
                              pure=False): c for c in todo}
-    bar = progress(len(todo))
+    bar = clikit.progress_bar(len(todo), "cells", "cell")
     try:
         for future in as_completed(futures):
             cell = futures[future]

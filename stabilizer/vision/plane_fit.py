@@ -26,7 +26,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from clikit import BadInput
@@ -65,6 +64,8 @@ def fit_plane_homography(centres_px: np.ndarray, plane_xy_m: np.ndarray
         raise PlaneFitError(f"need at least {MIN_TAGS} known tags in view, found "
                             f"{len(centres_px)}")
     # method 0: plain least squares over all points (a mismeasured tag stays visible)
+    import cv2  # only when fitting: `stabilize-calibrate --help` needs MIN_TAGS alone
+
     h, _ = cv2.findHomography(np.asarray(centres_px, float), np.asarray(plane_xy_m, float), 0)
     if h is None:
         raise PlaneFitError("tag centres are degenerate (collinear?); spread them out")

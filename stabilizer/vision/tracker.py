@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import functools
 import threading
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
@@ -104,21 +104,45 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def make_detector(family: str = "tag36h11", quad_decimate: float = 1.0,
-                  quad_sigma: float = 0.0, refine_edges: bool = True,
-                  decode_sharpening: float = 0.25, nthreads: int = 1
-                  ) -> pupil_apriltags.Detector:
-    """A pupil-apriltags Detector (a SafeDetector) for one family with decode_sharpening
-    really applied."""
+@dataclass(frozen=True)
+class DetectorSettings:
+    """How the tracker's detector searches a frame and which decodes it accepts.
+
+    The defaults search quads on a half-size image blurred by sigma 0.8 px and refine the
+    edges on the full image: on noisy frames this is both faster and more accurate than the
+    full-size unblurred search, which pixel noise makes slow."""
+
+    quad_decimate: float = 2.0
+    """Image downscale factor of the quad search (1: full size)."""
+    quad_sigma_px: float = 0.8
+    """Gaussian blur (px) before the quad search (0: none)."""
+    refine_edges: bool = True
+    """Snap quad edges to the full-resolution image gradients."""
+    decode_sharpening: float = 0.25
+    """Sharpening of the decoded bit image (set on the C struct: the binding truncates it)."""
+    max_hamming_bits: int = 1
+    """A tag decoded with more corrected bits than this counts as not seen."""
+
+
+FULL_RESOLUTION = DetectorSettings(quad_decimate=1.0, quad_sigma_px=0.0)
+"""The quad search on the full, unblurred image: slower, for single frames (the plane fit of
+`stabilize-calibrate`) and conformance checks."""
+
+
+def make_detector(family: str = "tag36h11", settings: DetectorSettings = FULL_RESOLUTION,
+                  nthreads: int = 1) -> pupil_apriltags.Detector:
+    """A pupil-apriltags Detector (a SafeDetector) for one family searching as `settings` say,
+    with decode_sharpening really applied."""
     if len(family.split()) != 1:
         raise TrackerConfigError(
             f"one family per detector (pupil-apriltags registers only one of {family!r})")
     check_tag_ids(family)
     detector = _safe_detector_class()(
-        families=family, nthreads=nthreads, quad_decimate=quad_decimate,
-        quad_sigma=quad_sigma, refine_edges=int(refine_edges), decode_sharpening=0.0)
+        families=family, nthreads=nthreads, quad_decimate=settings.quad_decimate,
+        quad_sigma=settings.quad_sigma_px, refine_edges=int(settings.refine_edges),
+        decode_sharpening=0.0)
     # The binding casts decode_sharpening to int before passing it on; write the C field.
-    detector.tag_detector_ptr.contents.decode_sharpening = float(decode_sharpening)
+    detector.tag_detector_ptr.contents.decode_sharpening = float(settings.decode_sharpening)
     return detector
 
 
@@ -185,33 +209,6 @@ class CameraPosePlane:
         return p_plane[:2]
 
 
-@dataclass(frozen=True)
-class DetectorSettings:
-    """How the tracker's detector searches a frame and which decodes it accepts.
-
-    The defaults search quads on a half-size image blurred by sigma 0.8 px and refine the
-    edges on the full image: on noisy frames this is both faster and more accurate than the
-    full-size unblurred search, which pixel noise makes slow."""
-
-    quad_decimate: float = 2.0
-    """Image downscale factor of the quad search (1: full size)."""
-    quad_sigma_px: float = 0.8
-    """Gaussian blur (px) before the quad search (0: none)."""
-    refine_edges: bool = True
-    """Snap quad edges to the full-resolution image gradients."""
-    decode_sharpening: float = 0.25
-    """Sharpening of the decoded bit image (set on the C struct: the binding truncates it)."""
-    max_hamming_bits: int = 1
-    """A tag decoded with more corrected bits than this counts as not seen."""
-
-    def detector_args(self) -> dict:
-        """The keyword arguments of make_detector (all but max_hamming_bits)."""
-        args = asdict(self)
-        del args["max_hamming_bits"]
-        args["quad_sigma"] = args.pop("quad_sigma_px")
-        return args
-
-
 class AprilTagTracker:
     """Tracker over the base and end-effector tags of `family`; one pupil-apriltags Detector
     per thread, made with `settings`.
@@ -230,7 +227,7 @@ class AprilTagTracker:
     def detector(self) -> pupil_apriltags.Detector:
         """This thread's own Detector (created on first use)."""
         if not hasattr(self._local, "detector"):
-            self._local.detector = make_detector(self.family, **self.settings.detector_args())
+            self._local.detector = make_detector(self.family, self.settings)
         return self._local.detector
 
     def detect(self, image: np.ndarray) -> list[TagDetection]:

@@ -1,6 +1,6 @@
 """Kinematic calibration of a chain from measured tool positions (and, where measured,
 orientations): rigid registration, the chain's residual rows for the generic fit
-(`sysid.kincal.fit`: identifiability by a pivoted QR of the scaled Jacobian, Levenberg-Marquardt,
+(`sysid.kincal.lm_fit`: identifiability by a pivoted QR of the scaled Jacobian, Levenberg-Marquardt,
 covariance), outlier rejection, optional ridge priors (on every parameter, or on the
 joint-angle harmonics alone) and gravity-deflection terms.
 
@@ -24,7 +24,7 @@ from sysid.kincal.chain import (
 )
 from sysid.kincal.data import DataError, PoseSet
 from sysid.kincal.dh import RobotTable, build_chain
-from sysid.kincal.fit import (
+from sysid.kincal.lm_fit import (
     COND_LIMIT,
     RANK_TOL,
     FitReport,
@@ -32,7 +32,7 @@ from sysid.kincal.fit import (
     Problem,
     Solution,
     covariance,
-    identify,
+    identifiable_parameters,
     report_fields,
     solve,
 )
@@ -240,7 +240,7 @@ def _identified(chain: Chain, data: _Rows, options: FitOptions) -> Identified:
     free = np.array([i for i, n in enumerate(chain.names) if n not in options.fixed])
     jp, jw = _scaled_jacobian(chain, chain.nominal, data, np.arange(n_par), chain.unit_scale())
     js = jp if jw is None else np.vstack([jp, jw])
-    found = identify(js[:, free], free, n_par, options.rank_tol)
+    found = identifiable_parameters(js[:, free], free, n_par, options.rank_tol)
     keep = found.keep
     rows_per_pose = 3 if jw is None else 6
     n = len(data.q)

@@ -28,7 +28,7 @@ from clikit import (
 from sysid.kincal import model_file, propagate, uncertainty
 from sysid.kincal.chain import fk
 from sysid.kincal.chain_fit import registered_chain
-from sysid.kincal.compensate import compensate
+from sysid.kincal.compensation import compensate
 from sysid.kincal.data import (
     DataError,
     PoseSet,

@@ -1,6 +1,6 @@
 """A chain with its parameters folded in (`compile_chain`): constant transforms between the
 joints, so a pose costs one small product per link, fast enough for the control loop's
-compensation (`sysid.kincal.compensate`). Lengths in mm, angles in rad."""
+compensation (`sysid.kincal.compensation`). Lengths in mm, angles in rad."""
 
 from __future__ import annotations
 

@@ -33,13 +33,13 @@ class ResidualData:
     None."""
     kind: str = "rf"
     max_features: float = 1.0
-    """The residual model (forest.ForestSpec's fields: rf, et, gb or gp)."""
+    """The residual model (residual_models.ForestSpec's fields: rf, et, gb or gp)."""
     revolute: tuple[bool, ...] | None = None
     kernels: tuple | None = None
-    """The Gaussian process's fitted kernels (forest.GPKernel per axis), once known."""
+    """The Gaussian process's fitted kernels (residual_models.GPKernel per axis), once known."""
 
     def spec(self):
-        """The forest.ForestSpec of this residual model."""
+        """The residual_models.ForestSpec of this residual model."""
         from sysid.kincal.residual_models import ForestSpec
         return ForestSpec(self.kind, self.max_features, self.revolute)
 

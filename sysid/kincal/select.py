@@ -10,7 +10,7 @@ import numpy as np
 from sysid.kincal.chain_fit import FitOptions, calibrate
 from sysid.kincal.data import DataError, PoseSet
 from sysid.kincal.dh import RobotTable
-from sysid.kincal.fit import CalibrationFailed
+from sysid.kincal.lm_fit import CalibrationFailed
 
 N_FOLDS = 3
 

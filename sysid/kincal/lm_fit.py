@@ -20,7 +20,7 @@ whatever units the model keeps (kincal's mm and rad: scale 1 and 1e-3; the arm's
     ...     jacobian=lambda p, cols: np.c_[np.ones(4), x][:, cols],    # mm per mm
     ...     nominal=p0, scale=np.array([1e-3, 1e-3]), names=("offset_m", "slope"))
     >>> free = np.arange(2)
-    >>> found = identify(problem.jacobian(p0, free), free, 2)
+    >>> found = identifiable_parameters(problem.jacobian(p0, free), free, 2)
     >>> report = fit(problem, found)
     >>> [round(float(v), 4) for v in report.params]       # ordinary least squares' line
     [0.012, 1.002]
@@ -94,28 +94,23 @@ class Identified:
                 f"Jacobian exceeds {limit:.0f}; {hint}")
 
 
-def identifiability(js: np.ndarray, rank_tol: float = RANK_TOL):
-    """Pivoted QR of the scaled Jacobian: (identifiable column indices in pivot order,
-    unidentifiable indices, condition number of the identifiable columns)."""
+def identifiable_parameters(js: np.ndarray, free: np.ndarray, n_params: int,
+                            rank_tol: float = RANK_TOL) -> Identified:
+    """The identifiable parameters among the free ones (indices into the parameter vector of
+    n_params) by a pivoted QR of js, the scaled Jacobian's free columns at the nominal
+    parameters, and the condition number of the identifiable columns."""
     from scipy.linalg import qr
 
     # J_s P = Q R; column k of the pivot order is identifiable while |R_kk| > tol |R_00|
     _, r, piv = qr(js, mode="economic", pivoting=True)
     diag = np.abs(np.diag(r))
     rank = int(np.sum(diag > rank_tol * diag[0]))
-    keep = np.sort(piv[:rank])
+    cols = np.sort(piv[:rank])
     # cond(J_s) = sigma_max / sigma_min of the identifiable columns
-    sv = np.linalg.svd(js[:, keep], compute_uv=False)
-    return keep, np.sort(piv[rank:]), float(sv[0] / sv[-1])
-
-
-def identify(js: np.ndarray, free: np.ndarray, n_params: int, rank_tol: float = RANK_TOL
-             ) -> Identified:
-    """The identifiable parameters among the free ones (indices into the parameter vector of
-    n_params) from js, the scaled Jacobian's free columns at the nominal parameters."""
-    keep, _, cond = identifiability(js, rank_tol)
-    keep = free[keep]
-    return Identified(keep, np.sort(np.setdiff1d(np.arange(n_params), keep)), cond)
+    sv = np.linalg.svd(js[:, cols], compute_uv=False)
+    keep = free[cols]
+    return Identified(keep, np.sort(np.setdiff1d(np.arange(n_params), keep)),
+                      float(sv[0] / sv[-1]))
 
 
 @dataclass(frozen=True)
@@ -223,6 +218,19 @@ class FitReport:
                      ) -> list[tuple[str, str, float]]:
         """Pairs of identified parameters with |r| > threshold: (name_i, name_j, r)."""
         return strong_correlations(self.cov, self.names, self.identifiable, threshold)
+
+    def summary(self, nominal, units) -> dict:
+        """The report's fields for a JSON report: every parameter with its value, nominal value,
+        std and unit, the identifiable and unidentifiable names, the condition number, the
+        convergence and the strong correlations."""
+        return {
+            "parameters": [{"name": n, "value": float(v), "nominal": float(v0), "std": float(s),
+                            "unit": u}
+                           for n, v, v0, s, u in zip(self.names, self.params, nominal, self.std,
+                                                     units)],
+            "identifiable": list(self.identifiable), "unidentifiable": list(self.unidentifiable),
+            "condition_number": self.condition_number, "converged": self.converged,
+            "correlations": [{"a": a, "b": b, "r": r} for a, b, r in self.correlations()]}
 
 
 def report_fields(names, found: Identified, params: np.ndarray, cov: np.ndarray,
