@@ -9,8 +9,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("clikit", "sysid", "predict", "stabilizer", "sim")
+from tests.test_layers import PACKAGES, ROOT, all_modules
+
 MAX_FUNCTION_LINES = 60
 MAX_PARAMETERS = 8
 MAX_MODULE_LINES = 500
@@ -67,7 +67,7 @@ def offenders(source: str, rel: str) -> list[str]:
 
 
 def project_modules(root: Path = ROOT) -> list[Path]:
-    return [f for p in PACKAGES for f in sorted((root / p).rglob("*.py"))]
+    return list(all_modules(root).values())
 
 
 def test_the_scan_finds_the_project():

@@ -8,20 +8,12 @@ from __future__ import annotations
 
 import doctest
 import importlib
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("clikit", "sysid", "predict", "stabilizer", "sim")
+from tests.test_layers import all_modules
 
-
-def module_name(path: Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
-    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
-
-
-DOCTEST_MODULES = sorted(module_name(f) for p in PACKAGES for f in (ROOT / p).rglob("*.py")
+DOCTEST_MODULES = sorted(name for name, f in all_modules().items()
                          if ">>>" in f.read_text(encoding="utf-8"))
 """Project modules whose source holds a `>>>` prompt."""
 

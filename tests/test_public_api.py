@@ -7,14 +7,12 @@ import importlib
 import inspect
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = sorted(".".join(p.parent.relative_to(ROOT).parts)
-                  for top in ("clikit", "sysid", "predict", "stabilizer", "sim")
-                  for p in (ROOT / top).rglob("__init__.py"))
+from tests.test_layers import ROOT, all_modules
+
+PACKAGES = sorted(name for name, f in all_modules().items() if f.name == "__init__.py")
 
 
 @pytest.mark.parametrize("package", PACKAGES)
